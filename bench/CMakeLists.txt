@@ -1,0 +1,6 @@
+# One folder per area; each owns its CMakeLists.txt.
+foreach(area plant control hal daemon)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
+    add_subdirectory(${area})
+  endif()
+endforeach()

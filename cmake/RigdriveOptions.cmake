@@ -1,0 +1,30 @@
+# Flags shared by every project target: strict warnings, a portable x86-64 baseline
+# (the binaries must also run in the TCG-emulated test VM, so never -march=native).
+add_library(rigdrive_flags INTERFACE)
+target_compile_options(rigdrive_flags INTERFACE -Wall -Wextra -Werror -Wshadow -Wconversion
+  -Wno-sign-conversion)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_compile_options(rigdrive_flags INTERFACE -march=x86-64 -mtune=generic)
+endif()
+if(RIGDRIVE_SANITIZE)
+  target_compile_options(rigdrive_flags INTERFACE -fsanitize=address,undefined
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(rigdrive_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+# rigdrive_add_gtest(NAME <name> SOURCES <src...> LIBS <targets...> [LABELS <labels...>])
+# One test binary per feature; each TEST becomes its own ctest entry (discovered at test time,
+# so discovery also works inside the test VM).
+function(rigdrive_add_gtest)
+  cmake_parse_arguments(T "" "NAME;TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${T_NAME} ${T_SOURCES})
+  target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main rigdrive_flags)
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 300)
+  endif()
+  set(props TIMEOUT ${T_TIMEOUT})
+  if(T_LABELS)
+    list(APPEND props LABELS "${T_LABELS}")
+  endif()
+  gtest_discover_tests(${T_NAME} DISCOVERY_MODE PRE_TEST PROPERTIES ${props})
+endfunction()

@@ -1,0 +1,1 @@
+# plant_sim: filled in by its owner
