@@ -1,0 +1,10 @@
+# rigdrive_status: the status socket server (non-RT thread), its protocol, a small blocking
+# client and the human-readable status renderer (shared by the CLI and the tests).
+add_library(rigdrive_status
+  src/status_protocol.cpp
+  src/status_server.cpp)
+add_library(rigdrive::status ALIAS rigdrive_status)
+target_include_directories(rigdrive_status PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_status
+  PUBLIC nlohmann_json::nlohmann_json
+  PRIVATE spdlog::spdlog rigdrive_flags)

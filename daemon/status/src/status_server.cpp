@@ -1,0 +1,501 @@
+#include <fcntl.h>
+#include <poll.h>
+#include <spdlog/spdlog.h>
+#include <sys/eventfd.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <fstream>
+#include <rigdrive/daemon/status_server.hpp>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+namespace rigdrive::daemon {
+namespace {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+constexpr std::size_t kReadChunk = 16 * 1024;
+constexpr int kMaxAcceptsPerPoll = 64;
+
+std::string errno_text(int err) {
+  return std::strerror(err);
+}
+
+// Fills a sockaddr_un; false if the path does not fit (sun_path is ~108 bytes).
+bool make_address(const std::string& path, sockaddr_un* addr) {
+  std::memset(addr, 0, sizeof(*addr));
+  addr->sun_family = AF_UNIX;
+  if (path.empty() || path.size() >= sizeof(addr->sun_path)) return false;
+  std::memcpy(addr->sun_path, path.data(), path.size());
+  return true;
+}
+
+// Supplementary groups of the peer: SO_PEERGROUPS (captured at connect, race-free) first,
+// /proc/<pid>/status as the fallback for older kernels.
+std::vector<gid_t> peer_groups(int fd, pid_t pid) {
+  std::vector<gid_t> groups(64);
+  socklen_t len = static_cast<socklen_t>(groups.size() * sizeof(gid_t));
+  if (getsockopt(fd, SOL_SOCKET, SO_PEERGROUPS, groups.data(), &len) == 0) {
+    groups.resize(len / sizeof(gid_t));
+    return groups;
+  }
+  if (errno == ERANGE && len / sizeof(gid_t) <= 65536) {
+    groups.resize(len / sizeof(gid_t));
+    if (getsockopt(fd, SOL_SOCKET, SO_PEERGROUPS, groups.data(), &len) == 0) {
+      groups.resize(len / sizeof(gid_t));
+      return groups;
+    }
+  }
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse_proc_status_groups(text.str()).value_or(std::vector<gid_t>{});
+}
+
+struct Subscription {
+  Clock::duration period;
+  Clock::time_point next;
+};
+
+struct Client {
+  int fd = -1;
+  bool peer_known = false;
+  PeerCredentials peer;
+  std::string in;   // bytes received, not yet terminated by '\n'
+  std::string out;  // bytes to send; out_off of them already sent
+  std::size_t out_off = 0;
+  bool closing = false;  // stop reading, flush what is queued, then close
+  bool dead = false;
+  std::optional<Subscription> sub;
+
+  std::size_t pending() const { return out.size() - out_off; }
+};
+
+}  // namespace
+
+struct StatusServer::Impl {
+  StatusServerOptions opt;
+  JsonProvider status_provider;
+  JsonProvider config_provider;
+  CommandHandler command_handler;
+  int listen_fd = -1;
+  int wake_fd = -1;
+  bool bound = false;  // we created the socket file, so we remove it
+  std::atomic<bool> stop_requested{false};
+  std::vector<Client> clients;
+  std::vector<pollfd> pfds;
+  StatusServerCounters counters;
+
+  explicit Impl(StatusServerOptions o) : opt(std::move(o)) {}
+
+  ~Impl() {
+    for (Client& c : clients) ::close(c.fd);
+    if (listen_fd >= 0) ::close(listen_fd);
+    if (wake_fd >= 0) ::close(wake_fd);
+    if (bound) ::unlink(opt.socket_path.c_str());
+  }
+
+  [[noreturn]] void fail(const std::string& what, int err) const {
+    throw std::runtime_error("status socket " + opt.socket_path + ": " + what + ": " +
+                             errno_text(err));
+  }
+
+  void remove_stale_socket(const sockaddr_un& addr) {
+    struct stat st {};
+    if (::lstat(opt.socket_path.c_str(), &st) != 0) {
+      if (errno == ENOENT) return;
+      fail("cannot stat", errno);
+    }
+    if (!S_ISSOCK(st.st_mode)) {
+      throw std::runtime_error("status socket " + opt.socket_path +
+                               ": exists and is not a socket; refusing to remove it");
+    }
+    // A socket somebody still listens on belongs to a running daemon: do not steal it.
+    int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    if (probe < 0) fail("socket()", errno);
+    int rc = ::connect(probe, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr));
+    ::close(probe);
+    if (rc == 0) {
+      throw std::runtime_error("status socket " + opt.socket_path +
+                               ": another process is listening on it");
+    }
+    if (::unlink(opt.socket_path.c_str()) != 0 && errno != ENOENT) {
+      fail("cannot remove stale socket", errno);
+    }
+    spdlog::info("status socket {}: removed stale socket file", opt.socket_path);
+  }
+
+  void start() {
+    if (listen_fd >= 0) throw std::logic_error("StatusServer::start() called twice");
+    if (opt.max_clients == 0 || opt.max_line_bytes == 0 || opt.max_queue_bytes == 0) {
+      throw std::invalid_argument("status socket " + opt.socket_path +
+                                  ": max_clients, max_line_bytes and max_queue_bytes must be > 0");
+    }
+    sockaddr_un addr{};
+    if (!make_address(opt.socket_path, &addr)) {
+      throw std::runtime_error("status socket path '" + opt.socket_path +
+                               "' is empty or longer than " +
+                               std::to_string(sizeof(addr.sun_path) - 1) + " bytes");
+    }
+    remove_stale_socket(addr);
+    wake_fd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+    if (wake_fd < 0) fail("eventfd()", errno);
+    listen_fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    if (listen_fd < 0) fail("socket()", errno);
+    if (::bind(listen_fd, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr)) != 0) {
+      fail("bind()", errno);
+    }
+    bound = true;
+    if (::chmod(opt.socket_path.c_str(), opt.socket_mode) != 0) fail("chmod()", errno);
+    if (opt.control_gid &&
+        ::chown(opt.socket_path.c_str(), static_cast<uid_t>(-1), *opt.control_gid) != 0) {
+      // Not fatal: root and the owner can still connect; members of the group cannot.
+      spdlog::warn("status socket {}: cannot set group {}: {} (group members cannot connect)",
+                   opt.socket_path, *opt.control_gid, errno_text(errno));
+    }
+    if (::listen(listen_fd, 64) != 0) fail("listen()", errno);
+  }
+
+  // --- output -------------------------------------------------------------------------
+
+  // Queues a line; a client whose unsent output would exceed the bound is dropped, so one
+  // slow reader can never grow our memory or hold anyone else up.
+  void enqueue(Client& c, const std::string& line) {
+    if (c.dead) return;
+    if (c.pending() + line.size() > opt.max_queue_bytes) {
+      ++counters.dropped_slow;
+      spdlog::warn("status socket: dropping slow client pid {} ({} bytes unsent)", c.peer.pid,
+                   c.pending());
+      c.dead = true;
+      return;
+    }
+    if (c.out_off > 0 && c.out_off >= c.out.size() / 2) {
+      c.out.erase(0, c.out_off);
+      c.out_off = 0;
+    }
+    c.out += line;
+  }
+
+  void flush(Client& c) {
+    while (!c.dead && c.pending() > 0) {
+      ssize_t n = ::send(c.fd, c.out.data() + c.out_off, c.pending(), MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        c.out_off += static_cast<std::size_t>(n);
+      } else if (n < 0 && errno == EINTR) {
+        continue;
+      } else if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
+        return;
+      } else {
+        c.dead = true;  // EPIPE/ECONNRESET: the client went away
+      }
+    }
+    if (c.pending() == 0) {
+      c.out.clear();
+      c.out_off = 0;
+      if (c.closing) c.dead = true;
+    }
+  }
+
+  void reply_error(Client& c, const json& id, int code, std::string_view message) {
+    ++counters.error_replies;
+    enqueue(c, error_line(id, code, message));
+  }
+
+  // --- requests -----------------------------------------------------------------------
+
+  static std::string known_list() {
+    std::string s;
+    for (const auto& m : known_methods()) s += (s.empty() ? "" : ", ") + m;
+    return s;
+  }
+
+  void call_provider(Client& c, const Request& r, const JsonProvider& provider) {
+    if (!provider) {
+      reply_error(c, r.id, status_error::kUnavailable, "'" + r.method + "' is not available");
+      return;
+    }
+    try {
+      enqueue(c, result_line(r.id, provider()));
+    } catch (const std::exception& ex) {
+      reply_error(c, r.id, status_error::kInternalError, r.method + " failed: " + ex.what());
+    }
+  }
+
+  void handle_request(Client& c, const Request& r) {
+    ++counters.requests;
+    if (r.method == "status") {
+      call_provider(c, r, status_provider);
+    } else if (r.method == "config") {
+      call_provider(c, r, config_provider);
+    } else if (r.method == "subscribe") {
+      std::string why;
+      auto hz = parse_subscribe_rate(r.params, opt.subscribe_rate, &why);
+      if (!hz) {
+        reply_error(c, r.id, status_error::kInvalidParams, why);
+        return;
+      }
+      if (!status_provider) {
+        reply_error(c, r.id, status_error::kUnavailable, "'status' is not available");
+        return;
+      }
+      auto period =
+          std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / *hz));
+      c.sub = Subscription{period, Clock::now()};  // first push right after the reply
+      enqueue(c, result_line(r.id, json{{"subscribed", true}, {"rate_hz", *hz}}));
+    } else if (r.method == "unsubscribe") {
+      c.sub.reset();
+      enqueue(c, result_line(r.id, json{{"subscribed", false}}));
+    } else if (is_control_method(r.method)) {
+      if (!c.peer_known || !peer_may_control(c.peer, opt.control_gid)) {
+        ++counters.denied;
+        spdlog::warn("status socket: '{}' refused for uid {} pid {}", r.method, c.peer.uid,
+                     c.peer.pid);
+        reply_error(
+            c, r.id, status_error::kPermissionDenied,
+            "permission denied: '" + r.method + "' needs root or membership of the control group");
+        return;
+      }
+      if (!command_handler) {
+        reply_error(c, r.id, status_error::kUnavailable, "'" + r.method + "' is not available");
+        return;
+      }
+      try {
+        CommandResult res = command_handler(r.method, r.params, c.peer);
+        if (res.is_error()) {
+          reply_error(c, r.id, res.error_code(), res.error_message());
+        } else {
+          enqueue(c, result_line(r.id, res.result()));
+        }
+      } catch (const std::exception& ex) {
+        reply_error(c, r.id, status_error::kInternalError, r.method + " failed: " + ex.what());
+      }
+    } else {
+      reply_error(c, r.id, status_error::kMethodNotFound,
+                  "unknown method '" + r.method + "' (known: " + known_list() + ")");
+    }
+  }
+
+  void handle_line(Client& c, std::string_view line) {
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (line.find_first_not_of(" \t") == std::string_view::npos) return;  // blank: ignore
+    ProtocolError err;
+    if (auto req = parse_request(line, &err)) {
+      handle_request(c, *req);
+    } else {
+      reply_error(c, err.id, err.code, err.message);
+    }
+  }
+
+  void oversize(Client& c) {
+    ++counters.dropped_oversize;
+    reply_error(c, nullptr, status_error::kLineTooLong,
+                "request line longer than " + std::to_string(opt.max_line_bytes) +
+                    " bytes; closing connection");
+    c.in.clear();
+    c.closing = true;
+  }
+
+  // Splits complete lines off the input; the unterminated tail stays for the next read.
+  void process_input(Client& c) {
+    std::size_t start = 0;
+    while (!c.dead && !c.closing) {
+      std::size_t nl = c.in.find('\n', start);
+      if (nl == std::string::npos) break;
+      if (nl - start > opt.max_line_bytes) {
+        oversize(c);
+        return;
+      }
+      handle_line(c, std::string_view(c.in).substr(start, nl - start));
+      start = nl + 1;
+    }
+    if (c.closing || c.dead) return;
+    c.in.erase(0, start);
+    if (c.in.size() > opt.max_line_bytes) oversize(c);
+  }
+
+  void read_client(Client& c) {
+    char buf[kReadChunk];
+    // Bounded work per wake-up so one chatty client cannot starve the others.
+    for (int round = 0; round < 4 && !c.dead && !c.closing; ++round) {
+      ssize_t n = ::recv(c.fd, buf, sizeof(buf), MSG_DONTWAIT);
+      if (n > 0) {
+        c.in.append(buf, static_cast<std::size_t>(n));
+        process_input(c);
+      } else if (n == 0) {
+        c.dead = true;  // orderly shutdown by the peer
+      } else if (errno == EINTR) {
+        continue;
+      } else if (errno == EAGAIN || errno == EWOULDBLOCK) {
+        return;
+      } else {
+        c.dead = true;
+      }
+    }
+  }
+
+  // --- connections --------------------------------------------------------------------
+
+  void accept_clients() {
+    for (int i = 0; i < kMaxAcceptsPerPoll; ++i) {
+      int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
+      if (fd < 0) {
+        if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
+          spdlog::warn("status socket: accept: {}", errno_text(errno));
+        }
+        return;
+      }
+      if (clients.size() >= opt.max_clients) {
+        ++counters.rejected_full;
+        std::string line =
+            error_line(nullptr, status_error::kTooManyClients,
+                       "too many clients (max " + std::to_string(opt.max_clients) + ")");
+        (void)!::send(fd, line.data(), line.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+        ::close(fd);
+        continue;
+      }
+      Client c;
+      c.fd = fd;
+      ucred cred{};
+      socklen_t len = sizeof(cred);
+      if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0) {
+        c.peer_known = true;
+        c.peer.pid = cred.pid;
+        c.peer.uid = cred.uid;
+        c.peer.gid = cred.gid;
+        c.peer.groups = peer_groups(fd, cred.pid);
+      }
+      ++counters.accepted;
+      clients.push_back(std::move(c));
+    }
+  }
+
+  void push_subscriptions() {
+    const Clock::time_point now = Clock::now();
+    std::optional<std::string> line;  // built once, shared by every due subscriber
+    bool provider_failed = false;
+    for (Client& c : clients) {
+      if (c.dead || c.closing || !c.sub || c.sub->next > now) continue;
+      if (!line && !provider_failed) {
+        try {
+          line = notification_line("status", status_provider());
+        } catch (const std::exception& ex) {
+          provider_failed = true;
+          spdlog::warn("status socket: status provider failed: {}", ex.what());
+        }
+      }
+      if (line) enqueue(c, *line);
+      c.sub->next += c.sub->period;
+      if (c.sub->next <= now) c.sub->next = now + c.sub->period;  // late: skip, never burst
+    }
+  }
+
+  int effective_timeout(int timeout_ms) const {
+    const Clock::time_point now = Clock::now();
+    for (const Client& c : clients) {
+      if (!c.sub || c.dead || c.closing) continue;
+      auto wait = std::chrono::ceil<std::chrono::milliseconds>(c.sub->next - now).count();
+      int w = static_cast<int>(std::clamp<long long>(wait, 0, 60000));
+      if (timeout_ms < 0 || w < timeout_ms) timeout_ms = w;
+    }
+    return timeout_ms;
+  }
+
+  void reap() {
+    auto it = std::remove_if(clients.begin(), clients.end(), [](const Client& c) {
+      if (c.dead) ::close(c.fd);
+      return c.dead;
+    });
+    clients.erase(it, clients.end());
+  }
+
+  void poll_once(int timeout_ms) {
+    if (listen_fd < 0) throw std::logic_error("StatusServer::poll_once() before start()");
+    pfds.clear();
+    pfds.push_back({wake_fd, POLLIN, 0});
+    pfds.push_back({listen_fd, POLLIN, 0});
+    for (const Client& c : clients) {
+      short ev = c.closing ? short{0} : short{POLLIN};
+      if (c.pending() > 0) ev = static_cast<short>(ev | POLLOUT);
+      pfds.push_back({c.fd, ev, 0});
+    }
+    int n = ::poll(pfds.data(), static_cast<nfds_t>(pfds.size()), effective_timeout(timeout_ms));
+    if (n < 0) {
+      if (errno == EINTR) return;
+      throw std::runtime_error("status socket: poll(): " + errno_text(errno));
+    }
+    if (pfds[0].revents & POLLIN) {
+      std::uint64_t v = 0;
+      (void)!::read(wake_fd, &v, sizeof(v));
+    }
+    // Clients first (indices match pfds), then accept: accepted ones join the next round.
+    const std::size_t polled = pfds.size() - 2;
+    for (std::size_t i = 0; i < polled; ++i) {
+      Client& c = clients[i];
+      const short re = pfds[i + 2].revents;
+      if (re & POLLIN) read_client(c);
+      if ((re & (POLLERR | POLLNVAL)) || ((re & POLLHUP) && !(re & POLLIN))) c.dead = true;
+    }
+    if (pfds[1].revents & POLLIN) accept_clients();
+    push_subscriptions();
+    for (Client& c : clients) flush(c);
+    reap();
+  }
+};
+
+StatusServer::StatusServer(StatusServerOptions options)
+    : impl_(std::make_unique<Impl>(std::move(options))) {}
+StatusServer::~StatusServer() = default;
+
+void StatusServer::set_status_provider(JsonProvider p) {
+  impl_->status_provider = std::move(p);
+}
+void StatusServer::set_config_provider(JsonProvider p) {
+  impl_->config_provider = std::move(p);
+}
+void StatusServer::set_command_handler(CommandHandler h) {
+  impl_->command_handler = std::move(h);
+}
+void StatusServer::start() {
+  impl_->start();
+}
+void StatusServer::poll_once(int timeout_ms) {
+  impl_->poll_once(timeout_ms);
+}
+
+void StatusServer::run() {
+  while (!impl_->stop_requested.load(std::memory_order_acquire)) impl_->poll_once(-1);
+}
+
+void StatusServer::stop() {
+  impl_->stop_requested.store(true, std::memory_order_release);
+  wake();
+}
+
+void StatusServer::wake() {
+  if (impl_->wake_fd < 0) return;
+  std::uint64_t one = 1;
+  (void)!::write(impl_->wake_fd, &one, sizeof(one));
+}
+
+std::size_t StatusServer::client_count() const {
+  return impl_->clients.size();
+}
+StatusServerCounters StatusServer::counters() const {
+  return impl_->counters;
+}
+const std::string& StatusServer::socket_path() const {
+  return impl_->opt.socket_path;
+}
+
+}  // namespace rigdrive::daemon
