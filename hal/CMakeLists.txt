@@ -1,1 +1,11 @@
-# hal: filled in by its owner
+# hal: CAN bus boundary (SocketCAN + fake bus), CANopen/CiA 402 subset, the rig bus protocol.
+add_library(rigdrive_hal STATIC
+  src/can_bus.cpp
+  src/canopen.cpp
+  src/cia402.cpp
+  src/fake_bus.cpp
+  src/protocol.cpp
+  src/socketcan_bus.cpp)
+add_library(rigdrive::hal ALIAS rigdrive_hal)
+target_include_directories(rigdrive_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_hal PRIVATE rigdrive_flags)
