@@ -1,0 +1,187 @@
+// Public interface of the rigdrive control library.
+//
+// The library is pure computation: no CAN, no files, no clocks, no logging. A Controller is built
+// (may allocate) from a ControllerSettings, then step() is called once per control period from the
+// real-time thread; step() never allocates, never throws and never returns a non-finite torque.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace rigdrive::control {
+
+// [rho theta phi alpha rho_dot theta_dot phi_dot alpha_dot], SI units (m, rad, m/s, rad/s).
+// Angles are continuous (not wrapped): theta and alpha grow with the rotation.
+using StateVec = Eigen::Matrix<double, 8, 1>;
+using Vec4 = Eigen::Matrix<double, 4, 1>;
+using Mat8 = Eigen::Matrix<double, 8, 8>;
+
+inline constexpr int kStateDim = 8;
+inline constexpr int kDof = 4;
+
+enum class Fault : std::uint8_t {
+  none = 0,
+  non_finite_input = 1,  // x or t contained NaN/Inf: torque forced to 0
+  non_finite_internal =
+      2,  // an intermediate (F^, G^, u, Theta) became NaN/Inf: torque 0, Theta restored
+};
+[[nodiscard]] const char* fault_name(Fault f) noexcept;
+
+struct ControlInput {
+  double t_s = 0.0;  // time since the controller was started/reset (monotonic, seconds)
+  StateVec x = StateVec::Zero();
+};
+
+struct ControlOutput {
+  double torque_nm = 0.0;           // command after saturation and slew limit; 0 on fault
+  double torque_raw_nm = 0.0;       // the law's command before saturation (0 on fault)
+  StateVec x_r = StateVec::Zero();  // reference state at t_s
+  StateVec e = StateVec::Zero();    // tracking error x - x_r
+  Fault fault = Fault::none;
+  bool saturated = false;  // torque or slew limit active this step
+};
+
+enum class LawVariant : std::uint8_t {
+  proof,    // signs required by the Lyapunov proof (41)-(49): u_h = -R^-1 B^T P e / (2(1-kappa_g))
+  literal,  // signs as printed in (33)/(36): u_h = +R^-1 B^T P e / (2(1-kappa_g))
+};
+
+enum class ThetaBound : std::uint8_t {
+  none,        // no parameter bound (the paper)
+  projection,  // project Theta back onto the ball ||Theta|| <= bound after every update
+  sigma,       // sigma-modification: Theta_dot -= sigma_mod * gamma * Theta
+};
+
+struct InputRange {
+  double min = 0.0;
+  double max = 1.0;
+  bool periodic = false;  // angles: circular distance, centres spread over [min, max)
+};
+
+struct SpeedSetpoint {
+  double t_s = 0.0;          // time from which the new target applies
+  double speed_rad_s = 0.0;  // target rotation speed of stator and rotor
+};
+
+// Every parameter of the controllers. Plain data; validate() says whether it is usable.
+struct ControllerSettings {
+  // --- adaptive fuzzy H-infinity law (paper section III/IV) ---
+  LawVariant law = LawVariant::proof;
+  std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
+  std::array<double, 4> k2{10.1, 9.0, 8.1, 13.1};
+  bool solve_p = false;  // false: use p1..p4 below (paper); true: solve the Riccati equation
+  std::array<double, 4> p1{4.1447, 3.7940, 3.4977, 5.2817};
+  std::array<double, 4> p2{1.2026, 1.0846, 0.9781, 1.5049};  // off-diagonal block (= p3)
+  std::array<double, 4> p4{2.2219, 2.1914, 2.1610, 1.2659};
+  double rho_att = 0.1;    // H-infinity attenuation level rho (0 < rho < 1)
+  double r_scale = 0.1;    // R = r_scale * rho^2 * I
+  double q_weight = 0.01;  // Q = q_weight * I
+  double gamma_f = 9.0;
+  double gamma_g = 0.1;
+  double kappa_f = 0.04;
+  double kappa_g = 0.03;
+  double boundary_layer = 0.0;  // 0: sgn() as printed; > 0: sat(s / boundary_layer)
+  double g_reg = 1e-6;          // damped pseudo-inverse: G^T / (G^T G + g_reg^2)
+  // fuzzy basis
+  int fuzzy_sets = 5;        // membership functions per input
+  double fuzzy_width = 0.5;  // Gaussian sigma as a fraction of the centre spacing
+  std::array<InputRange, 8> ranges{{{0.0185, 0.0195, false},
+                                    {0.0, 6.283185307179586, true},
+                                    {-1.0, 1.0, false},
+                                    {0.0, 6.283185307179586, true},
+                                    {-0.5, 0.5, false},
+                                    {-1.0, 1.0, false},
+                                    {-0.5, 0.5, false},
+                                    {-1.0, 1.0, false}}};
+  // adaptive parameters
+  std::array<double, 4> theta_f_init{0.03, 0.03, 0.03, 0.03};  // per output (all rules)
+  std::array<double, 4> theta_g_init{0.01, 0.01, 0.01, 0.01};
+  ThetaBound theta_bound = ThetaBound::projection;
+  double theta_f_max = 1.0e3;  // ||Theta_f|| bound (projection) / reference for sigma
+  double theta_g_max = 1.0e4;  // ||Theta_g|| bound
+  double sigma_mod = 1e-3;
+  // --- actuator (applies to every controller) ---
+  double torque_limit_nm = 0.1;
+  double slew_limit_nm_per_s = 20.0;  // |du/dt| bound; 0 = unlimited
+  double period_s = 0.001;            // nominal control period (first step, dt clamp)
+  // --- PID rotor-speed baseline (paper ref. [9] class) ---
+  double pid_kp = 0.05;                // N m per rad/s of rotor speed error
+  double pid_ki = 0.2;                 // N m per rad
+  double pid_kd = 0.0;                 // N m per rad/s^2 (derivative of the measurement)
+  double pid_integral_limit_nm = 0.1;  // anti-windup clamp on the integral term
+  double pid_inertia_ff = 0.0;         // kg m^2, reference-acceleration feed-forward
+  // --- open loop ---
+  double open_loop_torque_nm = 1.02e-2;  // Table I
+  // --- reference generator ---
+  double ref_rho_m = 0.019;
+  double ref_speed_rad_s = 0.5235987755982988;  // 5 rpm = pi/6 rad/s
+  double ref_accel_rad_s2 = 0.0;         // ramp rate between set-points; 0 = step (the paper)
+  std::vector<SpeedSetpoint> setpoints;  // optional later set-points (sorted by time)
+};
+
+// Parse and apply one NAME=VALUE pair (names as in docs/control.md, e.g. "gamma_f", "k1",
+// "k1.2", "law", "theta_bound", "setpoints"). Returns an error text on an unknown name or a bad
+// value; leaves settings unchanged in that case.
+[[nodiscard]] std::optional<std::string> apply_setting(ControllerSettings& s, std::string_view name,
+                                                       std::string_view value);
+// Convenience: "NAME=VALUE".
+[[nodiscard]] std::optional<std::string> apply_setting(ControllerSettings& s,
+                                                       std::string_view assignment);
+// Names accepted by apply_setting (for usage text).
+[[nodiscard]] std::vector<std::string> setting_names();
+
+// Checks ranges and the design conditions: A = A0 - BK Hurwitz, P symmetric positive definite
+// and satisfying the Riccati inequality (38) (or solvable when solve_p). Error names the
+// failed condition.
+[[nodiscard]] std::optional<std::string> validate(const ControllerSettings& s);
+
+struct ThetaShape {
+  int rules = 0;    // basis functions per output
+  int outputs = 0;  // approximated functions (4)
+  [[nodiscard]] int size() const noexcept { return rules * outputs; }
+};
+
+class Controller {
+ public:
+  virtual ~Controller() = default;
+  Controller() = default;
+  Controller(const Controller&) = delete;
+  Controller& operator=(const Controller&) = delete;
+
+  // One control period. Real-time safe: no allocation, no exceptions, no I/O.
+  virtual ControlOutput step(const ControlInput& in) noexcept = 0;
+  // Back to the initial state (Theta to its initial value, integrators and slew memory cleared).
+  virtual void reset() noexcept = 0;
+  [[nodiscard]] virtual std::string_view name() const noexcept = 0;
+
+  // Adaptive parameters for persistence. Layout: column-major rules x outputs, i.e.
+  // [theta_1; theta_2; theta_3; theta_4] as in the paper. Empty for non-adaptive controllers.
+  [[nodiscard]] virtual ThetaShape theta_shape() const noexcept { return {}; }
+  [[nodiscard]] virtual std::span<const double> theta_f() const noexcept { return {}; }
+  [[nodiscard]] virtual std::span<const double> theta_g() const noexcept { return {}; }
+  // False (and nothing changed) if the size does not match theta_shape() or a value is not finite.
+  virtual bool set_theta_f(std::span<const double> v) noexcept { return v.empty(); }
+  virtual bool set_theta_g(std::span<const double> v) noexcept { return v.empty(); }
+  [[nodiscard]] virtual double theta_f_norm() const noexcept { return 0.0; }
+  [[nodiscard]] virtual double theta_g_norm() const noexcept { return 0.0; }
+  // True when both parameter vectors are inside their configured bound (always for none/pid).
+  [[nodiscard]] virtual bool theta_in_bound() const noexcept { return true; }
+};
+
+// Names the factory knows: "none", "pid", "afhinf", "afhinf-literal" (+ any registered later).
+[[nodiscard]] std::vector<std::string> controller_names();
+
+// Builds a controller. Returns nullptr and fills *error (if given) on an unknown name or on
+// settings that fail validate(). "afhinf-literal" forces law = literal and no Theta bound.
+[[nodiscard]] std::unique_ptr<Controller> make_controller(std::string_view name,
+                                                          const ControllerSettings& s,
+                                                          std::string* error = nullptr);
+
+}  // namespace rigdrive::control

@@ -1,0 +1,254 @@
+#include "controllers.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace rigdrive::control::detail {
+
+double Actuator::dt(double t_s) const noexcept {
+  if (!has_last_) return period_s_;
+  const double d = t_s - last_t_s_;
+  return std::clamp(d, 0.0, 10.0 * period_s_);
+}
+
+double Actuator::apply(double u_raw_nm, double dt_s, double t_s, bool& saturated) noexcept {
+  double u = std::clamp(u_raw_nm, -limit_nm_, limit_nm_);
+  saturated = u != u_raw_nm;
+  if (slew_nm_s_ > 0.0) {
+    const double prev = has_last_ ? last_u_nm_ : 0.0;
+    const double step = slew_nm_s_ * dt_s;
+    const double lim = std::clamp(u, prev - step, prev + step);
+    saturated = saturated || lim != u;
+    u = lim;
+  }
+  has_last_ = true;
+  last_t_s_ = t_s;
+  last_u_nm_ = u;
+  return u;
+}
+
+void Actuator::zero(double t_s) noexcept {
+  last_u_nm_ = 0.0;
+  if (std::isfinite(t_s)) {
+    last_t_s_ = t_s;
+    has_last_ = true;
+  }
+}
+
+bool input_ok(const ControlInput& in, ControlOutput& out) noexcept {
+  if (std::isfinite(in.t_s) && in.x.allFinite()) return true;
+  out = ControlOutput{};
+  out.fault = Fault::non_finite_input;
+  return false;
+}
+
+ControlOutput OpenLoop::step(const ControlInput& in) noexcept {
+  ControlOutput out;
+  if (!input_ok(in, out)) {
+    act_.zero(in.t_s);
+    return out;
+  }
+  const Reference r = ref_.at(in.t_s);
+  out.x_r = r.x_r;
+  out.e = in.x - r.x_r;
+  out.torque_raw_nm = torque_nm_;
+  out.torque_nm = act_.apply(torque_nm_, act_.dt(in.t_s), in.t_s, out.saturated);
+  return out;
+}
+
+void Pid::reset() noexcept {
+  act_.reset();
+  integral_nm_ = 0.0;
+  last_speed_ = 0.0;
+  has_last_ = false;
+}
+
+ControlOutput Pid::step(const ControlInput& in) noexcept {
+  ControlOutput out;
+  if (!input_ok(in, out)) {
+    act_.zero(in.t_s);
+    return out;
+  }
+  const double dt = act_.dt(in.t_s);
+  const Reference r = ref_.at(in.t_s);
+  out.x_r = r.x_r;
+  out.e = in.x - r.x_r;
+  // Rotor speed loop on alpha_dot (the motor acts on alpha): PI on the error, D on the
+  // measurement (no derivative kick at set-point changes), acceleration feed-forward.
+  const double speed = in.x(7);
+  const double err = r.x_r(7) - speed;
+  const double deriv = (has_last_ && dt > 0.0) ? (speed - last_speed_) / dt : 0.0;
+  last_speed_ = speed;
+  has_last_ = true;
+  const double u_pd = s_.pid_kp * err - s_.pid_kd * deriv + s_.pid_inertia_ff * r.xdd_r(3);
+  const double u_raw = u_pd + integral_nm_;
+  out.torque_raw_nm = u_raw;
+  out.torque_nm = act_.apply(u_raw, dt, in.t_s, out.saturated);
+  // Conditional integration (anti-windup): do not integrate further into the limit.
+  const bool pushing_out = out.saturated && ((u_raw > out.torque_nm && err > 0.0) ||
+                                             (u_raw < out.torque_nm && err < 0.0));
+  if (!pushing_out) {
+    integral_nm_ = std::clamp(integral_nm_ + s_.pid_ki * err * dt, -s_.pid_integral_limit_nm,
+                              s_.pid_integral_limit_nm);
+  }
+  return out;
+}
+
+AfHinf::AfHinf(const ControllerSettings& s, const Mat8& p, std::string name)
+    : s_(s),
+      name_(std::move(name)),
+      basis_(s.ranges, s.fuzzy_sets, s.fuzzy_width),
+      ref_(s),
+      act_(s),
+      rules_(basis_.size()),
+      k_(gain_matrix(s)),
+      btp_(b_matrix().transpose() * p),
+      xi_(static_cast<std::size_t>(rules_)),
+      theta_f_(static_cast<std::size_t>(rules_) * 4),
+      theta_g_(static_cast<std::size_t>(rules_) * 4) {
+  const double rinv = 1.0 / (s.r_scale * s.rho_att * s.rho_att);
+  const double sign = s.law == LawVariant::proof ? -1.0 : 1.0;
+  uh_gain_ = sign * rinv / (2.0 * (1.0 - s.kappa_g));
+  init_theta();
+}
+
+void AfHinf::init_theta() noexcept {
+  for (int j = 0; j < 4; ++j) {
+    for (int k = 0; k < rules_; ++k) {
+      theta_f_[static_cast<std::size_t>(j * rules_ + k)] =
+          s_.theta_f_init[static_cast<std::size_t>(j)];
+      theta_g_[static_cast<std::size_t>(j * rules_ + k)] =
+          s_.theta_g_init[static_cast<std::size_t>(j)];
+    }
+  }
+  update_norms();
+}
+
+void AfHinf::update_norms() noexcept {
+  double sf = 0.0, sg = 0.0;
+  for (std::size_t i = 0; i < theta_f_.size(); ++i) {
+    sf += theta_f_[i] * theta_f_[i];
+    sg += theta_g_[i] * theta_g_[i];
+  }
+  norm_f_ = std::sqrt(sf);
+  norm_g_ = std::sqrt(sg);
+}
+
+void AfHinf::reset() noexcept {
+  act_.reset();
+  init_theta();
+}
+
+bool AfHinf::theta_in_bound() const noexcept {
+  if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) return false;
+  // The bound is the configured ball (checked also when no bound is enforced).
+  constexpr double kTol = 1.0 + 1e-9;
+  return norm_f_ <= s_.theta_f_max * kTol && norm_g_ <= s_.theta_g_max * kTol;
+}
+
+namespace {
+bool copy_checked(std::span<const double> v, std::vector<double>& dst) noexcept {
+  if (v.size() != dst.size()) return false;
+  for (double d : v) {
+    if (!std::isfinite(d)) return false;
+  }
+  std::copy(v.begin(), v.end(), dst.begin());
+  return true;
+}
+}  // namespace
+
+bool AfHinf::set_theta_f(std::span<const double> v) noexcept {
+  const bool ok = copy_checked(v, theta_f_);
+  update_norms();
+  return ok;
+}
+bool AfHinf::set_theta_g(std::span<const double> v) noexcept {
+  const bool ok = copy_checked(v, theta_g_);
+  update_norms();
+  return ok;
+}
+
+ControlOutput AfHinf::step(const ControlInput& in) noexcept {
+  ControlOutput out;
+  if (!input_ok(in, out)) {
+    act_.zero(in.t_s);
+    return out;
+  }
+  const double dt = act_.dt(in.t_s);
+  const Reference r = ref_.at(in.t_s);
+  out.x_r = r.x_r;
+  const StateVec e = in.x - r.x_r;
+  out.e = e;
+
+  basis_.evaluate(in.x, xi_);
+  Vec4 f_hat = Vec4::Zero();
+  Vec4 g_hat = Vec4::Zero();
+  const std::size_t nr = static_cast<std::size_t>(rules_);
+  for (std::size_t j = 0; j < 4; ++j) {
+    const double* tf = &theta_f_[j * nr];
+    const double* tg = &theta_g_[j * nr];
+    double af = 0.0, ag = 0.0;
+    for (std::size_t k = 0; k < nr; ++k) {
+      af += xi_[k] * tf[k];
+      ag += xi_[k] * tg[k];
+    }
+    f_hat(static_cast<Eigen::Index>(j)) = af;
+    g_hat(static_cast<Eigen::Index>(j)) = ag;
+  }
+  // Damped pseudo-inverse of the 4x1 G^: G^T / (G^T G + reg^2).
+  const Vec4 g_star = g_hat / (g_hat.squaredNorm() + s_.g_reg * s_.g_reg);
+  const Vec4 s = btp_ * e;  // B^T P e
+  const Vec4 v0 = -f_hat + r.xdd_r - k_ * e;
+  const double inv1k = 1.0 / (1.0 - s_.kappa_g);
+  Vec4 v = v0 + uh_gain_ * s;
+  for (int j = 0; j < 4; ++j) {
+    const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(j));  // bound of (37)'s M_e
+    const double sw = s_.boundary_layer > 0.0 ? std::clamp(s(j) / s_.boundary_layer, -1.0, 1.0)
+                                              : (s(j) > 0.0 ? 1.0 : (s(j) < 0.0 ? -1.0 : 0.0));
+    v(j) -= m_e * inv1k * sw;
+  }
+  const double u_raw = g_star.dot(v);
+  if (!std::isfinite(u_raw)) {
+    out.fault = Fault::non_finite_internal;
+    out.torque_nm = 0.0;
+    act_.zero(in.t_s);
+    init_theta();  // estimates are unusable; start learning again from the initial values
+    return out;
+  }
+  out.torque_raw_nm = u_raw;
+  const double u = act_.apply(u_raw, dt, in.t_s, out.saturated);
+  out.torque_nm = u;
+
+  // Adaptive laws (39)-(40), explicit Euler at the loop rate, with the applied torque.
+  const double sig_f = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_f : 0.0;
+  const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;
+  for (std::size_t j = 0; j < 4; ++j) {
+    const double cf = dt * s_.gamma_f * s(static_cast<Eigen::Index>(j));
+    const double cg = dt * s_.gamma_g * s(static_cast<Eigen::Index>(j)) * u;
+    double* tf = &theta_f_[j * nr];
+    double* tg = &theta_g_[j * nr];
+    for (std::size_t k = 0; k < nr; ++k) {
+      tf[k] += cf * xi_[k] - dt * sig_f * tf[k];
+      tg[k] += cg * xi_[k] - dt * sig_g * tg[k];
+    }
+  }
+  update_norms();
+  if (s_.theta_bound == ThetaBound::projection) {
+    if (norm_f_ > s_.theta_f_max) {
+      const double c = s_.theta_f_max / norm_f_;
+      for (double& d : theta_f_) d *= c;
+    }
+    if (norm_g_ > s_.theta_g_max) {
+      const double c = s_.theta_g_max / norm_g_;
+      for (double& d : theta_g_) d *= c;
+    }
+    update_norms();
+  }
+  if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) {
+    out.fault = Fault::non_finite_internal;
+    init_theta();
+  }
+  return out;
+}
+
+}  // namespace rigdrive::control::detail

@@ -1,0 +1,104 @@
+// Concrete controllers (library-internal; use make_controller()).
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/control/design.hpp"
+#include "rigdrive/control/fuzzy.hpp"
+
+namespace rigdrive::control::detail {
+
+// Torque saturation + slew-rate limit and the control-period bookkeeping shared by all laws.
+class Actuator {
+ public:
+  explicit Actuator(const ControllerSettings& s) noexcept
+      : limit_nm_(s.torque_limit_nm), slew_nm_s_(s.slew_limit_nm_per_s), period_s_(s.period_s) {}
+  // Time since the previous step, clamped to [0, 10 periods]; the nominal period on the first.
+  [[nodiscard]] double dt(double t_s) const noexcept;
+  // Applies the limits and remembers the command; returns the limited torque.
+  double apply(double u_raw_nm, double dt_s, double t_s, bool& saturated) noexcept;
+  // Fault: command 0 now (the drive is told 0 at once; the slew limit restarts from 0).
+  void zero(double t_s) noexcept;
+  void reset() noexcept {
+    has_last_ = false;
+    last_u_nm_ = 0.0;
+  }
+
+ private:
+  double limit_nm_, slew_nm_s_, period_s_;
+  bool has_last_ = false;
+  double last_t_s_ = 0.0;
+  double last_u_nm_ = 0.0;
+};
+
+// Finite check of the input; on failure fills a fault output.
+bool input_ok(const ControlInput& in, ControlOutput& out) noexcept;
+
+class OpenLoop final : public Controller {
+ public:
+  explicit OpenLoop(const ControllerSettings& s)
+      : torque_nm_(s.open_loop_torque_nm), ref_(s), act_(s) {}
+  ControlOutput step(const ControlInput& in) noexcept override;
+  void reset() noexcept override { act_.reset(); }
+  [[nodiscard]] std::string_view name() const noexcept override { return "none"; }
+
+ private:
+  double torque_nm_;
+  ReferenceGenerator ref_;
+  Actuator act_;
+};
+
+class Pid final : public Controller {
+ public:
+  explicit Pid(const ControllerSettings& s) : s_(s), ref_(s), act_(s) {}
+  ControlOutput step(const ControlInput& in) noexcept override;
+  void reset() noexcept override;
+  [[nodiscard]] std::string_view name() const noexcept override { return "pid"; }
+
+ private:
+  ControllerSettings s_;
+  ReferenceGenerator ref_;
+  Actuator act_;
+  double integral_nm_ = 0.0;
+  double last_speed_ = 0.0;
+  bool has_last_ = false;
+};
+
+class AfHinf final : public Controller {
+ public:
+  AfHinf(const ControllerSettings& s, const Mat8& p, std::string name);
+  ControlOutput step(const ControlInput& in) noexcept override;
+  void reset() noexcept override;
+  [[nodiscard]] std::string_view name() const noexcept override { return name_; }
+  [[nodiscard]] ThetaShape theta_shape() const noexcept override { return {rules_, 4}; }
+  [[nodiscard]] std::span<const double> theta_f() const noexcept override { return theta_f_; }
+  [[nodiscard]] std::span<const double> theta_g() const noexcept override { return theta_g_; }
+  bool set_theta_f(std::span<const double> v) noexcept override;
+  bool set_theta_g(std::span<const double> v) noexcept override;
+  [[nodiscard]] double theta_f_norm() const noexcept override { return norm_f_; }
+  [[nodiscard]] double theta_g_norm() const noexcept override { return norm_g_; }
+  [[nodiscard]] bool theta_in_bound() const noexcept override;
+
+ private:
+  void init_theta() noexcept;
+  void update_norms() noexcept;
+
+  ControllerSettings s_;
+  std::string name_;
+  FuzzyBasis basis_;
+  ReferenceGenerator ref_;
+  Actuator act_;
+  int rules_;
+  Mat4x8 k_;
+  Mat4x8 btp_;                   // B^T P
+  double uh_gain_;               // signed R^-1 / (2 (1 - kappa_g))
+  std::vector<double> xi_;       // basis values (rules)
+  std::vector<double> theta_f_;  // rules x 4, column-major
+  std::vector<double> theta_g_;
+  double norm_f_ = 0.0, norm_g_ = 0.0;
+};
+
+}  // namespace rigdrive::control::detail

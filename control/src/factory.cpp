@@ -1,0 +1,90 @@
+#include "controllers.hpp"
+#include "rigdrive/control/controller.hpp"
+
+namespace rigdrive::control {
+
+const char* fault_name(Fault f) noexcept {
+  switch (f) {
+    case Fault::none:
+      return "none";
+    case Fault::non_finite_input:
+      return "non_finite_input";
+    case Fault::non_finite_internal:
+      return "non_finite_internal";
+  }
+  return "unknown";
+}
+
+namespace {
+
+using Maker = std::unique_ptr<Controller> (*)(const ControllerSettings&, std::string*);
+
+std::unique_ptr<Controller> make_afhinf_named(ControllerSettings s, std::string_view name,
+                                              std::string* error) {
+  if (auto err = validate(s)) {
+    if (error) *error = *err;
+    return nullptr;
+  }
+  const PResult p = design_p(s);
+  return std::make_unique<detail::AfHinf>(s, p.p, std::string(name));
+}
+
+struct Entry {
+  const char* name;
+  Maker make;
+};
+
+// To add a controller: one line here (and its class in controllers.hpp/.cpp).
+const Entry kRegistry[] = {
+    {"none",
+     [](const ControllerSettings& s, std::string*) -> std::unique_ptr<Controller> {
+       return std::make_unique<detail::OpenLoop>(s);
+     }},
+    {"pid",
+     [](const ControllerSettings& s, std::string*) -> std::unique_ptr<Controller> {
+       return std::make_unique<detail::Pid>(s);
+     }},
+    {"afhinf",
+     [](const ControllerSettings& s, std::string* err) {
+       ControllerSettings c = s;
+       c.law = LawVariant::proof;
+       return make_afhinf_named(c, "afhinf", err);
+     }},
+    {"afhinf-literal",
+     [](const ControllerSettings& s, std::string* err) {
+       // As printed: literal u_h sign, sgn() switching, no parameter bound.
+       ControllerSettings c = s;
+       c.law = LawVariant::literal;
+       c.theta_bound = ThetaBound::none;
+       c.boundary_layer = 0.0;
+       return make_afhinf_named(c, "afhinf-literal", err);
+     }},
+};
+
+}  // namespace
+
+std::vector<std::string> controller_names() {
+  std::vector<std::string> out;
+  for (const auto& e : kRegistry) out.emplace_back(e.name);
+  return out;
+}
+
+std::unique_ptr<Controller> make_controller(std::string_view name, const ControllerSettings& s,
+                                            std::string* error) {
+  for (const auto& e : kRegistry) {
+    if (name != e.name) continue;
+    if (auto err = validate(s)) {
+      if (error) *error = *err;
+      return nullptr;
+    }
+    return e.make(s, error);
+  }
+  if (error) {
+    std::string names;
+    for (const auto& e : kRegistry) names += std::string(names.empty() ? "" : "|") + e.name;
+    *error = "unknown controller '" + std::string(name) + "' (expected " + names + ")";
+  }
+  return nullptr;
+}
+
+}  // namespace rigdrive::control
