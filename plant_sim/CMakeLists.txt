@@ -1,1 +1,20 @@
-# plant_sim: filled in by its owner
+# plant_sim: the 4-DOF drill-string model (library rigdrive_plant) and the simulator executable.
+
+add_library(rigdrive_plant
+  src/params.cpp
+  src/dynamics.cpp
+  src/plant.cpp
+  src/metrics.cpp
+  src/runner.cpp)
+add_library(rigdrive::plant ALIAS rigdrive_plant)
+target_include_directories(rigdrive_plant PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)
+
+# Subcommands as a library so tests can call them with their own streams; main.cpp dispatches.
+add_library(rigdrive_sim_cli STATIC app/offline.cpp)
+target_include_directories(rigdrive_sim_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app)
+target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant PRIVATE nlohmann_json::nlohmann_json
+  rigdrive_flags)
+
+add_executable(rigdrive-sim app/main.cpp)
+target_link_libraries(rigdrive-sim PRIVATE rigdrive_sim_cli rigdrive_flags)

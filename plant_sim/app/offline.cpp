@@ -1,0 +1,211 @@
+// rigdrive-sim offline: the model with no bus. Options are a table (name, metavar, help,
+// handler) so other options (e.g. a controller as torque source) are one entry each.
+
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <iomanip>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "commands.hpp"
+#include "rigdrive/plant/params.hpp"
+#include "rigdrive/plant/plant.hpp"
+#include "rigdrive/plant/runner.hpp"
+
+namespace rigdrive::plant::app {
+namespace {
+
+struct OfflineConfig {
+  Params params;
+  State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();  // the paper's: rest at 19 mm
+  RunOptions run;
+  double torque_nm = 1.02e-2;  // Table I
+  std::string csv_path;
+  std::string metrics_json_path;
+};
+
+using Error = std::optional<std::string>;
+
+Error parse_double(std::string_view text, std::string_view what, double& out) {
+  const auto* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, out);
+  if (text.empty() || ec != std::errc() || ptr != end || !std::isfinite(out)) {
+    return std::string(what) + ": not a finite number: '" + std::string(text) + "'";
+  }
+  return std::nullopt;
+}
+
+Error parse_x0(std::string_view text, State& x0) {
+  State x;
+  int n = 0;
+  while (true) {
+    const auto comma = text.find(',');
+    const auto item = text.substr(0, comma);
+    if (n == 8) return std::string("--x0: expected 8 comma-separated values, got more");
+    double v = 0.0;
+    if (auto err = parse_double(item, "--x0 value " + std::to_string(n + 1), v)) return err;
+    x[n++] = v;
+    if (comma == std::string_view::npos) break;
+    text.remove_prefix(comma + 1);
+  }
+  if (n != 8) return "--x0: expected 8 comma-separated values, got " + std::to_string(n);
+  if (!(x[kRho] > 0.0)) return std::string("--x0: rho (first value) must be > 0");
+  x0 = x;
+  return std::nullopt;
+}
+
+struct Option {
+  std::string_view name;
+  std::string_view metavar;
+  std::string_view help;
+  std::function<Error(OfflineConfig&, std::string_view)> apply;
+};
+
+const std::vector<Option>& options() {
+  static const std::vector<Option> kOptions{
+      {"--duration", "S", "simulated time [s] (default 20)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         if (auto e = parse_double(v, "--duration", c.run.duration_s)) return e;
+         if (!(c.run.duration_s > 0.0)) return std::string("--duration: must be > 0");
+         return std::nullopt;
+       }},
+      {"--torque", "NM", "constant motor torque [N*m] (default 1.02e-2, Table I)",
+       [](OfflineConfig& c, std::string_view v) {
+         return parse_double(v, "--torque", c.torque_nm);
+       }},
+      {"--set", "NAME=VALUE", "set a model parameter (repeatable; names: see below)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         if (auto e = set_param_assignment(c.params, v)) return "--set: " + *e;
+         return std::nullopt;
+       }},
+      {"--x0", "v1,...,v8",
+       "initial state rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot (default "
+       "0.019,0,0,0,0,0,0,0)",
+       [](OfflineConfig& c, std::string_view v) { return parse_x0(v, c.x0); }},
+      {"--dt-control", "S", "control period [s], torque held over it (default 0.001)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         if (auto e = parse_double(v, "--dt-control", c.run.dt_control_s)) return e;
+         if (!(c.run.dt_control_s > 0.0)) return std::string("--dt-control: must be > 0");
+         return std::nullopt;
+       }},
+      {"--csv", "FILE", "write one CSV row per control period",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         c.csv_path = v;
+         return std::nullopt;
+       }},
+      {"--metrics-json", "FILE", "write the metrics as JSON",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         c.metrics_json_path = v;
+         return std::nullopt;
+       }},
+  };
+  return kOptions;
+}
+
+// Accepts "--name value" and "--name=value".
+Error parse(Args args, OfflineConfig& cfg) {
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    std::string_view a = args[i];
+    std::optional<std::string_view> inline_value;
+    if (const auto eq = a.find('='); a.starts_with("--") && eq != std::string_view::npos) {
+      inline_value = a.substr(eq + 1);
+      a = a.substr(0, eq);
+    }
+    const Option* opt = nullptr;
+    for (const auto& o : options()) {
+      if (o.name == a) opt = &o;
+    }
+    if (opt == nullptr) return "unknown argument '" + std::string(args[i]) + "'";
+    std::string_view value;
+    if (inline_value) {
+      value = *inline_value;
+    } else if (i + 1 < args.size()) {
+      value = args[++i];
+    } else {
+      return "option " + std::string(a) + " needs a value (" + std::string(opt->metavar) + ")";
+    }
+    if (auto e = opt->apply(cfg, value)) return e;
+  }
+  if (cfg.run.dt_control_s > cfg.run.duration_s) {
+    return std::string("--dt-control must not exceed --duration");
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+void offline_usage(std::ostream& os) {
+  os << "usage: rigdrive-sim offline [options]\n"
+        "Runs the 4-DOF drill-string model with no bus and prints the run metrics.\n";
+  for (const auto& o : options()) {
+    os << "  " << std::left << std::setw(28) << (std::string(o.name) + " " + std::string(o.metavar))
+       << o.help << '\n';
+  }
+  os << "  --help                      this text\n  parameters for --set:";
+  for (auto n : param_names()) os << ' ' << n;
+  os << '\n';
+}
+
+int offline_command(Args args, std::ostream& out, std::ostream& err) {
+  for (const auto& a : args) {
+    if (a == "--help" || a == "-h") {
+      offline_usage(out);
+      return 0;
+    }
+  }
+  OfflineConfig cfg;
+  if (auto e = parse(args, cfg)) {
+    err << "rigdrive-sim offline: " << *e << '\n';
+    offline_usage(err);
+    return 2;
+  }
+  std::ofstream csv;
+  if (!cfg.csv_path.empty()) {
+    csv.open(cfg.csv_path);
+    if (!csv) {
+      err << "rigdrive-sim offline: cannot open --csv file '" << cfg.csv_path << "'\n";
+      return 2;
+    }
+    csv << std::setprecision(12) << csv_header() << '\n';
+  }
+  Plant plant(cfg.params, cfg.x0);
+  SampleSink sink;
+  if (csv.is_open()) sink = [&csv](const Sample& s) { write_csv_row(csv, s); };
+  const RunResult r = run_offline(plant, cfg.run, constant_torque(cfg.torque_nm), sink);
+
+  const auto summary = r.metrics.summary();
+  out << std::setprecision(6);
+  for (const auto& m : summary) out << m.name << ' ' << m.value << '\n';
+  if (!cfg.metrics_json_path.empty()) {
+    nlohmann::json j;
+    for (const auto& m : summary) j[m.name] = m.value;
+    j["ok"] = r.status.ok;
+    if (!r.status.ok) j["error"] = r.status.message;
+    j["substeps"] = plant.stats().substeps;
+    j["min_rho_m"] = plant.stats().min_rho_m;
+    std::ofstream jf(cfg.metrics_json_path);
+    if (!jf) {
+      err << "rigdrive-sim offline: cannot open --metrics-json file '" << cfg.metrics_json_path
+          << "'\n";
+      return 2;
+    }
+    jf << j.dump(2) << '\n';
+  }
+  if (csv.is_open() && !csv.good()) {
+    err << "rigdrive-sim offline: error writing '" << cfg.csv_path << "'\n";
+    return 1;
+  }
+  if (!r.status.ok) {
+    err << "rigdrive-sim offline: simulation stopped: " << r.status.message << '\n';
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace rigdrive::plant::app

@@ -1,0 +1,53 @@
+#pragma once
+// Run metrics of issue 2, accumulated once per control period from a Plant. Reused by the
+// offline runner and the bus simulator; other areas append their own Metric entries.
+
+#include <string>
+#include <vector>
+
+#include "rigdrive/plant/plant.hpp"
+
+namespace rigdrive::plant {
+
+struct Metric {
+  std::string name;  // e.g. "rms_rho_m" (unit in the name)
+  double value = 0.0;
+};
+
+class RunMetrics {
+ public:
+  explicit RunMetrics(double rho_ref_m = 0.019) : rho_ref_m_(rho_ref_m) {}
+
+  // Call once per control period (and once at t = 0) with the plant after advance().
+  void sample(const Plant& plant);
+  void set_wall_seconds(double wall_s) { wall_s_ = wall_s; }
+
+  [[nodiscard]] double rms_radial_dev_m() const;  // RMS of rho - rho_ref
+  [[nodiscard]] double rms_rho_m() const;         // RMS distance from the centre
+  [[nodiscard]] double max_rho_m() const { return max_rho_m_; }
+  [[nodiscard]] double contact_fraction() const;  // time in contact / simulated time
+  [[nodiscard]] long impacts() const { return impacts_; }
+  // max_t |E(t) - E(0) - W(t)| / max_t |E(t)|, W = work of torque, friction, damping, disturbance
+  [[nodiscard]] double energy_balance_rel() const;
+  [[nodiscard]] double sim_seconds() const { return sim_s_; }
+  [[nodiscard]] double wall_seconds() const { return wall_s_; }
+  [[nodiscard]] long samples() const { return n_; }
+
+  // The issue-2 metrics in their documented order.
+  [[nodiscard]] std::vector<Metric> summary() const;
+
+ private:
+  double rho_ref_m_;
+  long n_ = 0;
+  double sum_dev2_ = 0.0;
+  double sum_rho2_ = 0.0;
+  double max_rho_m_ = 0.0;
+  double max_abs_energy_j_ = 0.0;
+  double max_abs_residual_j_ = 0.0;
+  double contact_time_s_ = 0.0;
+  long impacts_ = 0;
+  double sim_s_ = 0.0;
+  double wall_s_ = 0.0;
+};
+
+}  // namespace rigdrive::plant

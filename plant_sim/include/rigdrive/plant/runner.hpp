@@ -1,0 +1,47 @@
+#pragma once
+// The offline (no bus) runner: steps a Plant period by period, sampling a torque source once per
+// control period with zero-order hold. Open loop uses constant_torque(); closed-loop runs plug a
+// controller in as the torque source and reuse the same loop, CSV and metrics.
+
+#include <functional>
+#include <iosfwd>
+#include <string_view>
+
+#include "rigdrive/plant/metrics.hpp"
+#include "rigdrive/plant/plant.hpp"
+
+namespace rigdrive::plant {
+
+// (t_s, x) -> motor torque [N*m], called at the start of each control period.
+using TorqueSource = std::function<double(double t_s, const State& x)>;
+[[nodiscard]] TorqueSource constant_torque(double torque_nm);
+
+struct RunOptions {
+  double duration_s = 20.0;
+  double dt_control_s = 1e-3;
+};
+
+// One control period: state and contact at its start t_s, and the torque held over it.
+struct Sample {
+  double t_s = 0.0;
+  State x = State::Zero();
+  double u_nm = 0.0;
+  ContactInfo contact;
+};
+using SampleSink = std::function<void(const Sample&)>;
+
+struct RunResult {
+  Status status;
+  RunMetrics metrics;
+  long periods = 0;
+};
+
+// Runs until duration_s (or the first error, reported in status with the metrics so far).
+[[nodiscard]] RunResult run_offline(Plant& plant, const RunOptions& options,
+                                    const TorqueSource& torque, const SampleSink& sink = {});
+
+// CSV with the exact issue-2 header, one row per control period, SI units.
+[[nodiscard]] std::string_view csv_header();
+void write_csv_row(std::ostream& out, const Sample& s);
+
+}  // namespace rigdrive::plant

@@ -1,0 +1,138 @@
+#include "rigdrive/plant/dynamics.hpp"
+
+#include <Eigen/Cholesky>
+#include <cmath>
+
+namespace rigdrive::plant {
+
+// Notation (docs/model.md): M_t = m + m_b, c = m_b e, psi = theta + phi (orbit angle of the
+// rotor centre), beta = alpha - psi.
+
+Mat4 mass_matrix(const Params& p, const Vec4& q) {
+  const double mt = p.total_mass_kg();
+  const double c = p.m_b_kg * p.e_m;
+  const double rho = q[kRho];
+  const double b = beta_rad(q);
+  const double sb = std::sin(b);
+  const double cb = std::cos(b);
+  const double mr2 = mt * rho * rho;
+  Mat4 m;
+  // clang-format off
+  m << mt,       0.0,              0.0,          -c * sb,
+       0.0,      p.I1_kgm2 + mr2,  mr2,          c * rho * cb,
+       0.0,      mr2,              mr2,          c * rho * cb,
+       -c * sb,  c * rho * cb,     c * rho * cb, p.I2_kgm2 + p.m_b_kg * p.e_m * p.e_m;
+  // clang-format on
+  return m;
+}
+
+Vec4 velocity_terms(const Params& p, const Vec4& q, const Vec4& qd) {
+  const double mt = p.total_mass_kg();
+  const double c = p.m_b_kg * p.e_m;
+  const double rho = q[kRho];
+  const double b = beta_rad(q);
+  const double sb = std::sin(b);
+  const double cb = std::cos(b);
+  const double rhod = qd[kRho];
+  const double psid = qd[kTheta] + qd[kPhi];
+  const double ad = qd[kAlpha];
+  const double h_orbit = 2.0 * mt * rho * rhod * psid - c * rho * ad * ad * sb;
+  return {-mt * rho * psid * psid - c * ad * ad * cb, h_orbit, h_orbit,
+          c * (2.0 * rhod * psid * cb + rho * psid * psid * sb)};
+}
+
+double kinetic_energy_j(const Params& p, const Vec4& q, const Vec4& qd) {
+  return 0.5 * qd.dot(mass_matrix(p, q) * qd);
+}
+
+double potential_energy_j(const Params& p, const Vec4& q) {
+  const double rho = q[kRho];
+  const double dr = rho - p.rho0_m;
+  const double rp = rho * q[kPhi];
+  const double tw = q[kAlpha] - q[kTheta];
+  const double pen = rho - p.clearance_m();
+  const double contact = pen > 0.0 ? 0.5 * p.K_p_n_per_m * pen * pen : 0.0;
+  return 0.5 * p.K_r_n_per_m * dr * dr + 0.5 * p.K_t_n_per_m * rp * rp +
+         0.5 * p.K_tor_nm_per_rad * tw * tw + contact;
+}
+
+Vec4 potential_gradient(const Params& p, const Vec4& q) {
+  const double rho = q[kRho];
+  const double phi = q[kPhi];
+  const double tw = q[kAlpha] - q[kTheta];
+  return {
+      p.K_r_n_per_m * (rho - p.rho0_m) + p.K_t_n_per_m * rho * phi * phi + normal_force_n(p, rho),
+      -p.K_tor_nm_per_rad * tw, p.K_t_n_per_m * rho * rho * phi, p.K_tor_nm_per_rad * tw};
+}
+
+double normal_force_n(const Params& p, double rho_m) {
+  const double pen = rho_m - p.clearance_m();
+  return pen > 0.0 ? p.K_p_n_per_m * pen : 0.0;
+}
+
+double relative_velocity_m_s(const Params& p, const Vec4& q, const Vec4& qd) {
+  return slip_jacobian(p, q).dot(qd);
+}
+
+Vec4 slip_jacobian(const Params& p, const Vec4& q) {
+  return {0.0, q[kRho], q[kRho], p.rotor_radius_m()};
+}
+
+Vec4 damping_forces(const Params& p, const Vec4& q, const Vec4& qd) {
+  const double rho = q[kRho];
+  const double psid = qd[kTheta] + qd[kPhi];
+  const double twd = qd[kAlpha] - qd[kTheta];
+  const double whirl = -p.damping_t_ns_per_m * rho * rho * psid;  // D = c_t (rho psi_dot)^2 / 2
+  const double tor = p.damping_tor_nms_per_rad * twd;             // D = c_tor twist_rate^2 / 2
+  return {-p.damping_r_ns_per_m * qd[kRho], whirl + tor, whirl, -tor};
+}
+
+Vec4 applied_forces(const Params& p, const Vec4& q, const Vec4& qd, double motor_torque_nm,
+                    const Vec4& disturbance) {
+  Vec4 f = damping_forces(p, q, qd) + disturbance;
+  f[kAlpha] += motor_torque_nm;
+  return f;
+}
+
+Vec4 friction_forces(const Params& p, const Vec4& q, double tangential_force_n) {
+  return -tangential_force_n * slip_jacobian(p, q);
+}
+
+Vec4 free_forces(const Params& p, const Vec4& q, const Vec4& qd, double motor_torque_nm,
+                 const Vec4& disturbance) {
+  return applied_forces(p, q, qd, motor_torque_nm, disturbance) - velocity_terms(p, q, qd) -
+         potential_gradient(p, q);
+}
+
+double stick_force_n(const Params& p, const Vec4& q, const Vec4& qd, const Vec4& f) {
+  const Vec4 j = slip_jacobian(p, q);
+  const auto ldlt = mass_matrix(p, q).ldlt();
+  const Vec4 minv_f = ldlt.solve(f);
+  const Vec4 minv_j = ldlt.solve(j);
+  const double jdot_qd = qd[kRho] * (qd[kTheta] + qd[kPhi]);  // d/dt(J) q_dot
+  return (j.dot(minv_f) + jdot_qd) / j.dot(minv_j);
+}
+
+FrictionDecision friction_rule(bool in_contact, double v_rel_m_s, double f_tequ_n,
+                               double f_normal_n, double mu, double v_stick_m_s) {
+  if (!in_contact) return {ContactMode::kFree, 0.0};
+  const double f_max = mu * f_normal_n;
+  if (std::abs(v_rel_m_s) <= v_stick_m_s) {
+    // Rolling without slip while the needed force is inside the friction cone (the paper's
+    // (13) prints the inequality the wrong way round).
+    if (std::abs(f_tequ_n) <= f_max) return {ContactMode::kStick, f_tequ_n};
+    // Breaks away: slides the way the other forces push it.
+    return {ContactMode::kSlip, std::copysign(f_max, f_tequ_n)};
+  }
+  // Sliding: friction opposes V_rel (power -F_t V_rel < 0).
+  return {ContactMode::kSlip, std::copysign(f_max, v_rel_m_s)};
+}
+
+Vec4 accelerations(const Params& p, const Vec4& q, const Vec4& qd, double motor_torque_nm,
+                   const Vec4& disturbance, double tangential_force_n) {
+  const Vec4 f = free_forces(p, q, qd, motor_torque_nm, disturbance) +
+                 friction_forces(p, q, tangential_force_n);
+  return mass_matrix(p, q).ldlt().solve(f);
+}
+
+}  // namespace rigdrive::plant

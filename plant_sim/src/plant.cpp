@@ -1,0 +1,271 @@
+#include "rigdrive/plant/plant.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+namespace rigdrive::plant {
+namespace {
+
+// State augmented with the four work integrals (motor, friction, damping, disturbance), so the
+// energy ledger is integrated with the same RK4 accuracy as the motion.
+using Aug = Eigen::Matrix<double, 12, 1>;
+
+struct StageMode {
+  bool contact = false;  // lambda of eq. (11), fixed over a sub-step (smooth extension)
+  ContactMode friction = ContactMode::kFree;
+  double slip_sign = 0.0;  // sign of F_t while sliding
+};
+
+struct Eval {
+  Aug dy;
+  double f_t_n = 0.0;
+};
+
+double contact_normal_extended(const Params& p, double rho, bool contact) {
+  return contact ? p.K_p_n_per_m * (rho - p.clearance_m()) : 0.0;
+}
+
+// Right-hand side for one fixed mode. One LDLT of M per evaluation serves both M^-1 f and
+// M^-1 J' (the stick force needs both).
+Eval rhs(const Params& p, const Aug& y, double u_nm, const Vec4& dist, const StageMode& mode) {
+  const Vec4 q = y.head<4>();
+  const Vec4 qd = y.segment<4>(4);
+  const Vec4 q_damp = damping_forces(p, q, qd);
+  Vec4 grad = potential_gradient(p, q);
+  grad[kRho] += contact_normal_extended(p, q[kRho], mode.contact) - normal_force_n(p, q[kRho]);
+  Vec4 f = q_damp + dist - velocity_terms(p, q, qd) - grad;
+  f[kAlpha] += u_nm;
+  const auto ldlt = mass_matrix(p, q).ldlt();
+  const Vec4 minv_f = ldlt.solve(f);
+  const Vec4 j = slip_jacobian(p, q);
+  double f_t = 0.0;
+  Vec4 minv_j = Vec4::Zero();
+  if (mode.contact && mode.friction != ContactMode::kFree) {
+    minv_j = ldlt.solve(j);
+    if (mode.friction == ContactMode::kStick) {
+      f_t = (j.dot(minv_f) + qd[kRho] * (qd[kTheta] + qd[kPhi])) / j.dot(minv_j);
+    } else {
+      f_t = mode.slip_sign * p.mu * contact_normal_extended(p, q[kRho], true);
+    }
+  }
+  Eval e;
+  e.f_t_n = f_t;
+  e.dy.head<4>() = qd;
+  e.dy.segment<4>(4) = minv_f - f_t * minv_j;
+  e.dy[8] = u_nm * qd[kAlpha];
+  e.dy[9] = -f_t * j.dot(qd);
+  e.dy[10] = q_damp.dot(qd);
+  e.dy[11] = dist.dot(qd);
+  return e;
+}
+
+Aug rk4(const Params& p, const Aug& y, double h, double u_nm, const Vec4& dist,
+        const StageMode& mode) {
+  const Aug k1 = rhs(p, y, u_nm, dist, mode).dy;
+  const Aug k2 = rhs(p, y + 0.5 * h * k1, u_nm, dist, mode).dy;
+  const Aug k3 = rhs(p, y + 0.5 * h * k2, u_nm, dist, mode).dy;
+  const Aug k4 = rhs(p, y + h * k3, u_nm, dist, mode).dy;
+  return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+}
+
+bool finite(const Aug& y) {
+  return y.allFinite();
+}
+
+std::string fmt_error(const char* what, double t_s, double rho_m) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%s at t=%.9g s (rho=%.3g m)", what, t_s, rho_m);
+  return buf;
+}
+
+}  // namespace
+
+struct Plant::Mode : StageMode {};
+
+Plant::Plant(const Params& params, const State& x0, const IntegratorOptions& options)
+    : params_(params), options_(options), x_(x0) {
+  e0_j_ = energy_j();
+  stats_.min_rho_m = x0[kRho];
+}
+
+double Plant::energy_j() const {
+  const Vec4 q = positions(x_);
+  return kinetic_energy_j(params_, q, velocities(x_)) + potential_energy_j(params_, q);
+}
+
+ContactInfo Plant::contact() const {
+  ContactInfo c;
+  const Vec4 q = positions(x_);
+  const Vec4 qd = velocities(x_);
+  c.in_contact = q[kRho] > params_.clearance_m();
+  c.f_normal_n = normal_force_n(params_, q[kRho]);
+  c.v_rel_m_s = relative_velocity_m_s(params_, q, qd);
+  if (c.in_contact && q[kRho] > 0.0) {
+    const Vec4 f = free_forces(params_, q, qd, last_u_nm_, disturbance_);
+    const auto d = friction_rule(true, c.v_rel_m_s, stick_force_n(params_, q, qd, f), c.f_normal_n,
+                                 params_.mu, options_.v_stick_m_s);
+    c.mode = d.mode;
+    c.f_tangential_n = d.tangential_force_n;
+  }
+  return c;
+}
+
+double Plant::substep_bound_s(bool in_contact) const {
+  const double rho = x_[kRho];
+  const double rhod = x_[4 + kRho];
+  const double thd = x_[4 + kTheta];
+  const double phd = x_[4 + kPhi];
+  const double ald = x_[4 + kAlpha];
+  const double psid = thd + phd;
+  const double rate =
+      std::max({std::abs(thd), std::abs(phd), std::abs(ald), std::abs(psid), std::abs(ald - psid)});
+  double h = options_.max_substep_s;
+  if (rate * h > options_.max_angle_rad) h = options_.max_angle_rad / rate;
+  if (std::abs(rhod) * h > options_.max_rho_fraction * rho) {
+    h = options_.max_rho_fraction * rho / std::abs(rhod);
+  }
+  if (in_contact) {
+    const double omega_c = std::sqrt(params_.K_p_n_per_m / params_.total_mass_kg());
+    h = std::min(h, 1.0 / (options_.contact_steps_per_rad * omega_c));
+  }
+  return h;
+}
+
+// Tangential impulse P that brings V_rel to zero (|P| <= max_impulse): dq_dot = -M^-1 J' P.
+// It removes kinetic energy (-V_rel^2 / (2 J M^-1 J') at full size); booked as friction work.
+void Plant::apply_stick_impulse(double max_impulse_ns) {
+  const Vec4 q = positions(x_);
+  Vec4 qd = velocities(x_);
+  const auto ldlt = mass_matrix(params_, q).ldlt();
+  const Vec4 j = slip_jacobian(params_, q);
+  const Vec4 minv_j = ldlt.solve(j);
+  const double v_rel = j.dot(qd);
+  double impulse = v_rel / j.dot(minv_j);
+  impulse = std::clamp(impulse, -max_impulse_ns, max_impulse_ns);
+  const double t_before = kinetic_energy_j(params_, q, qd);
+  qd -= impulse * minv_j;
+  x_.tail<4>() = qd;
+  work_.friction_j += kinetic_energy_j(params_, q, qd) - t_before;
+}
+
+Status Plant::advance(double dt_s, double motor_torque_nm) {
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
+    return Status::error("advance: control period must be finite and > 0");
+  }
+  if (!std::isfinite(motor_torque_nm)) return Status::error("advance: motor torque is not finite");
+  last_u_nm_ = motor_torque_nm;
+  const Params& p = params_;
+  const double delta = p.clearance_m();
+  const double t_end = t_s_ + dt_s;
+  double remaining = dt_s;
+  while (remaining > 0.0) {
+    if (!(x_[kRho] > 0.0)) {
+      return Status::error(
+          fmt_error("rho <= 0: the polar model is singular on the axis", t_s_, x_[kRho]));
+    }
+    // Region: in contact if penetrating, or at the boundary (located event) and moving out.
+    const double g0 = x_[kRho] - delta;
+    const bool contact =
+        g0 > options_.event_tol_m || (std::abs(g0) <= options_.event_tol_m && x_[4 + kRho] > 0.0);
+    if (contact && mode_ == ContactMode::kFree) ++stats_.impacts;
+    Mode mode;
+    mode.contact = contact;
+    if (contact) {
+      const Vec4 q = positions(x_);
+      double v_rel = relative_velocity_m_s(p, q, velocities(x_));
+      const double f_n = std::max(0.0, p.K_p_n_per_m * g0);
+      if (v_rel != 0.0 && std::abs(v_rel) <= options_.v_stick_m_s) {
+        apply_stick_impulse(p.mu * f_n * options_.max_substep_s);  // re-zero numerical drift
+        v_rel = relative_velocity_m_s(p, q, velocities(x_));
+      }
+      const Vec4 f = free_forces(p, q, velocities(x_), motor_torque_nm, disturbance_);
+      const auto dec = friction_rule(true, v_rel, stick_force_n(p, q, velocities(x_), f), f_n, p.mu,
+                                     options_.v_stick_m_s);
+      mode.friction = dec.mode;
+      mode.slip_sign = dec.tangential_force_n >= 0.0 ? 1.0 : -1.0;
+    }
+    mode_ = mode.friction;
+    const double h_bound = substep_bound_s(contact);
+    if (h_bound < options_.min_substep_s) {
+      return Status::error(fmt_error(
+          "sub-step underflow (orbit through the axis: the polar model is singular at rho=0)", t_s_,
+          x_[kRho]));
+    }
+    // Split the rest of the period evenly rather than leave a sliver.
+    double h =
+        remaining <= h_bound ? remaining : (remaining < 2.0 * h_bound ? 0.5 * remaining : h_bound);
+    Aug y;
+    y.head<8>() = x_;
+    y.tail<4>().setZero();
+    Aug y1;
+    for (;;) {
+      if (h < options_.min_substep_s) {
+        return Status::error(fmt_error(
+            "step rejected down to the minimum (rho would reach 0: the polar model is singular "
+            "on the axis)",
+            t_s_, x_[kRho]));
+      }
+      y1 = rk4(p, y, h, motor_torque_nm, disturbance_, mode);
+      if (finite(y1) && y1[kRho] > 0.0) break;
+      ++stats_.rejected;
+      h *= 0.25;
+    }
+    // Contact switch inside the step: shrink the step onto rho = delta (regula falsi, Illinois).
+    const double g1 = y1[kRho] - delta;
+    const bool crossed = contact ? g1 < -options_.event_tol_m : g1 > options_.event_tol_m;
+    if (crossed && options_.locate_contact) {
+      double ha = 0.0;
+      double ga = g0;
+      double hb = h;
+      double gb = g1;
+      int side = 0;
+      for (int it = 0; it < 30; ++it) {
+        const double hc = hb - gb * (hb - ha) / (gb - ga);
+        const Aug yc = rk4(p, y, hc, motor_torque_nm, disturbance_, mode);
+        const double gc = yc[kRho] - delta;
+        h = hc;
+        y1 = yc;
+        if (std::abs(gc) <= options_.event_tol_m) break;
+        if ((gc > 0.0) == (gb > 0.0)) {
+          hb = hc;
+          gb = gc;
+          if (side == -1) ga *= 0.5;
+          side = -1;
+        } else {
+          ha = hc;
+          ga = gc;
+          if (side == 1) gb *= 0.5;
+          side = 1;
+        }
+      }
+      ++stats_.contact_events;
+    }
+    x_ = y1.head<8>();
+    work_.motor_j += y1[8];
+    work_.friction_j += y1[9];
+    work_.damping_j += y1[10];
+    work_.disturbance_j += y1[11];
+    if (contact) stats_.contact_time_s += h;
+    ++stats_.substeps;
+    stats_.min_rho_m = std::min(stats_.min_rho_m, x_[kRho]);
+    remaining -= h;
+    t_s_ = remaining > 0.0 ? t_end - remaining : t_end;
+    // Sliding reversed within the step: Coulomb friction would have stuck at V_rel = 0, so
+    // remove the overshoot with a bounded (dissipative) tangential impulse.
+    if (contact && mode.friction == ContactMode::kSlip) {
+      const double v1 = relative_velocity_m_s(p, positions(x_), velocities(x_));
+      if (v1 * mode.slip_sign < 0.0) {
+        const double f_n = std::max(0.0, p.K_p_n_per_m * (x_[kRho] - delta));
+        apply_stick_impulse(p.mu * f_n * h);
+        ++stats_.stick_events;
+      }
+    }
+    if (!contact) mode_ = ContactMode::kFree;
+  }
+  return Status::good();
+}
+
+}  // namespace rigdrive::plant
