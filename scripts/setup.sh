@@ -18,7 +18,7 @@ pkgs=(build-essential cmake ninja-build pkg-config
       libgtest-dev libgmock-dev libbenchmark-dev libfuzzylite-dev libsystemd-dev
       can-utils iproute2 socat systemd kmod python3 python3-matplotlib)
 if [ "$vm" = 1 ]; then
-  pkgs+=(qemu-system-x86 busybox-static cpio)
+  pkgs+=(qemu-system-x86 busybox-static cpio xz-utils)
 fi
 
 missing=()
