@@ -1,0 +1,11 @@
+# hal tests. Host: codec, DBC agreement, CiA 402, NMT, fake bus, node emulation.
+# vcan (run on real vcan, in scripts/vcan-vm here): SocketCAN behaviour, can-utils interop, sim on the bus.
+set(RIGDRIVE_DBC_FILE ${PROJECT_SOURCE_DIR}/hal/rig.dbc)
+
+rigdrive_add_gtest(NAME test_hal_codec SOURCES test_protocol_codec.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_dbc SOURCES test_protocol_dbc.cpp LIBS rigdrive_hal TIMEOUT 60)
+target_compile_definitions(test_hal_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
+rigdrive_add_gtest(NAME test_hal_cia402 SOURCES test_cia402.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketcan_open.cpp
+  LIBS rigdrive_hal TIMEOUT 60)
