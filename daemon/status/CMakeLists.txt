@@ -2,7 +2,9 @@
 # client and the human-readable status renderer (shared by the CLI and the tests).
 add_library(rigdrive_status
   src/status_protocol.cpp
-  src/status_server.cpp)
+  src/status_server.cpp
+  src/status_client.cpp
+  src/status_format.cpp)
 add_library(rigdrive::status ALIAS rigdrive_status)
 target_include_directories(rigdrive_status PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_status

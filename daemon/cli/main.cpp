@@ -1,0 +1,232 @@
+// rigdrive: the operator's command for a running rigdrived, over its status socket.
+// Exit codes: 0 ok, 1 cannot connect / connection or protocol failure, 2 bad arguments,
+// 3 the daemon answered with an error (e.g. permission denied, arm refused).
+#include <unistd.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <optional>
+#include <rigdrive/daemon/status_client.hpp>
+#include <rigdrive/daemon/status_format.hpp>
+#include <rigdrive/daemon/status_server.hpp>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace {
+
+using nlohmann::json;
+using rigdrive::daemon::StatusClient;
+using rigdrive::daemon::StatusClientError;
+
+constexpr int kExitOk = 0;
+constexpr int kExitConnect = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitDaemonError = 3;
+
+constexpr const char* kUsage =
+    "usage: rigdrive <command> [options]\n"
+    "commands:\n"
+    "  status    print the daemon's status once\n"
+    "  watch     redraw the status live (subscribe)\n"
+    "  config    print the daemon's effective configuration\n"
+    "  arm | disarm | reset | save\n"
+    "            control commands (root or the configured control group only)\n"
+    "options:\n"
+    "  --socket PATH   status socket (default $RIGDRIVE_SOCKET or /run/rigdrive/rigdrive.sock)\n"
+    "  --json          raw JSON (one line per reply/update) instead of readable text\n"
+    "  --timeout SEC   how long to wait for a reply (default 5)\n"
+    "  --rate HZ       watch: updates per second (default 2)\n"
+    "  --count N       watch: stop after N updates (default 0: until interrupted)\n";
+
+struct Args {
+  std::string command;
+  std::string socket;
+  bool json = false;
+  double timeout_s = 5.0;
+  double rate_hz = 2.0;
+  long long count = 0;
+};
+
+std::optional<double> to_double(std::string_view s) {
+  double v = 0;
+  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec != std::errc() || p != s.data() + s.size() || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+std::optional<long long> to_int(std::string_view s) {
+  long long v = 0;
+  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec != std::errc() || p != s.data() + s.size()) return std::nullopt;
+  return v;
+}
+
+// Returns the parsed arguments or an error message naming what is wrong.
+std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::string* err) {
+  static const std::vector<std::string_view> kCommands{"status", "watch", "config", "arm",
+                                                       "disarm", "reset", "save"};
+  Args a;
+  const char* env = std::getenv("RIGDRIVE_SOCKET");
+  a.socket = (env && *env) ? env : rigdrive::daemon::kDefaultSocketPath;
+  for (std::size_t i = 0; i < argv.size(); ++i) {
+    std::string_view s = argv[i];
+    auto value = [&](std::string_view name) -> std::optional<std::string_view> {
+      if (i + 1 >= argv.size()) {
+        *err = std::string(name) + " needs a value";
+        return std::nullopt;
+      }
+      return argv[++i];
+    };
+    if (s == "--json") {
+      a.json = true;
+    } else if (s == "--socket") {
+      auto v = value(s);
+      if (!v) return std::nullopt;
+      if (v->empty()) return *err = "--socket needs a non-empty path", std::nullopt;
+      a.socket = std::string(*v);
+    } else if (s == "--timeout") {
+      auto v = value(s);
+      if (!v) return std::nullopt;
+      auto d = to_double(*v);
+      if (!d || *d <= 0 || *d > 3600) {
+        return *err = "--timeout must be a number of seconds in (0, 3600], got '" +
+                      std::string(*v) + "'",
+               std::nullopt;
+      }
+      a.timeout_s = *d;
+    } else if (s == "--rate") {
+      auto v = value(s);
+      if (!v) return std::nullopt;
+      auto d = to_double(*v);
+      if (!d || *d <= 0) {
+        return *err = "--rate must be a positive number of Hz, got '" + std::string(*v) + "'",
+               std::nullopt;
+      }
+      a.rate_hz = *d;  // the daemon enforces its own range and says so
+    } else if (s == "--count") {
+      auto v = value(s);
+      if (!v) return std::nullopt;
+      auto n = to_int(*v);
+      if (!n || *n < 0) {
+        return *err = "--count must be a non-negative integer, got '" + std::string(*v) + "'",
+               std::nullopt;
+      }
+      a.count = *n;
+    } else if (s == "-h" || s == "--help") {
+      *err = "";
+      return std::nullopt;
+    } else if (!s.empty() && s[0] == '-') {
+      return *err = "unknown option '" + std::string(s) + "'", std::nullopt;
+    } else if (a.command.empty()) {
+      if (std::find(kCommands.begin(), kCommands.end(), s) == kCommands.end()) {
+        return *err = "unknown command '" + std::string(s) + "'", std::nullopt;
+      }
+      a.command = std::string(s);
+    } else {
+      return *err = "unexpected argument '" + std::string(s) + "'", std::nullopt;
+    }
+  }
+  if (a.command.empty()) return *err = "missing command", std::nullopt;
+  if (a.command != "watch" && a.count != 0) {
+    return *err = "--count only applies to watch", std::nullopt;
+  }
+  return a;
+}
+
+int timeout_ms(double s) {
+  return static_cast<int>(std::lround(s * 1000.0));
+}
+
+// Prints an error reply; returns true if the reply was one.
+bool report_error(const std::string& command, const json& reply) {
+  if (!reply.contains("error")) return false;
+  const json& e = reply["error"];
+  std::string msg = e.is_object() ? e.value("message", std::string("(no message)")) : e.dump();
+  std::string code = e.is_object() && e.contains("code") ? e["code"].dump() : "?";
+  std::cerr << "rigdrive: " << command << ": daemon error " << code << ": " << msg << "\n";
+  return true;
+}
+
+void print_result(const Args& a, const json& reply) {
+  if (a.json) {
+    std::cout << reply.dump(-1, ' ', false, json::error_handler_t::replace) << "\n";
+    return;
+  }
+  const json& r = reply.contains("result") ? reply["result"] : reply;
+  std::string text = rigdrive::daemon::render_json(r);
+  if (text.empty() || r.empty()) text = a.command + ": ok\n";
+  std::cout << text;
+}
+
+int run_once(const Args& a) {
+  StatusClient client(a.socket);
+  json reply = client.call(a.command, nullptr, timeout_ms(a.timeout_s));
+  if (report_error(a.command, reply)) return kExitDaemonError;
+  print_result(a, reply);
+  return kExitOk;
+}
+
+int run_watch(const Args& a) {
+  StatusClient client(a.socket);
+  json reply = client.call("subscribe", json{{"rate_hz", a.rate_hz}}, timeout_ms(a.timeout_s));
+  if (report_error("watch", reply)) return kExitDaemonError;
+  const bool tty = !a.json && ::isatty(STDOUT_FILENO);
+  // Allow a few missed periods before calling the daemon silent.
+  const int wait_ms = std::max(timeout_ms(a.timeout_s), timeout_ms(3.0 / a.rate_hz));
+  for (long long n = 0; a.count == 0 || n < a.count;) {
+    auto line = client.read_line(wait_ms);
+    if (!line) {
+      std::cerr << "rigdrive: watch: no update from " << a.socket << " for " << wait_ms << " ms\n";
+      return kExitConnect;
+    }
+    json msg = json::parse(*line, nullptr, false);
+    if (msg.is_discarded() || !msg.is_object()) continue;
+    if (report_error("watch", msg)) return kExitDaemonError;
+    if (msg.value("method", std::string()) != "status") continue;
+    ++n;
+    if (a.json) {
+      std::cout << *line << "\n" << std::flush;
+      continue;
+    }
+    std::string frame = rigdrive::daemon::render_json(msg.value("params", json::object()));
+    if (tty) {
+      std::cout << "\x1b[H\x1b[2J"
+                << "rigdrive watch  " << a.socket << "  (" << a.rate_hz
+                << " Hz, Ctrl-C to quit)\n\n";
+    } else if (n > 1) {
+      std::cout << "\n";
+    }
+    std::cout << frame << std::flush;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string_view> args(argv + 1, argv + argc);
+  std::string err;
+  auto a = parse_args(args, &err);
+  if (!a) {
+    if (err.empty()) {
+      std::cout << kUsage;
+      return kExitOk;
+    }
+    std::cerr << "rigdrive: " << err << "\n" << kUsage;
+    return kExitUsage;
+  }
+  try {
+    return a->command == "watch" ? run_watch(*a) : run_once(*a);
+  } catch (const StatusClientError& e) {
+    std::cerr << "rigdrive: " << e.what() << "\n";
+    return kExitConnect;
+  } catch (const std::exception& e) {
+    std::cerr << "rigdrive: " << e.what() << "\n";
+    return kExitConnect;
+  }
+}
