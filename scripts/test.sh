@@ -2,16 +2,102 @@
 # The project's test command (README): builds if needed, runs every test.
 #   scripts/test.sh              host tests, then the vcan-labelled tests on real vcan
 #   scripts/test.sh --sanitize   the same under AddressSanitizer + UndefinedBehaviorSanitizer
+#
+# Layer 1: every test NOT labelled vcan, on the host (ctest -LE vcan, parallel).
+# Layer 2: every test labelled vcan, on real SocketCAN vcan, one at a time (they share the bus):
+#   natively when $RIGDRIVE_VCAN (default vcan0) exists or can be created (modprobe vcan;
+#   ip link add), otherwise inside a QEMU guest with scripts/vcan-vm. If neither works the run
+#   FAILS; vcan tests are never skipped silently. docs/testing.md has the details.
+# Environment:
+#   RIGDRIVE_VCAN_MODE=auto|native|vm   force a vcan layer (default auto)
+#   RIGDRIVE_VCAN=IFACE                 interface the vcan tests use (default vcan0)
+#   RIGDRIVE_VM_TIMEOUT=S               guest timeout for the whole vcan suite (default 1800)
+#   RIGDRIVE_BUILD_DIR=DIR              build directory (default build/, build-asan/ with --sanitize)
 set -euo pipefail
-here=$(cd "$(dirname "$0")/.." && pwd)
-build="$here/build"
+here=$(cd "$(dirname "$0")/.." && pwd -P)
+build="${RIGDRIVE_BUILD_DIR:-$here/build}"
 cmake_extra=()
+flavour=normal
 for a in "$@"; do
   case "$a" in
-    --sanitize) build="$here/build-asan"; cmake_extra+=(-DRIGDRIVE_SANITIZE=ON -DRIGDRIVE_BUILD_BENCH=OFF) ;;
+    --sanitize) build="${RIGDRIVE_BUILD_DIR:-$here/build-asan}"; flavour=sanitize; cmake_extra+=(-DRIGDRIVE_SANITIZE=ON -DRIGDRIVE_BUILD_BENCH=OFF) ;;
     *) echo "test.sh: unknown argument '$a' (known: --sanitize)" >&2; exit 2 ;;
   esac
 done
+mode=${RIGDRIVE_VCAN_MODE:-auto}
+case "$mode" in auto|native|vm) ;; *) echo "test.sh: RIGDRIVE_VCAN_MODE must be auto, native or vm" >&2; exit 2 ;; esac
+iface=${RIGDRIVE_VCAN:-vcan0}
+export RIGDRIVE_VCAN="$iface"
+PATH="$PATH:/usr/sbin:/sbin"
+
+now() { date +%s; }
 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${cmake_extra[@]}" >/dev/null
 cmake --build "$build" -j "$(nproc)"
-ctest --test-dir "$build" --output-on-failure -j "$(nproc)" -LE vcan
+
+# ---- layer 1: host
+echo "test.sh: [host] ctest -LE vcan ($flavour build: $build)"
+t=$(now)
+host_rc=0
+ctest --test-dir "$build" --output-on-failure -j "$(nproc)" -LE vcan || host_rc=$?
+host_s=$(($(now) - t))
+
+# ---- layer 2: vcan
+sudo_cmd=()
+[ "$(id -u)" = 0 ] || sudo_cmd=(sudo -n)
+is_can_iface() {  # exists and is a CAN device (ARPHRD_CAN = 280)
+  [ "$(cat "/sys/class/net/$1/type" 2>/dev/null)" = 280 ]
+}
+native_vcan() {  # vcan usable on this kernel: the interface exists (up) or can be created
+  if ! is_can_iface "$iface"; then
+    "${sudo_cmd[@]}" modprobe vcan 2>/dev/null || true
+    "${sudo_cmd[@]}" ip link add dev "$iface" type vcan 2>/dev/null || true
+  fi
+  is_can_iface "$iface" || return 1
+  grep -q up "/sys/class/net/$iface/operstate" 2>/dev/null ||
+    "${sudo_cmd[@]}" ip link set up "$iface" 2>/dev/null || true
+  # vcan's operstate is "unknown" when up; check the IFF_UP flag instead.
+  [ $(($(cat "/sys/class/net/$iface/flags") & 1)) = 1 ]
+}
+
+vcan_count=$(ctest --test-dir "$build" -N -L vcan 2>/dev/null | sed -n 's/^Total Tests: *//p')
+vcan_count=${vcan_count:-0}
+vcan_rc=0
+vcan_how=""
+t=$(now)
+ctest_vcan=(ctest --test-dir "$build" -L vcan --output-on-failure -j 1)
+if [ "$vcan_count" = 0 ]; then
+  echo "test.sh: [vcan] FAIL: no test labelled vcan in $build (at least tests/vm's smoke test must be there)" >&2
+  vcan_rc=1
+  vcan_how="none found"
+elif [ "$mode" != vm ] && native_vcan; then
+  vcan_how="native $iface"
+  echo "test.sh: [vcan] $vcan_count tests on native $iface"
+  "${ctest_vcan[@]}" || vcan_rc=$?
+elif [ "$mode" = native ]; then
+  echo "test.sh: [vcan] FAIL: RIGDRIVE_VCAN_MODE=native but $iface does not exist and cannot be created" >&2
+  vcan_rc=1
+  vcan_how="native unavailable"
+elif ! command -v qemu-system-x86_64 >/dev/null 2>&1; then
+  echo "test.sh: [vcan] FAIL: this kernel has no vcan and qemu-system-x86_64 is missing for scripts/vcan-vm" >&2
+  echo "test.sh:        install the VM dependencies with: bash scripts/setup.sh --vm --no-build" >&2
+  vcan_rc=1
+  vcan_how="no vcan, no qemu"
+else
+  vcan_how="QEMU guest (scripts/vcan-vm)"
+  echo "test.sh: [vcan] no usable $iface on this kernel: running the $vcan_count vcan tests in a QEMU guest"
+  # Source tree read-only (a checkout under /tmp is hidden by the guest tmpfs), build tree rw.
+  "$here/scripts/vcan-vm" --timeout "${RIGDRIVE_VM_TIMEOUT:-1800}" --share-ro "$here" --share "$build" \
+    -- "${ctest_vcan[@]}" || vcan_rc=$?
+  case "$vcan_rc" in
+    124) vcan_how="$vcan_how: TIMEOUT" ;;
+    125) vcan_how="$vcan_how: VM FAILURE" ;;
+  esac
+fi
+vcan_s=$(($(now) - t))
+
+verdict() { [ "$1" = 0 ] && echo PASS || echo "FAIL (exit $1)"; }
+echo
+echo "test.sh: ===== summary ($flavour build) ====="
+echo "test.sh:   host tests (ctest -LE vcan):     $(verdict "$host_rc"), ${host_s} s"
+echo "test.sh:   vcan tests ($vcan_count, $vcan_how): $(verdict "$vcan_rc"), ${vcan_s} s"
+[ "$host_rc" = 0 ] && [ "$vcan_rc" = 0 ]

@@ -4,7 +4,7 @@
 #     on the host from modules.dep): virtio + 9p transport, then can, can-raw, can-dev, vcan;
 #  2. mounts the host's / read-only over 9p (tag hostroot) at /newroot, gives it its own
 #     tmpfs /tmp, /run, /dev/shm (AF_UNIX bind on 9p fails with ENXIO), mounts the control share
-#     (tag vmctl) and every read-write share listed in vmctl/shares at its host path;
+#     (tag vmctl) and every share listed in vmctl/shares (rw or ro) at its host path;
 #  3. creates vcan0 and vcan1 with the host's iproute2 (busybox ip cannot create vcan);
 #  4. chroots into /newroot and runs vmctl/run.sh (written by the host) with bash, output on
 #     ttyS1 (the host's stdout), writes its exit status to vmctl/rc, syncs and powers off.
@@ -51,13 +51,16 @@ mkdir -p "$ctl"
 mount --move /vmctl "$ctl" || die "move the control share"
 status=$ctl/status
 
-# Read-write shares: lines "<tag> <path>" (paths are absolute, no newlines; spaces allowed).
+# Shares: lines "<tag> <rw|ro> <path>", parents first (absolute paths, no newlines; spaces ok).
+# A host directory under /tmp, /run or /dev/shm is hidden by the guest's tmpfs: create the mount
+# point there (the tmpfs is writable); elsewhere it exists in the read-only host root.
 if [ -f "$ctl/shares" ]; then
-  while read -r tag path; do
+  while read -r tag smode path; do
     [ -n "$tag" ] || continue
-    # The host root is read-only here, so the mount point must already exist on the host (it does:
-    # the host only shares existing directories).
-    mount -t 9p -o "$o9p,cache=mmap" "$tag" "/newroot$path" || die "cannot mount share $tag at $path"
+    [ -d "/newroot$path" ] || mkdir -p "/newroot$path" 2>/dev/null ||
+      die "no mount point for share $path in the guest"
+    if [ "$smode" = ro ]; then sopt="$o9p,ro,cache=loose"; else sopt="$o9p,cache=mmap"; fi
+    mount -t 9p -o "$sopt" "$tag" "/newroot$path" || die "cannot mount share $tag at $path"
   done <"$ctl/shares"
 fi
 
