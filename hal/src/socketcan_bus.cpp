@@ -12,6 +12,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <cstdint>
 #include <cstring>
 
 namespace rigdrive::hal {
@@ -47,6 +48,22 @@ int64_t realtime_now_ns() noexcept {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
   return static_cast<int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+// CLOCK_REALTIME - CLOCK_MONOTONIC, from the tightest of three mono/real/mono bracketings (an
+// interrupt between the reads would otherwise shift the converted stamps by its duration).
+int64_t realtime_minus_monotonic_ns() noexcept {
+  int64_t best_gap = INT64_MAX;
+  int64_t best = 0;
+  for (int i = 0; i < 3; ++i) {
+    const int64_t m1 = monotonic_now_ns();
+    const int64_t r = realtime_now_ns();
+    const int64_t m2 = monotonic_now_ns();
+    if (m2 - m1 < best_gap) {
+      best_gap = m2 - m1;
+      best = r - (m1 + (m2 - m1) / 2);
+    }
+  }
+  return best;
 }
 }  // namespace
 
@@ -219,8 +236,8 @@ int SocketCanBus::read_one(CanFrame& out) noexcept {
   out.dlc = cf.len;
   std::memcpy(out.data.data(), cf.data, cf.len);
   // Kernel stamps are CLOCK_REALTIME; shift them onto CLOCK_MONOTONIC with the current offset.
-  const int64_t mono = monotonic_now_ns();
-  out.rx_timestamp_ns = stamp_real_ns != 0 ? stamp_real_ns - (realtime_now_ns() - mono) : mono;
+  out.rx_timestamp_ns =
+      stamp_real_ns != 0 ? stamp_real_ns - realtime_minus_monotonic_ns() : monotonic_now_ns();
   return 1;
 }
 

@@ -9,3 +9,7 @@ rigdrive_add_gtest(NAME test_hal_cia402 SOURCES test_cia402.cpp LIBS rigdrive_ha
 rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketcan_open.cpp
   LIBS rigdrive_hal TIMEOUT 60)
+
+rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp LIBS rigdrive_hal
+  LABELS vcan TIMEOUT 120)
+target_compile_definitions(test_hal_vcan PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
