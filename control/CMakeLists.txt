@@ -4,7 +4,8 @@ add_library(rigdrive_control
   src/design.cpp
   src/factory.cpp
   src/fuzzy.cpp
-  src/settings.cpp)
+  src/settings.cpp
+  src/whirl.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)

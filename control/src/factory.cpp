@@ -1,5 +1,6 @@
 #include "controllers.hpp"
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
 
@@ -59,6 +60,10 @@ const Entry kRegistry[] = {
        c.boundary_layer = 0.0;
        return make_afhinf_named(c, "afhinf-literal", err);
      }},
+    {"afhinf-whirl", [](const ControllerSettings& s,
+                        std::string* err) { return make_whirl_controller("afhinf", s, err); }},
+    {"pid-whirl", [](const ControllerSettings& s,
+                     std::string* err) { return make_whirl_controller("pid", s, err); }},
 };
 
 }  // namespace

@@ -6,6 +6,7 @@
 
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/design.hpp"
+#include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
 namespace {
@@ -199,6 +200,11 @@ const std::vector<Entry>& table() {
         {"ref_rho_m", &S::ref_rho_m},
         {"ref_speed_rad_s", &S::ref_speed_rad_s},
         {"ref_accel_rad_s2", &S::ref_accel_rad_s2},
+        {"whirl_gain_ns", &S::whirl_gain_ns},
+        {"whirl_torque_max_nm", &S::whirl_torque_max_nm},
+        {"whirl_filter_s", &S::whirl_filter_s},
+        {"whirl_decouple_s", &S::whirl_decouple_s},
+        {"whirl_inertia_kgm2", &S::whirl_inertia_kgm2},
     };
     for (const auto& [n, m] : numbers) e.push_back({n, number(m), std::nullopt});
     return e;
@@ -296,6 +302,7 @@ std::optional<std::string> validate(const ControllerSettings& s) {
       return "setpoints: times must be > 0 and speeds finite";
     }
   }
+  if (auto w = validate_whirl(s)) return w;
   const PResult p = design_p(s);
   if (p.error) return p.error;
   return std::nullopt;
