@@ -18,3 +18,10 @@ target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant PRIVATE nlohmann_j
 
 add_executable(rigdrive-sim app/main.cpp)
 target_link_libraries(rigdrive-sim PRIVATE rigdrive_sim_cli rigdrive_flags)
+
+# Bus side (owned with hal): the rig's CAN nodes over hal::CanBus, and `rigdrive-sim run`.
+add_library(rigdrive_plant_nodes STATIC src/nodes/rig_nodes.cpp src/nodes/faults.cpp)
+target_include_directories(rigdrive_plant_nodes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_plant_nodes PUBLIC rigdrive::hal PRIVATE rigdrive_flags)
+target_sources(rigdrive_sim_cli PRIVATE app/run_command.cpp app/run_config.cpp)
+target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive_plant_nodes)

@@ -13,4 +13,6 @@ using Args = std::span<const std::string>;
 int offline_command(Args args, std::ostream& out, std::ostream& err);
 void offline_usage(std::ostream& os);
 
+int run_command(Args args, std::ostream& out, std::ostream& err);  // run_command.cpp
+
 }  // namespace rigdrive::plant::app

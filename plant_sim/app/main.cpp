@@ -20,6 +20,8 @@ struct Subcommand {
 constexpr std::array kSubcommands{
     Subcommand{"offline", "run the 4-DOF model with no bus, print metrics",
                &rigdrive::plant::app::offline_command},
+    Subcommand{"run", "emulate the rig's CAN nodes over the model on a bus (vcan0, can0)",
+               &rigdrive::plant::app::run_command},
 };
 
 void usage(std::ostream& os) {

@@ -1,0 +1,60 @@
+// rigdrive-sim run: configuration (command line + JSON file) and the control socket.
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "rigdrive/plant/dynamics.hpp"
+#include "rigdrive/plant/nodes/faults.hpp"
+#include "rigdrive/plant/nodes/rig_nodes.hpp"
+#include "rigdrive/plant/params.hpp"
+
+namespace rigdrive::plant::app {
+
+struct RunConfig {
+  std::string interface;  // --bus or bus.interface
+  bool lockstep = false;
+  int64_t period_ns = 1'000'000;         // lock-step: simulated time per SYNC
+  int64_t realtime_step_ns = 1'000'000;  // real time: plant integration tick
+  double duration_s = 0.0;               // 0 = until SIGINT/SIGTERM
+  std::string csv_path;
+  std::string control_path;  // run-time fault socket (empty = none)
+  Params params;
+  State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();
+  nodes::RigNodesConfig nodes;
+  std::vector<nodes::TimedFault> faults;
+  double initial_disturbance_nm = 0.0;
+};
+
+// Parses the arguments after "run" (the config file first, then the options over it).
+// Returns an error naming the option / key and what is wrong.
+std::optional<std::string> parse_run_args(Args args, RunConfig& cfg);
+// Applies a JSON config file's contents (strict: unknown keys are errors).
+std::optional<std::string> apply_config_json(const std::string& text, RunConfig& cfg);
+void run_usage(std::ostream& os);
+
+// Non-blocking Unix stream server: one command per line, one reply line each.
+class ControlSocket {
+ public:
+  ControlSocket() = default;
+  ~ControlSocket();
+  ControlSocket(const ControlSocket&) = delete;
+  ControlSocket& operator=(const ControlSocket&) = delete;
+  std::optional<std::string> open(const std::string& path);
+  // Accepts clients, reads complete lines, calls handle(line) and writes back its reply.
+  void service(const std::function<std::string(const std::string&)>& handle);
+
+ private:
+  struct Client {
+    int fd;
+    std::string in;
+  };
+  int listen_fd_ = -1;
+  std::string path_;
+  std::vector<Client> clients_;
+};
+
+}  // namespace rigdrive::plant::app

@@ -1,0 +1,156 @@
+// Emulation of the rig's three CAN nodes over any hal::CanBus: the CiA 402 drive (cyclic
+// synchronous torque), the stator encoder and the radial displacement probes. The nodes know
+// nothing of the model: the caller hands them the true plant quantities at each SYNC
+// (PlantSample) and reads back the torque the drive applies. Sensor quantisation, noise,
+// measurement delay and fault injection (heartbeat stop, frozen sensor, noise burst, frame
+// drop, drive fault) live here; docs/can-protocol.md describes them.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <random>
+#include <string_view>
+
+#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/canopen.hpp"
+#include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/protocol.hpp"
+
+namespace rigdrive::plant::nodes {
+
+// True quantities the sensors look at, at one instant.
+struct PlantSample {
+  double theta_rad = 0.0;  // stator angle
+  double theta_dot_rad_s = 0.0;
+  double alpha_rad = 0.0;  // rotor angle (the drive's shaft)
+  double alpha_dot_rad_s = 0.0;
+  double x_m = 0.0;  // rotor centre, rho cos(theta + phi)
+  double y_m = 0.0;  // rotor centre, rho sin(theta + phi)
+};
+// From the model's state: rho, theta, phi, alpha and their rates.
+PlantSample sample_from_state(double rho_m, double theta_rad, double phi_rad, double alpha_rad,
+                              double theta_dot_rad_s, double alpha_dot_rad_s) noexcept;
+
+enum class NodeKind : uint8_t { drive = 0, encoder = 1, displacement = 2 };
+inline constexpr int kNodeCount = 3;
+std::string_view to_string(NodeKind k) noexcept;
+
+struct SensorConfig {
+  // Physical resolution, on top of the protocol's fixed scaling (2^20 counts/rev, 1 nm).
+  int64_t encoder_counts_per_rev = 1 << 20;  // must divide 2^20
+  double displacement_resolution_m = 1e-9;   // a multiple of 1 nm
+  // Gaussian noise (standard deviation) added before quantisation; 0 = none.
+  double angle_noise_rad = 0.0;
+  double rate_noise_rad_s = 0.0;
+  double displacement_noise_m = 0.0;
+  // Measurement age: the PDOs answering SYNC k carry the sample of SYNC k - delay_periods.
+  int delay_periods = 0;
+};
+inline constexpr int kMaxDelayPeriods = 64;
+
+struct RigNodesConfig {
+  hal::NodeIds ids{};
+  SensorConfig sensors{};
+  int64_t heartbeat_period_ns = 100'000'000;  // producer heartbeat time (0 = none)
+  int64_t rpdo_timeout_ns = 50'000'000;       // drive watchdog (0 = off)
+  // Drive stops if the master's heartbeat (0x700 + master) is absent this long (0 = off).
+  int64_t master_heartbeat_timeout_ns = 0;
+  uint64_t seed = 1;
+};
+
+// Everything the fault injection can change at run time.
+struct FaultState {
+  std::array<bool, kNodeCount> heartbeat_stopped{};
+  std::array<bool, kNodeCount> frozen{};
+  std::array<double, kNodeCount> noise_burst_std{};  // SI std (rad or m) while active
+  std::array<int64_t, kNodeCount> noise_burst_until_ns{};
+  double drop_fraction = 0.0;  // of the nodes' outgoing frames
+};
+
+struct NodeStats {
+  uint64_t syncs = 0;
+  uint64_t tpdos_sent = 0;
+  uint64_t frames_dropped_by_fault = 0;
+  uint64_t send_failures = 0;  // would-block or error from the bus
+  uint64_t rpdos = 0;
+  uint64_t nmt_commands = 0;
+  uint64_t rejected_frames = 0;  // malformed / foreign frames (decode errors)
+  uint64_t emcy_sent = 0;
+};
+
+class RigNodes {
+ public:
+  RigNodes(const RigNodesConfig& config, hal::CanBus& bus);
+
+  // Power on: every node sends its boot-up message and enters pre-operational; the drive
+  // finishes its self-test (switch on disabled).
+  void power_on(int64_t now_ns) noexcept;
+
+  enum class Event : uint8_t { none, sync, rpdo, nmt, rejected };
+  // One received frame. A SYNC only records that one came (counter, time): the caller then
+  // calls answer_sync() with the sample for that instant.
+  Event on_frame(const hal::CanFrame& frame, int64_t now_ns) noexcept;
+  // Sends the synchronous TPDOs of every operational node for this SYNC.
+  void answer_sync(const PlantSample& truth, int64_t now_ns) noexcept;
+  // Heartbeats that are due, the drive's watchdog / fault reaction, pending EMCYs.
+  void poll(int64_t now_ns) noexcept;
+  // Earliest time poll() has something to do (next heartbeat or watchdog check).
+  int64_t next_poll_ns() const noexcept;
+
+  // Torque the drive applies to the rotor [N*m] (0 unless operation enabled).
+  double applied_torque_nm() const noexcept;
+  const hal::cia402::Drive& drive() const noexcept { return drive_; }
+  hal::cia402::Drive& drive() noexcept { return drive_; }
+  const hal::NmtNode& nmt(NodeKind k) const noexcept { return nmt_[static_cast<int>(k)]; }
+  FaultState& faults() noexcept { return faults_; }
+  const FaultState& faults() const noexcept { return faults_; }
+  const NodeStats& stats() const noexcept { return stats_; }
+  const RigNodesConfig& config() const noexcept { return cfg_; }
+  // The raw values the sensors last sent (what a frozen sensor keeps sending).
+  const hal::EncoderTpdo& last_encoder() const noexcept { return last_enc_; }
+  const hal::DisplacementTpdo& last_displacement() const noexcept { return last_disp_; }
+  // Injects a drive fault (EMCY generic, fault reaction, zero torque).
+  void fault_drive(uint16_t emcy_code = hal::cia402::kEmcyGeneric) noexcept;
+
+ private:
+  void send(const hal::CanFrame& f, NodeKind from) noexcept;
+  void send_emcy(NodeKind from, uint16_t code) noexcept;
+  double noise(NodeKind k, double base_std, int64_t now_ns) noexcept;
+  hal::EncoderTpdo measure_encoder(const PlantSample& s, int64_t now_ns) noexcept;
+  hal::DisplacementTpdo measure_displacement(const PlantSample& s, int64_t now_ns) noexcept;
+  void measure_drive(const PlantSample& s, int64_t now_ns) noexcept;
+
+  RigNodesConfig cfg_;
+  hal::CanBus& bus_;
+  hal::Codec codec_;
+  std::array<hal::NmtNode, kNodeCount> nmt_;
+  hal::cia402::Drive drive_;
+  FaultState faults_{};
+  NodeStats stats_{};
+  std::array<int64_t, kNodeCount> next_heartbeat_ns_{};
+  int64_t last_rpdo_ns_ = 0;
+  int64_t last_master_heartbeat_ns_ = -1;
+  bool master_heartbeat_lost_ = false;
+  std::array<PlantSample, kMaxDelayPeriods + 1> history_{};
+  int history_count_ = 0;
+  int history_head_ = 0;
+  hal::EncoderTpdo last_enc_{};
+  hal::DisplacementTpdo last_disp_{};
+  hal::DriveTpdo1 last_tpdo1_{};
+  hal::DriveTpdo2 last_tpdo2_{};
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> normal_{0.0, 1.0};
+  std::uniform_real_distribution<double> uniform_{0.0, 1.0};
+};
+
+// Quantises an angle to a sensor of counts_per_rev, expressed in protocol counts (2^20/rev).
+int32_t quantise_angle_counts(double rad, int64_t counts_per_rev) noexcept;
+// Quantises a rate the same way (protocol counts/s, in steps of 2^20/counts_per_rev).
+int32_t quantise_rate_counts(double rad_per_s, int64_t counts_per_rev) noexcept;
+// Quantises a displacement to resolution_m, in protocol nm.
+int32_t quantise_displacement_nm(double m, double resolution_m) noexcept;
+
+// Checks a config; returns an error text naming the field, or empty.
+std::string_view validate(const RigNodesConfig& c) noexcept;
+
+}  // namespace rigdrive::plant::nodes

@@ -1,0 +1,251 @@
+#include "rigdrive/plant/nodes/faults.hpp"
+
+#include <linux/can/error.h>
+
+#include <charconv>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+#include <vector>
+
+namespace rigdrive::plant::nodes {
+
+namespace {
+
+std::vector<std::string_view> words(std::string_view s) {
+  std::vector<std::string_view> w;
+  std::size_t i = 0;
+  while (i < s.size()) {
+    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\r' || s[i] == '\n')) ++i;
+    std::size_t j = i;
+    while (j < s.size() && !(s[j] == ' ' || s[j] == '\t' || s[j] == '\r' || s[j] == '\n')) ++j;
+    if (j > i) w.push_back(s.substr(i, j - i));
+    i = j;
+  }
+  return w;
+}
+
+std::optional<std::string> number(std::string_view w, std::string_view what, double& out) {
+  const auto* end = w.data() + w.size();
+  auto [p, ec] = std::from_chars(w.data(), end, out);
+  if (w.empty() || ec != std::errc() || p != end || !std::isfinite(out)) {
+    return std::string(what) + ": not a finite number: '" + std::string(w) + "'";
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> node_of(std::string_view w, bool allow_all, int& out) {
+  if (w == "drive")
+    out = 0;
+  else if (w == "encoder")
+    out = 1;
+  else if (w == "displacement")
+    out = 2;
+  else if (allow_all && w == "all")
+    out = -1;
+  else {
+    return "unknown node '" + std::string(w) + "' (drive, encoder, displacement" +
+           (allow_all ? ", all)" : ")");
+  }
+  return std::nullopt;
+}
+
+const char* kUsage =
+    "commands: heartbeat NODE off|on; freeze NODE; unfreeze NODE; noise NODE STD SECONDS; "
+    "drop FRACTION; error-frame passive|busoff|restarted|active; disturbance NM | disturbance "
+    "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; status";
+
+}  // namespace
+
+std::optional<std::string> parse_fault_command(std::string_view text, FaultCommand& out) {
+  using K = FaultCommand::Kind;
+  const auto w = words(text);
+  if (w.empty()) return std::string("empty fault command; ") + kUsage;
+  FaultCommand c;
+  auto need = [&](std::size_t n) -> std::optional<std::string> {
+    if (w.size() != n) {
+      return "'" + std::string(w[0]) + "' takes " + std::to_string(n - 1) + " argument(s), got " +
+             std::to_string(w.size() - 1) + "; " + kUsage;
+    }
+    return std::nullopt;
+  };
+  if (w[0] == "heartbeat") {
+    if (auto e = need(3)) return e;
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    if (w[2] == "off")
+      c.kind = K::heartbeat_off;
+    else if (w[2] == "on")
+      c.kind = K::heartbeat_on;
+    else
+      return "heartbeat: expected off or on, got '" + std::string(w[2]) + "'";
+  } else if (w[0] == "freeze" || w[0] == "unfreeze") {
+    if (auto e = need(2)) return e;
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    c.kind = w[0] == "freeze" ? K::freeze : K::unfreeze;
+  } else if (w[0] == "noise") {
+    if (auto e = need(4)) return e;
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    if (auto e = number(w[2], "noise STD", c.a)) return e;
+    if (auto e = number(w[3], "noise SECONDS", c.b)) return e;
+    if (c.a < 0 || c.b < 0) return std::string("noise: STD and SECONDS must be >= 0");
+    c.kind = K::noise;
+  } else if (w[0] == "drop") {
+    if (auto e = need(2)) return e;
+    if (auto e = number(w[1], "drop FRACTION", c.a)) return e;
+    if (c.a < 0 || c.a > 1) return std::string("drop: FRACTION must be in 0..1");
+    c.kind = K::drop;
+  } else if (w[0] == "error-frame") {
+    if (auto e = need(2)) return e;
+    if (w[1] == "passive")
+      c.error_state = hal::BusState::error_passive;
+    else if (w[1] == "busoff")
+      c.error_state = hal::BusState::bus_off;
+    else if (w[1] == "restarted")
+      c.error_state = hal::BusState::restarted;
+    else if (w[1] == "active")
+      c.error_state = hal::BusState::error_active;
+    else
+      return "error-frame: expected passive, busoff, restarted or active, got '" +
+             std::string(w[1]) + "'";
+    c.kind = K::error_frame;
+  } else if (w[0] == "disturbance") {
+    if (w.size() == 2 && w[1] == "off") {
+      c.kind = K::disturbance_off;
+    } else if (w.size() == 4 && w[1] == "sine") {
+      if (auto e = number(w[2], "disturbance sine AMP_NM", c.a)) return e;
+      if (auto e = number(w[3], "disturbance sine FREQ_HZ", c.b)) return e;
+      if (c.b < 0) return std::string("disturbance sine: FREQ_HZ must be >= 0");
+      c.kind = K::disturbance_sine;
+    } else if (w.size() == 2) {
+      if (auto e = number(w[1], "disturbance NM", c.a)) return e;
+      c.kind = K::disturbance_constant;
+    } else {
+      return std::string("disturbance: expected NM, 'sine AMP_NM FREQ_HZ' or 'off'");
+    }
+    if (std::abs(c.a) > 1.0) return std::string("disturbance: |torque| must be <= 1 N*m");
+  } else if (w[0] == "drive-fault") {
+    if (auto e = need(1)) return e;
+    c.kind = K::drive_fault;
+  } else if (w[0] == "status") {
+    if (auto e = need(1)) return e;
+    c.kind = K::status;
+  } else {
+    return "unknown fault command '" + std::string(w[0]) + "'; " + kUsage;
+  }
+  out = c;
+  return std::nullopt;
+}
+
+std::optional<std::string> parse_timed_fault(std::string_view text, TimedFault& out) {
+  const auto colon = text.find(':');
+  if (colon == std::string_view::npos) {
+    return "--fault '" + std::string(text) + "': expected T:COMMAND (e.g. 0.5:freeze encoder)";
+  }
+  TimedFault t;
+  if (auto e = number(text.substr(0, colon), "--fault time", t.at_s)) return e;
+  if (t.at_s < 0) return std::string("--fault time must be >= 0");
+  if (auto e = parse_fault_command(text.substr(colon + 1), t.command)) return "--fault: " + *e;
+  if (t.command.kind == FaultCommand::Kind::status) {
+    return std::string("--fault: 'status' is only for the control socket");
+  }
+  out = t;
+  return std::nullopt;
+}
+
+double Disturbance::torque_at(double t_s) const noexcept {
+  return constant_nm +
+         sine_amplitude_nm * std::sin(2.0 * std::numbers::pi * sine_frequency_hz * t_s);
+}
+
+hal::CanFrame error_frame_for(hal::BusState state) noexcept {
+  hal::CanFrame f;
+  f.flags = hal::kFrameError;
+  f.dlc = 8;
+  switch (state) {
+    case hal::BusState::error_passive:
+      f.id = CAN_ERR_CRTL;
+      f.data[1] = CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE;
+      break;
+    case hal::BusState::bus_off:
+      f.id = CAN_ERR_BUSOFF;
+      break;
+    case hal::BusState::restarted:
+      f.id = CAN_ERR_RESTARTED;
+      break;
+    case hal::BusState::error_active:
+      f.id = CAN_ERR_CRTL;
+      f.data[1] = CAN_ERR_CRTL_ACTIVE;
+      break;
+  }
+  return f;
+}
+
+std::string apply_fault(const FaultCommand& c, RigNodes& nodes, Disturbance& d, hal::CanBus& bus,
+                        int64_t now_ns, double t_s) {
+  using K = FaultCommand::Kind;
+  FaultState& f = nodes.faults();
+  auto each = [&](auto fn) {
+    for (int i = 0; i < kNodeCount; ++i) {
+      if (c.node < 0 || c.node == i) fn(i);
+    }
+  };
+  switch (c.kind) {
+    case K::heartbeat_off:
+      each([&](int i) { f.heartbeat_stopped[i] = true; });
+      break;
+    case K::heartbeat_on:
+      each([&](int i) { f.heartbeat_stopped[i] = false; });
+      break;
+    case K::freeze:
+      each([&](int i) { f.frozen[i] = true; });
+      break;
+    case K::unfreeze:
+      each([&](int i) { f.frozen[i] = false; });
+      break;
+    case K::noise:
+      each([&](int i) {
+        f.noise_burst_std[i] = c.a;
+        f.noise_burst_until_ns[i] = now_ns + static_cast<int64_t>(c.b * 1e9);
+      });
+      break;
+    case K::drop:
+      f.drop_fraction = c.a;
+      break;
+    case K::error_frame:
+      if (bus.send(error_frame_for(c.error_state)) != hal::SendResult::ok) {
+        return "error: could not send the error frame (bus refused it)";
+      }
+      break;
+    case K::disturbance_constant:
+      d.constant_nm = c.a;
+      d.sine_amplitude_nm = 0;
+      break;
+    case K::disturbance_sine:
+      d.constant_nm = 0;
+      d.sine_amplitude_nm = c.a;
+      d.sine_frequency_hz = c.b;
+      break;
+    case K::disturbance_off:
+      d = Disturbance{};
+      break;
+    case K::drive_fault:
+      nodes.fault_drive();
+      break;
+    case K::status: {
+      std::ostringstream s;
+      s << "t=" << t_s << " drive=" << hal::cia402::to_string(nodes.drive().state())
+        << " torque_nm=" << nodes.applied_torque_nm();
+      for (int i = 0; i < kNodeCount; ++i) {
+        s << ' ' << to_string(static_cast<NodeKind>(i)) << '='
+          << hal::to_string(nodes.nmt(static_cast<NodeKind>(i)).state())
+          << (f.heartbeat_stopped[i] ? ",hb-off" : "") << (f.frozen[i] ? ",frozen" : "");
+      }
+      s << " drop=" << f.drop_fraction << " disturbance_nm=" << d.torque_at(t_s)
+        << " syncs=" << nodes.stats().syncs << " tpdos=" << nodes.stats().tpdos_sent;
+      return s.str();
+    }
+  }
+  return "ok";
+}
+
+}  // namespace rigdrive::plant::nodes

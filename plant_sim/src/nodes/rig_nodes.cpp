@@ -1,0 +1,272 @@
+#include "rigdrive/plant/nodes/rig_nodes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <variant>
+
+namespace rigdrive::plant::nodes {
+
+namespace hal = rigdrive::hal;
+namespace cia402 = rigdrive::hal::cia402;
+namespace scaling = rigdrive::hal::scaling;
+
+PlantSample sample_from_state(double rho_m, double theta_rad, double phi_rad, double alpha_rad,
+                              double theta_dot_rad_s, double alpha_dot_rad_s) noexcept {
+  // The rotor centre sits at radius rho in direction theta + phi (paper Fig. 3, eq. 2).
+  const double whirl = theta_rad + phi_rad;
+  return PlantSample{theta_rad,       theta_dot_rad_s,         alpha_rad,
+                     alpha_dot_rad_s, rho_m * std::cos(whirl), rho_m * std::sin(whirl)};
+}
+
+std::string_view to_string(NodeKind k) noexcept {
+  switch (k) {
+    case NodeKind::drive:
+      return "drive";
+    case NodeKind::encoder:
+      return "encoder";
+    case NodeKind::displacement:
+      return "displacement";
+  }
+  return "unknown";
+}
+
+int32_t quantise_angle_counts(double rad, int64_t counts_per_rev) noexcept {
+  const double step_rad = 2.0 * std::numbers::pi / static_cast<double>(counts_per_rev);
+  return scaling::rad_to_counts(std::nearbyint(rad / step_rad) * step_rad);
+}
+
+int32_t quantise_rate_counts(double rad_per_s, int64_t counts_per_rev) noexcept {
+  const int64_t step = scaling::kCountsPerRev / counts_per_rev;  // protocol counts per sensor count
+  const double sensor =
+      std::nearbyint(rad_per_s / (scaling::kRadPerCount * static_cast<double>(step)));
+  const double limit = static_cast<double>(scaling::kMaxVelocityCountsPerS / step);
+  return static_cast<int32_t>(std::clamp(std::isnan(sensor) ? 0.0 : sensor, -limit, limit) *
+                              static_cast<double>(step));
+}
+
+int32_t quantise_displacement_nm(double m, double resolution_m) noexcept {
+  return scaling::metres_to_nm(std::nearbyint(m / resolution_m) * resolution_m);
+}
+
+std::string_view validate(const RigNodesConfig& c) noexcept {
+  if (!hal::valid(c.ids)) return "node ids must be distinct and in 1..127";
+  const int64_t cpr = c.sensors.encoder_counts_per_rev;
+  if (cpr < 1 || cpr > scaling::kCountsPerRev || scaling::kCountsPerRev % cpr != 0) {
+    return "encoder_counts_per_rev must be a power of two in 1..1048576";
+  }
+  const double res = c.sensors.displacement_resolution_m;
+  if (!std::isfinite(res) || res < 1e-9 || res > 1e-3) {
+    return "displacement_resolution_m must be in 1e-9..1e-3 m";
+  }
+  for (double n :
+       {c.sensors.angle_noise_rad, c.sensors.rate_noise_rad_s, c.sensors.displacement_noise_m}) {
+    if (!std::isfinite(n) || n < 0) return "sensor noise must be finite and >= 0";
+  }
+  if (c.sensors.delay_periods < 0 || c.sensors.delay_periods > kMaxDelayPeriods) {
+    return "delay_periods must be in 0..64";
+  }
+  if (c.heartbeat_period_ns < 0 || c.rpdo_timeout_ns < 0 || c.master_heartbeat_timeout_ns < 0) {
+    return "heartbeat / timeout periods must be >= 0";
+  }
+  return {};
+}
+
+RigNodes::RigNodes(const RigNodesConfig& config, hal::CanBus& bus)
+    : cfg_(config),
+      bus_(bus),
+      codec_(config.ids),
+      nmt_{hal::NmtNode(config.ids.drive), hal::NmtNode(config.ids.encoder),
+           hal::NmtNode(config.ids.displacement)},
+      drive_(cia402::Drive::Config{config.rpdo_timeout_ns, scaling::kMaxTorquePermille}),
+      rng_(config.seed) {}
+
+void RigNodes::send(const hal::CanFrame& f, NodeKind from) noexcept {
+  (void)from;
+  if (faults_.drop_fraction > 0.0 && uniform_(rng_) < faults_.drop_fraction) {
+    ++stats_.frames_dropped_by_fault;
+    return;
+  }
+  if (bus_.send(f) != hal::SendResult::ok) ++stats_.send_failures;
+}
+
+void RigNodes::send_emcy(NodeKind from, uint16_t code) noexcept {
+  hal::EmcyMessage m;
+  m.node = nmt_[static_cast<int>(from)].id();
+  m.error_code = code;
+  // Error register 0x1001: bit 0 generic, bit 4 communication (CiA 301).
+  m.error_register = code == cia402::kEmcyErrorReset ? 0x00
+                     : (code & 0xF000) == 0x8000     ? 0x11
+                                                     : 0x01;
+  send(hal::encode(m), from);
+  ++stats_.emcy_sent;
+}
+
+void RigNodes::power_on(int64_t now_ns) noexcept {
+  for (int i = 0; i < kNodeCount; ++i) {
+    nmt_[i].boot();
+    send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), hal::NmtState::boot_up}),
+         static_cast<NodeKind>(i));
+    next_heartbeat_ns_[i] = now_ns + cfg_.heartbeat_period_ns;
+  }
+  drive_.power_on();
+}
+
+RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) noexcept {
+  hal::Message msg;
+  if (codec_.decode(frame, msg) != hal::DecodeError::ok) {
+    ++stats_.rejected_frames;
+    return Event::rejected;
+  }
+  if (const auto* nmt = std::get_if<hal::NmtMessage>(&msg)) {
+    bool any = false;
+    for (int i = 0; i < kNodeCount; ++i) {
+      const auto e = nmt_[i].on_command(nmt->command, nmt->target);
+      any = any || e.applies;
+      if (e.send_boot_up) {
+        if (static_cast<NodeKind>(i) == NodeKind::drive) {
+          drive_ = cia402::Drive(
+              cia402::Drive::Config{cfg_.rpdo_timeout_ns, scaling::kMaxTorquePermille});
+          drive_.power_on();
+        }
+        send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), hal::NmtState::boot_up}),
+             static_cast<NodeKind>(i));
+      }
+    }
+    if (any) ++stats_.nmt_commands;
+    return Event::nmt;
+  }
+  if (std::holds_alternative<hal::SyncMessage>(msg)) {
+    ++stats_.syncs;
+    return Event::sync;
+  }
+  if (const auto* r = std::get_if<hal::DriveRpdo>(&msg)) {
+    if (!nmt_[0].pdo_allowed()) return Event::none;  // PDOs only in operational
+    drive_.on_rpdo(r->controlword, r->target_torque_permille, now_ns);
+    last_rpdo_ns_ = now_ns;
+    ++stats_.rpdos;
+    return Event::rpdo;
+  }
+  if (const auto* hb = std::get_if<hal::HeartbeatMessage>(&msg)) {
+    if (hb->node == cfg_.ids.master) {
+      last_master_heartbeat_ns_ = now_ns;
+      master_heartbeat_lost_ = false;
+    }
+  }
+  return Event::none;
+}
+
+double RigNodes::noise(NodeKind k, double base_std, int64_t now_ns) noexcept {
+  double s = base_std;
+  const int i = static_cast<int>(k);
+  if (now_ns < faults_.noise_burst_until_ns[i]) s = std::hypot(s, faults_.noise_burst_std[i]);
+  return s > 0.0 ? s * normal_(rng_) : 0.0;
+}
+
+hal::EncoderTpdo RigNodes::measure_encoder(const PlantSample& s, int64_t now_ns) noexcept {
+  const auto& c = cfg_.sensors;
+  return hal::EncoderTpdo{
+      quantise_angle_counts(s.theta_rad + noise(NodeKind::encoder, c.angle_noise_rad, now_ns),
+                            c.encoder_counts_per_rev),
+      quantise_rate_counts(
+          s.theta_dot_rad_s + (c.rate_noise_rad_s > 0 ? c.rate_noise_rad_s * normal_(rng_) : 0.0),
+          c.encoder_counts_per_rev)};
+}
+
+hal::DisplacementTpdo RigNodes::measure_displacement(const PlantSample& s,
+                                                     int64_t now_ns) noexcept {
+  const auto& c = cfg_.sensors;
+  const double nx = noise(NodeKind::displacement, c.displacement_noise_m, now_ns);
+  const double ny = noise(NodeKind::displacement, c.displacement_noise_m, now_ns);
+  return hal::DisplacementTpdo{quantise_displacement_nm(s.x_m + nx, c.displacement_resolution_m),
+                               quantise_displacement_nm(s.y_m + ny, c.displacement_resolution_m)};
+}
+
+void RigNodes::measure_drive(const PlantSample& s, int64_t now_ns) noexcept {
+  const auto& c = cfg_.sensors;
+  last_tpdo1_.position_counts = quantise_angle_counts(
+      s.alpha_rad + noise(NodeKind::drive, c.angle_noise_rad, now_ns), c.encoder_counts_per_rev);
+  last_tpdo2_.velocity_counts_per_s = quantise_rate_counts(
+      s.alpha_dot_rad_s + (c.rate_noise_rad_s > 0 ? c.rate_noise_rad_s * normal_(rng_) : 0.0),
+      c.encoder_counts_per_rev);
+}
+
+void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
+  // Measurement delay: keep the last delay_periods + 1 samples.
+  const int cap = kMaxDelayPeriods + 1;
+  history_head_ = (history_head_ + 1) % cap;
+  history_[history_head_] = truth;
+  history_count_ = std::min(history_count_ + 1, cap);
+  const int age = std::min(cfg_.sensors.delay_periods, history_count_ - 1);
+  const PlantSample& s = history_[(history_head_ - age + cap) % cap];
+
+  if (nmt_[0].pdo_allowed()) {
+    if (!faults_.frozen[0]) measure_drive(s, now_ns);
+    last_tpdo1_.statusword = drive_.statusword();
+    last_tpdo2_.torque_permille = drive_.torque_permille();
+    send(hal::encode(last_tpdo1_, cfg_.ids), NodeKind::drive);
+    send(hal::encode(last_tpdo2_, cfg_.ids), NodeKind::drive);
+    stats_.tpdos_sent += 2;
+  }
+  if (nmt_[1].pdo_allowed()) {
+    if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
+    send(hal::encode(last_enc_, cfg_.ids), NodeKind::encoder);
+    ++stats_.tpdos_sent;
+  }
+  if (nmt_[2].pdo_allowed()) {
+    if (!faults_.frozen[2]) last_disp_ = measure_displacement(s, now_ns);
+    send(hal::encode(last_disp_, cfg_.ids), NodeKind::displacement);
+    ++stats_.tpdos_sent;
+  }
+}
+
+void RigNodes::fault_drive(uint16_t emcy_code) noexcept {
+  drive_.raise_fault(emcy_code);
+}
+
+void RigNodes::poll(int64_t now_ns) noexcept {
+  // A drive whose NMT state left operational gets no more RPDOs: its watchdog then faults it.
+  drive_.tick(now_ns);
+  if (cfg_.master_heartbeat_timeout_ns > 0 && last_master_heartbeat_ns_ >= 0 &&
+      !master_heartbeat_lost_ &&
+      now_ns - last_master_heartbeat_ns_ > cfg_.master_heartbeat_timeout_ns) {
+    master_heartbeat_lost_ = true;  // heartbeat consumer: master gone
+    drive_.raise_fault(cia402::kEmcyHeartbeat);
+  }
+  if (auto e = drive_.take_emcy()) {
+    if (nmt_[0].emcy_allowed()) send_emcy(NodeKind::drive, *e);
+  }
+  if (cfg_.heartbeat_period_ns <= 0) return;
+  for (int i = 0; i < kNodeCount; ++i) {
+    if (now_ns < next_heartbeat_ns_[i]) continue;
+    if (!faults_.heartbeat_stopped[i] && nmt_[i].heartbeat_allowed()) {
+      send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), nmt_[i].state()}),
+           static_cast<NodeKind>(i));
+    }
+    next_heartbeat_ns_[i] += cfg_.heartbeat_period_ns;
+    if (next_heartbeat_ns_[i] <= now_ns) next_heartbeat_ns_[i] = now_ns + cfg_.heartbeat_period_ns;
+  }
+}
+
+int64_t RigNodes::next_poll_ns() const noexcept {
+  int64_t t = INT64_MAX;
+  if (cfg_.heartbeat_period_ns > 0) {
+    for (int64_t h : next_heartbeat_ns_) t = std::min(t, h);
+  }
+  if (cfg_.rpdo_timeout_ns > 0 && drive_.state() == cia402::State::operation_enabled) {
+    t = std::min(t, last_rpdo_ns_ + cfg_.rpdo_timeout_ns + 1);
+  }
+  if (drive_.state() == cia402::State::fault_reaction_active) t = 0;  // finish it now
+  if (cfg_.master_heartbeat_timeout_ns > 0 && last_master_heartbeat_ns_ >= 0 &&
+      !master_heartbeat_lost_) {
+    t = std::min(t, last_master_heartbeat_ns_ + cfg_.master_heartbeat_timeout_ns + 1);
+  }
+  return t;
+}
+
+double RigNodes::applied_torque_nm() const noexcept {
+  if (!nmt_[0].pdo_allowed()) return 0.0;
+  return scaling::permille_to_torque_nm(drive_.torque_permille());
+}
+
+}  // namespace rigdrive::plant::nodes
