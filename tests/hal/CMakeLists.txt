@@ -13,3 +13,9 @@ rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketc
 rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp LIBS rigdrive_hal
   LABELS vcan TIMEOUT 120)
 target_compile_definitions(test_hal_vcan PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
+
+# The simulator's bus nodes (plant_sim/src/nodes) over FakeBus, and `rigdrive-sim run` bad input.
+rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_plant_nodes
+  TIMEOUT 60)
+rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
+  TIMEOUT 60)

@@ -1,0 +1,107 @@
+// `rigdrive-sim run` bad input: every mistake gives exit code 2 and a message naming it.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "commands.hpp"
+#include "run_config.hpp"
+
+namespace rigdrive::plant::app {
+namespace {
+
+struct Result {
+  int rc;
+  std::string err;
+};
+
+Result run(std::vector<std::string> args) {
+  std::ostringstream out, err;
+  const int rc = run_command(Args(args), out, err);
+  return {rc, err.str()};
+}
+
+std::string write_temp(const std::string& name, const std::string& text) {
+  const std::string path = testing::TempDir() + name;
+  std::ofstream(path) << text;
+  return path;
+}
+
+TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{}, "no CAN interface"},
+      {{"--bus"}, "--bus needs a value"},
+      {{"--bus", "vcan0", "--frobnicate"}, "unknown argument '--frobnicate'"},
+      {{"--bus", "vcan0", "--period-us", "abc"}, "--period-us: not an integer"},
+      {{"--bus", "vcan0", "--period-us", "10"}, "outside 50..1000000"},
+      {{"--bus", "vcan0", "--duration", "-1"}, "--duration: must be > 0"},
+      {{"--bus", "vcan0", "--fault", "1:explode"}, "unknown fault command 'explode'"},
+      {{"--bus", "vcan0", "--set", "mu=-1"}, "--set"},
+      {{"--bus", "vcan0", "--lockstep=yes"}, "takes no value"},
+      {{"--bus", "vcan0", "--config", "/nonexistent/sim.json"},
+       "cannot read '/nonexistent/sim.json'"},
+      {{"--bus", "nosuchcan3"}, "nosuchcan3"},
+  };
+  for (const auto& [args, expect] : cases) {
+    const Result r = run(args);
+    EXPECT_EQ(r.rc, 2) << expect;
+    EXPECT_NE(r.err.find(expect), std::string::npos) << "wanted '" << expect << "' in: " << r.err;
+  }
+}
+
+TEST(SimRunCli, BadConfigFilesNameTheKey) {
+  const std::pair<std::string, std::string> cases[] = {
+      {"{", "not valid JSON"},
+      {"[]", "top level must be an object"},
+      {R"({"speed": 3})", "unknown key 'speed'"},
+      {R"({"bus": {"drive_node": 200}})", "bus.drive_node: 200 is outside 1..127"},
+      {R"({"bus": {"drive_node": 32}})", "distinct"},
+      {R"({"bus": {"interface": 5}})", "bus.interface: expected a string"},
+      {R"({"sensors": {"encoder_counts_per_rev": 1000}})", "power of two"},
+      {R"({"sensors": {"displacement_noise_m": "lots"}})", "sensors.displacement_noise_m"},
+      {R"({"plant": {"x0": [1, 2]}})", "plant.x0: expected 8 numbers"},
+      {R"({"plant": {"params": {"warp": 9}}})", "warp"},
+      {R"({"faults": ["zz"]})", "expected T:COMMAND"},
+      {R"({"period_us": 1.5})", "period_us: expected an integer"},
+  };
+  int i = 0;
+  for (const auto& [text, expect] : cases) {
+    const std::string path = write_temp("sim_cfg_" + std::to_string(i++) + ".json", text);
+    const Result r = run({"--bus", "vcan0", "--config", path});
+    EXPECT_EQ(r.rc, 2) << text;
+    EXPECT_NE(r.err.find(expect), std::string::npos) << "wanted '" << expect << "' in: " << r.err;
+  }
+}
+
+TEST(SimRunCli, ConfigThenCommandLineOverrides) {
+  const std::string path = write_temp("sim_ok.json", R"({
+    "bus": {"interface": "can7", "drive_node": 17},
+    "period_us": 2000, "heartbeat_ms": 50,
+    "sensors": {"encoder_counts_per_rev": 4096, "delay_periods": 2},
+    "plant": {"params": {"mu": 0.2}, "disturbance_nm": 0.001},
+    "faults": ["0.5:freeze encoder"]})");
+  RunConfig c;
+  const std::vector<std::string> args = {"--config", path, "--bus", "vcan1", "--period-us", "500"};
+  ASSERT_FALSE(parse_run_args(Args(args), c).has_value());
+  EXPECT_EQ(c.interface, "vcan1");
+  EXPECT_EQ(c.period_ns, 500'000);
+  EXPECT_EQ(c.nodes.ids.drive, 17);
+  EXPECT_EQ(c.nodes.heartbeat_period_ns, 50'000'000);
+  EXPECT_EQ(c.nodes.sensors.encoder_counts_per_rev, 4096);
+  EXPECT_EQ(c.nodes.sensors.delay_periods, 2);
+  EXPECT_DOUBLE_EQ(c.params.mu, 0.2);
+  EXPECT_DOUBLE_EQ(c.initial_disturbance_nm, 0.001);
+  ASSERT_EQ(c.faults.size(), 1u);
+  EXPECT_DOUBLE_EQ(c.faults[0].at_s, 0.5);
+}
+
+TEST(SimRunCli, HelpExitsZero) {
+  std::ostringstream out, err;
+  const std::vector<std::string> args = {"--help"};
+  EXPECT_EQ(run_command(Args(args), out, err), 0);
+  EXPECT_NE(out.str().find("--lockstep"), std::string::npos);
+  EXPECT_NE(out.str().find("error-frame"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace rigdrive::plant::app
