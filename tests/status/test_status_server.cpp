@@ -255,6 +255,33 @@ TEST_F(TwoClientsTest, ClientBeyondTheLimitGetsAnErrorAndIsClosed) {
   EXPECT_TRUE(a.call({{"id", 2}, {"method", "status"}}));
 }
 
+// --- idle connections ----------------------------------------------------------------------
+
+class IdleTest : public ServerFixture {
+ protected:
+  void configure(StatusServerOptions& opt) override { opt.idle_timeout_ms = 300; }
+};
+
+TEST_F(IdleTest, SilentClientIsClosedSubscriberIsNot) {
+  RawClient silent(path_);
+  RawClient sub(path_);
+  ASSERT_TRUE(sub.call({{"id", 1}, {"method", "subscribe"}, {"params", {{"rate_hz", 10}}}}));
+  EXPECT_TRUE(silent.wait_eof(10000)) << "idle client never closed";
+  // The subscriber outlives the idle timeout and keeps receiving pushes.
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  auto r = sub.call({{"id", 2}, {"method", "status"}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ((*r)["id"], 2);
+  EXPECT_GE((*r)["result"]["n"].get<int>(), 3);
+}
+
+TEST(LookupGroupId, KnownAndUnknownGroups) {
+  std::string err;
+  EXPECT_EQ(lookup_group_id("root", &err), gid_t{0});
+  EXPECT_FALSE(lookup_group_id("no-such-group-rigdrive", &err));
+  EXPECT_NE(err.find("no-such-group-rigdrive"), std::string::npos) << err;
+}
+
 // --- authorisation ------------------------------------------------------------------------
 
 constexpr gid_t kControlGid = 54321;

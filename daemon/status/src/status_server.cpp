@@ -1,4 +1,5 @@
 #include <fcntl.h>
+#include <grp.h>
 #include <poll.h>
 #include <spdlog/spdlog.h>
 #include <sys/eventfd.h>
@@ -27,6 +28,7 @@ using Clock = std::chrono::steady_clock;
 
 constexpr std::size_t kReadChunk = 16 * 1024;
 constexpr int kMaxAcceptsPerPoll = 64;
+constexpr std::chrono::milliseconds kClosingGrace{1000};
 
 std::string errno_text(int err) {
   return std::strerror(err);
@@ -78,6 +80,7 @@ struct Client {
   bool closing = false;  // stop reading, flush what is queued, then close
   bool dead = false;
   std::optional<Subscription> sub;
+  Clock::time_point last_input;
 
   std::size_t pending() const { return out.size() - out_off; }
 };
@@ -304,6 +307,7 @@ struct StatusServer::Impl {
                     " bytes; closing connection");
     c.in.clear();
     c.closing = true;
+    c.last_input = Clock::now();  // starts the closing grace
   }
 
   // Splits complete lines off the input; the unterminated tail stays for the next read.
@@ -330,6 +334,7 @@ struct StatusServer::Impl {
     for (int round = 0; round < 4 && !c.dead && !c.closing; ++round) {
       ssize_t n = ::recv(c.fd, buf, sizeof(buf), MSG_DONTWAIT);
       if (n > 0) {
+        c.last_input = Clock::now();
         c.in.append(buf, static_cast<std::size_t>(n));
         process_input(c);
       } else if (n == 0) {
@@ -366,6 +371,7 @@ struct StatusServer::Impl {
       }
       Client c;
       c.fd = fd;
+      c.last_input = Clock::now();
       ucred cred{};
       socklen_t len = sizeof(cred);
       if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0) {
@@ -400,13 +406,35 @@ struct StatusServer::Impl {
     }
   }
 
+  // When an idle client is closed; a closing one gets a short grace to read its error line.
+  std::optional<Clock::time_point> idle_deadline(const Client& c) const {
+    if (c.dead) return std::nullopt;
+    if (c.closing) return c.last_input + kClosingGrace;
+    if (opt.idle_timeout_ms <= 0 || c.sub) return std::nullopt;
+    return c.last_input + std::chrono::milliseconds(opt.idle_timeout_ms);
+  }
+
+  void close_idle() {
+    const Clock::time_point now = Clock::now();
+    for (Client& c : clients) {
+      auto deadline = idle_deadline(c);
+      if (deadline && now >= *deadline) {
+        ++counters.closed_idle;
+        c.dead = true;
+      }
+    }
+  }
+
   int effective_timeout(int timeout_ms) const {
     const Clock::time_point now = Clock::now();
-    for (const Client& c : clients) {
-      if (!c.sub || c.dead || c.closing) continue;
-      auto wait = std::chrono::ceil<std::chrono::milliseconds>(c.sub->next - now).count();
+    auto consider = [&](Clock::time_point when) {
+      auto wait = std::chrono::ceil<std::chrono::milliseconds>(when - now).count();
       int w = static_cast<int>(std::clamp<long long>(wait, 0, 60000));
       if (timeout_ms < 0 || w < timeout_ms) timeout_ms = w;
+    };
+    for (const Client& c : clients) {
+      if (auto deadline = idle_deadline(c)) consider(*deadline);
+      if (c.sub && !c.dead && !c.closing) consider(c.sub->next);
     }
     return timeout_ms;
   }
@@ -448,10 +476,27 @@ struct StatusServer::Impl {
     }
     if (pfds[1].revents & POLLIN) accept_clients();
     push_subscriptions();
+    close_idle();
     for (Client& c : clients) flush(c);
     reap();
   }
 };
+
+std::optional<gid_t> lookup_group_id(const std::string& name, std::string* error) {
+  std::vector<char> buf(16384);
+  group gr{};
+  group* found = nullptr;
+  int rc = ::getgrnam_r(name.c_str(), &gr, buf.data(), buf.size(), &found);
+  while (rc == ERANGE && buf.size() < (1u << 20)) {
+    buf.resize(buf.size() * 2);
+    rc = ::getgrnam_r(name.c_str(), &gr, buf.data(), buf.size(), &found);
+  }
+  if (rc == 0 && found) return found->gr_gid;
+  if (error) {
+    *error = "group '" + name + "' " + (rc == 0 ? std::string("does not exist") : errno_text(rc));
+  }
+  return std::nullopt;
+}
 
 StatusServer::StatusServer(StatusServerOptions options)
     : impl_(std::make_unique<Impl>(std::move(options))) {}

@@ -45,7 +45,14 @@ struct StatusServerOptions {
   std::size_t max_line_bytes = 64 * 1024;    // a request line longer than this closes the client
   std::size_t max_queue_bytes = 256 * 1024;  // unsent output per client; beyond it → dropped
   RateLimits subscribe_rate;                 // bounds for subscribe's rate_hz
+  // A client that neither subscribed nor sent anything for this long is closed, so idle
+  // connections cannot hold every slot. 0 disables.
+  int idle_timeout_ms = 60 * 1000;
 };
+
+// The gid of a group name (e.g. status.control_group from the config), or nullopt with
+// *error naming the group when it does not exist.
+std::optional<gid_t> lookup_group_id(const std::string& name, std::string* error);
 
 // What a command handler returns: a JSON result, or an error code + message for the client.
 class CommandResult {
@@ -80,7 +87,8 @@ struct StatusServerCounters {
   std::uint64_t dropped_oversize = 0;  // line longer than max_line_bytes
   std::uint64_t requests = 0;
   std::uint64_t error_replies = 0;
-  std::uint64_t denied = 0;  // control methods refused for lack of authorisation
+  std::uint64_t denied = 0;       // control methods refused for lack of authorisation
+  std::uint64_t closed_idle = 0;  // closed after idle_timeout_ms without traffic
 };
 
 class StatusServer {
@@ -112,6 +120,7 @@ class StatusServer {
   // Thread-safe: makes a waiting poll_once() return early.
   void wake();
 
+  // Not synchronised: call from the server's own thread (e.g. inside the status provider).
   std::size_t client_count() const;
   StatusServerCounters counters() const;
   const std::string& socket_path() const;
