@@ -5,9 +5,7 @@
 # /tmp/x` yields units whose ExecStart exists (checked by the systemd_units_verify test).
 include(GNUInstallDirs)
 
-if(TARGET rigdrived)
-  install(TARGETS rigdrived RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
-endif()
+# rigdrived installs itself (daemon/core: sbin); the simulator has no rule of its own.
 if(TARGET rigdrive-sim)
   install(TARGETS rigdrive-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()

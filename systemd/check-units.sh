@@ -25,10 +25,19 @@ case "$mode" in
   verify)
     build=$2
     tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+    # Staged like a package build: DESTDIR catches every file, even absolute destinations, so
+    # the test never writes to the host's /etc or /usr. The symlink makes the units' ExecStart
+    # (which names the prefix, without DESTDIR) resolve to the staged binaries.
     prefix="$tmp/usr"
-    if ! cmake --install "$build" --prefix "$prefix" >"$tmp/install.log" 2>&1; then
-      cat "$tmp/install.log"; echo "FAIL: cmake --install into $prefix"; exit 1
+    stage="$tmp/stage"
+    if ! DESTDIR="$stage" cmake --install "$build" --prefix "$prefix" >"$tmp/install.log" 2>&1; then
+      cat "$tmp/install.log"
+      if grep -q 'file INSTALL cannot find' "$tmp/install.log"; then
+        echo "SKIP: the build is incomplete (build all targets first)"; exit 77
+      fi
+      echo "FAIL: cmake --install into $prefix"; exit 1
     fi
+    ln -s "$stage$prefix" "$prefix"
     for bin in sbin/rigdrived bin/rigdrive-sim bin/rigdrive; do
       if [ ! -x "$prefix/$bin" ]; then
         echo "SKIP: $prefix/$bin was not installed (target not in this build yet)"; exit 77
@@ -51,7 +60,8 @@ case "$mode" in
       || { echo "FAIL: vcan0 .netdev/.network missing or wrong"; fail=1; }
     [ -f "$prefix/lib/sysusers.d/rigdrive.conf" ] || { echo "FAIL: sysusers.d/rigdrive.conf"; fail=1; }
     if [ -f "$(dirname "$0")/../config/rigdrive.json" ]; then
-      [ -f "$prefix/etc/rigdrive/rigdrive.json" ] || { echo "FAIL: example config not installed"; fail=1; }
+      [ -f "$prefix/etc/rigdrive/rigdrive.json" ] || [ -f "$stage/etc/rigdrive/rigdrive.json" ] \
+        || { echo "FAIL: example config not installed"; fail=1; }
     fi
     exit $fail ;;
   *)

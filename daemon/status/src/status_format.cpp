@@ -12,9 +12,9 @@ namespace {
 using nlohmann::json;
 
 // Shown first, in this order, when present at the top level: what an operator looks for.
-constexpr std::array<std::string_view, 14> kPreferred{
-    "state", "fault", "fault_cause",  "armed",        "uptime_s", "x",   "x_r",
-    "e",     "u",     "theta_f_norm", "theta_g_norm", "timing",   "bus", "nodes"};
+constexpr std::array<std::string_view, 15> kPreferred{
+    "state", "fault", "fault_cause",  "armed",        "uptime_s", "x",   "x_r",  "e",
+    "u",     "u_nm",  "theta_f_norm", "theta_g_norm", "timing",   "bus", "nodes"};
 
 int rank(const std::string& key) {
   auto it = std::find(kPreferred.begin(), kPreferred.end(), key);
