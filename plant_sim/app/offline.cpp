@@ -184,7 +184,13 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   for (const auto& m : summary) out << m.name << ' ' << m.value << '\n';
   if (!cfg.metrics_json_path.empty()) {
     nlohmann::json j;
-    for (const auto& m : summary) j[m.name] = m.value;
+    for (const auto& m : summary) {
+      if (m.is_count) {
+        j[m.name] = static_cast<long long>(m.value);
+      } else {
+        j[m.name] = m.value;
+      }
+    }
     j["ok"] = r.status.ok;
     if (!r.status.ok) j["error"] = r.status.message;
     j["substeps"] = plant.stats().substeps;

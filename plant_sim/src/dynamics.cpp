@@ -1,6 +1,5 @@
 #include "rigdrive/plant/dynamics.hpp"
 
-#include <Eigen/Cholesky>
 #include <cmath>
 
 namespace rigdrive::plant {
@@ -24,6 +23,26 @@ Mat4 mass_matrix(const Params& p, const Vec4& q) {
        -c * sb,  c * rho * cb,     c * rho * cb, p.I2_kgm2 + p.m_b_kg * p.e_m * p.e_m;
   // clang-format on
   return m;
+}
+
+Vec4 solve_mass(const Params& p, const Vec4& q, const Vec4& f) {
+  const double mt = p.total_mass_kg();
+  const double c = p.m_b_kg * p.e_m;
+  const double rho = q[kRho];
+  const double b = beta_rad(q);
+  const double a_rho_alpha = -c * std::sin(b);       // M(rho, alpha)
+  const double b_psi_alpha = c * rho * std::cos(b);  // M(theta|phi, alpha)
+  const double k = mt * rho * rho;
+  // Rows theta - phi give I1 theta_ddot = f_theta - f_phi. Rows rho, phi, alpha in
+  // (rho_ddot, psi_ddot, alpha_ddot): Mt rho_dd + a al_dd = f_rho; k psi_dd + b al_dd = f_phi;
+  // a rho_dd + b psi_dd + J al_dd = f_alpha, with a^2/Mt + b^2/k = c^2/Mt.
+  const double j_eff = p.I2_kgm2 + p.m_b_kg * p.e_m * p.e_m - c * c / mt;
+  const double alpha_dd =
+      (f[kAlpha] - a_rho_alpha * f[kRho] / mt - b_psi_alpha * f[kPhi] / k) / j_eff;
+  const double rho_dd = (f[kRho] - a_rho_alpha * alpha_dd) / mt;
+  const double psi_dd = (f[kPhi] - b_psi_alpha * alpha_dd) / k;
+  const double theta_dd = (f[kTheta] - f[kPhi]) / p.I1_kgm2;
+  return {rho_dd, theta_dd, psi_dd - theta_dd, alpha_dd};
 }
 
 Vec4 velocity_terms(const Params& p, const Vec4& q, const Vec4& qd) {
@@ -106,9 +125,8 @@ Vec4 free_forces(const Params& p, const Vec4& q, const Vec4& qd, double motor_to
 
 double stick_force_n(const Params& p, const Vec4& q, const Vec4& qd, const Vec4& f) {
   const Vec4 j = slip_jacobian(p, q);
-  const auto ldlt = mass_matrix(p, q).ldlt();
-  const Vec4 minv_f = ldlt.solve(f);
-  const Vec4 minv_j = ldlt.solve(j);
+  const Vec4 minv_f = solve_mass(p, q, f);
+  const Vec4 minv_j = solve_mass(p, q, j);
   const double jdot_qd = qd[kRho] * (qd[kTheta] + qd[kPhi]);  // d/dt(J) q_dot
   return (j.dot(minv_f) + jdot_qd) / j.dot(minv_j);
 }
@@ -132,7 +150,58 @@ Vec4 accelerations(const Params& p, const Vec4& q, const Vec4& qd, double motor_
                    const Vec4& disturbance, double tangential_force_n) {
   const Vec4 f = free_forces(p, q, qd, motor_torque_nm, disturbance) +
                  friction_forces(p, q, tangential_force_n);
-  return mass_matrix(p, q).ldlt().solve(f);
+  return solve_mass(p, q, f);
+}
+
+StageTerms stage_terms(const Params& p, const Vec4& q, const Vec4& qd, double motor_torque_nm,
+                       const Vec4& disturbance, bool contact) {
+  const double mt = p.total_mass_kg();
+  const double c = p.m_b_kg * p.e_m;
+  const double rho = q[kRho];
+  const double phi = q[kPhi];
+  const double b = beta_rad(q);
+  const double sb = std::sin(b);
+  const double cb = std::cos(b);
+  const double rhod = qd[kRho];
+  const double psid = qd[kTheta] + qd[kPhi];
+  const double ad = qd[kAlpha];
+  const double tw = q[kAlpha] - q[kTheta];
+  const double twd = ad - qd[kTheta];
+  StageTerms t;
+  // Rayleigh damping (radial, whirl, torsion)
+  const double whirl = -p.damping_t_ns_per_m * rho * rho * psid;
+  const double tor = p.damping_tor_nms_per_rad * twd;
+  t.q_damp = Vec4(-p.damping_r_ns_per_m * rhod, whirl + tor, whirl, -tor);
+  // velocity terms h
+  const double h_rho = -mt * rho * psid * psid - c * ad * ad * cb;
+  const double h_orb = 2.0 * mt * rho * rhod * psid - c * rho * ad * ad * sb;
+  const double h_al = c * (2.0 * rhod * psid * cb + rho * psid * psid * sb);
+  // potential gradient
+  const double contact_n = contact ? p.K_p_n_per_m * (rho - p.clearance_m()) : 0.0;
+  const double g_rho =
+      p.K_r_n_per_m * (rho - p.rho0_m) + p.K_t_n_per_m * rho * phi * phi + contact_n;
+  const double g_th = -p.K_tor_nm_per_rad * tw;
+  const double g_ph = p.K_t_n_per_m * rho * rho * phi;
+  t.f = t.q_damp + disturbance;
+  t.f[kRho] -= h_rho + g_rho;
+  t.f[kTheta] -= h_orb + g_th;
+  t.f[kPhi] -= h_orb + g_ph;
+  t.f[kAlpha] += motor_torque_nm - h_al + g_th;  // dV/dalpha = -dV/dtheta
+  // closed-form M^-1 (see solve_mass)
+  const double a_ra = -c * sb;
+  const double b_pa = c * rho * cb;
+  const double k = mt * rho * rho;
+  const double inv_j_eff = 1.0 / (p.I2_kgm2 + p.m_b_kg * p.e_m * p.e_m - c * c / mt);
+  const auto solve = [&](const Vec4& f) {
+    const double al = (f[kAlpha] - a_ra * f[kRho] / mt - b_pa * f[kPhi] / k) * inv_j_eff;
+    const double th = (f[kTheta] - f[kPhi]) / p.I1_kgm2;
+    return Vec4((f[kRho] - a_ra * al) / mt, th, (f[kPhi] - b_pa * al) / k - th, al);
+  };
+  t.minv_f = solve(t.f);
+  t.j = Vec4(0.0, rho, rho, p.rotor_radius_m());
+  t.minv_j = solve(t.j);
+  t.jdot_qd_m_s2 = rhod * psid;
+  return t;
 }
 
 }  // namespace rigdrive::plant

@@ -42,7 +42,7 @@ std::vector<Metric> RunMetrics::summary() const {
           {"rms_rho_m", rms_rho_m()},
           {"max_rho_m", max_rho_m()},
           {"contact_fraction", contact_fraction()},
-          {"impacts", static_cast<double>(impacts())},
+          {"impacts", static_cast<double>(impacts()), true},
           {"energy_balance_rel", energy_balance_rel()},
           {"sim_seconds", sim_seconds()},
           {"wall_seconds", wall_seconds()}};

@@ -1,6 +1,5 @@
 #include "rigdrive/plant/plant.hpp"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -33,31 +32,20 @@ double contact_normal_extended(const Params& p, double rho, bool contact) {
 Eval rhs(const Params& p, const Aug& y, double u_nm, const Vec4& dist, const StageMode& mode) {
   const Vec4 q = y.head<4>();
   const Vec4 qd = y.segment<4>(4);
-  const Vec4 q_damp = damping_forces(p, q, qd);
-  Vec4 grad = potential_gradient(p, q);
-  grad[kRho] += contact_normal_extended(p, q[kRho], mode.contact) - normal_force_n(p, q[kRho]);
-  Vec4 f = q_damp + dist - velocity_terms(p, q, qd) - grad;
-  f[kAlpha] += u_nm;
-  const auto ldlt = mass_matrix(p, q).ldlt();
-  const Vec4 minv_f = ldlt.solve(f);
-  const Vec4 j = slip_jacobian(p, q);
+  const StageTerms st = stage_terms(p, q, qd, u_nm, dist, mode.contact);
   double f_t = 0.0;
-  Vec4 minv_j = Vec4::Zero();
-  if (mode.contact && mode.friction != ContactMode::kFree) {
-    minv_j = ldlt.solve(j);
-    if (mode.friction == ContactMode::kStick) {
-      f_t = (j.dot(minv_f) + qd[kRho] * (qd[kTheta] + qd[kPhi])) / j.dot(minv_j);
-    } else {
-      f_t = mode.slip_sign * p.mu * contact_normal_extended(p, q[kRho], true);
-    }
+  if (mode.contact && mode.friction == ContactMode::kStick) {
+    f_t = (st.j.dot(st.minv_f) + st.jdot_qd_m_s2) / st.j.dot(st.minv_j);
+  } else if (mode.contact && mode.friction == ContactMode::kSlip) {
+    f_t = mode.slip_sign * p.mu * contact_normal_extended(p, q[kRho], true);
   }
   Eval e;
   e.f_t_n = f_t;
   e.dy.head<4>() = qd;
-  e.dy.segment<4>(4) = minv_f - f_t * minv_j;
+  e.dy.segment<4>(4) = st.minv_f - f_t * st.minv_j;
   e.dy[8] = u_nm * qd[kAlpha];
-  e.dy[9] = -f_t * j.dot(qd);
-  e.dy[10] = q_damp.dot(qd);
+  e.dy[9] = -f_t * st.j.dot(qd);
+  e.dy[10] = st.q_damp.dot(qd);
   e.dy[11] = dist.dot(qd);
   return e;
 }
@@ -79,6 +67,27 @@ std::string fmt_error(const char* what, double t_s, double rho_m) {
   char buf[256];
   std::snprintf(buf, sizeof buf, "%s at t=%.9g s (rho=%.3g m)", what, t_s, rho_m);
   return buf;
+}
+
+// Sub-step bound at state x: angle advance (orbit, spin, beta), relative radial change, and
+// steps per radian of the contact oscillation while in contact.
+double step_bound_s(const Params& p, const IntegratorOptions& o, const State& x, bool contact) {
+  const double rho = x[kRho];
+  const double rhod = x[4 + kRho];
+  const double thd = x[4 + kTheta];
+  const double phd = x[4 + kPhi];
+  const double ald = x[4 + kAlpha];
+  const double psid = thd + phd;
+  const double rate =
+      std::max({std::abs(thd), std::abs(phd), std::abs(ald), std::abs(psid), std::abs(ald - psid)});
+  double h = o.max_substep_s;
+  if (rate * h > o.max_angle_rad) h = o.max_angle_rad / rate;
+  if (std::abs(rhod) * h > o.max_rho_fraction * rho) h = o.max_rho_fraction * rho / std::abs(rhod);
+  if (contact) {
+    const double omega_c = std::sqrt(p.K_p_n_per_m / p.total_mass_kg());
+    h = std::min(h, 1.0 / (o.contact_steps_per_rad * omega_c));
+  }
+  return h;
 }
 
 }  // namespace
@@ -113,35 +122,13 @@ ContactInfo Plant::contact() const {
   return c;
 }
 
-double Plant::substep_bound_s(bool in_contact) const {
-  const double rho = x_[kRho];
-  const double rhod = x_[4 + kRho];
-  const double thd = x_[4 + kTheta];
-  const double phd = x_[4 + kPhi];
-  const double ald = x_[4 + kAlpha];
-  const double psid = thd + phd;
-  const double rate =
-      std::max({std::abs(thd), std::abs(phd), std::abs(ald), std::abs(psid), std::abs(ald - psid)});
-  double h = options_.max_substep_s;
-  if (rate * h > options_.max_angle_rad) h = options_.max_angle_rad / rate;
-  if (std::abs(rhod) * h > options_.max_rho_fraction * rho) {
-    h = options_.max_rho_fraction * rho / std::abs(rhod);
-  }
-  if (in_contact) {
-    const double omega_c = std::sqrt(params_.K_p_n_per_m / params_.total_mass_kg());
-    h = std::min(h, 1.0 / (options_.contact_steps_per_rad * omega_c));
-  }
-  return h;
-}
-
 // Tangential impulse P that brings V_rel to zero (|P| <= max_impulse): dq_dot = -M^-1 J' P.
 // It removes kinetic energy (-V_rel^2 / (2 J M^-1 J') at full size); booked as friction work.
 void Plant::apply_stick_impulse(double max_impulse_ns) {
   const Vec4 q = positions(x_);
   Vec4 qd = velocities(x_);
-  const auto ldlt = mass_matrix(params_, q).ldlt();
   const Vec4 j = slip_jacobian(params_, q);
-  const Vec4 minv_j = ldlt.solve(j);
+  const Vec4 minv_j = solve_mass(params_, q, j);
   const double v_rel = j.dot(qd);
   double impulse = v_rel / j.dot(minv_j);
   impulse = std::clamp(impulse, -max_impulse_ns, max_impulse_ns);
@@ -188,7 +175,7 @@ Status Plant::advance(double dt_s, double motor_torque_nm) {
       mode.slip_sign = dec.tangential_force_n >= 0.0 ? 1.0 : -1.0;
     }
     mode_ = mode.friction;
-    const double h_bound = substep_bound_s(contact);
+    const double h_bound = step_bound_s(p, options_, x_, contact);
     if (h_bound < options_.min_substep_s) {
       return Status::error(fmt_error(
           "sub-step underflow (orbit through the axis: the polar model is singular at rho=0)", t_s_,
@@ -201,6 +188,7 @@ Status Plant::advance(double dt_s, double motor_torque_nm) {
     y.head<8>() = x_;
     y.tail<4>().setZero();
     Aug y1;
+    int retries = 0;
     for (;;) {
       if (h < options_.min_substep_s) {
         return Status::error(fmt_error(
@@ -209,7 +197,14 @@ Status Plant::advance(double dt_s, double motor_torque_nm) {
             t_s_, x_[kRho]));
       }
       y1 = rk4(p, y, h, motor_torque_nm, disturbance_, mode);
-      if (finite(y1) && y1[kRho] > 0.0) break;
+      if (finite(y1) && y1[kRho] > 0.0) {
+        // The bounds hold at the end too (rates grow fast towards the axis), else retry.
+        const double h_end = step_bound_s(p, options_, y1.head<8>(), contact);
+        if (h <= 1.5 * h_end || ++retries > 4) break;
+        ++stats_.rejected;
+        h = h_end;
+        continue;
+      }
       ++stats_.rejected;
       h *= 0.25;
     }

@@ -35,6 +35,11 @@ enum Coord : int { kRho = 0, kTheta = 1, kPhi = 2, kAlpha = 3 };
 // Mass matrix M(q): symmetric, positive definite for rho > 0 (det M is proportional to rho^2).
 [[nodiscard]] Mat4 mass_matrix(const Params& p, const Vec4& q);
 
+// M(q)^-1 f in closed form (docs/model.md): theta_ddot = (f_theta - f_phi) / I1, then the
+// (rho, psi = theta + phi, alpha) block by elimination; the only singular factor is
+// 1 / ((m + m_b) rho^2). Requires rho > 0.
+[[nodiscard]] Vec4 solve_mass(const Params& p, const Vec4& q, const Vec4& f);
+
 // Velocity terms h(q, q_dot) = M_dot q_dot - dT/dq (centrifugal, Coriolis, unbalance).
 [[nodiscard]] Vec4 velocity_terms(const Params& p, const Vec4& q, const Vec4& qd);
 
@@ -90,5 +95,20 @@ struct FrictionDecision {
 [[nodiscard]] Vec4 accelerations(const Params& p, const Vec4& q, const Vec4& qd,
                                  double motor_torque_nm, const Vec4& disturbance,
                                  double tangential_force_n);
+
+// Everything one integrator stage needs, evaluated with a single sin/cos of beta (the hot path;
+// tested against the functions above). `contact` is lambda held fixed by the caller; the
+// contact spring is then K_p (rho - delta) on both sides of rho = delta (smooth extension,
+// so a sub-step that ends on a located switch keeps RK4's order).
+struct StageTerms {
+  Vec4 f;                     // Q_applied - h - dV/dq (friction excluded)
+  Vec4 minv_f;                // M^-1 f
+  Vec4 minv_j;                // M^-1 J'
+  Vec4 j;                     // J = dV_rel/dq_dot
+  Vec4 q_damp;                // damping part of Q_applied
+  double jdot_qd_m_s2 = 0.0;  // dJ/dt q_dot
+};
+[[nodiscard]] StageTerms stage_terms(const Params& p, const Vec4& q, const Vec4& qd,
+                                     double motor_torque_nm, const Vec4& disturbance, bool contact);
 
 }  // namespace rigdrive::plant

@@ -12,6 +12,7 @@ namespace rigdrive::plant {
 struct Metric {
   std::string name;  // e.g. "rms_rho_m" (unit in the name)
   double value = 0.0;
+  bool is_count = false;  // an integer count (written as an integer in JSON)
 };
 
 class RunMetrics {

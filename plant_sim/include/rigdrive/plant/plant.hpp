@@ -13,8 +13,8 @@ namespace rigdrive::plant {
 
 struct IntegratorOptions {
   double max_substep_s = 1e-3;        // upper bound of one RK4 sub-step
-  double max_angle_rad = 0.05;        // max advance of any angle (theta, phi, alpha, psi, beta)
-  double max_rho_fraction = 0.05;     // max |rho_dot| h / rho: follows orbits close to the axis
+  double max_angle_rad = 0.015;       // max advance of any angle (theta, phi, alpha, psi, beta)
+  double max_rho_fraction = 0.015;    // max |rho_dot| h / rho: follows orbits close to the axis
   double contact_steps_per_rad = 20;  // in contact: h <= 1 / (this * sqrt(K_p / (m + m_b)))
   double min_substep_s = 1e-12;       // below this the step is declared singular (error)
   double event_tol_m = 1e-10;         // contact switch located to |rho - delta| <= this
@@ -85,7 +85,6 @@ class Plant {
 
  private:
   struct Mode;
-  [[nodiscard]] double substep_bound_s(bool in_contact) const;
   void apply_stick_impulse(double max_impulse_ns);
 
   Params params_;

@@ -1,0 +1,130 @@
+// rigdrive-sim offline: argument errors give a message naming the problem, usage, exit 2;
+// a good run prints every metric and writes the CSV with the exact header; parameters by name.
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "rigdrive/plant/params.hpp"
+#include "rigdrive/plant/runner.hpp"
+
+namespace rp = rigdrive::plant;
+
+namespace {
+struct Outcome {
+  int code;
+  std::string out;
+  std::string err;
+};
+Outcome offline(std::vector<std::string> args) {
+  std::ostringstream out;
+  std::ostringstream err;
+  const int code = rp::app::offline_command(args, out, err);
+  return {code, out.str(), err.str()};
+}
+std::string temp_path(const char* name) {
+  return (::testing::TempDir() + "/") + name;
+}
+}  // namespace
+
+TEST(PlantCli, BadArgumentsExitTwoWithMessageAndUsage) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--bogus"}, "--bogus"},
+      {{"--duration"}, "--duration"},
+      {{"--duration", "abc"}, "--duration"},
+      {{"--duration", "-1"}, "--duration"},
+      {{"--duration", "nan"}, "--duration"},
+      {{"--torque", "1e-2x"}, "--torque"},
+      {{"--dt-control", "0"}, "--dt-control"},
+      {{"--duration", "0.001", "--dt-control", "0.01"}, "--dt-control"},
+      {{"--set", "K_q=1"}, "K_q"},
+      {{"--set", "K_p"}, "NAME=VALUE"},
+      {{"--set", "m=-1"}, "m"},
+      {{"--set", "D=0.1"}, "D"},
+      {{"--set", "mu=abc"}, "mu"},
+      {{"--x0", "1,2,3"}, "8"},
+      {{"--x0", "0.01,0,0,0,0,0,0,0,0"}, "8"},
+      {{"--x0", "0,0,0,0,0,0,0,0"}, "rho"},
+      {{"--x0", "0.01,0,0,x,0,0,0,0"}, "--x0"},
+  };
+  for (const auto& [args, needle] : cases) {
+    const Outcome o = offline(args);
+    EXPECT_EQ(o.code, 2) << args.front();
+    EXPECT_NE(o.err.find(needle), std::string::npos) << o.err;
+    EXPECT_NE(o.err.find("usage:"), std::string::npos) << o.err;
+  }
+}
+
+TEST(PlantCli, UnknownParameterListsValidNames) {
+  rp::Params p;
+  const auto err = rp::set_param(p, "Kp", 1.0);
+  ASSERT_TRUE(err.has_value());
+  for (auto n : rp::param_names()) EXPECT_NE(err->find(std::string(n)), std::string::npos) << n;
+}
+
+TEST(PlantCli, SetParamChangesOnlyValidValues) {
+  rp::Params p;
+  EXPECT_FALSE(rp::set_param(p, "K_p", 1e5).has_value());
+  EXPECT_EQ(p.K_p_n_per_m, 1e5);
+  EXPECT_FALSE(rp::set_param_assignment(p, "e=0.01").has_value());
+  EXPECT_EQ(p.e_m, 0.01);
+  EXPECT_FALSE(rp::set_param(p, "damping", 0.2).has_value());
+  EXPECT_EQ(p.damping_r_ns_per_m, 0.2);
+  EXPECT_EQ(p.damping_tor_nms_per_rad, 0.2);
+  EXPECT_TRUE(rp::set_param(p, "d", 0.5).has_value());  // d >= D rejected, p unchanged
+  EXPECT_EQ(p.d_m, 0.152);
+  for (auto n : rp::param_names()) {
+    if (n == "damping") continue;
+    EXPECT_TRUE(rp::get_param(p, n).has_value()) << n;
+  }
+}
+
+TEST(PlantCli, RunPrintsMetricsAndWritesCsvAndJson) {
+  const std::string csv = temp_path("plant_cli_run.csv");
+  const std::string json = temp_path("plant_cli_run.json");
+  const Outcome o = offline({"--duration", "0.05", "--dt-control=0.001", "--csv", csv,
+                             "--metrics-json", json, "--set", "mu=0.2"});
+  ASSERT_EQ(o.code, 0) << o.err;
+  for (const char* m : {"rms_radial_dev_m", "rms_rho_m", "max_rho_m", "contact_fraction", "impacts",
+                        "energy_balance_rel", "sim_seconds", "wall_seconds"}) {
+    EXPECT_NE(o.out.find(m), std::string::npos) << m;
+  }
+  std::ifstream in(csv);
+  std::string header;
+  std::getline(in, header);
+  EXPECT_EQ(header,
+            "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,contact,F_normal,F_t");
+  EXPECT_EQ(header, std::string(rp::csv_header()));
+  int rows = 0;
+  std::string line;
+  while (std::getline(in, line)) {
+    ++rows;
+    int commas = 0;
+    for (char c : line) commas += c == ',';
+    EXPECT_EQ(commas, 12) << line;
+  }
+  EXPECT_EQ(rows, 50);  // one per control period
+  std::ifstream jin(json);
+  std::stringstream js;
+  js << jin.rdbuf();
+  EXPECT_NE(js.str().find("\"energy_balance_rel\""), std::string::npos);
+  std::remove(csv.c_str());
+  std::remove(json.c_str());
+}
+
+TEST(PlantCli, UnwritableOutputIsAnError) {
+  const Outcome o = offline({"--duration", "0.01", "--csv", "/nonexistent-dir/x.csv"});
+  EXPECT_EQ(o.code, 2);
+  EXPECT_NE(o.err.find("/nonexistent-dir/x.csv"), std::string::npos);
+}
+
+TEST(PlantCli, SingularRunFailsWithExitOne) {
+  const Outcome o = offline({"--duration", "1", "--torque", "0"});
+  EXPECT_EQ(o.code, 1);
+  EXPECT_NE(o.err.find("singular"), std::string::npos) << o.err;
+}
