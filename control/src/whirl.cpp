@@ -34,10 +34,10 @@ std::optional<std::string> validate_whirl(const ControllerSettings& s) {
 
 namespace {
 
-// Inner speed law + damping torque. The inner law runs without its own slew limit; the sum is
-// limited once (torque, then slew). The inner law is shown the state minus the predicted effect
-// of the damping's torque on the drive (angles and speeds of stator and rotor), so it neither
-// fights the damping nor learns it as a disturbance (docs/whirl-damping.md).
+// Inner speed law + damping torque, the sum limited in torque and slew rate. The inner law is shown
+// the state minus the predicted effect of the damping's torque on the drive (angles and speeds of
+// stator and rotor), so it neither fights the damping nor learns it as a disturbance
+// (docs/whirl-damping.md).
 class WhirlDamped final : public Controller {
  public:
   WhirlDamped(std::unique_ptr<Controller> inner, const ControllerSettings& s, std::string name)
@@ -141,9 +141,9 @@ std::unique_ptr<Controller> make_whirl_controller(std::string_view inner_name,
     if (error) *error = *err;
     return nullptr;
   }
-  ControllerSettings inner_s = s;
-  inner_s.slew_limit_nm_per_s = 0.0;  // the slew limit applies once, to the sum
-  auto inner = make_controller(inner_name, inner_s, error);
+  // The inner law keeps its own limits (so gain 0 reproduces it exactly); the sum is limited
+  // again, so the applied torque respects both limits.
+  auto inner = make_controller(inner_name, s, error);
   if (!inner) return nullptr;
   return std::make_unique<WhirlDamped>(std::move(inner), s,
                                        std::string(inner_name) + std::string("-whirl"));

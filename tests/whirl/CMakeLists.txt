@@ -1,0 +1,7 @@
+# Whirl damping (issue 6): tests and the study tool behind docs/whirl-damping.md.
+rigdrive_add_gtest(NAME test_whirl SOURCES test_whirl.cpp LIBS rigdrive::control rigdrive::plant
+  TIMEOUT 120)
+
+add_executable(whirl_study whirl_study.cpp)
+target_link_libraries(whirl_study PRIVATE rigdrive::control rigdrive::plant
+  nlohmann_json::nlohmann_json rigdrive_flags)
