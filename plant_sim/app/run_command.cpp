@@ -83,7 +83,11 @@ class Simulator {
             << hal::describe_can_errno(bus_.last_error()) << '\n';
         return 1;
       }
-      if (!cfg_.lockstep && !advance_to(static_cast<double>(now - start) * 1e-9, err)) return 1;
+      // Real time: the plant clock starts at the first SYNC (the rig waits for its master).
+      if (!cfg_.lockstep && synced_ &&
+          !advance_to(static_cast<double>(now - sync0_ns_) * 1e-9, err)) {
+        return 1;
+      }
       if (r == hal::ReceiveResult::frame) {
         const auto ev = nodes_.on_frame(frame, now);
         if (ev == nodes::RigNodes::Event::sync && !on_sync(now, err)) return 1;
@@ -140,6 +144,8 @@ class Simulator {
       }
       synced_ = true;
     } else {
+      if (!synced_) sync0_ns_ = now;
+      synced_ = true;
       flush_row();
     }
     while (next_fault_ < faults_.size() && faults_[next_fault_].at_s <= plant_.time_s() + 1e-12) {
@@ -176,6 +182,7 @@ class Simulator {
   std::vector<nodes::TimedFault> faults_;
   std::size_t next_fault_ = 0;
   bool synced_ = false;
+  int64_t sync0_ns_ = 0;
   bool stop_ = false;
   bool has_pending_ = false;
   Sample pending_;

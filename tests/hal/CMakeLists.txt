@@ -19,3 +19,7 @@ rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
   TIMEOUT 60)
+rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_vcan_sim.cpp LIBS rigdrive_hal
+  LABELS vcan TIMEOUT 240)
+target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
+add_dependencies(test_sim_vcan rigdrive-sim)
