@@ -89,12 +89,13 @@ std::optional<Eigen::MatrixXd> solve_lyapunov(const Eigen::MatrixXd& a, const Ei
 
 std::optional<Eigen::MatrixXd> solve_care(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b,
                                           const Eigen::MatrixXd& q, const Eigen::MatrixXd& w,
-                                          int max_iter, double tol) {
+                                          const Eigen::MatrixXd& k0, int max_iter, double tol) {
   // Newton-Kleinman: with K_i = W B^T X_i, solve (A - B K_i)^T X + X (A - B K_i) + Q + K_i^T W^-1
   // K_i = 0.
   const Eigen::Index n = a.rows();
   const Eigen::MatrixXd winv = w.inverse();
-  Eigen::MatrixXd kgain = Eigen::MatrixXd::Zero(b.cols(), n);  // A is assumed Hurwitz
+  Eigen::MatrixXd kgain = Eigen::MatrixXd::Zero(b.cols(), n);
+  if (k0.rows() == b.cols() && k0.cols() == n) kgain = k0;
   Eigen::MatrixXd x_prev = Eigen::MatrixXd::Zero(n, n);
   for (int it = 0; it < max_iter; ++it) {
     const Eigen::MatrixXd ak = a - b * kgain;

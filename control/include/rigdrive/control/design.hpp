@@ -27,12 +27,13 @@ using Mat4x8 = Eigen::Matrix<double, 4, 8>;
 [[nodiscard]] double riccati_margin(const Mat8& p, const Mat8& a, const ControllerSettings& s);
 
 // Solves A^T X + X A + Q - X B W B^T X = 0 for the stabilising X (W symmetric positive
-// definite), by Newton-Kleinman from a stabilising start (A itself must be Hurwitz). Returns
-// nullopt if it does not converge. Dynamic sizes: any n, m.
+// definite), by Newton-Kleinman from a stabilising start gain k0 (m x n; empty = 0, then A
+// itself must be Hurwitz). Returns nullopt if it does not converge. Dynamic sizes: any n, m.
 [[nodiscard]] std::optional<Eigen::MatrixXd> solve_care(const Eigen::MatrixXd& a,
                                                         const Eigen::MatrixXd& b,
                                                         const Eigen::MatrixXd& q,
                                                         const Eigen::MatrixXd& w,
+                                                        const Eigen::MatrixXd& k0 = {},
                                                         int max_iter = 100, double tol = 1e-12);
 // Solves A^T X + X A + Q = 0 (Kronecker form; small n only).
 [[nodiscard]] std::optional<Eigen::MatrixXd> solve_lyapunov(const Eigen::MatrixXd& a,

@@ -1,0 +1,7 @@
+# Tests of the control library (fast: the whole area runs in seconds).
+rigdrive_add_gtest(NAME test_control_fuzzy SOURCES test_fuzzy_basis.cpp LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_design SOURCES test_design.cpp LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_controller SOURCES test_controller.cpp LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_adaptive_law SOURCES test_adaptive_law.cpp
+  LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_no_alloc SOURCES test_no_alloc.cpp LIBS rigdrive::control)
