@@ -122,6 +122,7 @@ def main():
     fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for c in CONTROLLERS:
         t, rho, ew = [], [], []
+        show_rho = c in ("none", "pid", "pid-whirl")  # the rho panel is unreadable with all five
         with open(os.path.join(tmp, c + ".csv")) as f:
             next(f)
             for line in f:
@@ -130,10 +131,12 @@ def main():
                 rho.append(1e3 * float(v[1]))
                 ew.append(1e3 * float(v[7]))
         ax[0].plot(t, ew, label=c, lw=0.9)
-        ax[1].plot(t, rho, label=c, lw=0.6)
+        if show_rho:
+            ax[1].plot(t, rho, label=c, lw=0.6)
     ax[0].set(ylabel="whirl energy E_w [mJ]", yscale="log")
     ax[1].set(xlabel="t [s]", ylabel="ρ [mm]")
     ax[1].axhline(19.5, color="k", ls="--", lw=0.8)
+    ax[1].legend(ncol=3)
     ax[0].legend(ncol=5)
     for x in ax:
         x.grid(True, alpha=0.3)
@@ -168,6 +171,20 @@ def main():
             c, div, 1e3 * m("rms_rho_m"), 1e3 * w("rms_rho_m"), m("impacts"), w("impacts"),
             m("rms_speed_err_alpha"), w("rms_speed_err_alpha"), w("max_abs_u"),
             sum(goal_met(r) for r in runs)))
+
+    # 6. Daemon-like state estimate (docs: estimator.hpp): dirty derivative of rho and the wrapped
+    # phi at 30 Hz, probe noise, sample delay.
+    res["estimator"] = {}
+    print("\n## Daemon-like estimate of rho_dot, phi_dot (30 Hz dirty derivative, phi wrapped)\n\n" +
+          HDR.replace("controller", "estimate, controller"))
+    cases = [("true state", []), ("30 Hz", ["--est-hz", "30"]),
+             ("30 Hz, 10 µm probe noise", ["--est-hz", "30", "--probe-noise-m", "1e-5"]),
+             ("30 Hz, 2-period delay", ["--est-hz", "30", "--delay-periods", "2"])]
+    for c in ["afhinf-whirl", "pid-whirl"]:
+        for name, extra in cases:
+            j = run(a.bin, c, extra=extra)[0]
+            res["estimator"]["%s/%s" % (name, c)] = j
+            print(row("%s, %s" % (name, c), j) + (" goal met" if goal_met(j) else ""))
 
     with open(os.path.join(FIG, "whirl-results.json"), "w") as f:
         json.dump(res, f, indent=1)

@@ -3,6 +3,7 @@
 //
 //   whirl_study [--controller NAME] [--cset NAME=VALUE]... [--pset NAME=VALUE]...
 //               [--duration S] [--csv FILE] [--mc N --seed S] [--label TEXT]
+//               [--est-hz F [--probe-noise-m N] [--delay-periods D]]
 //
 // --mc N runs N plant-parameter draws, each physical parameter uniform in +-20% of nominal
 // (the controller keeps its nominal design); --csv writes t,rho,theta_dot,alpha_dot,u,E_w.
@@ -36,6 +37,55 @@ struct RunConfig {
   double duration_s = 20.0;
   double dt_s = 1e-3;
   std::string csv;
+  // Daemon-like estimate instead of the true state (0 = true state): rho_dot and phi_dot by a
+  // backward difference through a first-order low-pass at est_hz (phi wrapped to (-pi, pi]),
+  // probes x, y with Gaussian noise, the whole sample delay_periods old.
+  double est_hz = 0.0;
+  double probe_noise_m = 0.0;
+  int delay_periods = 0;
+};
+
+double wrap_pi(double a) {
+  a = std::remainder(a, 2.0 * M_PI);
+  return a <= -M_PI ? a + 2.0 * M_PI : a;
+}
+
+class DaemonLikeEstimator {
+ public:
+  DaemonLikeEstimator(double hz, double noise_m, int delay, unsigned seed)
+      : hz_(hz), noise_(noise_m), delay_(delay), rng_(seed) {}
+  State update(const State& truth, double dt) {
+    hist_.push_back(truth);
+    if (static_cast<int>(hist_.size()) > delay_ + 1) hist_.erase(hist_.begin());
+    const State& x = hist_.front();
+    std::normal_distribution<double> n(0.0, noise_);
+    const double px = x[0] * std::cos(x[1] + x[2]) + (noise_ > 0 ? n(rng_) : 0.0);
+    const double py = x[0] * std::sin(x[1] + x[2]) + (noise_ > 0 ? n(rng_) : 0.0);
+    const double rho = std::hypot(px, py);
+    const double phi = wrap_pi(std::atan2(py, px) - x[1]);
+    State e = x;
+    e[0] = rho;
+    e[2] = phi;
+    if (!first_) {
+      const double a = 1.0 - std::exp(-2.0 * M_PI * hz_ * dt);
+      rho_dot_ += a * ((rho - rho_prev_) / dt - rho_dot_);
+      phi_dot_ += a * (wrap_pi(phi - phi_prev_) / dt - phi_dot_);
+    }
+    first_ = false;
+    rho_prev_ = rho;
+    phi_prev_ = phi;
+    e[4] = rho_dot_;
+    e[6] = phi_dot_;
+    return e;
+  }
+
+ private:
+  double hz_, noise_;
+  int delay_;
+  std::mt19937 rng_;
+  std::vector<State> hist_;
+  bool first_ = true;
+  double rho_prev_ = 0, phi_prev_ = 0, rho_dot_ = 0, phi_dot_ = 0;
 };
 
 nlohmann::json run_one(const RunConfig& c) {
@@ -67,10 +117,12 @@ nlohmann::json run_one(const RunConfig& c) {
   long n_last5 = 0;
   bool ok = true;
   std::string msg;
+  DaemonLikeEstimator est(c.est_hz, c.probe_noise_m, c.delay_periods, 17);
+  const bool use_est = c.est_hz > 0.0;
   for (long k = 0; k < periods; ++k) {
     const double t = plant.time_s();
     const State x = plant.state();
-    const auto out = ctl->step(ControlInput{t, x});
+    const auto out = ctl->step(ControlInput{t, use_est ? est.update(x, c.dt_s) : x});
     const double u = out.torque_nm;
     sum_rho2 += x[0] * x[0];
     max_rho = std::max(max_rho, x[0]);
@@ -176,6 +228,12 @@ int main(int argc, char** argv) {
       c.duration_s = std::stod(val());
     } else if (a == "--csv") {
       c.csv = val();
+    } else if (a == "--est-hz") {
+      c.est_hz = std::stod(val());
+    } else if (a == "--probe-noise-m") {
+      c.probe_noise_m = std::stod(val());
+    } else if (a == "--delay-periods") {
+      c.delay_periods = std::stoi(val());
     } else if (a == "--mc") {
       mc = std::stoi(val());
     } else if (a == "--seed") {
