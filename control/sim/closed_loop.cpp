@@ -1,0 +1,92 @@
+#include "rigdrive/control/closed_loop.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace rigdrive::control::sim {
+
+void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutput& out,
+                               double dt_s) {
+  const double u = out.torque_nm;
+  max_u_ = std::max(max_u_, std::abs(u));
+  if (out.fault != Fault::none) ++faults_;
+  if (has_prev_ && dt_s > 0.0) {
+    const double du = (u - prev_u_) / dt_s;
+    sum_du2_ += du * du;
+    ++n_du_;
+  }
+  has_prev_ = true;
+  prev_u_ = u;
+  if (t_s >= settle_s_) {
+    const double eth = x(5) - out.x_r(5);
+    const double eal = x(7) - out.x_r(7);
+    sum_th_ += eth * eth;
+    sum_al_ += eal * eal;
+    ++n_late_;
+  }
+}
+
+void ClosedLoopMetrics::finish(const Controller& c) {
+  norm_f_ = c.theta_f_norm();
+  norm_g_ = c.theta_g_norm();
+}
+
+std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
+  auto rms = [](double sum, long n) {
+    return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+  };
+  return {{"rms_speed_err_theta", rms(sum_th_, n_late_)},
+          {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
+          {"max_abs_u", max_u_},
+          {"rms_du_dt", rms(sum_du2_, n_du_)},
+          {"theta_f_norm", norm_f_},
+          {"theta_g_norm", norm_g_},
+          {"fault_periods", static_cast<double>(faults_)}};
+}
+
+std::optional<std::string> OfflineControl::select(std::string_view name) {
+  const auto names = controller_names();
+  if (std::find(names.begin(), names.end(), name) == names.end()) {
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : "|") + n;
+    return "--controller: unknown controller '" + std::string(name) + "' (expected " + list + ")";
+  }
+  name_ = name;
+  return std::nullopt;
+}
+
+std::optional<std::string> OfflineControl::set(std::string_view assignment) {
+  if (auto err = apply_setting(settings_, assignment)) return "--controller-set: " + *err;
+  settings_touched_ = true;
+  return std::nullopt;
+}
+
+std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, double dt_control_s) {
+  if (!active()) {
+    if (settings_touched_) return std::string("--controller-set needs --controller");
+    return std::nullopt;
+  }
+  settings_.open_loop_torque_nm = open_loop_torque_nm;
+  settings_.period_s = dt_control_s;
+  dt_s_ = dt_control_s;
+  std::string err;
+  ctl_ = make_controller(name_, settings_, &err);
+  if (!ctl_) return "--controller " + name_ + ": " + err;
+  return std::nullopt;
+}
+
+plant::TorqueSource OfflineControl::torque_source() {
+  return [this](double t_s, const plant::State& x) {
+    const ControlOutput out = ctl_->step({t_s, x});
+    metrics_.sample(t_s, x, out, dt_s_);
+    return out.torque_nm;
+  };
+}
+
+std::vector<plant::Metric> OfflineControl::metrics() {
+  if (!ctl_) return {};
+  metrics_.finish(*ctl_);
+  return metrics_.summary();
+}
+
+}  // namespace rigdrive::control::sim
