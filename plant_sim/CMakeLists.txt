@@ -14,7 +14,7 @@ target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags
 add_library(rigdrive_sim_cli STATIC app/offline.cpp)
 target_include_directories(rigdrive_sim_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app)
 target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant PRIVATE nlohmann_json::nlohmann_json
-  rigdrive_flags)
+  rigdrive_flags rigdrive::closed_loop)
 
 add_executable(rigdrive-sim app/main.cpp)
 target_link_libraries(rigdrive-sim PRIVATE rigdrive_sim_cli rigdrive_flags)

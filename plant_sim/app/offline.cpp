@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rigdrive/control/closed_loop.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "rigdrive/plant/runner.hpp"
@@ -28,6 +29,7 @@ struct OfflineConfig {
   double torque_nm = 1.02e-2;  // Table I
   std::string csv_path;
   std::string metrics_json_path;
+  rigdrive::control::sim::OfflineControl control;  // --controller (control/sim, issue 3)
 };
 
 using Error = std::optional<std::string>;
@@ -104,6 +106,11 @@ const std::vector<Option>& options() {
          c.metrics_json_path = v;
          return std::nullopt;
        }},
+      {"--controller", "NAME",
+       "closed loop: none|pid|afhinf|afhinf-literal|... (docs/control.md); default: --torque",
+       [](OfflineConfig& c, std::string_view v) { return c.control.select(v); }},
+      {"--controller-set", "NAME=VALUE", "controller setting (repeatable; docs/control.md)",
+       [](OfflineConfig& c, std::string_view v) { return c.control.set(v); }},
   };
   return kOptions;
 }
@@ -135,7 +142,7 @@ Error parse(Args args, OfflineConfig& cfg) {
   if (cfg.run.dt_control_s > cfg.run.duration_s) {
     return std::string("--dt-control must not exceed --duration");
   }
-  return std::nullopt;
+  return cfg.control.build(cfg.torque_nm, cfg.run.dt_control_s);
 }
 
 }  // namespace
@@ -177,9 +184,12 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   Plant plant(cfg.params, cfg.x0);
   SampleSink sink;
   if (csv.is_open()) sink = [&csv](const Sample& s) { write_csv_row(csv, s); };
-  const RunResult r = run_offline(plant, cfg.run, constant_torque(cfg.torque_nm), sink);
+  const RunResult r = run_offline(
+      plant, cfg.run,
+      cfg.control.active() ? cfg.control.torque_source() : constant_torque(cfg.torque_nm), sink);
 
-  const auto summary = r.metrics.summary();
+  auto summary = r.metrics.summary();
+  for (auto& m : cfg.control.metrics()) summary.push_back(std::move(m));
   out << std::setprecision(6);
   for (const auto& m : summary) out << m.name << ' ' << m.value << '\n';
   if (!cfg.metrics_json_path.empty()) {
