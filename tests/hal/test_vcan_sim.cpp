@@ -6,11 +6,14 @@
 #include <gtest/gtest.h>
 #include <sched.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 
@@ -235,6 +238,80 @@ void run_session(bool lockstep, int period_us, int cycles) {
   // Physics sanity on the recorded truth: the motor torque spun the rotor up (alpha_dot > 0).
   EXPECT_GT(rows.back().alpha_dot, 0.0);
   if (testing::Test::HasFailure()) std::cerr << "simulator log (" << tag << "):\n" << slurp(log);
+}
+
+// Talks to the simulator's --control socket: one command line, one reply line.
+std::string control(const std::string& path, const std::string& line) {
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
+  std::string reply;
+  for (int i = 0; i < 100; ++i) {  // the socket appears once the simulator is up
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
+      const std::string msg = line + "\n";
+      if (::write(fd, msg.data(), msg.size()) != static_cast<ssize_t>(msg.size())) break;
+      char c;
+      while (::read(fd, &c, 1) == 1 && c != '\n') reply += c;
+      break;
+    }
+    usleep(50'000);
+  }
+  ::close(fd);
+  return reply;
+}
+
+// Run-time faults over the control socket, a command-line fault, and malformed frames on the bus.
+TEST(VcanSim, FaultsFromCommandLineAndControlSocketMalformedFramesIgnored) {
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(std::max(0, sched_getcpu()), &one);
+  sched_setaffinity(0, sizeof one, &one);
+  const std::string tmp = testing::TempDir();
+  const std::string sock = tmp + "sim_control.sock";
+  const std::string log = tmp + "sim_faults.log";
+  uint32_t ids[16];
+  auto bus = test::open_vcan(std::vector<uint32_t>(ids, ids + master_receive_ids(kIds, ids)));
+  ASSERT_TRUE(bus);
+  SimProcess sim({"run", "--bus", test::vcan_interface(), "--lockstep", "--control", sock,
+                  "--fault", "0.02:freeze displacement"},
+                 log);
+  ASSERT_EQ(control(sock, "status").rfind("t=0 drive=switch-on-disabled", 0), 0u) << slurp(log);
+  EXPECT_EQ(control(sock, "heartbeat all on"), "ok");
+  EXPECT_NE(control(sock, "explode now").find("error: unknown fault command 'explode'"),
+            std::string::npos);
+  ASSERT_EQ(bus->send(encode(NmtMessage{NmtCommand::start, kNmtAllNodes})), SendResult::ok);
+  usleep(100'000);
+
+  std::vector<Cycle> got;
+  std::vector<std::pair<int, EmcyMessage>> emcy;
+  CanFrame f;
+  for (int k = 0; k < 100; ++k) {
+    if (k == 50) {
+      EXPECT_EQ(control(sock, "freeze encoder"), "ok");
+      CanFrame bad = encode(DriveRpdo{0x0F, 0}, kIds);
+      bad.dlc = 3;  // malformed RPDO
+      ASSERT_EQ(bus->send(bad), SendResult::ok);
+      CanFrame nmt = encode(NmtMessage{});
+      nmt.data[0] = 0x42;  // no such NMT command
+      ASSERT_EQ(bus->send(nmt), SendResult::ok);
+    }
+    ASSERT_EQ(bus->send(encode(SyncMessage{static_cast<uint8_t>(k % 240 + 1)})), SendResult::ok);
+    Cycle c;
+    const int64_t deadline = monotonic_now_ns() + ms(5000);
+    while (!c.complete() && bus->receive(f, deadline) == ReceiveResult::frame) store(f, k, c, emcy);
+    ASSERT_TRUE(c.complete()) << "cycle " << k << "\n" << slurp(log);
+    got.push_back(c);
+  }
+  EXPECT_NE(control(sock, "status").find("encoder=operational,frozen"), std::string::npos);
+  EXPECT_EQ(sim.stop(), 0);
+  // Displacement frozen from t = 0.02 s (SYNC 20) on; it moved before (the rotor is released
+  // at 19 mm and pulled towards rho0).
+  EXPECT_NE(got[0].disp.x_nm, got[19].disp.x_nm);
+  for (int k = 21; k < 100; ++k) EXPECT_EQ(got[k].disp.x_nm, got[20].disp.x_nm) << k;
+  // The encoder froze at run time, after SYNC 49.
+  for (int k = 51; k < 100; ++k) EXPECT_EQ(got[k].enc.position_counts, got[50].enc.position_counts);
+  EXPECT_NE(slurp(log).find("rejected_frames 2"), std::string::npos) << slurp(log);
 }
 
 TEST(VcanSim, LockstepTwoSecondsNoMissingPdoValuesMatchTruth) {
