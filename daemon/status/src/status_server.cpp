@@ -125,14 +125,17 @@ struct StatusServer::Impl {
                                ": exists and is not a socket; refusing to remove it");
     }
     // A socket somebody still listens on belongs to a running daemon: do not steal it.
-    int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
     if (probe < 0) fail("socket()", errno);
     int rc = ::connect(probe, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr));
+    const int err = errno;
     ::close(probe);
-    if (rc == 0) {
+    if (rc == 0 || err == EAGAIN) {
       throw std::runtime_error("status socket " + opt.socket_path +
                                ": another process is listening on it");
     }
+    // Only "refused" proves nobody listens; anything else (EACCES, ...) leaves it alone.
+    if (err != ECONNREFUSED && err != ENOENT) fail("cannot tell whether the socket is stale", err);
     if (::unlink(opt.socket_path.c_str()) != 0 && errno != ENOENT) {
       fail("cannot remove stale socket", errno);
     }
