@@ -83,6 +83,24 @@ TEST_F(CliTest, ControlCommandsReachTheHandlerAndDaemonErrorsExitNonZero) {
   EXPECT_EQ(calls(), (std::vector<std::string>{"arm", "reset"}));
 }
 
+TEST_F(CliTest, ConfigIsRendered) {
+  auto r = cli({"config", "--socket", path_});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("vcan0"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("period [us]"), std::string::npos) << r.out;
+}
+
+TEST_F(CliTest, WatchReadablePrintsFrames) {
+  auto r = cli({"watch", "--rate", "20", "--count", "2", "--socket", path_});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::size_t frames = 0;
+  for (std::size_t p = r.out.find("state:"); p != std::string::npos;
+       p = r.out.find("state:", p + 1)) {
+    ++frames;
+  }
+  EXPECT_EQ(frames, 2u) << r.out;
+}
+
 TEST_F(CliTest, WatchJsonPrintsTheRequestedNumberOfUpdates) {
   auto r = cli({"watch", "--json", "--rate", "20", "--count", "3", "--socket", path_});
   ASSERT_EQ(r.exit_code, 0) << r.err;

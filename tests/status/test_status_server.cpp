@@ -255,6 +255,25 @@ TEST_F(TwoClientsTest, ClientBeyondTheLimitGetsAnErrorAndIsClosed) {
   EXPECT_TRUE(a.call({{"id", 2}, {"method", "status"}}));
 }
 
+TEST_F(TwoClientsTest, DisconnectedSubscriberFreesItsSlot) {
+  {
+    RawClient sub(path_);
+    ASSERT_TRUE(sub.call({{"id", 1}, {"method", "subscribe"}, {"params", {{"rate_hz", 50}}}}));
+    RawClient other(path_);
+    ASSERT_TRUE(other.call({{"id", 1}, {"method", "status"}}));
+  }  // both disconnect
+  // The server notices the hang-ups on its next poll; retry briefly rather than sleep.
+  bool served = false;
+  for (int attempt = 0; attempt < 50 && !served; ++attempt) {
+    RawClient a(path_), b(path_);
+    auto ra = a.call({{"id", 1}, {"method", "status"}});
+    auto rb = b.call({{"id", 2}, {"method", "status"}});
+    served = ra && rb && ra->contains("result") && rb->contains("result");
+    if (!served) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_TRUE(served) << "slots of disconnected clients were never freed";
+}
+
 // --- idle connections ----------------------------------------------------------------------
 
 class IdleTest : public ServerFixture {
