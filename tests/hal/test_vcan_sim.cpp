@@ -61,6 +61,8 @@ struct Cycle {
 class SimProcess {
  public:
   SimProcess(const std::vector<std::string>& args, const std::string& log) {
+    EXPECT_EQ(::access(RIGDRIVE_SIM_BIN, X_OK), 0)
+        << "simulator binary missing: " << RIGDRIVE_SIM_BIN;
     pid_ = fork();
     if (pid_ == 0) {
       const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);

@@ -1,0 +1,74 @@
+// What one control period of bus work costs in user space (the 1 ms period is the budget):
+// the codec alone, a FakeBus send+receive, and the emulated nodes answering a SYNC.
+#include <benchmark/benchmark.h>
+
+#include "rigdrive/hal/fake_bus.hpp"
+#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/plant/nodes/rig_nodes.hpp"
+
+namespace {
+
+namespace hal = rigdrive::hal;
+
+// Encode the four sensor TPDOs of one period and decode them again.
+void BM_CodecPeriod(benchmark::State& state) {
+  const hal::NodeIds ids;
+  hal::Codec codec(ids);
+  int32_t k = 0;
+  for (auto _ : state) {
+    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
+                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
+                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
+                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    for (const auto& fr : f) {
+      hal::Message m;
+      benchmark::DoNotOptimize(codec.decode(fr, m));
+      benchmark::DoNotOptimize(m);
+    }
+    ++k;
+  }
+  state.SetItemsProcessed(state.iterations() * 4);
+}
+BENCHMARK(BM_CodecPeriod);
+
+void BM_FakeBusSendReceive(benchmark::State& state) {
+  hal::FakeBus bus;
+  auto& a = bus.add_endpoint();
+  auto& b = bus.add_endpoint();
+  const hal::CanFrame f = hal::encode(hal::SyncMessage{1});
+  hal::CanFrame out;
+  for (auto _ : state) {
+    a.send(f);
+    benchmark::DoNotOptimize(b.receive(out, 0));
+  }
+}
+BENCHMARK(BM_FakeBusSendReceive);
+
+// The simulator side of one period: SYNC in, four TPDOs out (quantisation, no noise), plus the
+// master draining them.
+void BM_NodesAnswerSync(benchmark::State& state) {
+  hal::FakeBus bus;
+  auto& sim = bus.add_endpoint();
+  auto& master = bus.add_endpoint();
+  rigdrive::plant::nodes::RigNodes nodes({}, sim);
+  nodes.power_on(0);
+  master.send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, 0}));
+  hal::CanFrame f;
+  while (sim.receive(f, 0) == hal::ReceiveResult::frame) nodes.on_frame(f, 0);
+  while (master.receive(f, 0) == hal::ReceiveResult::frame) {
+  }
+  rigdrive::plant::nodes::PlantSample s{0.1, 0.5, 0.2, 0.5, 0.019, 0.001};
+  for (auto _ : state) {
+    master.send(hal::encode(hal::SyncMessage{1}));
+    sim.receive(f, 0);
+    nodes.on_frame(f, 0);
+    nodes.answer_sync(s, 0);
+    int n = 0;
+    while (master.receive(f, 0) == hal::ReceiveResult::frame) ++n;
+    benchmark::DoNotOptimize(n);
+    s.theta_rad += 1e-3;
+  }
+}
+BENCHMARK(BM_NodesAnswerSync);
+
+}  // namespace
