@@ -230,6 +230,12 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
       return 2;
     }
   }
+  out << "rigdrive-sim run: drive 0x" << std::hex << int{cfg.nodes.ids.drive} << ", encoder 0x"
+      << int{cfg.nodes.ids.encoder} << ", displacement 0x" << int{cfg.nodes.ids.displacement}
+      << std::dec << " on " << cfg.interface << ", "
+      << (cfg.lockstep ? "lock-step " + std::to_string(cfg.period_ns / 1000) + " us per SYNC"
+                       : std::string("real time"))
+      << std::endl;
   const StopSignals signals;
   Simulator sim(cfg, *bus, csv.is_open() ? &csv : nullptr);
   const int rc = sim.run(control, signals, out, err);
