@@ -53,6 +53,12 @@ Mat8 paper_p(const ControllerSettings& s) {
   return p;
 }
 
+double nominal_g4(const ControllerSettings& s) {
+  const double mt = s.nominal_m_kg + s.nominal_m_b_kg;
+  return mt / (s.nominal_e_m * s.nominal_e_m * s.nominal_m_kg * s.nominal_m_b_kg +
+               s.nominal_I2_kgm2 * mt);
+}
+
 Mat8 riccati_lhs(const Mat8& p, const Mat8& a, const ControllerSettings& s) {
   const Mat8x4 b = b_matrix();
   const double r = s.r_scale * s.rho_att * s.rho_att;

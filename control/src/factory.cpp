@@ -60,6 +60,15 @@ const Entry kRegistry[] = {
        c.boundary_layer = 0.0;
        return make_afhinf_named(c, "afhinf-literal", err);
      }},
+    {"afhinf-nominal",
+     [](const ControllerSettings& s, std::string* err) {
+       // The smallest change that makes the law track (docs/control.md): Theta_g starts at the
+       // nominal input gain of the actuated channel (0, 0, 0, g4) instead of 0.01 everywhere.
+       ControllerSettings c = s;
+       c.law = LawVariant::proof;
+       c.theta_g_init = {0.0, 0.0, 0.0, nominal_g4(s)};
+       return make_afhinf_named(c, "afhinf-nominal", err);
+     }},
     {"afhinf-whirl", [](const ControllerSettings& s,
                         std::string* err) { return make_whirl_controller("afhinf", s, err); }},
     {"pid-whirl", [](const ControllerSettings& s,

@@ -197,6 +197,10 @@ const std::vector<Entry>& table() {
         {"pid_integral_limit_nm", &S::pid_integral_limit_nm},
         {"pid_inertia_ff", &S::pid_inertia_ff},
         {"open_loop_torque_nm", &S::open_loop_torque_nm},
+        {"nominal_m_kg", &S::nominal_m_kg},
+        {"nominal_m_b_kg", &S::nominal_m_b_kg},
+        {"nominal_I2_kgm2", &S::nominal_I2_kgm2},
+        {"nominal_e_m", &S::nominal_e_m},
         {"ref_rho_m", &S::ref_rho_m},
         {"ref_speed_rad_s", &S::ref_speed_rad_s},
         {"ref_accel_rad_s2", &S::ref_accel_rad_s2},
@@ -293,6 +297,10 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   }
   if (!nonneg(s.pid_integral_limit_nm)) return "pid_integral_limit_nm must be >= 0";
   if (!std::isfinite(s.open_loop_torque_nm)) return "open_loop_torque_nm must be finite";
+  if (!positive(s.nominal_m_kg) || !positive(s.nominal_m_b_kg) || !positive(s.nominal_I2_kgm2) ||
+      !nonneg(s.nominal_e_m)) {
+    return "nominal_m_kg, nominal_m_b_kg, nominal_I2_kgm2 must be > 0 and nominal_e_m >= 0";
+  }
   if (!std::isfinite(s.ref_rho_m) || !std::isfinite(s.ref_speed_rad_s)) {
     return "ref_rho_m and ref_speed_rad_s must be finite";
   }

@@ -125,6 +125,12 @@ struct ControllerSettings {
   double whirl_inertia_kgm2 = 7.8e-3;  // drive inertia of that prediction (I1 + I2)
   // --- open loop ---
   double open_loop_torque_nm = 1.02e-2;  // Table I
+  // --- nominal rotor model: only afhinf-nominal uses it, to start Theta_g at the input gain
+  // g4 = (m + m_b) / (e^2 m m_b + I2 (m + m_b)) instead of 0.01 (docs/control.md) ---
+  double nominal_m_kg = 0.708;
+  double nominal_m_b_kg = 7e-3;
+  double nominal_I2_kgm2 = 1.9e-3;
+  double nominal_e_m = 0.02;
   // --- reference generator ---
   double ref_rho_m = 0.019;
   double ref_speed_rad_s = 0.5235987755982988;  // 5 rpm = pi/6 rad/s

@@ -21,6 +21,10 @@ using Mat4x8 = Eigen::Matrix<double, 4, 8>;
 // P = [diag(p1) diag(p2); diag(p2) diag(p4)] (the paper prints p2 = p3).
 [[nodiscard]] Mat8 paper_p(const ControllerSettings& s);
 
+// Input gain of the alpha channel, g4 = (m + m_b) / (e^2 m m_b + I2 (m + m_b)), from the
+// nominal_* settings [rad/s^2 per N m].
+[[nodiscard]] double nominal_g4(const ControllerSettings& s);
+
 // Left side of (38): P A + A^T P + Q + P B (rho^-2 I - R^-1) B^T P. (38) holds iff it is <= 0.
 [[nodiscard]] Mat8 riccati_lhs(const Mat8& p, const Mat8& a, const ControllerSettings& s);
 // Largest eigenvalue of the (symmetrised) left side: <= 0 means (38) holds.

@@ -1,0 +1,177 @@
+// ns per controller step (basis + law + adaptation), and the same rule base evaluated with
+// Debian's fuzzylite as the reference implementation. Compare medians from one run:
+//   bench_control --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <benchmark/benchmark.h>
+#include <fl/Headers.h>
+
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/control/fuzzy.hpp"
+
+namespace rc = rigdrive::control;
+
+namespace {
+
+rc::StateVec moving_state(long k) {
+  const double t = static_cast<double>(k) * 1e-3;
+  rc::StateVec x;
+  x << 0.019 + 0.0004 * std::sin(6.0 * t), 0.52 * t, 0.1 * std::sin(2.0 * t), 0.52 * t + 0.01,
+      0.002 * std::cos(6.0 * t), 0.52 + 0.05 * std::sin(30.0 * t), 0.2 * std::cos(2.0 * t),
+      0.52 + 0.05 * std::cos(30.0 * t);
+  return x;
+}
+
+void step_controller(benchmark::State& state, const char* name) {
+  auto c = rc::make_controller(name, rc::ControllerSettings{});
+  long k = 0;
+  for (auto _ : state) {
+    const auto o = c->step({static_cast<double>(k) * 1e-3, moving_state(k)});
+    benchmark::DoNotOptimize(o.torque_nm);
+    if (++k == 20000) {  // stay in a realistic 20 s window of states and parameter growth
+      k = 0;
+      c->reset();
+    }
+  }
+}
+void BM_StepAfhinf(benchmark::State& s) {
+  step_controller(s, "afhinf");
+}
+void BM_StepAfhinfNominal(benchmark::State& s) {
+  step_controller(s, "afhinf-nominal");
+}
+void BM_StepPid(benchmark::State& s) {
+  step_controller(s, "pid");
+}
+BENCHMARK(BM_StepAfhinf);
+BENCHMARK(BM_StepAfhinfNominal);
+BENCHMARK(BM_StepPid);
+
+// Non-periodic ranges for the comparison: fuzzylite has no circular membership distance.
+rc::ControllerSettings plain_ranges() {
+  rc::ControllerSettings s;
+  for (auto& r : s.ranges) r.periodic = false;
+  return s;
+}
+
+// The rule base only (basis + 8 outputs F^, G^), our implementation.
+void BM_RuleBaseRigdrive(benchmark::State& state) {
+  const auto s = plain_ranges();
+  const rc::FuzzyBasis b(s.ranges, s.fuzzy_sets, s.fuzzy_width);
+  std::vector<double> xi(static_cast<std::size_t>(b.size()));
+  std::vector<double> theta(static_cast<std::size_t>(b.size()) * 8);
+  for (std::size_t i = 0; i < theta.size(); ++i) theta[i] = 0.01 * static_cast<double>(i % 37);
+  long k = 0;
+  for (auto _ : state) {
+    rc::StateVec x = moving_state(k++ % 20000);
+    x(1) = std::fmod(x(1), 6.283185307179586);
+    x(3) = std::fmod(x(3), 6.283185307179586);
+    b.evaluate(x, xi);
+    double out[8] = {};
+    for (std::size_t j = 0; j < 8; ++j) {
+      for (std::size_t r = 0; r < xi.size(); ++r) out[j] += xi[r] * theta[j * xi.size() + r];
+    }
+    benchmark::DoNotOptimize(out);
+  }
+}
+BENCHMARK(BM_RuleBaseRigdrive);
+
+// The same 100 rules, Gaussian memberships, product inference and centre-average
+// (Takagi-Sugeno constant consequents, weighted average) for the same 8 outputs, in fuzzylite.
+struct FlEngine {
+  std::unique_ptr<fl::Engine> engine = std::make_unique<fl::Engine>();
+  std::vector<fl::InputVariable*> in;
+  std::vector<fl::OutputVariable*> out;
+};
+
+FlEngine build_fuzzylite(const rc::FuzzyBasis& b, const std::vector<double>& theta) {
+  FlEngine e;
+  const auto s = plain_ranges();
+  for (int i = 0; i < 8; ++i) {
+    auto* v = new fl::InputVariable("x" + std::to_string(i + 1), s.ranges[i].min, s.ranges[i].max);
+    v->setLockValueInRange(false);
+    for (int a = 0; a < b.sets(); ++a) {
+      v->addTerm(new fl::Gaussian("s" + std::to_string(a), b.centre(i, a), b.sigma(i)));
+    }
+    e.engine->addInputVariable(v);
+    e.in.push_back(v);
+  }
+  const std::size_t nr = static_cast<std::size_t>(b.size());
+  for (int j = 0; j < 8; ++j) {
+    auto* v = new fl::OutputVariable("y" + std::to_string(j + 1), -1e9, 1e9);
+    v->setDefuzzifier(new fl::WeightedAverage("TakagiSugeno"));
+    v->setAggregation(fl::null);
+    v->setDefaultValue(fl::nan);
+    v->setLockValueInRange(false);
+    for (std::size_t r = 0; r < nr; ++r) {
+      v->addTerm(
+          new fl::Constant("c" + std::to_string(r), theta[static_cast<std::size_t>(j) * nr + r]));
+    }
+    e.engine->addOutputVariable(v);
+    e.out.push_back(v);
+  }
+  auto* rb = new fl::RuleBlock("rules");
+  rb->setConjunction(new fl::AlgebraicProduct);
+  rb->setImplication(new fl::AlgebraicProduct);
+  rb->setActivation(new fl::General);
+  int k = 0;
+  for (const auto& pr : rc::FuzzyBasis::kPairs) {
+    for (int a = 0; a < b.sets(); ++a) {
+      for (int c = 0; c < b.sets(); ++c, ++k) {
+        std::string r = "if x" + std::to_string(pr[0] + 1) + " is s" + std::to_string(a) +
+                        " and x" + std::to_string(pr[1] + 1) + " is s" + std::to_string(c) +
+                        " then ";
+        for (int j = 0; j < 8; ++j) {
+          r += std::string(j ? " and " : "") + "y" + std::to_string(j + 1) + " is c" +
+               std::to_string(k);
+        }
+        rb->addRule(fl::Rule::parse(r, e.engine.get()));
+      }
+    }
+  }
+  e.engine->addRuleBlock(rb);
+  return e;
+}
+
+void BM_RuleBaseFuzzylite(benchmark::State& state) {
+  const auto s = plain_ranges();
+  const rc::FuzzyBasis b(s.ranges, s.fuzzy_sets, s.fuzzy_width);
+  std::vector<double> theta(static_cast<std::size_t>(b.size()) * 8);
+  for (std::size_t i = 0; i < theta.size(); ++i) theta[i] = 0.01 * static_cast<double>(i % 37);
+  FlEngine e = build_fuzzylite(b, theta);
+
+  // Both implementations must compute the same thing: report the largest difference.
+  std::vector<double> xi(static_cast<std::size_t>(b.size()));
+  double max_diff = 0.0;
+  for (long k = 0; k < 200; k += 7) {
+    rc::StateVec x = moving_state(k * 97);
+    x(1) = std::fmod(x(1), 6.283185307179586);
+    x(3) = std::fmod(x(3), 6.283185307179586);
+    for (int i = 0; i < 8; ++i) e.in[static_cast<std::size_t>(i)]->setValue(x(i));
+    e.engine->process();
+    b.evaluate(x, xi);
+    for (std::size_t j = 0; j < 8; ++j) {
+      double ours = 0.0;
+      for (std::size_t r = 0; r < xi.size(); ++r) ours += xi[r] * theta[j * xi.size() + r];
+      max_diff = std::max(max_diff, std::abs(ours - e.out[j]->getValue()));
+    }
+  }
+  long k = 0;
+  for (auto _ : state) {
+    rc::StateVec x = moving_state(k++ % 20000);
+    x(1) = std::fmod(x(1), 6.283185307179586);
+    x(3) = std::fmod(x(3), 6.283185307179586);
+    for (int i = 0; i < 8; ++i) e.in[static_cast<std::size_t>(i)]->setValue(x(i));
+    e.engine->process();
+    benchmark::DoNotOptimize(e.out[0]->getValue());
+  }
+  state.counters["max_abs_diff_vs_rigdrive"] = max_diff;
+}
+BENCHMARK(BM_RuleBaseFuzzylite);
+
+}  // namespace
+
+BENCHMARK_MAIN();
