@@ -30,7 +30,8 @@ double RunMetrics::rms_rho_m() const {
 }
 
 double RunMetrics::contact_fraction() const {
-  return sim_s_ > 0.0 ? contact_time_s_ / sim_s_ : 0.0;
+  // (the sum of sub-step lengths can exceed the elapsed time by rounding)
+  return sim_s_ > 0.0 ? std::min(1.0, contact_time_s_ / sim_s_) : 0.0;
 }
 
 double RunMetrics::energy_balance_rel() const {

@@ -92,11 +92,11 @@ double step_bound_s(const Params& p, const IntegratorOptions& o, const State& x,
 
 }  // namespace
 
-struct Plant::Mode : StageMode {};
-
 Plant::Plant(const Params& params, const State& x0, const IntegratorOptions& options)
     : params_(params), options_(options), x_(x0) {
   e0_j_ = energy_j();
+  // Starting in contact is not an impact (impacts count entries into contact).
+  if (x0[kRho] > params_.clearance_m()) mode_ = ContactMode::kSlip;
   stats_.min_rho_m = x0[kRho];
 }
 
@@ -158,7 +158,7 @@ Status Plant::advance(double dt_s, double motor_torque_nm) {
     const bool contact =
         g0 > options_.event_tol_m || (std::abs(g0) <= options_.event_tol_m && x_[4 + kRho] > 0.0);
     if (contact && mode_ == ContactMode::kFree) ++stats_.impacts;
-    Mode mode;
+    StageMode mode;
     mode.contact = contact;
     if (contact) {
       const Vec4 q = positions(x_);

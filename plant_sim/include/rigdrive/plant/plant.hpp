@@ -84,7 +84,6 @@ class Plant {
   [[nodiscard]] const Vec4& disturbance() const { return disturbance_; }
 
  private:
-  struct Mode;
   void apply_stick_impulse(double max_impulse_ns);
 
   Params params_;
@@ -95,8 +94,7 @@ class Plant {
   Vec4 disturbance_ = Vec4::Zero();
   WorkLedger work_;
   IntegratorStats stats_;
-  ContactMode mode_ = ContactMode::kFree;
-  double last_ft_n_ = 0.0;
+  ContactMode mode_ = ContactMode::kFree;  // friction mode of the last sub-step
   double last_u_nm_ = 0.0;
 };
 
