@@ -71,6 +71,10 @@ const Entry kRegistry[] = {
      }},
     {"afhinf-whirl", [](const ControllerSettings& s,
                         std::string* err) { return make_whirl_controller("afhinf", s, err); }},
+    {"afhinf-nominal-whirl",
+     [](const ControllerSettings& s, std::string* err) {
+       return make_whirl_controller("afhinf-nominal", s, err);
+     }},
     {"pid-whirl", [](const ControllerSettings& s,
                      std::string* err) { return make_whirl_controller("pid", s, err); }},
 };
