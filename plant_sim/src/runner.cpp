@@ -1,5 +1,7 @@
 #include "rigdrive/plant/runner.hpp"
 
+#include <array>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <ostream>
@@ -53,10 +55,24 @@ std::string_view csv_header() {
 }
 
 void write_csv_row(std::ostream& out, const Sample& s) {
-  out << s.t_s;
-  for (int i = 0; i < 8; ++i) out << ',' << s.x[i];
-  out << ',' << s.u_nm << ',' << (s.contact.in_contact ? 1 : 0) << ',' << s.contact.f_normal_n
-      << ',' << s.contact.f_tangential_n << '\n';
+  // Shortest round-trip text per value (std::to_chars): exact and several times faster than
+  // iostream formatting, which dominated long runs with --csv.
+  std::array<char, 13 * 26> buf{};
+  char* p = buf.data();
+  char* const end = buf.data() + buf.size();
+  const auto put = [&](double v, bool comma) {
+    if (comma) *p++ = ',';
+    p = std::to_chars(p, end, v).ptr;
+  };
+  put(s.t_s, false);
+  for (int i = 0; i < 8; ++i) put(s.x[i], true);
+  put(s.u_nm, true);
+  *p++ = ',';
+  *p++ = s.contact.in_contact ? '1' : '0';
+  put(s.contact.f_normal_n, true);
+  put(s.contact.f_tangential_n, true);
+  *p++ = '\n';
+  out.write(buf.data(), p - buf.data());
 }
 
 }  // namespace rigdrive::plant

@@ -188,6 +188,36 @@ TEST(PlantIntegrator, RollsWithoutSlipWhenFrictionSuffices) {
   }
 }
 
+TEST(PlantIntegrator, SlidingComesToRollingUnderFriction) {
+  // Pressed on the shell and sliding with no torque: Coulomb friction brings V_rel to 0 in a
+  // finite time (slip -> stick) and, with ample friction, the contact then rolls.
+  const rp::Params p = pressed_params(2.0);
+  rp::Plant plant(p, pressed_state(p, 0.5, 0.02));
+  ASSERT_EQ(plant.contact().mode, rp::ContactMode::kSlip);
+  bool stuck = false;
+  double t_stick = 0.0;
+  for (int k = 0; k < 300; ++k) {
+    ASSERT_TRUE(plant.advance(1e-3, 0.0).ok);
+    const auto c = plant.contact();
+    ASSERT_TRUE(c.in_contact);
+    if (!stuck && c.mode == rp::ContactMode::kStick) {
+      stuck = true;
+      t_stick = plant.time_s();
+    }
+    if (stuck) {
+      EXPECT_EQ(c.mode, rp::ContactMode::kStick) << plant.time_s();
+      EXPECT_LT(std::abs(c.v_rel_m_s), 1e-9);
+    }
+  }
+  ASSERT_TRUE(stuck);
+  EXPECT_GT(t_stick, 0.0);
+  EXPECT_GE(plant.stats().stick_events, 1);
+  EXPECT_LT(plant.work().friction_j, 0.0);
+  // All the energy lost went into friction (no torque, no damping).
+  EXPECT_NEAR(plant.energy_j() - plant.initial_energy_j(), plant.work().friction_j,
+              1e-7 * plant.initial_energy_j());
+}
+
 TEST(PlantIntegrator, Rk4ConvergesWithOrderFour) {
   // Smooth segment (no contact, no friction switch): fixed sub-step h, error vs a fine
   // reference must fall like h^4.
