@@ -1,0 +1,25 @@
+# rigdrive_daemon_core: rigdrived's RT loop, state machine, estimator, config, persistence and
+# status JSON, as a library so that tests drive them directly (no sockets, no systemd).
+# rigdrived: the daemon (non-RT thread: status socket, logging, sd_notify, persistence).
+add_library(rigdrive_daemon_core STATIC
+  src/cli_args.cpp
+  src/config.cpp
+  src/estimator.cpp
+  src/persistence.cpp
+  src/rt_loop.cpp
+  src/rt_settings.cpp
+  src/safety.cpp
+  src/status_json.cpp
+  src/timing.cpp)
+add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
+target_include_directories(rigdrive_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_daemon_core
+  PUBLIC rigdrive_hal rigdrive_control nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE rigdrive_flags)
+
+add_executable(rigdrived app/main.cpp app/daemon.cpp)
+target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status spdlog::spdlog
+  PkgConfig::SYSTEMD rigdrive_flags)
+install(TARGETS rigdrived RUNTIME DESTINATION sbin)
+install(FILES ${PROJECT_SOURCE_DIR}/config/rigdrive.json DESTINATION /etc/rigdrive
+  PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ)

@@ -1,0 +1,390 @@
+#include "daemon.hpp"
+
+#include <grp.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/sinks/systemd_sink.h>
+#include <spdlog/spdlog.h>
+#include <systemd/sd-daemon.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+#include <variant>
+
+#include "rigdrive/daemon/cli_args.hpp"
+#include "rigdrive/daemon/persistence.hpp"
+#include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/daemon/status_json.hpp"
+#include "rigdrive/daemon/status_server.hpp"
+#include "rigdrive/hal/socketcan_bus.hpp"
+
+namespace rigdrive::daemon {
+
+namespace {
+
+// The one sanctioned piece of global mutable state: the signal that asks us to stop.
+volatile std::sig_atomic_t g_stop_signal = 0;
+extern "C" void on_stop_signal(int sig) {
+  g_stop_signal = sig;
+}
+
+std::string join_names(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& n : v) s += (s.empty() ? "" : ", ") + n;
+  return s;
+}
+
+void setup_logging(bool foreground, const std::string& level) {
+  std::shared_ptr<spdlog::logger> logger;
+  // Under systemd (JOURNAL_STREAM set) log to the journal with priorities, else to stderr.
+  if (!foreground && std::getenv("JOURNAL_STREAM") != nullptr) {
+    logger = std::make_shared<spdlog::logger>(
+        "rigdrived", std::make_shared<spdlog::sinks::systemd_sink_mt>("rigdrived"));
+  } else {
+    logger = spdlog::stderr_color_mt("rigdrived");
+  }
+  logger->set_level(spdlog::level::from_str(level));
+  spdlog::set_default_logger(logger);
+}
+
+void log_event(const LoopEvent& e, const RtLoop& loop) {
+  static const char* const kNode[] = {"drive", "encoder", "displacement"};
+  switch (e.kind) {
+    case LoopEventKind::state_changed: {
+      const auto from = state_name(static_cast<State>(e.a));
+      const auto to = static_cast<State>(e.b);
+      if (to == State::fault) {
+        spdlog::error("state {} -> FAULT: {} (torque 0, quick stop)", from, fault_names(e.c));
+      } else {
+        spdlog::info("state {} -> {}", from, state_name(to));
+      }
+      break;
+    }
+    case LoopEventKind::command:
+      spdlog::info("command handled: {}", e.b == 0 ? "accepted"
+                                                   : (e.b == 1 ? "reset refused (cause active)"
+                                                               : "reset refused (not in FAULT)"));
+      break;
+    case LoopEventKind::emcy:
+      spdlog::warn("EMCY from {} node: code 0x{:04x}", e.a < 3 ? kNode[e.a] : "?", e.b);
+      break;
+    case LoopEventKind::boot_up:
+      spdlog::warn("{} node sent boot-up (it (re)started)", e.a < 3 ? kNode[e.a] : "?");
+      break;
+    case LoopEventKind::send_failed:
+      spdlog::warn("CAN send of 0x{:03x} failed: {}", e.b,
+                   hal::to_string(static_cast<hal::SendResult>(e.a)));
+      break;
+    case LoopEventKind::receive_error:
+      spdlog::error("CAN receive error: {}", std::strerror(static_cast<int>(e.a)));
+      break;
+  }
+  (void)loop;
+}
+
+struct Persist {
+  std::string dir;
+  std::string controller;
+  control::ThetaShape shape;
+  nlohmann::json restore = nlohmann::json::object();
+  int64_t last_save_unix_s = 0;
+  std::string last_error;
+  uint64_t saves = 0;
+
+  nlohmann::json to_json() const {
+    return {{"state_dir", dir}, {"file", dir + "/" + kThetaFileName},   {"restore", restore},
+            {"saves", saves},   {"last_save_unix_s", last_save_unix_s}, {"last_error", last_error}};
+  }
+
+  // Saves what the loop hands over. Returns an error text or nullopt.
+  std::optional<std::string> save(RtLoop& loop) {
+    if (shape.size() == 0) return std::nullopt;  // nothing learned by this controller
+    ThetaRecord rec{controller, shape.rules, shape.outputs, {}, {}};
+    if (!loop.copy_theta(rec.theta_f, rec.theta_g, 2'000'000'000)) {
+      last_error = "the RT loop did not hand over Θ in time";
+      return last_error;
+    }
+    if (auto err = save_theta(dir, rec)) {
+      last_error = *err;
+      return err;
+    }
+    last_error.clear();
+    ++saves;
+    last_save_unix_s = static_cast<int64_t>(std::time(nullptr));
+    return std::nullopt;
+  }
+};
+
+}  // namespace
+
+std::optional<std::string> controller_settings_from(const Config& cfg,
+                                                    control::ControllerSettings& s) {
+  for (const auto& [name, value] : cfg.controller.settings) {
+    if (auto err = control::apply_setting(s, name, value)) return "settings." + name + ": " + *err;
+  }
+  s.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
+  return std::nullopt;
+}
+
+std::optional<std::string> validate_controller_config(const Config& cfg) {
+  const auto names = control::controller_names();
+  if (std::find(names.begin(), names.end(), cfg.controller.name) == names.end())
+    return "name: unknown controller '" + cfg.controller.name + "' (known: " + join_names(names) +
+           ")";
+  control::ControllerSettings s;
+  if (auto err = controller_settings_from(cfg, s)) return err;
+  if (auto err = control::validate(s)) return "settings: " + *err;
+  return std::nullopt;
+}
+
+int run_daemon(std::span<const char* const> argv) {
+  // ---- command line and configuration: exit 2 on any problem, before touching anything ----
+  const auto parsed = parse_cli(argv);
+  if (const auto* err = std::get_if<CliError>(&parsed)) {
+    std::cerr << "rigdrived: " << err->message << "\n" << usage_text();
+    return 2;
+  }
+  const CliArgs& args = std::get<CliArgs>(parsed);
+  if (args.help) {
+    std::cout << usage_text();
+    return 0;
+  }
+  if (args.version) {
+    std::cout << "rigdrived 0.1.0\n";
+    return 0;
+  }
+  Config cfg;
+  try {
+    cfg = load_config_file(args.config_path, validate_controller_config);
+    apply_overrides(args, cfg);
+    check_config(cfg, validate_controller_config);
+  } catch (const ConfigError& e) {
+    std::cerr << "rigdrived: config " << args.config_path << ": " << e.what() << "\n";
+    return 2;
+  }
+  if (args.check_only) {
+    std::cout << to_json(cfg).dump(2) << "\n";
+    return 0;
+  }
+
+  setup_logging(args.foreground, cfg.log_level);
+  spdlog::info("rigdrived starting: bus {}, period {} us, controller {}, state dir {}",
+               cfg.bus.interface, cfg.loop.period_ns / 1000, cfg.controller.name,
+               cfg.persistence.state_dir);
+
+  // ---- controller and restored Θ ----
+  control::ControllerSettings settings;
+  (void)controller_settings_from(cfg, settings);  // validated above
+  std::string err;
+  auto controller = control::make_controller(cfg.controller.name, settings, &err);
+  if (!controller) {
+    spdlog::critical("controller: {}", err);
+    return 2;
+  }
+  Persist persist;
+  persist.dir = cfg.persistence.state_dir;
+  persist.controller = cfg.controller.name;
+  persist.shape = controller->theta_shape();
+  {
+    std::error_code ec;
+    std::filesystem::create_directories(persist.dir, ec);
+    if (ec) spdlog::error("state directory {}: {}", persist.dir, ec.message());
+  }
+  if (persist.shape.size() > 0) {
+    const LoadResult lr =
+        load_theta(persist.dir, cfg.controller.name, persist.shape.rules, persist.shape.outputs);
+    const char* const kStatus[] = {"loaded", "missing", "incompatible", "corrupt"};
+    persist.restore = {{"status", kStatus[static_cast<int>(lr.status)]},
+                       {"message", lr.message},
+                       {"set_aside", lr.set_aside}};
+    if (lr.status == LoadStatus::loaded) {
+      const bool ok =
+          controller->set_theta_f(lr.record.theta_f) && controller->set_theta_g(lr.record.theta_g);
+      if (ok) {
+        spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir,
+                     kThetaFileName, controller->theta_f_norm(), controller->theta_g_norm());
+      } else {
+        controller->reset();
+        persist.restore["status"] = "incompatible";
+        persist.restore["message"] = "the controller refused the saved values";
+        spdlog::warn("saved Θ refused by the controller; starting from the initial values");
+      }
+    } else if (lr.status == LoadStatus::missing) {
+      spdlog::info("no saved Θ in {}: starting from the initial values", persist.dir);
+    } else {
+      spdlog::warn("saved Θ not used: {}{}; starting from the initial values", lr.message,
+                   lr.set_aside.empty() ? "" : " (moved to " + lr.set_aside + ")");
+    }
+  }
+
+  // ---- bus ----
+  hal::SocketCanOptions bo;
+  bo.interface = cfg.bus.interface;
+  {
+    hal::NodeIds ids;
+    ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+    ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+    ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+    uint32_t accept[16];
+    const std::size_t n = hal::master_receive_ids(ids, accept);
+    bo.accept_ids.assign(accept, accept + n);
+  }
+  auto bus = hal::SocketCanBus::open(bo, &err);
+  if (!bus) {
+    spdlog::critical("CAN bus: {}", err);
+    return 1;
+  }
+
+  // ---- RT settings (process part), loop, status socket ----
+  RtLoop loop(cfg, *bus, *controller);
+  apply_memory_settings(cfg.rt, loop.rt_report_mut());
+
+  StatusServerOptions so;
+  so.socket_path = cfg.status.socket_path;
+  if (const group* gr = ::getgrnam(cfg.status.control_group.c_str())) {
+    so.control_gid = gr->gr_gid;
+  } else {
+    spdlog::warn("control group '{}' does not exist: only root may arm/disarm/reset/save",
+                 cfg.status.control_group);
+  }
+  StatusServer server(so);
+  const nlohmann::json config_json = to_json(cfg);
+  auto context = [&] {
+    StatusContext c;
+    c.interface = cfg.bus.interface;
+    c.controller = cfg.controller.name;
+    c.period_ns = cfg.loop.period_ns;
+    c.now_ns = hal::monotonic_now_ns();
+    c.rt = rt_report_to_json(cfg.rt, loop.rt_report());
+    c.persistence = persist.to_json();
+    return c;
+  };
+  server.set_status_provider(
+      [&] { return status_json(loop.snapshot(), loop.timing(), context()); });
+  server.set_config_provider([&] { return config_json; });
+  uint64_t next_seq = 1;
+  const int64_t ack_timeout_ns = std::max<int64_t>(1'000'000'000, 50 * cfg.loop.period_ns);
+  server.set_command_handler([&](std::string_view method, const nlohmann::json&,
+                                 const PeerCredentials& peer) -> CommandResult {
+    spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
+    if (method == "save") {
+      if (auto e = persist.save(loop)) return CommandResult::fail(status_error::kCommandFailed, *e);
+      return CommandResult::ok(
+          {{"file", persist.dir + "/" + kThetaFileName}, {"saves", persist.saves}});
+    }
+    CommandKind kind;
+    if (method == "arm")
+      kind = CommandKind::arm;
+    else if (method == "disarm")
+      kind = CommandKind::disarm;
+    else if (method == "reset")
+      kind = CommandKind::reset;
+    else
+      return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
+    const uint64_t seq = next_seq++;
+    if (!loop.post(kind, seq))
+      return CommandResult::fail(status_error::kCommandFailed, "command queue full");
+    const int64_t until = hal::monotonic_now_ns() + ack_timeout_ns;
+    while (loop.acked_seq() < seq) {
+      if (hal::monotonic_now_ns() > until || loop.finished())
+        return CommandResult::fail(status_error::kCommandFailed, "the RT loop did not answer");
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    const Snapshot s = loop.snapshot();
+    if (loop.ack_result() == AckResult::rejected_cause_active)
+      return CommandResult::fail(
+          status_error::kCommandFailed,
+          "reset refused: cause still active (" + fault_names(s.latched) + ")");
+    if (loop.ack_result() == AckResult::rejected_not_in_fault)
+      return CommandResult::fail(status_error::kCommandFailed,
+                                 std::string("reset refused: not in FAULT (state ") +
+                                     std::string(state_name(s.state)) + ")");
+    return CommandResult::ok({{"state", std::string(state_name(s.state))}, {"armed", s.armed}});
+  });
+  try {
+    server.start();
+  } catch (const std::exception& e) {
+    spdlog::critical("status socket: {}", e.what());
+    return 1;
+  }
+  spdlog::info("status socket {}", cfg.status.socket_path);
+
+  std::signal(SIGTERM, on_stop_signal);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGPIPE, SIG_IGN);
+
+  std::thread rt([&] { loop.run(); });
+  // READY=1 once the loop has run its first cycles.
+  for (int i = 0; i < 2000 && loop.timing().cycles.load() < 2; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  const std::string rt_fail = describe_failures(cfg.rt, loop.rt_report());
+  if (!rt_fail.empty())
+    spdlog::warn("real-time settings: {}", rt_fail);
+  else
+    spdlog::info("real-time settings applied");
+  sd_notify(0, "READY=1");
+  spdlog::info("loop running");
+
+  uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  auto last_ping = std::chrono::steady_clock::now();
+  auto last_status = last_ping;
+  auto last_save = last_ping;
+  uint64_t cycles_at_ping = loop.timing().cycles.load();
+  uint64_t missed_at_ping = loop.timing().missed_periods.load();
+  bool stop_posted = false;
+
+  while (!loop.finished()) {
+    server.poll_once(10);
+    while (auto e = loop.pop_event()) log_event(*e, loop);
+    const auto now = std::chrono::steady_clock::now();
+    if (g_stop_signal != 0 && !stop_posted) {
+      spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
+      stop_posted = loop.post(CommandKind::stop, next_seq++);
+      sd_notify(0, "STOPPING=1");
+    }
+    // WATCHDOG=1 only while the loop cycles and meets its deadlines.
+    if (watchdog && now - last_ping >= std::chrono::microseconds(watchdog_usec / 3)) {
+      const uint64_t c = loop.timing().cycles.load();
+      const uint64_t m = loop.timing().missed_periods.load();
+      if (c > cycles_at_ping &&
+          m - missed_at_ping <= static_cast<uint64_t>(cfg.faults.overrun_limit))
+        sd_notify(0, "WATCHDOG=1");
+      cycles_at_ping = c;
+      missed_at_ping = m;
+      last_ping = now;
+    }
+    if (now - last_status >= std::chrono::seconds(1)) {
+      sd_notifyf(0, "STATUS=%s", status_line(loop.snapshot()).c_str());
+      last_status = now;
+    }
+    if (cfg.persistence.save_interval_s > 0 &&
+        now - last_save >= std::chrono::duration<double>(cfg.persistence.save_interval_s)) {
+      if (auto e = persist.save(loop)) spdlog::error("saving Θ: {}", *e);
+      last_save = now;
+    }
+  }
+  rt.join();
+  while (auto e = loop.pop_event()) log_event(*e, loop);
+  const Snapshot last = loop.snapshot();
+  int rc = 0;
+  if (auto e = persist.save(loop)) {
+    spdlog::error("saving Θ at shutdown: {}", *e);
+    rc = 1;
+  } else if (persist.shape.size() > 0) {
+    spdlog::info("Θ saved to {}/{} (‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g})", persist.dir, kThetaFileName,
+                 controller->theta_f_norm(), controller->theta_g_norm());
+  }
+  spdlog::info("stopped: {}; metrics {}", status_line(last),
+               run_metrics(last, cfg.loop.period_ns).dump());
+  return rc;
+}
+
+}  // namespace rigdrive::daemon

@@ -1,0 +1,116 @@
+// rigdrived configuration: one JSON file, validated completely before anything touches the bus.
+// Every problem is reported as one ConfigError naming the key (dotted path) and what is wrong.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace rigdrive::daemon {
+
+struct BusConfig {
+  std::string interface = "can0";
+  int drive_node = 0x10;
+  int encoder_node = 0x20;
+  int displacement_node = 0x30;
+  int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
+};
+
+struct LoopConfig {
+  int64_t period_ns = 1'000'000;
+  // Sensor PDOs are collected until this fraction of the period after the SYNC; what has not
+  // arrived by then counts as missing for this cycle.
+  double collect_fraction = 0.5;
+  bool start_armed = false;
+};
+
+struct RtConfig {
+  int fifo_priority = 80;   // SCHED_FIFO priority 1..99; 0 = stay SCHED_OTHER (not requested)
+  int cpu = -1;             // pin the RT thread to this CPU; -1 = no affinity
+  bool lock_memory = true;  // mlockall(MCL_CURRENT | MCL_FUTURE)
+};
+
+struct ControllerConfig {
+  std::string name = "afhinf";
+  // NAME=VALUE pairs in key order (JSON objects are unordered), handed to control::apply_setting
+  // (values as text).
+  std::vector<std::pair<std::string, std::string>> settings;
+};
+
+struct LimitsConfig {
+  double torque_max_nm = 0.1;       // last clamp before the RPDO, independent of the controller
+  double stop_ramp_nm_per_s = 1.0;  // SIGTERM/SIGINT: torque ramps to 0 at this rate
+  double rho_max_m = 0.05;          // a displacement beyond this is a sensor fault
+};
+
+struct FaultConfig {
+  int pdo_missing_cycles = 5;        // consecutive cycles without a sensor PDO -> fault
+  int heartbeat_timeout_ms = 500;    // no heartbeat from a node for this long -> fault
+  int overrun_limit = 50;            // more missed periods than this ...
+  int overrun_window_cycles = 1000;  // ... within this many cycles -> fault
+  int enable_timeout_ms = 2000;      // CiA 402 enable sequence must finish in this time
+  int wait_nodes_timeout_ms = 0;     // 0 = wait for the nodes forever (no fault)
+};
+
+struct EstimatorConfig {
+  double velocity_cutoff_hz = 30.0;  // first-order filter on the differentiated rho, phi
+};
+
+struct PersistenceConfig {
+  std::string state_dir = "/var/lib/rigdrive";
+  double save_interval_s = 60.0;  // 0 = only at shutdown and on `save`
+};
+
+struct StatusConfig {
+  std::string socket_path = "/run/rigdrive/rigdrive.sock";
+  std::string control_group = "rigdrive";
+  double publish_hz = 50.0;  // snapshot rate from the RT thread to the status thread
+};
+
+struct Config {
+  BusConfig bus;
+  LoopConfig loop;
+  RtConfig rt;
+  ControllerConfig controller;
+  LimitsConfig limits;
+  FaultConfig faults;
+  EstimatorConfig estimator;
+  PersistenceConfig persistence;
+  StatusConfig status;
+  std::string log_level = "info";
+};
+
+// One configuration problem. key is the dotted path ("loop.period_us"), or "" for the file.
+class ConfigError : public std::runtime_error {
+ public:
+  ConfigError(std::string key, const std::string& problem)
+      : std::runtime_error(key.empty() ? problem : key + ": " + problem), key_(std::move(key)) {}
+  [[nodiscard]] const std::string& key() const noexcept { return key_; }
+
+ private:
+  std::string key_;
+};
+
+// Checks the controller part (name + settings) in the context of the whole config; returns an
+// error text (e.g. "P fails the Riccati inequality (38)") or nullopt. Supplied by rigdrived
+// (control library); tests can pass their own.
+using ControllerValidator = std::function<std::optional<std::string>(const Config&)>;
+
+// Parses and validates a JSON document. Missing keys keep their defaults; unknown keys, wrong
+// types and out-of-range values throw ConfigError.
+Config parse_config(const nlohmann::json& doc, const ControllerValidator& validate_controller = {});
+// Reads FILE (ConfigError with key "" naming the file on I/O or JSON syntax errors).
+Config load_config_file(const std::string& path,
+                        const ControllerValidator& validate_controller = {});
+// Structural checks across sections (called by parse_config, and again after CLI overrides).
+void check_config(const Config& cfg, const ControllerValidator& validate_controller = {});
+
+// The effective configuration as JSON, in the file's own schema (parse_config(to_json(c)) == c).
+nlohmann::json to_json(const Config& cfg);
+
+}  // namespace rigdrive::daemon

@@ -1,0 +1,244 @@
+// The real-time loop: per cycle SYNC → collect the sensor PDOs until a deadline inside the
+// cycle → estimate → faults + safety state machine → control step → drive RPDO.
+//
+// Everything it needs is allocated in the constructor. After that, run_cycle()/run() allocate
+// nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
+// receive with a deadline and clock_nanosleep(TIMER_ABSTIME). It talks to the non-RT thread only
+// through lock-free structures: a command ring (in), an event ring (out), a seqlock snapshot
+// (out), atomics for command acknowledgements and the Θ hand-off.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/config.hpp"
+#include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/daemon/safety.hpp"
+#include "rigdrive/daemon/seqlock.hpp"
+#include "rigdrive/daemon/spsc_ring.hpp"
+#include "rigdrive/daemon/timing.hpp"
+#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/protocol.hpp"
+
+namespace rigdrive::daemon {
+
+enum class NodeIndex : uint8_t { drive = 0, encoder = 1, displacement = 2 };
+inline constexpr int kNodeCount = 3;
+
+struct NodeHealth {
+  int64_t last_heartbeat_ns = 0;  // 0 = never
+  uint8_t nmt_state = 0xFF;       // last heartbeat state byte (0xFF = none)
+  bool alive = false;             // heartbeat within faults.heartbeat_timeout_ms
+  uint32_t missing_run = 0;       // consecutive cycles without this node's TPDO (sensors)
+  uint64_t missing_total = 0;
+  uint64_t boot_ups = 0;
+  uint16_t last_emcy_code = 0;
+  uint64_t emcys = 0;
+};
+
+// What the status thread sees. Plain data, published through a seqlock.
+struct Snapshot {
+  uint64_t cycle = 0;
+  int64_t t_ns = 0;      // deadline of the cycle (CLOCK_MONOTONIC)
+  int64_t start_ns = 0;  // first cycle
+  State state = State::init;
+  bool armed = false;
+  FaultMask latched = 0;
+  FaultMask first_cause = 0;
+  int64_t fault_t_ns = 0;
+  // Cycles between the last complete set of sensor PDOs and the FAULT (for PDO/heartbeat loss).
+  int64_t fault_after_cycles = 0;
+  std::array<double, 8> x{};
+  std::array<double, 8> x_r{};
+  std::array<double, 8> e{};
+  double torque_nm = 0.0;      // what went out in the last RPDO
+  double torque_raw_nm = 0.0;  // the law's command before limits
+  bool saturated = false;
+  uint8_t controller_fault = 0;
+  double theta_f_norm = 0.0;
+  double theta_g_norm = 0.0;
+  bool theta_in_bound = true;
+  uint16_t statusword = 0;
+  uint16_t controlword = 0;
+  uint8_t drive_state = 0xFF;  // hal::cia402::State, 0xFF = unknown
+  double drive_torque_actual_nm = 0.0;
+  std::array<NodeHealth, kNodeCount> nodes{};
+  EstimatorCounters estimator{};
+  hal::BusCounters bus{};
+  hal::BusState bus_state = hal::BusState::error_active;
+  hal::DecodeCounters decode{};
+  uint64_t send_failures = 0;
+  uint64_t receive_errors = 0;
+  uint64_t events_dropped = 0;
+  uint64_t overrun_window_missed = 0;
+  // Run metrics over the cycles spent in RUNNING.
+  uint64_t running_cycles = 0;
+  double sum_e_rho_sq = 0.0;
+  double sum_e_theta_dot_sq = 0.0;
+  double sum_e_alpha_dot_sq = 0.0;
+  double sum_u_sq = 0.0;
+  double max_abs_u_nm = 0.0;
+};
+
+enum class CommandKind : uint8_t { arm, disarm, reset, stop };
+struct Command {
+  CommandKind kind;
+  uint64_t seq;
+};
+enum class AckResult : uint8_t { accepted, rejected_cause_active, rejected_not_in_fault };
+
+enum class LoopEventKind : uint8_t {
+  state_changed,  // a = from, b = to, c = latched faults (when to == FAULT)
+  command,        // a = CommandKind, b = AckResult
+  emcy,           // a = node index, b = error code
+  boot_up,        // a = node index
+  send_failed,    // a = SendResult, b = cob id
+  receive_error,  // a = errno
+};
+struct LoopEvent {
+  LoopEventKind kind;
+  int64_t t_ns;
+  uint32_t a = 0, b = 0, c = 0;
+};
+
+// Injectable clock (tests drive time by hand). Default: CLOCK_MONOTONIC.
+struct LoopClock {
+  int64_t (*now_ns)(void* ctx) = nullptr;
+  void* ctx = nullptr;
+  // Sleeps until t_ns (absolute). nullptr: clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME).
+  void (*sleep_until)(void* ctx, int64_t t_ns) = nullptr;
+};
+
+class RtLoop {
+ public:
+  // The controller must outlive the loop; its Θ may be set before run() (restore).
+  RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+         LoopClock clock = {});
+  RtLoop(const RtLoop&) = delete;
+  RtLoop& operator=(const RtLoop&) = delete;
+
+  // ---- RT thread ----
+  // One cycle whose SYNC deadline is deadline_ns. Returns the time its work ended.
+  int64_t run_cycle(int64_t deadline_ns) noexcept;
+  // Thread body: applies the thread RT settings, then cycles on absolute deadlines until the
+  // state machine reaches STOPPED.
+  void run() noexcept;
+  // Overrun bookkeeping after a cycle (called by run(); public for tests).
+  void account_missed(int64_t missed) noexcept;
+
+  // ---- any thread ----
+  // Non-RT → RT. False when the ring is full.
+  bool post(CommandKind kind, uint64_t seq) noexcept { return commands_.try_push({kind, seq}); }
+  // Sequence number and result of the last command the RT thread handled.
+  [[nodiscard]] uint64_t acked_seq() const noexcept {
+    return ack_seq_.load(std::memory_order_acquire);
+  }
+  [[nodiscard]] AckResult ack_result() const noexcept {
+    return static_cast<AckResult>(ack_result_.load(std::memory_order_acquire));
+  }
+  std::optional<LoopEvent> pop_event() noexcept { return events_.try_pop(); }
+  [[nodiscard]] Snapshot snapshot() const noexcept { return snapshot_.load(); }
+  [[nodiscard]] const LoopTiming& timing() const noexcept { return timing_; }
+  [[nodiscard]] bool finished() const noexcept { return finished_.load(std::memory_order_acquire); }
+  [[nodiscard]] const RtReport& rt_report() const noexcept { return rt_report_; }
+  RtReport& rt_report_mut() noexcept { return rt_report_; }
+
+  // Θ hand-off (non-RT side): asks the RT thread for a copy and waits for it (up to
+  // timeout_ns of CLOCK_MONOTONIC). When the loop is not running (before run() or after it
+  // finished) the controller is read directly. False on timeout.
+  bool copy_theta(std::vector<double>& theta_f, std::vector<double>& theta_g,
+                  int64_t timeout_ns) noexcept;
+
+ private:
+  struct Collected {
+    bool drive1 = false, drive2 = false, encoder = false, displacement = false;
+    [[nodiscard]] bool all() const noexcept { return drive1 && drive2 && encoder && displacement; }
+  };
+  int64_t now() const noexcept;
+  void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
+  FaultMask detect_faults(int64_t t_ns, const Collected& got) noexcept;
+  void send(const hal::CanFrame& f, int64_t t_ns) noexcept;
+  void push_event(const LoopEvent& e) noexcept;
+  void on_enter(State from, State to, int64_t t_ns) noexcept;
+  void prepare_controller(int64_t t_ns) noexcept;
+  void serve_theta_request() noexcept;
+  void publish(int64_t t_ns) noexcept;
+
+  // configuration (copied: no pointers into the caller's Config)
+  hal::NodeIds ids_;
+  int64_t period_ns_;
+  int64_t collect_ns_;
+  int64_t heartbeat_timeout_ns_;
+  int64_t master_hb_ns_;
+  uint32_t pdo_missing_cycles_;
+  uint64_t overrun_limit_;
+  double torque_max_nm_;
+  double stop_ramp_nm_per_cycle_;
+  double rho_max_m_;
+  uint64_t publish_every_;
+  RtConfig rt_cfg_;
+
+  hal::CanBus& bus_;
+  control::Controller& ctl_;
+  LoopClock clock_;
+  hal::Codec codec_;
+  Estimator est_;
+  SafetyMachine safety_;
+
+  // drive / nodes
+  std::array<NodeHealth, kNodeCount> nodes_{};
+  uint16_t statusword_ = 0;
+  bool statusword_seen_ = false;
+  uint16_t controlword_ = 0;
+  double drive_velocity_rad_s_ = 0.0;
+  double drive_pos_raw_rad_ = 0.0;
+  std::array<double, 2> enc_sample_{};   // this cycle's encoder θ, θ̇
+  std::array<double, 2> disp_sample_{};  // this cycle's probe x, y
+  double drive_torque_actual_nm_ = 0.0;
+  bool emcy_active_ = false;
+  int64_t last_master_hb_ns_ = 0;
+  int64_t last_complete_cycle_ = 0;  // cycle number of the last complete PDO set
+
+  // control
+  std::vector<double> keep_f_, keep_g_;  // Θ kept across controller resets (preallocated)
+  int64_t run_t0_ns_ = 0;
+  double angle_offset_ = 0.0;
+  control::ControlOutput last_out_{};
+  double torque_nm_ = 0.0;
+  double torque_raw_nm_ = 0.0;
+  bool saturated_ = false;
+  uint8_t controller_fault_ = 0;
+  bool cmd_arm_ = false, cmd_disarm_ = false, cmd_reset_ = false, cmd_stop_ = false;
+  uint64_t pending_reset_seq_ = 0;
+
+  // overruns: per-cycle missed periods over the last N cycles
+  std::vector<uint16_t> overrun_window_;
+  std::size_t overrun_pos_ = 0;
+  uint64_t overrun_sum_ = 0;
+
+  // cross-thread
+  SpscRing<Command, 16> commands_;
+  SpscRing<LoopEvent, 256> events_;
+  Seqlock<Snapshot> snapshot_;
+  Snapshot snap_{};  // RT-side working copy
+  std::atomic<uint64_t> ack_seq_{0};
+  std::atomic<uint8_t> ack_result_{0};
+  std::atomic<uint64_t> theta_req_{0};
+  std::atomic<uint64_t> theta_done_{0};
+  std::vector<double> theta_f_out_, theta_g_out_;
+  std::atomic<bool> running_{false};
+  std::atomic<bool> finished_{false};
+  LoopTiming timing_;
+  RtReport rt_report_{};
+  uint64_t cycle_ = 0;
+  uint64_t events_dropped_ = 0;
+  uint64_t send_failures_ = 0;
+  uint64_t receive_errors_ = 0;
+};
+
+}  // namespace rigdrive::daemon

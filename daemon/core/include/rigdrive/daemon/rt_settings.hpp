@@ -1,0 +1,36 @@
+// Real-time settings of the loop thread. Each one that was requested and could not be applied
+// is reported (errno kept), never silently ignored: the log and status show it.
+#pragma once
+
+#include <nlohmann/json_fwd.hpp>
+#include <string>
+
+#include "rigdrive/daemon/config.hpp"
+
+namespace rigdrive::daemon {
+
+struct RtSettingResult {
+  bool requested = false;
+  bool applied = false;
+  int error = 0;  // errno when requested and not applied
+};
+
+struct RtReport {
+  RtSettingResult fifo;      // SCHED_FIFO at cfg.fifo_priority
+  RtSettingResult affinity;  // pin to cfg.cpu
+  RtSettingResult mlock;     // mlockall(MCL_CURRENT|MCL_FUTURE)
+  RtSettingResult prefault;  // stack pre-fault (always requested with mlock)
+  [[nodiscard]] bool all_applied() const noexcept;
+};
+
+// Process-wide part (mlockall): call before starting threads. Never throws.
+void apply_memory_settings(const RtConfig& cfg, RtReport& report) noexcept;
+// Calling-thread part (SCHED_FIFO, affinity): call first thing in the RT thread. Never throws,
+// never allocates.
+void apply_thread_settings(const RtConfig& cfg, RtReport& report) noexcept;
+
+// One line per setting that was requested and failed (empty when all fine).
+std::string describe_failures(const RtConfig& cfg, const RtReport& report);
+nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& report);
+
+}  // namespace rigdrive::daemon

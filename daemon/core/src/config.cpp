@@ -1,0 +1,314 @@
+#include "rigdrive/daemon/config.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "rigdrive/hal/protocol.hpp"
+
+namespace rigdrive::daemon {
+namespace {
+
+using nlohmann::json;
+
+std::string type_name(const json& v) {
+  if (v.is_number_integer()) return "integer";
+  return v.type_name();
+}
+
+// Reads one JSON object section: every key read is remembered so that finish() can reject the
+// ones nobody asked for (typos must not be silently ignored).
+class Section {
+ public:
+  Section(const json& doc, std::string path) : path_(std::move(path)) {
+    if (!doc.is_object()) throw ConfigError(path_, "must be an object, got " + type_name(doc));
+    obj_ = &doc;
+  }
+
+  template <typename Int>
+  void integer(const char* key, Int& out, int64_t lo, int64_t hi) {
+    const json* v = find(key);
+    if (v == nullptr) return;
+    if (!v->is_number_integer())
+      throw ConfigError(name(key), "must be an integer, got " + type_name(*v));
+    const int64_t x = v->get<int64_t>();
+    if (x < lo || x > hi)
+      throw ConfigError(name(key), "out of range: " + std::to_string(x) + " (allowed " +
+                                       std::to_string(lo) + ".." + std::to_string(hi) + ")");
+    out = static_cast<Int>(x);
+  }
+
+  void number(const char* key, double& out, double lo, double hi) {
+    const json* v = find(key);
+    if (v == nullptr) return;
+    if (!v->is_number()) throw ConfigError(name(key), "must be a number, got " + type_name(*v));
+    const double x = v->get<double>();
+    if (!std::isfinite(x) || x < lo || x > hi) {
+      std::ostringstream s;
+      s << "out of range: " << x << " (allowed " << lo << ".." << hi << ")";
+      throw ConfigError(name(key), s.str());
+    }
+    out = x;
+  }
+
+  void boolean(const char* key, bool& out) {
+    const json* v = find(key);
+    if (v == nullptr) return;
+    if (!v->is_boolean())
+      throw ConfigError(name(key), "must be true or false, got " + type_name(*v));
+    out = v->get<bool>();
+  }
+
+  void string(const char* key, std::string& out, bool allow_empty = false) {
+    const json* v = find(key);
+    if (v == nullptr) return;
+    if (!v->is_string()) throw ConfigError(name(key), "must be a string, got " + type_name(*v));
+    std::string s = v->get<std::string>();
+    if (s.empty() && !allow_empty) throw ConfigError(name(key), "must not be empty");
+    out = std::move(s);
+  }
+
+  // Nested object; nullptr when absent.
+  const json* object(const char* key) {
+    const json* v = find(key);
+    if (v != nullptr && !v->is_object())
+      throw ConfigError(name(key), "must be an object, got " + type_name(*v));
+    return v;
+  }
+
+  void finish() const {
+    for (const auto& [k, v] : obj_->items()) {
+      if (seen_.count(k) == 0) throw ConfigError(name(k.c_str()), "unknown key");
+    }
+  }
+
+  [[nodiscard]] std::string name(const char* key) const {
+    return path_.empty() ? std::string(key) : path_ + "." + key;
+  }
+
+ private:
+  const json* find(const char* key) {
+    seen_.insert(key);
+    const auto it = obj_->find(key);
+    return it == obj_->end() ? nullptr : &*it;
+  }
+
+  const json* obj_ = nullptr;
+  std::string path_;
+  std::set<std::string> seen_;
+};
+
+// Controller settings values become apply_setting text: numbers and booleans as JSON prints
+// them, strings verbatim, arrays of numbers comma-separated ("50.5,45.3,40.7,65.3").
+std::string setting_text(const json& v, const std::string& key) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_boolean()) return v.get<bool>() ? "true" : "false";
+  if (v.is_number()) return v.dump();
+  if (v.is_array()) {
+    std::string out;
+    for (const auto& e : v) {
+      if (!e.is_number()) throw ConfigError(key, "array elements must be numbers");
+      if (!out.empty()) out += ',';
+      out += e.dump();
+    }
+    return out;
+  }
+  throw ConfigError(key,
+                    "must be a number, boolean, string or array of numbers, got " + type_name(v));
+}
+
+json setting_json(const std::string& text) {
+  // Print back as a number when it is one, else as the text (round-trips through setting_text).
+  try {
+    std::size_t used = 0;
+    const double d = std::stod(text, &used);
+    if (used == text.size()) {
+      json j = json::parse(text, nullptr, false);
+      if (!j.is_discarded() && j.is_number()) return j;
+      return d;
+    }
+  } catch (const std::exception&) {
+  }
+  if (text == "true") return true;
+  if (text == "false") return false;
+  return text;
+}
+
+constexpr int64_t kMaxInt = std::numeric_limits<int32_t>::max();
+
+}  // namespace
+
+void check_config(const Config& cfg, const ControllerValidator& validate_controller) {
+  const auto& b = cfg.bus;
+  if (b.drive_node == b.encoder_node || b.drive_node == b.displacement_node ||
+      b.encoder_node == b.displacement_node)
+    throw ConfigError("bus", "drive_node, encoder_node and displacement_node must differ");
+  if (cfg.loop.period_ns < 100'000 || cfg.loop.period_ns > 1'000'000'000)
+    throw ConfigError(
+        "loop.period_us",
+        "out of range: " + std::to_string(cfg.loop.period_ns / 1000) + " (allowed 100..1000000)");
+  if (cfg.faults.heartbeat_timeout_ms * 1'000'000LL < 2 * cfg.loop.period_ns)
+    throw ConfigError("faults.heartbeat_timeout_ms", "must be at least two loop periods");
+  if (cfg.estimator.velocity_cutoff_hz * 2.0 * 1e-9 * static_cast<double>(cfg.loop.period_ns) >=
+      1.0)
+    throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
+  const double bus_max_nm =
+      hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm / 1000.0;
+  if (cfg.limits.torque_max_nm > bus_max_nm)
+    throw ConfigError("limits.torque_max_nm",
+                      "exceeds the largest torque the drive RPDO can carry (" +
+                          std::to_string(bus_max_nm) + " N m)");
+  if (validate_controller) {
+    if (auto err = validate_controller(cfg)) throw ConfigError("controller", *err);
+  }
+}
+
+Config parse_config(const json& doc, const ControllerValidator& validate_controller) {
+  Config c;
+  Section top(doc, "");
+  if (const json* j = top.object("bus")) {
+    Section s(*j, "bus");
+    s.string("interface", c.bus.interface);
+    s.integer("drive_node", c.bus.drive_node, 1, 127);
+    s.integer("encoder_node", c.bus.encoder_node, 1, 127);
+    s.integer("displacement_node", c.bus.displacement_node, 1, 127);
+    s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
+    s.finish();
+  }
+  if (const json* j = top.object("loop")) {
+    Section s(*j, "loop");
+    int64_t period_us = c.loop.period_ns / 1000;
+    s.integer("period_us", period_us, 100, 1'000'000);
+    c.loop.period_ns = period_us * 1000;
+    s.number("collect_fraction", c.loop.collect_fraction, 0.05, 0.9);
+    s.boolean("start_armed", c.loop.start_armed);
+    s.finish();
+  }
+  if (const json* j = top.object("rt")) {
+    Section s(*j, "rt");
+    s.integer("fifo_priority", c.rt.fifo_priority, 0, 99);
+    s.integer("cpu", c.rt.cpu, -1, 1023);
+    s.boolean("lock_memory", c.rt.lock_memory);
+    s.finish();
+  }
+  if (const json* j = top.object("controller")) {
+    Section s(*j, "controller");
+    s.string("name", c.controller.name);
+    if (const json* st = s.object("settings")) {
+      for (const auto& [k, v] : st->items()) {
+        c.controller.settings.emplace_back(k, setting_text(v, "controller.settings." + k));
+      }
+    }
+    s.finish();
+  }
+  if (const json* j = top.object("limits")) {
+    Section s(*j, "limits");
+    s.number("torque_max_nm", c.limits.torque_max_nm, 0.0, 1e6);
+    s.number("stop_ramp_nm_per_s", c.limits.stop_ramp_nm_per_s, 1e-6, 1e9);
+    s.number("rho_max_m", c.limits.rho_max_m, 1e-6, 10.0);
+    s.finish();
+  }
+  if (const json* j = top.object("faults")) {
+    Section s(*j, "faults");
+    s.integer("pdo_missing_cycles", c.faults.pdo_missing_cycles, 1, 100000);
+    s.integer("heartbeat_timeout_ms", c.faults.heartbeat_timeout_ms, 1, 600000);
+    s.integer("overrun_limit", c.faults.overrun_limit, 1, kMaxInt);
+    s.integer("overrun_window_cycles", c.faults.overrun_window_cycles, 1, 4096);
+    s.integer("enable_timeout_ms", c.faults.enable_timeout_ms, 1, 600000);
+    s.integer("wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms, 0, 86'400'000);
+    s.finish();
+  }
+  if (const json* j = top.object("estimator")) {
+    Section s(*j, "estimator");
+    s.number("velocity_cutoff_hz", c.estimator.velocity_cutoff_hz, 0.01, 1e5);
+    s.finish();
+  }
+  if (const json* j = top.object("persistence")) {
+    Section s(*j, "persistence");
+    s.string("state_dir", c.persistence.state_dir);
+    s.number("save_interval_s", c.persistence.save_interval_s, 0.0, 1e7);
+    s.finish();
+  }
+  if (const json* j = top.object("status")) {
+    Section s(*j, "status");
+    s.string("socket", c.status.socket_path);
+    s.string("control_group", c.status.control_group);
+    s.number("publish_hz", c.status.publish_hz, 0.1, 1000.0);
+    s.finish();
+  }
+  {
+    std::string level = c.log_level;
+    top.string("log_level", level);
+    static const std::set<std::string> kLevels{"trace", "debug", "info", "warn", "error"};
+    if (kLevels.count(level) == 0)
+      throw ConfigError("log_level",
+                        "must be one of trace, debug, info, warn, error; got '" + level + "'");
+    c.log_level = level;
+  }
+  top.finish();
+  check_config(c, validate_controller);
+  return c;
+}
+
+Config load_config_file(const std::string& path, const ControllerValidator& validate_controller) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError("", "cannot open config file '" + path + "'");
+  json doc = json::parse(in, nullptr, false, /*ignore_comments=*/true);
+  if (doc.is_discarded()) {
+    // Re-parse with exceptions only to get the position of the syntax error.
+    std::ifstream again(path);
+    try {
+      doc = json::parse(again, nullptr, true, true);
+    } catch (const json::parse_error& e) {
+      throw ConfigError("", "'" + path + "' is not valid JSON: " + e.what());
+    }
+    throw ConfigError("", "'" + path + "' is not valid JSON");
+  }
+  return parse_config(doc, validate_controller);
+}
+
+json to_json(const Config& c) {
+  json settings = json::object();
+  for (const auto& [k, v] : c.controller.settings) settings[k] = setting_json(v);
+  return json{
+      {"bus",
+       {{"interface", c.bus.interface},
+        {"drive_node", c.bus.drive_node},
+        {"encoder_node", c.bus.encoder_node},
+        {"displacement_node", c.bus.displacement_node},
+        {"master_heartbeat_ms", c.bus.master_heartbeat_ms}}},
+      {"loop",
+       {{"period_us", c.loop.period_ns / 1000},
+        {"collect_fraction", c.loop.collect_fraction},
+        {"start_armed", c.loop.start_armed}}},
+      {"rt",
+       {{"fifo_priority", c.rt.fifo_priority},
+        {"cpu", c.rt.cpu},
+        {"lock_memory", c.rt.lock_memory}}},
+      {"controller", {{"name", c.controller.name}, {"settings", settings}}},
+      {"limits",
+       {{"torque_max_nm", c.limits.torque_max_nm},
+        {"stop_ramp_nm_per_s", c.limits.stop_ramp_nm_per_s},
+        {"rho_max_m", c.limits.rho_max_m}}},
+      {"faults",
+       {{"pdo_missing_cycles", c.faults.pdo_missing_cycles},
+        {"heartbeat_timeout_ms", c.faults.heartbeat_timeout_ms},
+        {"overrun_limit", c.faults.overrun_limit},
+        {"overrun_window_cycles", c.faults.overrun_window_cycles},
+        {"enable_timeout_ms", c.faults.enable_timeout_ms},
+        {"wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms}}},
+      {"estimator", {{"velocity_cutoff_hz", c.estimator.velocity_cutoff_hz}}},
+      {"persistence",
+       {{"state_dir", c.persistence.state_dir},
+        {"save_interval_s", c.persistence.save_interval_s}}},
+      {"status",
+       {{"socket", c.status.socket_path},
+        {"control_group", c.status.control_group},
+        {"publish_hz", c.status.publish_hz}}},
+      {"log_level", c.log_level},
+  };
+}
+
+}  // namespace rigdrive::daemon

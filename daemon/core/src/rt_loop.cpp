@@ -1,0 +1,497 @@
+#include "rigdrive/daemon/rt_loop.hpp"
+
+#include <time.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <variant>
+
+#include "rigdrive/hal/cia402.hpp"
+
+namespace rigdrive::daemon {
+
+namespace cia = hal::cia402;
+
+namespace {
+int64_t monotonic_now(void*) {
+  return hal::monotonic_now_ns();
+}
+
+void monotonic_sleep_until(void*, int64_t t_ns) {
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(t_ns / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(t_ns % 1'000'000'000);
+  // Absolute deadline: a signal (EINTR) just sleeps again to the same point in time.
+  while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
+}
+
+hal::NodeIds node_ids(const BusConfig& b) {
+  hal::NodeIds ids;
+  ids.drive = static_cast<uint8_t>(b.drive_node);
+  ids.encoder = static_cast<uint8_t>(b.encoder_node);
+  ids.displacement = static_cast<uint8_t>(b.displacement_node);
+  return ids;
+}
+
+bool finite8(const std::array<double, 8>& v) noexcept {
+  return std::all_of(v.begin(), v.end(), [](double d) { return std::isfinite(d); });
+}
+
+template <typename Vec>
+std::array<double, 8> to_array(const Vec& v) noexcept {
+  std::array<double, 8> a{};
+  for (int i = 0; i < 8; ++i) a[static_cast<std::size_t>(i)] = v(i);
+  return a;
+}
+}  // namespace
+
+RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+               LoopClock clock)
+    : ids_(node_ids(cfg.bus)),
+      period_ns_(cfg.loop.period_ns),
+      collect_ns_(static_cast<int64_t>(cfg.loop.collect_fraction *
+                                       static_cast<double>(cfg.loop.period_ns))),
+      heartbeat_timeout_ns_(int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000),
+      master_hb_ns_(int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000),
+      pdo_missing_cycles_(static_cast<uint32_t>(cfg.faults.pdo_missing_cycles)),
+      overrun_limit_(static_cast<uint64_t>(cfg.faults.overrun_limit)),
+      torque_max_nm_(cfg.limits.torque_max_nm),
+      stop_ramp_nm_per_cycle_(cfg.limits.stop_ramp_nm_per_s * 1e-9 *
+                              static_cast<double>(cfg.loop.period_ns)),
+      rho_max_m_(cfg.limits.rho_max_m),
+      publish_every_(std::max<uint64_t>(
+          1, static_cast<uint64_t>(
+                 1e9 / (cfg.status.publish_hz * static_cast<double>(cfg.loop.period_ns))))),
+      rt_cfg_(cfg.rt),
+      bus_(bus),
+      ctl_(controller),
+      clock_(clock),
+      codec_(ids_),
+      est_(cfg.estimator.velocity_cutoff_hz),
+      safety_(SafetyMachine::Params{cfg.loop.start_armed,
+                                    int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
+                                    int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
+                                    std::max<int64_t>(200'000'000, 5 * cfg.loop.period_ns)}),
+      overrun_window_(static_cast<std::size_t>(cfg.faults.overrun_window_cycles), 0) {
+  if (clock_.now_ns == nullptr) clock_.now_ns = &monotonic_now;
+  if (clock_.sleep_until == nullptr) clock_.sleep_until = &monotonic_sleep_until;
+  const auto n = static_cast<std::size_t>(controller.theta_shape().size());
+  keep_f_.resize(n);
+  keep_g_.resize(n);
+  theta_f_out_.resize(n);
+  theta_g_out_.resize(n);
+}
+
+int64_t RtLoop::now() const noexcept {
+  return clock_.now_ns(clock_.ctx);
+}
+
+void RtLoop::push_event(const LoopEvent& e) noexcept {
+  if (!events_.try_push(e)) ++events_dropped_;
+}
+
+void RtLoop::send(const hal::CanFrame& f, int64_t t_ns) noexcept {
+  const hal::SendResult r = bus_.send(f);
+  if (r != hal::SendResult::ok) {
+    ++send_failures_;
+    push_event({LoopEventKind::send_failed, t_ns, static_cast<uint32_t>(r), f.id, 0});
+  }
+}
+
+void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept {
+  hal::Message m;
+  if (codec_.decode(f, m) != hal::DecodeError::ok) return;  // counted by the codec
+  auto node_of = [&](uint8_t id) -> int {
+    if (id == ids_.drive) return 0;
+    if (id == ids_.encoder) return 1;
+    if (id == ids_.displacement) return 2;
+    return -1;
+  };
+  // A PDO proves its node is operational even before its next heartbeat says so.
+  auto operational = [&](int node) {
+    nodes_[static_cast<std::size_t>(node)].nmt_state =
+        static_cast<uint8_t>(hal::NmtState::operational);
+  };
+  if (const auto* hb = std::get_if<hal::HeartbeatMessage>(&m)) {
+    const int n = node_of(hb->node);
+    if (n < 0) return;
+    auto& node = nodes_[static_cast<std::size_t>(n)];
+    node.last_heartbeat_ns = now_ns;
+    node.nmt_state = static_cast<uint8_t>(hb->state);
+    if (hb->state == hal::NmtState::boot_up) {
+      ++node.boot_ups;
+      push_event({LoopEventKind::boot_up, now_ns, static_cast<uint32_t>(n), 0, 0});
+    }
+  } else if (const auto* em = std::get_if<hal::EmcyMessage>(&m)) {
+    const int n = node_of(em->node);
+    if (n < 0) return;
+    auto& node = nodes_[static_cast<std::size_t>(n)];
+    node.last_emcy_code = em->error_code;
+    ++node.emcys;
+    // 0x0000 is "error reset": the node says its error is gone.
+    emcy_active_ = em->error_code != cia::kEmcyErrorReset;
+    push_event({LoopEventKind::emcy, now_ns, static_cast<uint32_t>(n), em->error_code, 0});
+  } else if (const auto* d1 = std::get_if<hal::DriveTpdo1>(&m)) {
+    statusword_ = d1->statusword;
+    statusword_seen_ = true;
+    snap_.statusword = d1->statusword;
+    got.drive1 = true;
+    operational(0);
+    drive_pos_raw_rad_ = hal::scaling::counts_to_rad(d1->position_counts);  // wrapped
+  } else if (const auto* d2 = std::get_if<hal::DriveTpdo2>(&m)) {
+    drive_velocity_rad_s_ = hal::scaling::counts_per_s_to_radps(d2->velocity_counts_per_s);
+    drive_torque_actual_nm_ = hal::scaling::permille_to_torque_nm(d2->torque_permille);
+    got.drive2 = true;
+    operational(0);
+  } else if (const auto* en = std::get_if<hal::EncoderTpdo>(&m)) {
+    enc_sample_ = {hal::scaling::counts_to_rad(en->position_counts),
+                   hal::scaling::counts_per_s_to_radps(en->velocity_counts_per_s)};
+    got.encoder = true;
+    operational(1);
+  } else if (const auto* ds = std::get_if<hal::DisplacementTpdo>(&m)) {
+    disp_sample_ = {hal::scaling::nm_to_metres(ds->x_nm), hal::scaling::nm_to_metres(ds->y_nm)};
+    got.displacement = true;
+    operational(2);
+  }
+}
+
+FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
+  FaultMask f = 0;
+  const bool present[kNodeCount] = {got.drive1, got.encoder, got.displacement};
+  for (int i = 0; i < kNodeCount; ++i) {
+    auto& n = nodes_[static_cast<std::size_t>(i)];
+    if (present[i]) {
+      n.missing_run = 0;
+    } else {
+      ++n.missing_run;
+      ++n.missing_total;
+    }
+    if (n.missing_run >= pdo_missing_cycles_) f |= kFaultPdoMissing;
+    n.alive = n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
+    if (!n.alive) f |= kFaultHeartbeat;
+    if (n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational)) f |= kFaultNodeState;
+  }
+  if (statusword_seen_) {
+    const auto st = cia::state_from_statusword(statusword_);
+    if (st && (*st == cia::State::fault || *st == cia::State::fault_reaction_active))
+      f |= kFaultDriveStatus;
+  }
+  if (emcy_active_) f |= kFaultEmcy;
+  if (bus_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
+  if (!finite8(est_.state())) f |= kFaultNonFinite;
+  if (est_.valid() && est_.state()[0] > rho_max_m_) f |= kFaultSensorRange;
+  if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
+  return f;
+}
+
+void RtLoop::account_missed(int64_t missed) noexcept {
+  if (overrun_window_.empty()) return;
+  const auto m = static_cast<uint16_t>(std::min<int64_t>(missed, 0xFFFF));
+  overrun_sum_ -= overrun_window_[overrun_pos_];
+  overrun_window_[overrun_pos_] = m;
+  overrun_sum_ += m;
+  overrun_pos_ = (overrun_pos_ + 1) % overrun_window_.size();
+  if (missed > 0) {
+    timing_.overruns.store(timing_.overruns.load(std::memory_order_relaxed) + 1,
+                           std::memory_order_relaxed);
+    timing_.missed_periods.store(
+        timing_.missed_periods.load(std::memory_order_relaxed) + static_cast<uint64_t>(missed),
+        std::memory_order_relaxed);
+  }
+}
+
+void RtLoop::prepare_controller(int64_t t_ns) noexcept {
+  // A fresh run starts the controller's time and reference at 0 and from the present angle,
+  // but keeps what it learned: Θ is saved, the controller reset, Θ put back.
+  const auto f = ctl_.theta_f();
+  const auto g = ctl_.theta_g();
+  const bool keep = f.size() == keep_f_.size() && g.size() == keep_g_.size() && !f.empty() &&
+                    ctl_.theta_in_bound();
+  if (keep) {
+    std::copy(f.begin(), f.end(), keep_f_.begin());
+    std::copy(g.begin(), g.end(), keep_g_.begin());
+  }
+  ctl_.reset();
+  if (keep) {
+    (void)ctl_.set_theta_f(keep_f_);
+    (void)ctl_.set_theta_g(keep_g_);
+  }
+  run_t0_ns_ = t_ns;
+  angle_offset_ = est_.state()[1];
+}
+
+void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
+  push_event({LoopEventKind::state_changed, t_ns, static_cast<uint32_t>(from),
+              static_cast<uint32_t>(to), safety_.latched()});
+  if (to == State::fault) {
+    snap_.fault_t_ns = t_ns;
+    snap_.fault_after_cycles = static_cast<int64_t>(cycle_) - last_complete_cycle_;
+  }
+  if (to == State::enabling) emcy_active_ = false;  // stale EMCYs from before the (re)start
+  if (to == State::running) prepare_controller(t_ns);
+  if (from == State::fault && to == State::wait_nodes) {
+    for (auto& n : nodes_) n.missing_run = 0;
+    emcy_active_ = false;
+    // A Θ that left its bound is not worth keeping: start from the configured values.
+    if (!ctl_.theta_in_bound()) ctl_.reset();
+  }
+}
+
+void RtLoop::serve_theta_request() noexcept {
+  const uint64_t req = theta_req_.load(std::memory_order_acquire);
+  if (req == theta_done_.load(std::memory_order_relaxed)) return;
+  const auto f = ctl_.theta_f();
+  const auto g = ctl_.theta_g();
+  if (f.size() == theta_f_out_.size()) std::copy(f.begin(), f.end(), theta_f_out_.begin());
+  if (g.size() == theta_g_out_.size()) std::copy(g.begin(), g.end(), theta_g_out_.begin());
+  theta_done_.store(req, std::memory_order_release);
+}
+
+bool RtLoop::copy_theta(std::vector<double>& f_out, std::vector<double>& g_out,
+                        int64_t timeout_ns) noexcept {
+  if (!running_.load(std::memory_order_acquire)) {
+    const auto f = ctl_.theta_f();
+    const auto g = ctl_.theta_g();
+    f_out.assign(f.begin(), f.end());
+    g_out.assign(g.begin(), g.end());
+    return true;
+  }
+  const uint64_t req = theta_req_.load(std::memory_order_relaxed) + 1;
+  theta_req_.store(req, std::memory_order_release);
+  const int64_t until = hal::monotonic_now_ns() + timeout_ns;
+  while (theta_done_.load(std::memory_order_acquire) != req) {
+    if (!running_.load(std::memory_order_acquire)) {
+      // The loop ended meanwhile: the controller is ours now.
+      const auto f = ctl_.theta_f();
+      const auto g = ctl_.theta_g();
+      f_out.assign(f.begin(), f.end());
+      g_out.assign(g.begin(), g.end());
+      return true;
+    }
+    if (hal::monotonic_now_ns() > until) return false;
+    timespec ts{0, 200'000};
+    ::nanosleep(&ts, nullptr);
+  }
+  f_out.assign(theta_f_out_.begin(), theta_f_out_.end());
+  g_out.assign(theta_g_out_.begin(), theta_g_out_.end());
+  return true;
+}
+
+void RtLoop::publish(int64_t t_ns) noexcept {
+  snap_.cycle = cycle_;
+  snap_.t_ns = t_ns;
+  snap_.state = safety_.state();
+  snap_.armed = safety_.armed();
+  snap_.latched = safety_.latched();
+  snap_.first_cause = safety_.first_cause();
+  snap_.torque_nm = torque_nm_;
+  snap_.torque_raw_nm = torque_raw_nm_;
+  snap_.saturated = saturated_;
+  snap_.controller_fault = controller_fault_;
+  snap_.theta_f_norm = ctl_.theta_f_norm();
+  snap_.theta_g_norm = ctl_.theta_g_norm();
+  snap_.theta_in_bound = ctl_.theta_in_bound();
+  snap_.controlword = controlword_;
+  const auto st = cia::state_from_statusword(statusword_);
+  snap_.drive_state = statusword_seen_ && st ? static_cast<uint8_t>(*st) : 0xFF;
+  snap_.drive_torque_actual_nm = drive_torque_actual_nm_;
+  snap_.nodes = nodes_;
+  snap_.estimator = est_.counters();
+  snap_.bus = bus_.counters();
+  snap_.bus_state = bus_.bus_state();
+  snap_.decode = codec_.counters();
+  snap_.send_failures = send_failures_;
+  snap_.receive_errors = receive_errors_;
+  snap_.events_dropped = events_dropped_;
+  snap_.overrun_window_missed = overrun_sum_;
+  snapshot_.store(snap_);
+}
+
+int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
+  const int64_t t_wake = now();
+  timing_.wakeup_latency.record(t_wake - deadline_ns);
+  if (cycle_ == 0) snap_.start_ns = deadline_ns;
+  ++cycle_;
+
+  // 1. Operator commands (edges for this cycle).
+  cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
+  uint64_t last_seq = 0;
+  bool got_cmd = false;
+  for (int i = 0; i < 4; ++i) {
+    const auto c = commands_.try_pop();
+    if (!c) break;
+    got_cmd = true;
+    last_seq = c->seq;
+    switch (c->kind) {
+      case CommandKind::arm:
+        cmd_arm_ = true;
+        break;
+      case CommandKind::disarm:
+        cmd_disarm_ = true;
+        break;
+      case CommandKind::reset:
+        cmd_reset_ = true;
+        break;
+      case CommandKind::stop:
+        cmd_stop_ = true;
+        break;
+    }
+  }
+
+  // 2. SYNC, then our heartbeat when due.
+  send(hal::encode(hal::SyncMessage{}), deadline_ns);
+  if (master_hb_ns_ > 0 && deadline_ns - last_master_hb_ns_ >= master_hb_ns_) {
+    send(hal::encode(hal::HeartbeatMessage{ids_.master, hal::NmtState::operational}), deadline_ns);
+    last_master_hb_ns_ = deadline_ns;
+  }
+
+  // 3. Collect until every sensor PDO is in or the collection deadline passes.
+  Collected got;
+  const int64_t collect_until = deadline_ns + collect_ns_;
+  hal::CanFrame frame;
+  while (!got.all()) {
+    const hal::ReceiveResult r = bus_.receive(frame, collect_until);
+    if (r == hal::ReceiveResult::timeout) break;
+    if (r == hal::ReceiveResult::error) {
+      ++receive_errors_;
+      push_event({LoopEventKind::receive_error, deadline_ns,
+                  static_cast<uint32_t>(bus_.last_error()), 0, 0});
+      break;
+    }
+    handle_frame(frame, now(), got);
+  }
+  // Frames that arrived after the set was complete (heartbeats, EMCY) without waiting.
+  for (int i = 0; i < 16 && bus_.receive(frame, 0) == hal::ReceiveResult::frame; ++i)
+    handle_frame(frame, now(), got);
+
+  // 4. Estimate.
+  SensorSample s;
+  if (got.displacement) s.displacement_xy_m = disp_sample_;
+  if (got.encoder) s.encoder_pos_vel = enc_sample_;
+  if (got.drive1)
+    s.drive_pos_vel = std::array<double, 2>{drive_pos_raw_rad_, drive_velocity_rad_s_};
+  const std::array<double, 8> x = est_.update(s, deadline_ns);
+  if (got.drive1 && got.encoder && got.displacement)
+    last_complete_cycle_ = static_cast<int64_t>(cycle_);
+
+  // 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
+  //    Θ out of bound) stop the drive in this same cycle.
+  FaultMask faults = detect_faults(deadline_ns, got);
+  control::ControlOutput out{};
+  bool stepped = false;
+  if (safety_.state() == State::running && est_.valid()) {
+    control::ControlInput in;
+    in.t_s = static_cast<double>(deadline_ns - run_t0_ns_) * 1e-9;
+    for (int i = 0; i < 8; ++i) in.x(i) = x[static_cast<std::size_t>(i)];
+    in.x(1) -= angle_offset_;  // θ and α relative to where the run started
+    in.x(3) -= angle_offset_;
+    out = ctl_.step(in);
+    stepped = true;
+    if (out.fault != control::Fault::none || !std::isfinite(out.torque_nm))
+      faults |= kFaultNonFinite;
+    if (!ctl_.theta_in_bound()) faults |= kFaultThetaBound;
+  }
+
+  // 6. Safety state machine.
+  SafetyInputs si;
+  si.now_ns = deadline_ns;
+  si.all_heartbeats = std::all_of(nodes_.begin(), nodes_.end(), [&](const NodeHealth& n) {
+    return n.last_heartbeat_ns != 0 && deadline_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
+  });
+  si.all_pdos = got.drive1 && got.encoder && got.displacement;
+  if (statusword_seen_) si.drive = cia::state_from_statusword(statusword_);
+  si.faults = faults;
+  si.torque_ramp_done = torque_nm_ == 0.0;
+  si.cmd_arm = cmd_arm_;
+  si.cmd_disarm = cmd_disarm_;
+  si.cmd_reset = cmd_reset_;
+  si.cmd_stop = cmd_stop_;
+  const State before = safety_.state();
+  const SafetyOutputs so = safety_.step(si);
+  if (so.entered) on_enter(before, so.state, deadline_ns);
+  AckResult ack = AckResult::accepted;
+  if (so.reset_reply == CommandReply::rejected_cause_active) ack = AckResult::rejected_cause_active;
+  if (so.reset_reply == CommandReply::rejected_not_in_fault) ack = AckResult::rejected_not_in_fault;
+  if (so.nmt_start_all)
+    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), deadline_ns);
+
+  // 7. Torque.
+  double torque = 0.0;
+  if (so.apply_control && stepped) {
+    torque = out.torque_nm;
+    torque_raw_nm_ = out.torque_raw_nm;
+    saturated_ = out.saturated;
+    snap_.x_r = to_array(out.x_r);
+    snap_.e = to_array(out.e);
+    const double ep = out.e(0), et = out.e(5), ea = out.e(7);
+    ++snap_.running_cycles;
+    snap_.sum_e_rho_sq += ep * ep;
+    snap_.sum_e_theta_dot_sq += et * et;
+    snap_.sum_e_alpha_dot_sq += ea * ea;
+  } else if (so.ramp_torque) {
+    const double step = stop_ramp_nm_per_cycle_;
+    torque = torque_nm_ > 0.0 ? std::max(0.0, torque_nm_ - step) : std::min(0.0, torque_nm_ + step);
+    torque_raw_nm_ = torque;
+  } else {
+    torque_raw_nm_ = 0.0;
+    saturated_ = false;
+  }
+  controller_fault_ = static_cast<uint8_t>(out.fault);
+  // Last line of defence, independent of the controller's own limits.
+  if (!std::isfinite(torque)) torque = 0.0;
+  torque = std::clamp(torque, -torque_max_nm_, torque_max_nm_);
+  torque_nm_ = torque;
+  if (so.apply_control) {
+    snap_.sum_u_sq += torque * torque;
+    snap_.max_abs_u_nm = std::max(snap_.max_abs_u_nm, std::abs(torque));
+  }
+
+  // 8. Drive RPDO.
+  if (so.send_rpdo) {
+    controlword_ = cia::next_controlword(statusword_, so.drive_goal, controlword_);
+    hal::DriveRpdo rp;
+    rp.controlword = controlword_;
+    rp.target_torque_permille = hal::scaling::torque_nm_to_permille(torque);
+    send(hal::encode(rp, ids_), deadline_ns);
+    timing_.cycle_to_rpdo.record(now() - deadline_ns);
+  }
+
+  // 9. Hand-offs to the non-RT thread.
+  snap_.x = x;
+  serve_theta_request();
+  if (so.entered || got_cmd || cycle_ % publish_every_ == 0 || so.state == State::stopped)
+    publish(deadline_ns);
+  if (got_cmd) {
+    // After the publish, so that whoever waits for the ack reads the resulting state.
+    ack_result_.store(static_cast<uint8_t>(ack), std::memory_order_relaxed);
+    ack_seq_.store(last_seq, std::memory_order_release);
+    push_event({LoopEventKind::command, deadline_ns, 0, static_cast<uint32_t>(ack), 0});
+  }
+
+  const int64_t t_end = now();
+  timing_.compute.record(t_end - t_wake);
+  timing_.cycles.store(cycle_, std::memory_order_relaxed);
+  return t_end;
+}
+
+void RtLoop::run() noexcept {
+  apply_thread_settings(rt_cfg_, rt_report_);
+  running_.store(true, std::memory_order_release);
+  // Start on a whole period boundary a little ahead, then advance on the grid.
+  int64_t deadline = now() + period_ns_;
+  while (true) {
+    clock_.sleep_until(clock_.ctx, deadline);
+    const int64_t end = run_cycle(deadline);
+    if (safety_.state() == State::stopped) break;
+    const NextDeadline nd = next_deadline(deadline, end, period_ns_);
+    account_missed(nd.missed);
+    deadline = nd.deadline_ns;
+  }
+  publish(deadline);
+  running_.store(false, std::memory_order_release);
+  finished_.store(true, std::memory_order_release);
+}
+
+}  // namespace rigdrive::daemon

@@ -1,0 +1,136 @@
+#include "rigdrive/daemon/status_json.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+#include "rigdrive/hal/cia402.hpp"
+
+namespace rigdrive::daemon {
+
+namespace {
+const char* const kNodeNames[kNodeCount] = {"drive", "encoder", "displacement"};
+
+nlohmann::json vec8(const std::array<double, 8>& v) {
+  // JSON has no NaN: a non-finite value is shown as null (and is a fault anyway).
+  nlohmann::json a = nlohmann::json::array();
+  for (double d : v) a.push_back(std::isfinite(d) ? nlohmann::json(d) : nlohmann::json(nullptr));
+  return a;
+}
+
+nlohmann::json fault_list(FaultMask m) {
+  nlohmann::json a = nlohmann::json::array();
+  for (int i = 0; i < kFaultBitCount; ++i) {
+    const auto bit = static_cast<FaultBit>(1u << i);
+    if (m & bit) a.push_back(std::string(fault_bit_name(bit)));
+  }
+  return a;
+}
+}  // namespace
+
+nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
+  const double n = static_cast<double>(s.running_cycles);
+  auto rms = [&](double sum) { return n > 0 ? std::sqrt(sum / n) : 0.0; };
+  return {{"running_s", n * static_cast<double>(period_ns) * 1e-9},
+          {"running_cycles", s.running_cycles},
+          {"rms_e_rho_m", rms(s.sum_e_rho_sq)},
+          {"rms_speed_err_theta_rad_s", rms(s.sum_e_theta_dot_sq)},
+          {"rms_speed_err_alpha_rad_s", rms(s.sum_e_alpha_dot_sq)},
+          {"rms_u_nm", rms(s.sum_u_sq)},
+          {"max_abs_u_nm", s.max_abs_u_nm}};
+}
+
+nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx) {
+  nlohmann::json nodes = nlohmann::json::object();
+  for (int i = 0; i < kNodeCount; ++i) {
+    const auto& n = s.nodes[static_cast<std::size_t>(i)];
+    nlohmann::json j{{"alive", n.alive},
+                     {"pdo_missing_run", n.missing_run},
+                     {"pdo_missing_total", n.missing_total},
+                     {"boot_ups", n.boot_ups},
+                     {"emcys", n.emcys},
+                     {"last_emcy_code", n.last_emcy_code}};
+    if (n.nmt_state != 0xFF) {
+      const auto st = hal::nmt_state_from_byte(n.nmt_state);
+      j["nmt_state"] = st ? std::string(hal::to_string(*st)) : std::to_string(n.nmt_state);
+    } else {
+      j["nmt_state"] = nullptr;
+    }
+    j["heartbeat_age_ms"] =
+        n.last_heartbeat_ns == 0
+            ? nlohmann::json(nullptr)
+            : nlohmann::json(static_cast<double>(ctx.now_ns - n.last_heartbeat_ns) * 1e-6);
+    nodes[kNodeNames[i]] = std::move(j);
+  }
+  nlohmann::json t = timing_to_json(timing);
+  t["period_us"] = ctx.period_ns / 1000;
+  t["overrun_window_missed"] = s.overrun_window_missed;
+
+  const bool in_fault = s.state == State::fault;
+  char sw[8], cw[8];
+  std::snprintf(sw, sizeof sw, "0x%04x", s.statusword);
+  std::snprintf(cw, sizeof cw, "0x%04x", s.controlword);
+  nlohmann::json drive{
+      {"statusword", sw}, {"controlword", cw}, {"torque_actual_nm", s.drive_torque_actual_nm}};
+  drive["state"] = s.drive_state == 0xFF ? nlohmann::json(nullptr)
+                                         : nlohmann::json(std::string(hal::cia402::to_string(
+                                               static_cast<hal::cia402::State>(s.drive_state))));
+  return {
+      {"state", std::string(state_name(s.state))},
+      {"armed", s.armed},
+      {"fault",
+       {{"active", in_fault},
+        {"causes", fault_list(in_fault ? s.latched : 0)},
+        {"first_cause", fault_list(in_fault ? s.first_cause : 0)},
+        {"after_cycles", in_fault ? s.fault_after_cycles : 0},
+        {"age_s", in_fault ? static_cast<double>(ctx.now_ns - s.fault_t_ns) * 1e-9 : 0.0}}},
+      {"x", vec8(s.x)},
+      {"x_r", vec8(s.x_r)},
+      {"e", vec8(s.e)},
+      {"u_nm", s.torque_nm},
+      {"u_raw_nm", s.torque_raw_nm},
+      {"saturated", s.saturated},
+      {"controller", ctx.controller},
+      {"controller_fault", s.controller_fault},
+      {"theta_f_norm", s.theta_f_norm},
+      {"theta_g_norm", s.theta_g_norm},
+      {"theta_in_bound", s.theta_in_bound},
+      {"drive", drive},
+      {"nodes", nodes},
+      {"bus",
+       {{"interface", ctx.interface},
+        {"state", std::string(hal::to_string(s.bus_state))},
+        {"frames_in", s.bus.frames_in},
+        {"frames_out", s.bus.frames_out},
+        {"rejected", s.bus.rejected},
+        {"dropped", s.bus.dropped},
+        {"tx_would_block", s.bus.tx_would_block},
+        {"errors", s.bus.errors},
+        {"error_frames", s.bus.error_frames},
+        {"decode_rejected", s.decode.rejected()},
+        {"send_failures", s.send_failures},
+        {"receive_errors", s.receive_errors}}},
+      {"estimator",
+       {{"displacement_missing", s.estimator.displacement_missing},
+        {"encoder_missing", s.estimator.encoder_missing},
+        {"drive_missing", s.estimator.drive_missing}}},
+      {"timing", t},
+      {"rt", ctx.rt},
+      {"persistence", ctx.persistence},
+      {"metrics", run_metrics(s, ctx.period_ns)},
+      {"cycle", s.cycle},
+      {"events_dropped", s.events_dropped},
+      {"uptime_s", s.start_ns == 0 ? 0.0 : static_cast<double>(ctx.now_ns - s.start_ns) * 1e-9},
+  };
+}
+
+std::string status_line(const Snapshot& s) {
+  char buf[192];
+  std::snprintf(buf, sizeof buf, "%s%s rho=%.5f m theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
+                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[0], s.x[5],
+                s.x[7], s.torque_nm);
+  std::string out = buf;
+  if (s.state == State::fault) out += " fault=" + fault_names(s.latched);
+  return out;
+}
+
+}  // namespace rigdrive::daemon

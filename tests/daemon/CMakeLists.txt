@@ -1,0 +1,15 @@
+# Unit tests of rigdrived's core (no real bus: the loop runs over in-process buses).
+rigdrive_add_gtest(NAME test_daemon_config SOURCES test_config.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_lockfree SOURCES test_lockfree.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_timing SOURCES test_timing.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_safety SOURCES test_safety.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_estimator SOURCES test_estimator.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_persistence SOURCES test_persistence.cpp
+  LIBS rigdrive_daemon_core)
+target_compile_definitions(test_daemon_config PRIVATE
+  RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
+rigdrive_add_gtest(NAME test_daemon_rt_loop SOURCES test_rt_loop.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_rigdrived_cli SOURCES test_rigdrived_cli.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(test_rigdrived_cli PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
+  RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
+add_dependencies(test_rigdrived_cli rigdrived)

@@ -1,0 +1,114 @@
+// Counts heap allocations made while counting is on: every global operator new variant and the
+// C allocator entry points (malloc/calloc/realloc/aligned_alloc/posix_memalign, interposed and
+// forwarded to glibc's __libc_* functions). Include in exactly one test source.
+#pragma once
+
+#include <stdlib.h>
+
+#include <atomic>
+#include <cstddef>
+#include <cstdlib>
+#include <new>
+
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void __libc_free(void*);
+}
+
+namespace rigdrive::test {
+inline std::atomic<bool> g_counting{false};
+inline std::atomic<long> g_allocations{0};
+inline void note_allocation() noexcept {
+  if (g_counting.load(std::memory_order_relaxed))
+    g_allocations.fetch_add(1, std::memory_order_relaxed);
+}
+struct CountAllocations {
+  CountAllocations() noexcept {
+    g_allocations = 0;
+    g_counting = true;
+  }
+  ~CountAllocations() noexcept { g_counting = false; }
+  long stop() noexcept {
+    g_counting = false;
+    return g_allocations.load();
+  }
+};
+}  // namespace rigdrive::test
+
+extern "C" {
+void* malloc(std::size_t n) noexcept {
+  rigdrive::test::note_allocation();
+  return __libc_malloc(n);
+}
+void* calloc(std::size_t a, std::size_t b) noexcept {
+  rigdrive::test::note_allocation();
+  return __libc_calloc(a, b);
+}
+void* realloc(void* p, std::size_t n) noexcept {
+  rigdrive::test::note_allocation();
+  return __libc_realloc(p, n);
+}
+void* aligned_alloc(std::size_t al, std::size_t n) noexcept {
+  rigdrive::test::note_allocation();
+  return __libc_memalign(al, n);
+}
+int posix_memalign(void** out, std::size_t al, std::size_t n) noexcept {
+  rigdrive::test::note_allocation();
+  *out = __libc_memalign(al, n);
+  return *out ? 0 : 12;  // ENOMEM
+}
+void free(void* p) noexcept {
+  __libc_free(p);
+}
+}
+
+void* operator new(std::size_t n) {
+  rigdrive::test::note_allocation();
+  if (void* p = __libc_malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  return operator new(n);
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  rigdrive::test::note_allocation();
+  return __libc_malloc(n ? n : 1);
+}
+void* operator new[](std::size_t n, const std::nothrow_t& t) noexcept {
+  return operator new(n, t);
+}
+void* operator new(std::size_t n, std::align_val_t al) {
+  rigdrive::test::note_allocation();
+  if (void* p = __libc_memalign(static_cast<std::size_t>(al), n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t al) {
+  return operator new(n, al);
+}
+void operator delete(void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  __libc_free(p);
+}

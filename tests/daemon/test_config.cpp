@@ -1,0 +1,149 @@
+// Config: defaults, every kind of bad input names its key, round trip, CLI overrides.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "rigdrive/daemon/cli_args.hpp"
+#include "rigdrive/daemon/config.hpp"
+
+namespace rd = rigdrive::daemon;
+using nlohmann::json;
+
+namespace {
+std::string error_key(const json& doc, const rd::ControllerValidator& v = {}) {
+  try {
+    (void)rd::parse_config(doc, v);
+  } catch (const rd::ConfigError& e) {
+    return e.key();
+  }
+  return "<no error>";
+}
+}  // namespace
+
+TEST(Config, EmptyObjectGivesDefaults) {
+  const rd::Config c = rd::parse_config(json::object());
+  EXPECT_EQ(c.loop.period_ns, 1'000'000);
+  EXPECT_EQ(c.bus.drive_node, 0x10);
+  EXPECT_EQ(c.persistence.state_dir, "/var/lib/rigdrive");
+  EXPECT_EQ(c.status.socket_path, "/run/rigdrive/rigdrive.sock");
+  EXPECT_FALSE(c.loop.start_armed);
+}
+
+TEST(Config, UnknownKeysAreRejectedWithTheirPath) {
+  EXPECT_EQ(error_key({{"bogus", 1}}), "bogus");
+  EXPECT_EQ(error_key({{"loop", {{"period_ms", 1}}}}), "loop.period_ms");
+  EXPECT_EQ(error_key({{"rt", {{"priority", 80}}}}), "rt.priority");
+}
+
+TEST(Config, WrongTypesNameTheKey) {
+  EXPECT_EQ(error_key({{"loop", {{"period_us", "1000"}}}}), "loop.period_us");
+  EXPECT_EQ(error_key({{"loop", {{"period_us", 1000.5}}}}), "loop.period_us");
+  EXPECT_EQ(error_key({{"loop", {{"start_armed", 1}}}}), "loop.start_armed");
+  EXPECT_EQ(error_key({{"bus", 5}}), "bus");
+  EXPECT_EQ(error_key({{"bus", {{"interface", 3}}}}), "bus.interface");
+  EXPECT_EQ(error_key(json::array()), "");
+}
+
+TEST(Config, OutOfRangeNamesTheKey) {
+  EXPECT_EQ(error_key({{"loop", {{"period_us", 10}}}}), "loop.period_us");
+  EXPECT_EQ(error_key({{"rt", {{"fifo_priority", 100}}}}), "rt.fifo_priority");
+  EXPECT_EQ(error_key({{"bus", {{"drive_node", 128}}}}), "bus.drive_node");
+  EXPECT_EQ(error_key({{"bus", {{"drive_node", 32}}}}), "bus");  // collides with encoder_node
+  EXPECT_EQ(error_key({{"limits", {{"torque_max_nm", -1.0}}}}), "limits.torque_max_nm");
+  EXPECT_EQ(error_key({{"log_level", "loud"}}), "log_level");
+  EXPECT_EQ(error_key({{"faults", {{"heartbeat_timeout_ms", 1}}}}), "faults.heartbeat_timeout_ms");
+}
+
+TEST(Config, ControllerValidatorErrorIsReportedUnderController) {
+  auto reject = [](const rd::Config&) -> std::optional<std::string> {
+    return std::string("P fails (38)");
+  };
+  try {
+    (void)rd::parse_config(json::object(), reject);
+    FAIL() << "no error";
+  } catch (const rd::ConfigError& e) {
+    EXPECT_EQ(e.key(), "controller");
+    EXPECT_NE(std::string(e.what()).find("(38)"), std::string::npos);
+  }
+}
+
+TEST(Config, ControllerSettingsBecomeText) {
+  const rd::Config c = rd::parse_config(
+      {{"controller",
+        {{"name", "pid"},
+         {"settings", {{"gamma_f", 9}, {"law", "literal"}, {"k1", {1.5, 2, 3, 4}}}}}}});
+  EXPECT_EQ(c.controller.name, "pid");
+  ASSERT_EQ(c.controller.settings.size(), 3u);
+  // nlohmann objects iterate in key order.
+  EXPECT_EQ(c.controller.settings[0], (std::pair<std::string, std::string>{"gamma_f", "9"}));
+  EXPECT_EQ(c.controller.settings[1].second, "1.5,2,3,4");
+  EXPECT_EQ(c.controller.settings[2].second, "literal");
+  EXPECT_EQ(error_key({{"controller", {{"settings", {{"k1", {1, "x"}}}}}}}),
+            "controller.settings.k1");
+}
+
+TEST(Config, ToJsonRoundTrips) {
+  rd::Config c;
+  c.bus.interface = "vcan0";
+  c.loop.period_ns = 5'000'000;
+  c.rt.cpu = 1;
+  c.controller.settings = {{"gamma_f", "9"}, {"law", "literal"}};
+  c.faults.pdo_missing_cycles = 3;
+  const json j = rd::to_json(c);
+  const rd::Config back = rd::parse_config(j);
+  EXPECT_EQ(rd::to_json(back), j);
+  EXPECT_EQ(back.loop.period_ns, 5'000'000);
+  EXPECT_EQ(back.controller.settings, c.controller.settings);
+}
+
+TEST(Config, FileErrors) {
+  EXPECT_THROW((void)rd::load_config_file("/nonexistent/rigdrive.json"), rd::ConfigError);
+  const std::string path = ::testing::TempDir() + "/bad.json";
+  std::ofstream(path) << "{\"loop\": {\"period_us\": 1000,}";
+  try {
+    (void)rd::load_config_file(path);
+    FAIL();
+  } catch (const rd::ConfigError& e) {
+    EXPECT_EQ(e.key(), "");
+    EXPECT_NE(std::string(e.what()).find("not valid JSON"), std::string::npos);
+  }
+  std::remove(path.c_str());
+}
+
+TEST(Config, ExampleConfigIsValid) {
+  const rd::Config c = rd::load_config_file(RIGDRIVE_EXAMPLE_CONFIG);
+  EXPECT_GT(c.loop.period_ns, 0);
+}
+
+TEST(Cli, ParsesOverrides) {
+  const char* argv[] = {"rigdrived",   "--config", "x.json",     "--bus",        "vcan0",
+                        "--period-us", "5000",     "--armed",    "--foreground", "--state-dir",
+                        "/tmp/s",      "--socket", "/tmp/s.sock"};
+  auto r = rd::parse_cli(argv);
+  ASSERT_TRUE(std::holds_alternative<rd::CliArgs>(r));
+  const auto& a = std::get<rd::CliArgs>(r);
+  rd::Config c;
+  rd::apply_overrides(a, c);
+  EXPECT_EQ(a.config_path, "x.json");
+  EXPECT_EQ(c.bus.interface, "vcan0");
+  EXPECT_EQ(c.loop.period_ns, 5'000'000);
+  EXPECT_TRUE(c.loop.start_armed);
+  EXPECT_EQ(c.persistence.state_dir, "/tmp/s");
+  EXPECT_EQ(c.status.socket_path, "/tmp/s.sock");
+  EXPECT_TRUE(a.foreground);
+}
+
+TEST(Cli, RejectsBadArguments) {
+  const char* unknown[] = {"rigdrived", "--frobnicate"};
+  const char* missing[] = {"rigdrived", "--bus"};
+  const char* bad_period[] = {"rigdrived", "--period-us", "12x"};
+  const char* small_period[] = {"rigdrived", "--period-us", "5"};
+  for (auto argv :
+       {std::span<const char* const>(unknown), std::span<const char* const>(missing),
+        std::span<const char* const>(bad_period), std::span<const char* const>(small_period)}) {
+    auto r = rd::parse_cli(argv);
+    ASSERT_TRUE(std::holds_alternative<rd::CliError>(r)) << argv[1];
+    EXPECT_FALSE(std::get<rd::CliError>(r).message.empty());
+  }
+}

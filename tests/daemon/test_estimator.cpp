@@ -1,0 +1,98 @@
+// Estimator: geometry (ρ, φ from the probes and θ), multi-turn angles, the derivative filter
+// converging to the true rate, and missing samples held and counted.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "rigdrive/daemon/estimator.hpp"
+
+namespace rd = rigdrive::daemon;
+constexpr double kPi = std::numbers::pi;
+
+TEST(Estimator, WrapPi) {
+  EXPECT_NEAR(rd::wrap_pi(0.0), 0.0, 1e-15);
+  EXPECT_NEAR(rd::wrap_pi(3 * kPi), kPi, 1e-12);
+  EXPECT_NEAR(rd::wrap_pi(-kPi / 2 + 4 * kPi), -kPi / 2, 1e-12);
+  EXPECT_GT(rd::wrap_pi(-kPi), 0.0);  // (−π, π]
+}
+
+TEST(Estimator, GeometryFromProbesAndEncoder) {
+  rd::Estimator e(30.0);
+  const double rho = 0.019, theta = 0.3, phi = -0.2;
+  rd::SensorSample s;
+  s.encoder_pos_vel = {{theta, 0.5}};
+  s.drive_pos_vel = {{theta + 0.01, 0.52}};
+  s.displacement_xy_m = {{rho * std::cos(theta + phi), rho * std::sin(theta + phi)}};
+  const auto x = e.update(s, 0);
+  EXPECT_TRUE(e.valid());
+  EXPECT_NEAR(x[0], rho, 1e-15);
+  EXPECT_NEAR(x[1], theta, 1e-15);
+  EXPECT_NEAR(x[2], phi, 1e-12);
+  EXPECT_NEAR(x[3], theta + 0.01, 1e-15);
+  EXPECT_EQ(x[5], 0.5);
+  EXPECT_EQ(x[7], 0.52);
+}
+
+TEST(Estimator, AnglesAreContinuousAcrossEncoderWrap) {
+  rd::Estimator e(30.0);
+  rd::SensorSample s;
+  double truth = 0.0;
+  for (int k = 0; k < 2000; ++k) {
+    truth += 0.01;  // 20 rad: more than three turns
+    s.encoder_pos_vel = {{std::fmod(truth, 2 * kPi), 10.0}};
+    s.drive_pos_vel = {{rd::wrap_pi(truth), 10.0}};
+    e.update(s, int64_t{k} * 1'000'000);
+  }
+  EXPECT_NEAR(e.state()[1], truth, 1e-9);
+  EXPECT_NEAR(e.state()[3], truth, 1e-9);
+}
+
+TEST(Estimator, FilteredDerivativeConvergesToTheTrueRates) {
+  rd::Estimator e(30.0);
+  const double rho_dot = 1e-3, phi_dot = 0.2;  // m/s, rad/s
+  rd::SensorSample s;
+  const int64_t dt = 1'000'000;
+  for (int k = 0; k < 500; ++k) {
+    const double t = static_cast<double>(k) * 1e-3;
+    const double rho = 0.018 + rho_dot * t, phi = phi_dot * t, theta = 0.5 * t;
+    s.encoder_pos_vel = {{theta, 0.5}};
+    s.drive_pos_vel = {{theta, 0.5}};
+    // Drop every 7th displacement sample: the filter must use the real elapsed time.
+    if (k % 7 == 3) {
+      s.displacement_xy_m.reset();
+    } else {
+      s.displacement_xy_m = {{rho * std::cos(theta + phi), rho * std::sin(theta + phi)}};
+    }
+    e.update(s, k * dt);
+  }
+  EXPECT_NEAR(e.state()[4], rho_dot, 1e-3 * rho_dot);
+  EXPECT_NEAR(e.state()[6], phi_dot, 1e-3 * phi_dot);
+  EXPECT_EQ(e.counters().displacement_missing, 71u);
+}
+
+TEST(Estimator, MissingSamplesHoldTheLastValueAndAreCounted) {
+  rd::Estimator e(30.0);
+  rd::SensorSample s;
+  s.encoder_pos_vel = {{1.0, 2.0}};
+  s.drive_pos_vel = {{1.5, 2.5}};
+  s.displacement_xy_m = {{0.019, 0.0}};
+  e.update(s, 0);
+  rd::SensorSample none;
+  const auto x = e.update(none, 1'000'000);
+  EXPECT_EQ(x[1], 1.0);
+  EXPECT_EQ(x[3], 1.5);
+  EXPECT_EQ(x[0], 0.019);
+  EXPECT_EQ(e.counters().encoder_missing, 1u);
+  EXPECT_EQ(e.counters().drive_missing, 1u);
+  EXPECT_EQ(e.counters().displacement_missing, 1u);
+  EXPECT_EQ(e.displacement_age(), 1);
+}
+
+TEST(Estimator, NotValidUntilEverySourceWasSeen) {
+  rd::Estimator e(30.0);
+  rd::SensorSample s;
+  s.encoder_pos_vel = {{1.0, 2.0}};
+  e.update(s, 0);
+  EXPECT_FALSE(e.valid());
+}

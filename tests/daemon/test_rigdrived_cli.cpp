@@ -1,0 +1,85 @@
+// rigdrived's command line and config handling as a process: bad input → one message naming
+// the problem and exit code 2 before anything starts; --check-config prints the effective config.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "../e2e/process.hpp"
+
+using rigdrive::test::Child;
+
+namespace {
+struct Outcome {
+  int code;
+  std::string out;
+};
+Outcome run_rigdrived(std::vector<std::string> args) {
+  const std::string log =
+      ::testing::TempDir() + "/rigdrived-cli-" + std::to_string(::getpid()) + ".log";
+  std::filesystem::remove(log);
+  args.insert(args.begin(), RIGDRIVED_BIN);
+  Child c(args, log);
+  const auto rc = c.wait_for(20000);
+  return {rc.value_or(-1), c.log_tail(20000)};
+}
+std::string write_config(const std::string& name, const std::string& text) {
+  const std::string p = ::testing::TempDir() + "/" + name;
+  std::ofstream(p) << text;
+  return p;
+}
+}  // namespace
+
+TEST(RigdrivedCli, UnknownArgumentIsExit2) {
+  const Outcome r = run_rigdrived({"--frobnicate"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("unknown argument '--frobnicate'"), std::string::npos) << r.out;
+}
+
+TEST(RigdrivedCli, MissingConfigFileIsExit2) {
+  const Outcome r = run_rigdrived({"--config", "/nonexistent/rigdrive.json"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("/nonexistent/rigdrive.json"), std::string::npos) << r.out;
+}
+
+TEST(RigdrivedCli, BadConfigNamesTheKeyAndExits2) {
+  struct Case {
+    std::string text, key;
+  };
+  const Case cases[] = {
+      {R"({"loop": {"period_us": "fast"}})", "loop.period_us"},
+      {R"({"loop": {"perod_us": 1000}})", "loop.perod_us"},
+      {R"({"rt": {"fifo_priority": 200}})", "rt.fifo_priority"},
+      {R"({"controller": {"name": "magic"}})", "unknown controller 'magic'"},
+      {R"({"controller": {"settings": {"gamma_q": 1}}})", "gamma_q"},
+      // A P that is not positive definite fails the design check.
+      {R"({"controller": {"settings": {"p1": [-1, -1, -1, -1]}}})", "controller"},
+      {"{ not json", "not valid JSON"},
+  };
+  int i = 0;
+  for (const auto& c : cases) {
+    const std::string path = write_config("bad" + std::to_string(i++) + ".json", c.text);
+    const Outcome r = run_rigdrived({"--check-config", path});
+    EXPECT_EQ(r.code, 2) << c.text << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.key), std::string::npos) << c.text << "\n" << r.out;
+  }
+}
+
+TEST(RigdrivedCli, BadOverrideIsExit2) {
+  const Outcome r = run_rigdrived({"--config", RIGDRIVE_EXAMPLE_CONFIG, "--period-us", "abc"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("--period-us"), std::string::npos) << r.out;
+}
+
+TEST(RigdrivedCli, CheckConfigPrintsTheEffectiveConfigWithOverrides) {
+  const Outcome r = run_rigdrived({"--check-config", RIGDRIVE_EXAMPLE_CONFIG, "--bus", "vcan7",
+                                   "--period-us", "2500", "--armed", "--state-dir", "/tmp/x"});
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_EQ(j["bus"]["interface"], "vcan7");
+  EXPECT_EQ(j["loop"]["period_us"], 2500);
+  EXPECT_EQ(j["loop"]["start_armed"], true);
+  EXPECT_EQ(j["persistence"]["state_dir"], "/tmp/x");
+}

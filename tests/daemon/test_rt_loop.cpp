@@ -1,0 +1,230 @@
+// The RT loop over a scripted rig: start-up to RUNNING, the node-loss fault with zero torque and
+// quick stop, reset, disarm/arm, orderly stop -- with a counting allocator proving that none of
+// it allocates once the loop is built. Plus the threaded run() with commands and the Θ hand-off.
+#include <gtest/gtest.h>
+
+#include <thread>
+
+#include "alloc_counter.hpp"
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/rt_loop.hpp"
+#include "scripted_rig.hpp"
+
+namespace rd = rigdrive::daemon;
+namespace rc = rigdrive::control;
+namespace cia = rigdrive::hal::cia402;
+using rigdrive::test::ScriptedRig;
+
+namespace {
+constexpr int64_t kPeriod = 1'000'000;
+
+rd::Config test_config() {
+  rd::Config c;
+  c.loop.period_ns = kPeriod;
+  c.loop.start_armed = true;
+  c.faults.pdo_missing_cycles = 5;
+  c.faults.heartbeat_timeout_ms = 200;
+  c.status.publish_hz = 1000;  // publish every cycle: the test reads each state
+  return c;
+}
+
+std::unique_ptr<rc::Controller> make_afhinf() {
+  rc::ControllerSettings s;
+  s.period_s = 1e-3;
+  std::string err;
+  auto c = rc::make_controller("afhinf", s, &err);
+  EXPECT_NE(c, nullptr) << err;
+  return c;
+}
+
+int64_t rig_now(void* ctx) {
+  return static_cast<ScriptedRig*>(ctx)->now_ns();
+}
+void rig_sleep(void* ctx, int64_t t) {
+  auto* rig = static_cast<ScriptedRig*>(ctx);
+  if (t > rig->now_ns()) rig->set_now(t);
+}
+
+// Runs cycles on the manual clock until `pred` holds or n cycles pass; returns cycles used.
+template <typename Pred>
+int cycles_until(rd::RtLoop& loop, ScriptedRig& rig, int64_t& deadline, int n, Pred pred) {
+  for (int i = 1; i <= n; ++i) {
+    rig.set_now(deadline);
+    loop.run_cycle(deadline);
+    deadline += kPeriod;
+    if (pred()) return i;
+  }
+  return -1;
+}
+}  // namespace
+
+TEST(RtLoop, FullScenarioAllocatesNothing) {
+  ScriptedRig rig;
+  auto ctl = make_afhinf();
+  ASSERT_NE(ctl, nullptr);
+  rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  int64_t deadline = rig.now_ns();
+  auto state = [&] { return loop.snapshot().state; };
+
+  // Results gathered under counting; checked afterwards (gtest output allocates).
+  int to_running = -1, to_fault = -1, back_running = -1, to_disarmed = -1, rearmed = -1,
+      to_stopped = -1, reset_refused_state = -1;
+  rd::Snapshot in_running{}, in_fault{}, after_stop{};
+  double target_in_fault = 1.0;
+  uint16_t cw_in_fault = 0;
+  long allocations = 0;
+  {
+    rigdrive::test::CountAllocations count;
+    to_running =
+        cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });
+    cycles_until(loop, rig, deadline, 500, [] { return false; });  // 0.5 s of control
+    in_running = loop.snapshot();
+
+    rig.kill();  // silence, like kill -9 of the simulator
+    to_fault = cycles_until(loop, rig, deadline, 50, [&] { return state() == rd::State::fault; });
+    in_fault = loop.snapshot();
+    target_in_fault = rig.last_target_nm();
+    cw_in_fault = in_fault.controlword;
+
+    // Reset while the nodes are still silent: refused (heartbeat cause active).
+    cycles_until(loop, rig, deadline, 300, [] { return false; });
+    loop.post(rd::CommandKind::reset, 1);
+    cycles_until(loop, rig, deadline, 2, [] { return false; });
+    reset_refused_state = static_cast<int>(loop.ack_result());
+
+    rig.boot();                                                   // the simulator restarts
+    cycles_until(loop, rig, deadline, 60, [] { return false; });  // heartbeats again
+    loop.post(rd::CommandKind::reset, 2);
+    back_running =
+        cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });
+
+    loop.post(rd::CommandKind::disarm, 3);
+    to_disarmed =
+        cycles_until(loop, rig, deadline, 100, [&] { return state() == rd::State::disarmed; });
+    loop.post(rd::CommandKind::arm, 4);
+    rearmed =
+        cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });
+    cycles_until(loop, rig, deadline, 200, [] { return false; });
+
+    loop.post(rd::CommandKind::stop, 5);
+    to_stopped =
+        cycles_until(loop, rig, deadline, 5000, [&] { return state() == rd::State::stopped; });
+    after_stop = loop.snapshot();
+    allocations = count.stop();
+  }
+
+  EXPECT_EQ(allocations, 0) << "the running loop must not touch the heap";
+  EXPECT_GT(to_running, 0) << "never reached RUNNING";
+  EXPECT_GT(in_running.running_cycles, 400u);
+  for (double v : in_running.x) EXPECT_TRUE(std::isfinite(v));
+  EXPECT_NEAR(in_running.x[0], 0.019, 1e-4);
+  EXPECT_LE(std::abs(in_running.torque_nm), 0.1);
+
+  ASSERT_GT(to_fault, 0) << "silence must fault";
+  EXPECT_LE(in_fault.fault_after_cycles, 10);
+  EXPECT_TRUE(in_fault.first_cause & rd::kFaultPdoMissing) << rd::fault_names(in_fault.first_cause);
+  EXPECT_EQ(in_fault.torque_nm, 0.0);
+  EXPECT_EQ(target_in_fault, 0.0) << "the RPDO of the fault cycle carries zero torque";
+  EXPECT_EQ(cw_in_fault, cia::kCwQuickStop) << "and a quick stop";
+
+  EXPECT_EQ(reset_refused_state, static_cast<int>(rd::AckResult::rejected_cause_active));
+  EXPECT_GT(back_running, 0) << "reset after the nodes came back must recover";
+  EXPECT_GT(to_disarmed, 0);
+  EXPECT_GT(rearmed, 0);
+  EXPECT_GT(to_stopped, 0);
+  EXPECT_EQ(after_stop.torque_nm, 0.0);
+  EXPECT_EQ(rig.drive().state(), cia::State::switch_on_disabled);
+  EXPECT_EQ(loop.timing().cycles.load(), after_stop.cycle);
+}
+
+TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
+  struct Case {
+    const char* name;
+    void (*inject)(ScriptedRig&);
+    rd::FaultMask expect;
+  };
+  const Case cases[] = {
+      {"bus_off", [](ScriptedRig& r) { r.set_bus_off(true); }, rd::kFaultBusOff},
+      {"sensor range", [](ScriptedRig& r) { r.set_nan_probe(true); }, rd::kFaultSensorRange},
+  };
+  for (const auto& c : cases) {
+    ScriptedRig rig;
+    auto ctl = make_afhinf();
+    rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    int64_t deadline = rig.now_ns();
+    ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
+                           [&] { return loop.snapshot().state == rd::State::running; }),
+              0);
+    c.inject(rig);
+    ASSERT_EQ(cycles_until(loop, rig, deadline, 1,
+                           [&] { return loop.snapshot().state == rd::State::fault; }),
+              1)
+        << c.name;
+    EXPECT_TRUE(loop.snapshot().first_cause & c.expect) << c.name;
+    EXPECT_EQ(rig.last_target_nm(), 0.0) << c.name;
+  }
+}
+
+TEST(RtLoop, OverrunsBeyondTheLimitFault) {
+  ScriptedRig rig;
+  auto ctl = make_afhinf();
+  auto cfg = test_config();
+  cfg.faults.overrun_limit = 10;
+  cfg.faults.overrun_window_cycles = 100;
+  rd::RtLoop loop(cfg, rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  int64_t deadline = rig.now_ns();
+  ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
+                         [&] { return loop.snapshot().state == rd::State::running; }),
+            0);
+  for (int i = 0; i < 10; ++i) loop.account_missed(1);  // exactly the limit: still fine
+  cycles_until(loop, rig, deadline, 1, [] { return false; });
+  EXPECT_EQ(loop.snapshot().state, rd::State::running);
+  loop.account_missed(1);
+  cycles_until(loop, rig, deadline, 1, [] { return false; });
+  EXPECT_EQ(loop.snapshot().state, rd::State::fault);
+  EXPECT_EQ(loop.timing().overruns.load(), 11u);
+}
+
+TEST(RtLoop, ThreadedRunServesCommandsAndTheta) {
+  ScriptedRig rig(/*real_clock=*/true);
+  auto ctl = make_afhinf();
+  auto cfg = test_config();
+  cfg.loop.start_armed = false;
+  cfg.rt.fifo_priority = 0;
+  cfg.rt.lock_memory = false;
+  rd::RtLoop loop(cfg, rig, *ctl);
+  std::thread t([&] { loop.run(); });
+  auto wait_for = [&](rd::State s) {
+    for (int i = 0; i < 5000 && loop.snapshot().state != s; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    return loop.snapshot().state == s;
+  };
+  EXPECT_TRUE(wait_for(rd::State::disarmed));
+  loop.post(rd::CommandKind::arm, 7);
+  EXPECT_TRUE(wait_for(rd::State::running));
+  EXPECT_EQ(loop.acked_seq(), 7u);
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  std::vector<double> f, g;
+  EXPECT_TRUE(loop.copy_theta(f, g, 2'000'000'000));
+  EXPECT_EQ(f.size(), static_cast<std::size_t>(ctl->theta_shape().size()));
+  EXPECT_EQ(g.size(), f.size());
+  loop.post(rd::CommandKind::stop, 8);
+  t.join();
+  EXPECT_TRUE(loop.finished());
+  EXPECT_EQ(loop.snapshot().state, rd::State::stopped);
+  EXPECT_GT(loop.timing().wakeup_latency.count(), 100u);
+}
+
+TEST(AllocCounter, SeesAllocations) {
+  // The proof above is only worth something if the counter does count.
+  long n = 0;
+  {
+    rigdrive::test::CountAllocations count;
+    std::vector<int> v(1000, 1);
+    void* p = std::malloc(16);
+    std::free(p);
+    n = count.stop();
+    EXPECT_EQ(v.size(), 1000u);
+  }
+  EXPECT_GE(n, 2);
+}

@@ -1,0 +1,64 @@
+// Deadline arithmetic (skip missed periods) and the constant-memory histogram.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "rigdrive/daemon/timing.hpp"
+
+namespace rd = rigdrive::daemon;
+
+TEST(NextDeadline, OnTimeAdvancesOnePeriod) {
+  const auto n = rd::next_deadline(1000, 1500, 1000);
+  EXPECT_EQ(n.deadline_ns, 2000);
+  EXPECT_EQ(n.missed, 0);
+}
+
+TEST(NextDeadline, OverrunSkipsMissedPeriodsAndStaysOnTheGrid) {
+  // Cycle started at 1000, ended at 4300: deadlines 2000, 3000, 4000 are gone.
+  const auto n = rd::next_deadline(1000, 4300, 1000);
+  EXPECT_EQ(n.deadline_ns, 5000);
+  EXPECT_EQ(n.missed, 3);
+  // Ending exactly on a deadline counts it as missed (it cannot be slept to any more).
+  const auto m = rd::next_deadline(1000, 2000, 1000);
+  EXPECT_EQ(m.deadline_ns, 3000);
+  EXPECT_EQ(m.missed, 1);
+  for (int64_t now = 1000; now < 20000; now += 137) {
+    const auto k = rd::next_deadline(1000, now, 1000);
+    EXPECT_GT(k.deadline_ns, now);
+    EXPECT_EQ((k.deadline_ns - 1000) % 1000, 0);
+    EXPECT_LE(k.deadline_ns - now, 1000);
+  }
+}
+
+TEST(Histogram, BinsCountsAndExtremes) {
+  rd::DurationHistogram h;
+  EXPECT_EQ(h.count(), 0u);
+  EXPECT_EQ(h.quantile_us(0.5), 0);
+  h.record(500);         // 0 µs bin
+  h.record(12'300);      // 12 µs
+  h.record(1'550'000);   // 1.55 ms: coarse bin [1500, 1600)
+  h.record(50'000'000);  // 50 ms: overflow
+  EXPECT_EQ(h.count(), 4u);
+  EXPECT_EQ(h.bin(0), 1u);
+  EXPECT_EQ(h.bin(12), 1u);
+  EXPECT_EQ(h.bin(rd::DurationHistogram::bin_of(1'550'000)), 1u);
+  EXPECT_EQ(rd::DurationHistogram::bin_low_us(rd::DurationHistogram::bin_of(1'550'000)), 1500);
+  EXPECT_EQ(h.bin(rd::DurationHistogram::kBins - 1), 1u);
+  EXPECT_EQ(h.min_ns(), 500);
+  EXPECT_EQ(h.max_ns(), 50'000'000);
+  EXPECT_EQ(h.quantile_us(1.0), 50'000);  // overflow: reported as the max
+  EXPECT_EQ(h.quantile_us(0.5), 13);      // upper edge of the 12 µs bin
+  h.clear();
+  EXPECT_EQ(h.count(), 0u);
+}
+
+TEST(Histogram, QuantilesOfAUniformSpread) {
+  rd::DurationHistogram h;
+  for (int us = 0; us < 1000; ++us) h.record(int64_t{us} * 1000 + 1);
+  EXPECT_EQ(h.quantile_us(0.5), 500);
+  EXPECT_EQ(h.quantile_us(0.99), 990);
+  EXPECT_NEAR(h.mean_ns(), 499'501.0, 1.0);
+  const auto j = rd::histogram_to_json(h, true);
+  EXPECT_EQ(j["count"], 1000);
+  EXPECT_EQ(j["bins"].size(), 1000u);
+}

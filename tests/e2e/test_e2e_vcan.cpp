@@ -1,0 +1,180 @@
+// End to end on real vcan (labelled vcan: runs natively or in scripts/vcan-vm): rigdrive-sim run
+// and rigdrived on the bus, talking through the status socket like an operator.
+//   RUNNING reached, status answers, metrics finite, torque within limits;
+//   kill -9 of the simulator → FAULT with torque 0 within 10 cycles;
+//   simulator restarted + reset → RUNNING;  SIGTERM → exit 0 and the Θ file written;
+//   a second start restores that Θ.
+// Under TCG emulation timers run several ms late now and then, so the loop period is long
+// (10 ms) and the test asserts function, never timing.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "process.hpp"
+#include "rigdrive/daemon/status_client.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using rigdrive::test::Child;
+
+namespace {
+std::string env_or(const char* name, const char* dflt) {
+  const char* v = std::getenv(name);
+  return v && *v ? v : dflt;
+}
+
+class E2e : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = env_or("TMPDIR", "/tmp") + "/rigdrive-e2e-XXXXXX";
+    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+    dir = tmpl;
+    sock = dir + "/rigdrive.sock";
+    state = dir + "/state";
+    iface = env_or("RIGDRIVE_VCAN", "vcan0");
+    json cfg = {
+        {"bus", {{"interface", iface}}},
+        {"loop", {{"period_us", 10000}, {"start_armed", false}}},
+        {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
+        {"controller", {{"name", "afhinf"}}},
+        {"faults",
+         {{"pdo_missing_cycles", 3},
+          {"heartbeat_timeout_ms", 1500},
+          {"overrun_limit", 100000},
+          {"enable_timeout_ms", 10000}}},
+        {"persistence", {{"state_dir", state}, {"save_interval_s", 0}}},
+        {"status", {{"socket", sock}, {"control_group", "root"}}},
+    };
+    std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  }
+  void TearDown() override {
+    daemon.reset();
+    sim.reset();
+    if (!HasFailure()) fs::remove_all(dir);
+  }
+
+  void start_sim() {
+    sim = std::make_unique<Child>(
+        std::vector<std::string>{RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep",
+                                 "--period-us", "10000", "--rpdo-timeout-ms", "1000"},
+        dir + "/sim.log");
+  }
+  void start_daemon() {
+    daemon = std::make_unique<Child>(
+        std::vector<std::string>{RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+        dir + "/rigdrived.log");
+  }
+  // One request on a fresh connection; null json when the daemon does not answer (yet).
+  json call(const std::string& method) {
+    try {
+      rigdrive::daemon::StatusClient c(sock);
+      return c.call(method, json::object(), 5000);
+    } catch (const std::exception&) {
+      return nullptr;
+    }
+  }
+  json status() {
+    const json r = call("status");
+    return r.is_object() && r.contains("result") ? r["result"] : json();
+  }
+  // Polls status until pred(status) or timeout; returns the last status.
+  template <typename Pred>
+  json wait_status(Pred pred, int timeout_ms) {
+    json s;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    while (std::chrono::steady_clock::now() < until) {
+      s = status();
+      if (s.is_object() && pred(s)) return s;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return s;
+  }
+  static bool in_state(const json& s, const char* name) { return s.value("state", "") == name; }
+  std::string logs() const {
+    return "\n--- rigdrived log ---\n" + (daemon ? daemon->log_tail() : "") +
+           "\n--- sim log ---\n" + (sim ? sim->log_tail() : "");
+  }
+  double saved_theta_f_norm() const {
+    std::ifstream in(state + "/theta.json");
+    const json j = json::parse(in, nullptr, false);
+    if (j.is_discarded() || !j.contains("theta_f")) return -1.0;
+    double s = 0;
+    for (double v : j["theta_f"]) s += v * v;
+    return std::sqrt(s);
+  }
+
+  std::string dir, sock, state, iface;
+  std::unique_ptr<Child> sim, daemon;
+};
+}  // namespace
+
+TEST_F(E2e, RunFaultResetStopRestore) {
+  start_sim();
+  start_daemon();
+  json s = wait_status([](const json& j) { return in_state(j, "DISARMED"); }, 60000);
+  ASSERT_TRUE(in_state(s, "DISARMED")) << s.dump() << logs();
+
+  json r = call("arm");
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
+  s = wait_status([](const json& j) { return in_state(j, "RUNNING"); }, 30000);
+  ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
+
+  // Let it control for a while (rig time: the simulator is in lock-step with our SYNCs).
+  s = wait_status([](const json& j) { return j["metrics"]["running_s"].get<double>() > 3.0; },
+                  120000);
+  ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
+  for (const auto& v : s["x"]) EXPECT_TRUE(v.is_number()) << s["x"].dump();
+  for (const auto& [k, v] : s["metrics"].items()) {
+    ASSERT_TRUE(v.is_number()) << k;
+    EXPECT_TRUE(std::isfinite(v.get<double>())) << k;
+  }
+  EXPECT_LE(s["metrics"]["max_abs_u_nm"].get<double>(), 0.1 + 1e-12);
+  EXPECT_LE(std::abs(s["u_nm"].get<double>()), 0.1 + 1e-12);
+  EXPECT_GT(s["timing"]["cycles"].get<uint64_t>(), 300u);
+
+  // kill -9 of the simulator: FAULT, zero torque, detected within 10 cycles.
+  sim->signal(SIGKILL);
+  ASSERT_TRUE(sim->wait_for(5000).has_value());
+  s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 10000);
+  ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
+  EXPECT_EQ(s["u_nm"].get<double>(), 0.0);
+  EXPECT_LE(s["fault"]["after_cycles"].get<int64_t>(), 10) << s["fault"].dump();
+  EXPECT_FALSE(s["fault"]["causes"].empty());
+
+  // Restart the simulator; reset is accepted once its heartbeats are back.
+  start_sim();
+  bool reset_ok = false;
+  for (int i = 0; i < 100 && !reset_ok; ++i) {
+    r = call("reset");
+    reset_ok = r.contains("result");
+    if (!reset_ok) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  ASSERT_TRUE(reset_ok) << r.dump() << logs();
+  s = wait_status([](const json& j) { return in_state(j, "RUNNING"); }, 60000);
+  ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
+  const double norm_running = s["theta_f_norm"].get<double>();
+  EXPECT_TRUE(std::isfinite(norm_running));
+
+  // SIGTERM: ramp down, disable, persist Θ, exit 0.
+  daemon->signal(SIGTERM);
+  const auto rc = daemon->wait_for(30000);
+  ASSERT_TRUE(rc.has_value()) << "rigdrived did not exit" << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+  const double saved = saved_theta_f_norm();
+  ASSERT_GT(saved, 0.0) << "no valid theta.json" << logs();
+
+  // A second start restores that Θ.
+  start_daemon();
+  s = wait_status([](const json& j) { return j.contains("persistence"); }, 60000);
+  ASSERT_TRUE(s.is_object()) << logs();
+  EXPECT_EQ(s["persistence"]["restore"]["status"], "loaded") << s["persistence"].dump();
+  EXPECT_NEAR(s["theta_f_norm"].get<double>(), saved, 1e-9 * std::max(1.0, saved));
+  daemon->signal(SIGTERM);
+  const auto rc2 = daemon->wait_for(30000);
+  ASSERT_TRUE(rc2.has_value()) << logs();
+  EXPECT_EQ(*rc2, 0) << logs();
+}
