@@ -19,7 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIG = os.path.join(ROOT, "docs", "figures")
-CONTROLLERS = ["none", "afhinf", "afhinf-whirl", "pid", "pid-whirl"]
+CONTROLLERS = ["none", "afhinf", "afhinf-whirl", "afhinf-nominal", "afhinf-nominal-whirl", "pid",
+               "pid-whirl"]
 
 
 def run(binary, controller, cset=(), pset=(), extra=()):
@@ -81,11 +82,13 @@ def main():
 
     # 2. Trade-off: gain against RMS rho and speed error.
     gains = [0, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.5, 2.0, 3.0]
-    curves = {"pid-whirl": [], "afhinf-whirl": [], "pid-whirl, decouple off": []}
+    curves = {"pid-whirl": [], "afhinf-whirl": [], "afhinf-nominal-whirl": [],
+              "pid-whirl, decouple off": []}
     for g in gains:
         gs = "whirl_gain_ns=%g" % g
         curves["pid-whirl"].append(run(a.bin, "pid-whirl", [gs])[0])
         curves["afhinf-whirl"].append(run(a.bin, "afhinf-whirl", [gs])[0])
+        curves["afhinf-nominal-whirl"].append(run(a.bin, "afhinf-nominal-whirl", [gs])[0])
         curves["pid-whirl, decouple off"].append(
             run(a.bin, "pid-whirl", [gs, "whirl_decouple_s=0"])[0])
     res["tradeoff"] = {"gains": gains, "curves": curves}
@@ -122,7 +125,7 @@ def main():
     fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for c in CONTROLLERS:
         t, rho, ew = [], [], []
-        show_rho = c in ("none", "pid", "pid-whirl")  # the rho panel is unreadable with all five
+        show_rho = c in ("none", "afhinf-nominal-whirl", "pid-whirl")  # the rho panel is unreadable with all five
         with open(os.path.join(tmp, c + ".csv")) as f:
             next(f)
             for line in f:
@@ -180,7 +183,7 @@ def main():
     cases = [("true state", []), ("30 Hz", ["--est-hz", "30"]),
              ("30 Hz, 10 µm probe noise", ["--est-hz", "30", "--probe-noise-m", "1e-5"]),
              ("30 Hz, 2-period delay", ["--est-hz", "30", "--delay-periods", "2"])]
-    for c in ["afhinf-whirl", "pid-whirl"]:
+    for c in ["afhinf-whirl", "afhinf-nominal-whirl", "pid-whirl"]:
         for name, extra in cases:
             j = run(a.bin, c, extra=extra)[0]
             res["estimator"]["%s/%s" % (name, c)] = j

@@ -146,7 +146,9 @@ nlohmann::json run_one(const RunConfig& c) {
     }
     // Path powers at both ends of the period (trapezoid), torque held.
     const auto p0 = rigdrive::whirl::whirl_powers(c.params, x, u, plant.contact().f_tangential_n);
-    auto st = plant.advance(c.dt_s, u);
+    // Same period arithmetic as plant::run_offline (rigdrive-sim offline), so runs agree bit for
+    // bit: the afhinf laws switch (sgn) and amplify last-bit differences of t.
+    auto st = plant.advance(static_cast<double>(k + 1) * c.dt_s - plant.time_s(), u);
     if (!st.ok) {
       ok = false;
       msg = st.message;
