@@ -222,27 +222,35 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   // Adaptive laws (39)-(40), explicit Euler at the loop rate, with the applied torque.
   const double sig_f = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_f : 0.0;
   const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;
+  // One pass: update and accumulate the norms (the projection needs them every step).
+  const double keep_f = 1.0 - dt * sig_f;
+  const double keep_g = 1.0 - dt * sig_g;
+  double sum_f = 0.0, sum_g = 0.0;
   for (std::size_t j = 0; j < 4; ++j) {
     const double cf = dt * s_.gamma_f * s(static_cast<Eigen::Index>(j));
     const double cg = dt * s_.gamma_g * s(static_cast<Eigen::Index>(j)) * u;
     double* tf = &theta_f_[j * nr];
     double* tg = &theta_g_[j * nr];
     for (std::size_t k = 0; k < nr; ++k) {
-      tf[k] += cf * xi_[k] - dt * sig_f * tf[k];
-      tg[k] += cg * xi_[k] - dt * sig_g * tg[k];
+      tf[k] = keep_f * tf[k] + cf * xi_[k];
+      tg[k] = keep_g * tg[k] + cg * xi_[k];
+      sum_f += tf[k] * tf[k];
+      sum_g += tg[k] * tg[k];
     }
   }
-  update_norms();
+  norm_f_ = std::sqrt(sum_f);
+  norm_g_ = std::sqrt(sum_g);
   if (s_.theta_bound == ThetaBound::projection) {
     if (norm_f_ > s_.theta_f_max) {
       const double c = s_.theta_f_max / norm_f_;
       for (double& d : theta_f_) d *= c;
+      norm_f_ = s_.theta_f_max;
     }
     if (norm_g_ > s_.theta_g_max) {
       const double c = s_.theta_g_max / norm_g_;
       for (double& d : theta_g_) d *= c;
+      norm_g_ = s_.theta_g_max;
     }
-    update_norms();
   }
   if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) {
     out.fault = Fault::non_finite_internal;
