@@ -118,10 +118,10 @@ struct ControllerSettings {
   double pid_integral_limit_nm = 0.1;  // anti-windup clamp on the integral term
   double pid_inertia_ff = 0.0;         // kg m^2, reference-acceleration feed-forward
   // --- whirl damping (afhinf-whirl, pid-whirl; docs/whirl-damping.md) ---
-  double whirl_gain_ns = 0.6;          // u_w = gain * s_w [N*m per m/s]
+  double whirl_gain_ns = 0.7;          // u_w = gain * s_w [N*m per m/s]
   double whirl_torque_max_nm = 0.1;    // bound of the damping share alone
   double whirl_filter_s = 0.0;         // low-pass on s_w; 0 = none
-  double whirl_decouple_s = 0.3;       // inner law shown x minus the damping's effect; 0 = off
+  double whirl_decouple_s = 1.0;       // inner law shown x minus the damping's effect; 0 = off
   double whirl_inertia_kgm2 = 7.8e-3;  // drive inertia of that prediction (I1 + I2)
   // --- open loop ---
   double open_loop_torque_nm = 1.02e-2;  // Table I
