@@ -157,11 +157,11 @@ def main():
 
     # 5. Monte Carlo +-20 %.
     res["monte_carlo"] = {}
-    print("\n## Monte Carlo, %d runs, physical parameters uniform +-20 %% (seed 1)\n" % a.mc)
+    print("\n## Monte Carlo, %d runs, physical parameters uniform +-20 %% (seed 2; defaults were chosen on seed 1)\n" % a.mc)
     print("| controller | diverged | RMS ρ mean / worst [mm] | impacts mean / worst "
           "| α̇ err mean / worst | max abs u worst | goal met |\n|---|---|---|---|---|---|---|")
     for c in CONTROLLERS:
-        runs = run(a.bin, c, extra=["--mc", str(a.mc), "--seed", "1"])
+        runs = run(a.bin, c, extra=["--mc", str(a.mc), "--seed", "2"])
         res["monte_carlo"][c] = runs
         ok = [r for r in runs if r["ok"]]
         div = len(runs) - len(ok)
