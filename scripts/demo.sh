@@ -50,7 +50,7 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
     echo "demo.sh: this kernel has no vcan; running the demo inside the test VM (scripts/vcan-vm)"
     # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
     exec "$here/scripts/vcan-vm" --timeout $((300 + ${seconds%.*} * 20)) --share "$build" \
-      --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-10000}" \
+      --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
       --env RIGDRIVE_VCAN="$iface" -- \
       bash "$here/scripts/demo.sh" --seconds "$seconds" --controller "$controller"
   fi
@@ -62,10 +62,10 @@ sock="$work/rigdrive.sock"
 cat >"$work/rigdrive.json" <<JSON
 {
   "bus": {"interface": "$iface"},
-  "loop": {"period_us": $period_us},
+  "loop": {"period_us": $period_us, "collect_fraction": 0.9},
   "rt": {"fifo_priority": 0, "lock_memory": false},
   "controller": {"name": "$controller"},
-  "faults": {"heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
+  "faults": {"pdo_missing_cycles": 8, "heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
   "persistence": {"state_dir": "$work/state", "save_interval_s": 0},
   "status": {"socket": "$sock", "control_group": "root"}
 }

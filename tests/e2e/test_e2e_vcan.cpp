@@ -5,7 +5,7 @@
 //   simulator restarted + reset → RUNNING;  SIGTERM → exit 0 and the Θ file written;
 //   a second start restores that Θ.
 // Under TCG emulation timers run several ms late now and then, so the loop period is long
-// (10 ms) and the test asserts function, never timing.
+// (20 ms) and the test asserts function, never timing.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 
@@ -38,11 +38,13 @@ class E2e : public ::testing::Test {
     iface = env_or("RIGDRIVE_VCAN", "vcan0");
     json cfg = {
         {"bus", {{"interface", iface}}},
-        {"loop", {{"period_us", 10000}, {"start_armed", false}}},
+        // Long period and a late collection deadline: under TCG the guest runs ~15x slower and
+        // its timers fire several ms late now and then.
+        {"loop", {{"period_us", 20000}, {"collect_fraction", 0.9}, {"start_armed", false}}},
         {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
         {"controller", {{"name", "afhinf"}}},
         {"faults",
-         {{"pdo_missing_cycles", 3},
+         {{"pdo_missing_cycles", 8},  // the issue: FAULT within 10 cycles
           {"heartbeat_timeout_ms", 1500},
           {"overrun_limit", 100000},
           {"enable_timeout_ms", 10000}}},
@@ -60,7 +62,7 @@ class E2e : public ::testing::Test {
   void start_sim() {
     sim = std::make_unique<Child>(
         std::vector<std::string>{RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep",
-                                 "--period-us", "10000", "--rpdo-timeout-ms", "1000"},
+                                 "--period-us", "20000", "--rpdo-timeout-ms", "1000"},
         dir + "/sim.log");
   }
   void start_daemon() {
