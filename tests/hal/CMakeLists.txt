@@ -12,7 +12,11 @@ rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketc
 
 rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp LIBS rigdrive_hal
   LABELS vcan TIMEOUT 120)
-target_compile_definitions(test_hal_vcan PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
+# The vcan guest always sees the build tree; give it a copy of the DBC there (kept in sync by
+# configure_file).
+configure_file(${RIGDRIVE_DBC_FILE} ${CMAKE_CURRENT_BINARY_DIR}/rig.dbc COPYONLY)
+target_compile_definitions(test_hal_vcan PRIVATE
+  RIGDRIVE_DBC_FILE="${CMAKE_CURRENT_BINARY_DIR}/rig.dbc")
 
 # The simulator's bus nodes (plant_sim/src/nodes) over FakeBus, and `rigdrive-sim run` bad input.
 rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_plant_nodes
