@@ -31,7 +31,10 @@ export RIGDRIVE_VCAN="$iface"
 PATH="$PATH:/usr/sbin:/sbin"
 
 now() { date +%s; }
-cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${cmake_extra[@]}" >/dev/null
+build_type=(-DCMAKE_BUILD_TYPE=RelWithDebInfo)
+# ASan's usual setting: -O1 keeps stack traces exact and compiles far faster than -O2 on 2 cores.
+[ "$flavour" = sanitize ] && build_type=(-DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1")
+cmake -S "$here" -B "$build" -G Ninja "${build_type[@]}" "${cmake_extra[@]}" >/dev/null
 cmake --build "$build" -j "$(nproc)"
 
 # ---- layer 1: host
