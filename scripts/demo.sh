@@ -66,6 +66,7 @@ cat >"$work/rigdrive.json" <<JSON
   "rt": {"fifo_priority": 0, "lock_memory": false},
   "controller": {"name": "$controller"},
   "faults": {"pdo_missing_cycles": 8, "heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
+  "estimator": {"velocity_cutoff_hz": 10},
   "persistence": {"state_dir": "$work/state", "save_interval_s": 0},
   "status": {"socket": "$sock", "control_group": "root"}
 }

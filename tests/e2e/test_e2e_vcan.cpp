@@ -48,6 +48,7 @@ class E2e : public ::testing::Test {
           {"heartbeat_timeout_ms", 1500},
           {"overrun_limit", 100000},
           {"enable_timeout_ms", 10000}}},
+        {"estimator", {{"velocity_cutoff_hz", 10.0}}},  // below the 25 Hz Nyquist rate
         {"persistence", {{"state_dir", state}, {"save_interval_s", 0}}},
         {"status", {{"socket", sock}, {"control_group", "root"}}},
     };
@@ -95,7 +96,9 @@ class E2e : public ::testing::Test {
     }
     return s;
   }
-  static bool in_state(const json& s, const char* name) { return s.value("state", "") == name; }
+  static bool in_state(const json& s, const char* name) {
+    return s.is_object() && s.value("state", "") == name;
+  }
   std::string logs() const {
     return "\n--- rigdrived log ---\n" + (daemon ? daemon->log_tail() : "") +
            "\n--- sim log ---\n" + (sim ? sim->log_tail() : "");
@@ -136,7 +139,7 @@ TEST_F(E2e, RunFaultResetStopRestore) {
   }
   EXPECT_LE(s["metrics"]["max_abs_u_nm"].get<double>(), 0.1 + 1e-12);
   EXPECT_LE(std::abs(s["u_nm"].get<double>()), 0.1 + 1e-12);
-  EXPECT_GT(s["timing"]["cycles"].get<uint64_t>(), 300u);
+  EXPECT_GT(s["timing"]["cycles"].get<uint64_t>(), 100u);  // 3 s at 20 ms
 
   // kill -9 of the simulator: FAULT, zero torque, detected within 10 cycles.
   sim->signal(SIGKILL);
