@@ -38,6 +38,9 @@ struct CountAllocations {
 };
 }  // namespace rigdrive::test
 
+#if !defined(__SANITIZE_ADDRESS__)
+// The C allocator is interposed only without AddressSanitizer (ASan owns malloc itself); the
+// operator new family below is counted in both builds.
 extern "C" {
 void* malloc(std::size_t n) noexcept {
   rigdrive::test::note_allocation();
@@ -64,10 +67,11 @@ void free(void* p) noexcept {
   __libc_free(p);
 }
 }
+#endif
 
 void* operator new(std::size_t n) {
   rigdrive::test::note_allocation();
-  if (void* p = __libc_malloc(n ? n : 1)) return p;
+  if (void* p = std::malloc(n ? n : 1)) return p;
   throw std::bad_alloc();
 }
 void* operator new[](std::size_t n) {
@@ -75,40 +79,43 @@ void* operator new[](std::size_t n) {
 }
 void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
   rigdrive::test::note_allocation();
-  return __libc_malloc(n ? n : 1);
+  return std::malloc(n ? n : 1);
 }
 void* operator new[](std::size_t n, const std::nothrow_t& t) noexcept {
   return operator new(n, t);
 }
 void* operator new(std::size_t n, std::align_val_t al) {
   rigdrive::test::note_allocation();
-  if (void* p = __libc_memalign(static_cast<std::size_t>(al), n ? n : 1)) return p;
+  if (void* p = std::aligned_alloc(static_cast<std::size_t>(al),
+                                   ((n ? n : 1) + static_cast<std::size_t>(al) - 1) /
+                                       static_cast<std::size_t>(al) * static_cast<std::size_t>(al)))
+    return p;
   throw std::bad_alloc();
 }
 void* operator new[](std::size_t n, std::align_val_t al) {
   return operator new(n, al);
 }
 void operator delete(void* p) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete[](void* p) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete(void* p, std::size_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete[](void* p, std::size_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete(void* p, std::align_val_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete[](void* p, std::align_val_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
-  __libc_free(p);
+  std::free(p);
 }

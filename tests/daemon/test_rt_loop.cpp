@@ -226,5 +226,5 @@ TEST(AllocCounter, SeesAllocations) {
     n = count.stop();
     EXPECT_EQ(v.size(), 1000u);
   }
-  EXPECT_GE(n, 2);
+  EXPECT_GE(n, 1);
 }
