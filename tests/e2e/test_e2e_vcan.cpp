@@ -53,6 +53,12 @@ class E2e : public ::testing::Test {
         {"status", {{"socket", sock}, {"control_group", "root"}}},
     };
     std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+    // The simulator starts whirling (phi_dot = 0.5 rad/s): from the paper's state at rest, zero
+    // torque (DISARMED, FAULT) takes the orbit through rho = 0 within 0.26 s, where the polar
+    // model is singular and the simulator stops. With orbital angular momentum the centrifugal
+    // barrier keeps rho above ~1.6 mm however long the drive stays off.
+    const json sim_cfg = {{"plant", {{"x0", {0.019, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0}}}}};
+    std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
   }
   void TearDown() override {
     daemon.reset();
@@ -63,7 +69,8 @@ class E2e : public ::testing::Test {
   void start_sim() {
     sim = std::make_unique<Child>(
         std::vector<std::string>{RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep",
-                                 "--period-us", "20000", "--rpdo-timeout-ms", "1000"},
+                                 "--period-us", "20000", "--rpdo-timeout-ms", "1000", "--config",
+                                 dir + "/sim.json"},
         dir + "/sim.log");
   }
   void start_daemon() {
