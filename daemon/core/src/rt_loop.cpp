@@ -414,8 +414,18 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   AckResult ack = AckResult::accepted;
   if (so.reset_reply == CommandReply::rejected_cause_active) ack = AckResult::rejected_cause_active;
   if (so.reset_reply == CommandReply::rejected_not_in_fault) ack = AckResult::rejected_not_in_fault;
-  if (so.nmt_start_all)
+  // A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
+  // enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
+  // ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+  const bool node_not_started = std::any_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) {
+    return n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational);
+  });
+  const bool retry_nmt = so.state == State::enabling && node_not_started &&
+                         cycle_ - last_nmt_start_cycle_ >= kNmtRetryCycles;
+  if (so.nmt_start_all || retry_nmt) {
     send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), deadline_ns);
+    last_nmt_start_cycle_ = cycle_;
+  }
 
   // 7. Torque.
   double torque = 0.0;

@@ -236,6 +236,8 @@ class RtLoop {
   LoopTiming timing_;
   RtReport rt_report_{};
   uint64_t cycle_ = 0;
+  static constexpr uint64_t kNmtRetryCycles = 10;  // NMT start repeated while a node is not started
+  uint64_t last_nmt_start_cycle_ = 0;
   uint64_t events_dropped_ = 0;
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
