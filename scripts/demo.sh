@@ -11,7 +11,9 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
 seconds=20
-controller=afhinf
+# afhinf-nominal: the paper's law with Θ_g(0) at the nominal input gain, the smallest change that
+# makes it track (docs/control.md); `--controller afhinf` runs the law exactly as specified.
+controller=afhinf-nominal
 period_us=""
 iface=${RIGDRIVE_VCAN:-vcan0}
 while [ $# -gt 0 ]; do
@@ -75,20 +77,28 @@ pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; }
 trap cleanup EXIT
 
+# The rig starts whirling slowly (phi_dot = 0.5 rad/s, otherwise the paper's state): from rest,
+# the drive-off stretch before `arm` (zero torque) would take the orbit through rho = 0 within
+# 0.26 s of rig time, where the polar model is singular and the simulator stops.
+echo '{"plant": {"x0": [0.019, 0, 0, 0, 0, 0, 0.5, 0]}}' >"$work/sim.json"
 "$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
-  >"$work/sim.log" 2>&1 &
+  --config "$work/sim.json" >"$work/sim.log" 2>&1 &
 pids+=($!)
 "$daemon" --config "$work/rigdrive.json" --foreground >"$work/rigdrived.log" 2>&1 &
 daemon_pid=$!
 pids+=($daemon_pid)
 
 status_json() { "$cli" status --socket "$sock" --json 2>/dev/null; }
+# Debian's python3 (a pyenv shim on PATH is slow to start, and painfully so in the TCG guest).
+py=/usr/bin/python3
+[ -x "$py" ] || py=python3
 field() {  # field EXPR: evaluate a Python expression on the status JSON `s`
-  python3 -c "import json,sys; s=json.load(sys.stdin); s=s.get('result', s); print($1)" 2>/dev/null
+  "$py" -c "import json,sys; s=json.load(sys.stdin); s=s.get('result', s); print($1)" 2>/dev/null
 }
 wait_state() {
   for _ in $(seq 1 600); do
-    st=$(status_json | field 's["state"]') || true
+    # grep, not python: one cheap process per poll (the status JSON is compact).
+    st=$(status_json | grep -o '"state":"[A-Z_]*"' | head -n 1 | cut -d'"' -f4) || true
     [ "$st" = "$1" ] && return 0
     kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; tail -20 "$work/rigdrived.log"; exit 1; }
     sleep 0.1
@@ -102,16 +112,15 @@ wait_state DISARMED
 wait_state RUNNING
 echo "   rig_s  state     rho[mm]  theta_dot  alpha_dot   u[mNm]  |Θ_f|     |Θ_g|"
 while :; do
-  line=$(status_json | field '"%7.2f  %-8s %8.4f %10.4f %10.4f %8.3f  %-9.4g %-9.4g" % (s["metrics"]["running_s"], s["state"], s["x"][0]*1e3, s["x"][5], s["x"][7], s["u_nm"]*1e3, s["theta_f_norm"], s["theta_g_norm"])') || true
-  [ -n "$line" ] && echo "$line"
-  done_s=$(status_json | field 's["metrics"]["running_s"] >= '"$seconds"' or s["state"] != "RUNNING"') || true
-  [ "$done_s" = True ] && break
+  out=$(status_json | field '"%s\n%7.2f  %-8s %8.4f %10.4f %10.4f %8.3f  %-9.4g %-9.4g" % (s["metrics"]["running_s"] >= '"$seconds"' or s["state"] != "RUNNING", s["metrics"]["running_s"], s["state"], s["x"][0]*1e3, s["x"][5], s["x"][7], s["u_nm"]*1e3, s["theta_f_norm"], s["theta_g_norm"])') || true
+  [ -n "$out" ] && echo "${out#*$'\n'}"
+  [ "${out%%$'\n'*}" = True ] && break
   kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; exit 1; }
   sleep 1
 done
 
 echo "demo.sh: metrics of the run"
-status_json | python3 -c '
+status_json | "$py" -c '
 import json, sys
 s = json.load(sys.stdin)
 s = s.get("result", s)
