@@ -51,7 +51,7 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
   else
     echo "demo.sh: this kernel has no vcan; running the demo inside the test VM (scripts/vcan-vm)"
     # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
-    exec "$here/scripts/vcan-vm" --timeout $((300 + ${seconds%.*} * 20)) --share "$build" \
+    exec "$here/scripts/vcan-vm" --timeout $((300 + ${seconds%.*} * 20)) --share-ro "$here" --share "$build" \
       --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
       --env RIGDRIVE_VCAN="$iface" -- \
       bash "$here/scripts/demo.sh" --seconds "$seconds" --controller "$controller"
