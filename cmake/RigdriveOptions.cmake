@@ -7,8 +7,12 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_compile_options(rigdrive_flags INTERFACE -march=x86-64 -mtune=generic)
 endif()
 if(RIGDRIVE_SANITIZE)
+  # The sanitizers' instrumentation makes GCC 12 report maybe-uninitialized inside libstdc++
+  # (std::function in <regex>) and Eigen, and mismatched-new-delete for the tests that replace
+  # operator new/delete as a malloc/free pair: false positives at -O1, off in this build only
+  # (the normal build keeps both on).
   target_compile_options(rigdrive_flags INTERFACE -fsanitize=address,undefined
-    -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer -Wno-maybe-uninitialized -Wno-mismatched-new-delete)
   target_link_options(rigdrive_flags INTERFACE -fsanitize=address,undefined)
 endif()
 

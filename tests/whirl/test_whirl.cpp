@@ -19,6 +19,9 @@ namespace {
 std::atomic<long> g_allocs{0};
 }  // namespace
 
+// operator new/delete replaced as a pair (malloc/free): GCC cannot see that they match (it warns at
+// -O1, the sanitizer build).
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   g_allocs.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
