@@ -4,6 +4,7 @@ add_library(rigdrive_control
   src/design.cpp
   src/factory.cpp
   src/fuzzy.cpp
+  src/sampled.cpp
   src/settings.cpp
   src/whirl.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)

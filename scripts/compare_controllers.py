@@ -20,6 +20,9 @@ import sys
 import tempfile
 
 CONTROLLERS = ["none", "pid", "afhinf-literal", "afhinf", "afhinf-nominal"]
+# The paper's Theta_g(0) fails the loop check at every period (docs/control.md); these research
+# laws are run unchecked so that the comparison can show what they do.
+UNCHECKED = {"afhinf", "afhinf-literal"}
 # Perturbed plant parameters (names of rigdrive-sim --set) and their nominal values.
 # Geometry (D, d) stays nominal: +-20% of d alone would make the rotor larger than the shell.
 NOMINAL = {"m": 0.708, "m_b": 7e-3, "I1": 5.9e-3, "I2": 1.9e-3, "K_r": 27.2, "K_t": 27.2,
@@ -32,7 +35,7 @@ METRICS = ["rms_rho_m", "rms_radial_dev_m", "contact_fraction", "impacts",
 LOST_SPEED_RAD_S = 0.5
 
 
-def run_sim(sim, controller, params, csv_path=None, duration=20.0):
+def run_sim(sim, controller, params, csv_path=None, duration=20.0, extra=()):
     with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
         jpath = f.name
     cmd = [sim, "offline", "--duration", str(duration), "--controller", controller,
@@ -41,6 +44,9 @@ def run_sim(sim, controller, params, csv_path=None, duration=20.0):
         cmd += ["--set", f"{k}={v:.9g}"]
     if csv_path:
         cmd += ["--csv", csv_path]
+    if controller in UNCHECKED:
+        cmd += ["--controller-set", "loop_check=false"]
+    cmd += list(extra)
     p = subprocess.run(cmd, capture_output=True, text=True)
     try:
         with open(jpath) as f:

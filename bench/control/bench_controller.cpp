@@ -26,7 +26,9 @@ rc::StateVec moving_state(long k) {
 }
 
 void step_controller(benchmark::State& state, const char* name) {
-  auto c = rc::make_controller(name, rc::ControllerSettings{});
+  rc::ControllerSettings settings;
+  settings.loop_check = false;  // afhinf (paper's Theta_g(0)) fails the loop check; timed anyway
+  auto c = rc::make_controller(name, settings);
   long k = 0;
   for (auto _ : state) {
     const auto o = c->step({static_cast<double>(k) * 1e-3, moving_state(k)});

@@ -10,6 +10,10 @@ void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutpu
   const double u = out.torque_nm;
   max_u_ = std::max(max_u_, std::abs(u));
   if (out.fault != Fault::none) ++faults_;
+  if (t_s >= kLimitFrom_s) {
+    ++n_after_1s_;
+    if (std::abs(u) >= limit_nm_ * (1.0 - 1e-9)) ++n_at_limit_;
+  }
   if (has_prev_ && dt_s > 0.0) {
     const double du = (u - prev_u_) / dt_s;
     sum_du2_ += du * du;
@@ -39,6 +43,9 @@ std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
           {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
           {"max_abs_u", max_u_},
           {"rms_du_dt", rms(sum_du2_, n_du_)},
+          {"torque_limit_fraction",
+           n_after_1s_ > 0 ? static_cast<double>(n_at_limit_) / static_cast<double>(n_after_1s_)
+                           : 0.0},
           {"theta_f_norm", norm_f_},
           {"theta_g_norm", norm_g_},
           {"fault_periods", static_cast<double>(faults_)}};
@@ -69,6 +76,7 @@ std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, dou
   settings_.open_loop_torque_nm = open_loop_torque_nm;
   settings_.period_s = dt_control_s;
   dt_s_ = dt_control_s;
+  metrics_ = ClosedLoopMetrics(2.0, settings_.torque_limit_nm);
   std::string err;
   ctl_ = make_controller(name_, settings_, &err);
   if (!ctl_) return "--controller " + name_ + ": " + err;

@@ -94,7 +94,8 @@ ControlOutput Pid::step(const ControlInput& in) noexcept {
   return out;
 }
 
-AfHinf::AfHinf(const ControllerSettings& s, const Mat8& p, std::string name)
+AfHinf::AfHinf(const ControllerSettings& s, const Mat8& p, const SampledDesign& sampled,
+               std::string name)
     : s_(s),
       name_(std::move(name)),
       basis_(s.ranges, s.fuzzy_sets, s.fuzzy_width),
@@ -103,6 +104,9 @@ AfHinf::AfHinf(const ControllerSettings& s, const Mat8& p, std::string name)
       rules_(basis_.size()),
       k_(gain_matrix(s)),
       btp_(b_matrix().transpose() * p),
+      sampled_(sampled),
+      g4_nominal_(nominal_g4(s)),
+      feedforward_inertia_kgm2_(s.nominal_I1_kgm2 + 1.0 / g4_nominal_),
       xi_(static_cast<std::size_t>(rules_)),
       theta_f_(static_cast<std::size_t>(rules_) * 4),
       theta_g_(static_cast<std::size_t>(rules_) * 4) {
@@ -136,6 +140,7 @@ void AfHinf::update_norms() noexcept {
 
 void AfHinf::reset() noexcept {
   act_.reset();
+  prev_feedback_nm_ = 0.0;
   init_theta();
 }
 
@@ -168,10 +173,60 @@ bool AfHinf::set_theta_g(std::span<const double> v) noexcept {
   return ok;
 }
 
+namespace {
+double switch_fn(double s, double layer) noexcept {
+  if (layer > 0.0) return std::clamp(s / layer, -1.0, 1.0);
+  return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0);
+}
+}  // namespace
+
+double AfHinf::paper_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
+                             const Vec4& g_star) noexcept {
+  sliding_ = btp_ * e;  // B^T P e
+  const Vec4 v0 = -f_hat + r.xdd_r - k_ * e;
+  const double inv1k = 1.0 / (1.0 - s_.kappa_g);
+  Vec4 v = v0 + uh_gain_ * sliding_;
+  for (int j = 0; j < 4; ++j) {
+    const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(j));  // bound of (37)'s M_e
+    v(j) -= m_e * inv1k * switch_fn(sliding_(j), s_.boundary_layer);
+  }
+  return g_star.dot(v);
+}
+
+// The sampled design: -K z - K_prev u_prev replaces -K e + u_h in the actuated channel; the
+// under-actuated channels get no linear demand (docs/control.md, "Design for the period").
+double AfHinf::sampled_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
+                               const Vec4& g_star) noexcept {
+  const Eigen::Vector4d z(e(1), e(3), e(5), e(7));
+  const double g4 = g4_nominal_;
+  const double u_fb = -sampled_.k_state.dot(z) - sampled_.k_prev * prev_feedback_nm_;
+  sliding_ = Vec4::Zero();
+  sliding_(3) = sampled_.s_row.dot(z);
+  Vec4 v0 = -f_hat + r.xdd_r;
+  v0(3) += g4 * (u_fb + s_.nominal_I1_kgm2 * r.xdd_r(3));
+  const double inv1k = 1.0 / (1.0 - s_.kappa_g);
+  const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(3));
+  Vec4 v = v0;
+  v(3) -= m_e * inv1k * switch_fn(sliding_(3), sampled_.boundary_layer);
+  return g_star.dot(v);
+}
+
+ControlOutput AfHinf::fault_output(ControlOutput out, double t_s) noexcept {
+  out.fault = Fault::non_finite_internal;
+  out.torque_nm = 0.0;
+  out.torque_raw_nm = 0.0;
+  out.saturated = false;
+  act_.zero(t_s);
+  prev_feedback_nm_ = 0.0;
+  init_theta();  // estimates are unusable; start learning again from the initial values
+  return out;
+}
+
 ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   ControlOutput out;
   if (!input_ok(in, out)) {
     act_.zero(in.t_s);
+    prev_feedback_nm_ = 0.0;
     return out;
   }
   const double dt = act_.dt(in.t_s);
@@ -197,29 +252,27 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   }
   // Damped pseudo-inverse of the 4x1 G^: G^T / (G^T G + reg^2).
   const Vec4 g_star = g_hat / (g_hat.squaredNorm() + s_.g_reg * s_.g_reg);
-  const Vec4 s = btp_ * e;  // B^T P e
-  const Vec4 v0 = -f_hat + r.xdd_r - k_ * e;
-  const double inv1k = 1.0 / (1.0 - s_.kappa_g);
-  Vec4 v = v0 + uh_gain_ * s;
-  for (int j = 0; j < 4; ++j) {
-    const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(j));  // bound of (37)'s M_e
-    const double sw = s_.boundary_layer > 0.0 ? std::clamp(s(j) / s_.boundary_layer, -1.0, 1.0)
-                                              : (s(j) > 0.0 ? 1.0 : (s(j) < 0.0 ? -1.0 : 0.0));
-    v(j) -= m_e * inv1k * sw;
-  }
-  const double u_raw = g_star.dot(v);
-  if (!std::isfinite(u_raw)) {
-    out.fault = Fault::non_finite_internal;
-    out.torque_nm = 0.0;
-    act_.zero(in.t_s);
-    init_theta();  // estimates are unusable; start learning again from the initial values
-    return out;
-  }
+  const bool sampled = s_.design == Design::sampled;
+  const double u_raw = sampled ? sampled_command(e, r, f_hat, g_star)
+                               : paper_command(e, r, f_hat, g_star);
+  if (!std::isfinite(u_raw)) return fault_output(out, in.t_s);
   out.torque_raw_nm = u_raw;
   const double u = act_.apply(u_raw, dt, in.t_s, out.saturated);
   out.torque_nm = u;
+  // The delay state is what the drive was told, less the feed-forward part.
+  prev_feedback_nm_ = u - feedforward_inertia_kgm2_ * r.xdd_r(3);
 
-  // Adaptive laws (39)-(40), explicit Euler at the loop rate, with the applied torque.
+  // The sampled law is a discrete law: one update per sample, whatever the jitter (a late
+  // cycle neither integrates a longer step nor breaks the design's sample period).
+  adapt(sampled ? s_.period_s : dt, u);
+  if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) return fault_output(out, in.t_s);
+  return out;
+}
+
+// Adaptive laws (39)-(40), explicit Euler, with the applied torque; bound by projection or
+// sigma-modification.
+void AfHinf::adapt(double dt, double u) noexcept {
+  const std::size_t nr = static_cast<std::size_t>(rules_);
   const double sig_f = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_f : 0.0;
   const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;
   // One pass: update and accumulate the norms (the projection needs them every step).
@@ -227,8 +280,8 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   const double keep_g = 1.0 - dt * sig_g;
   double sum_f = 0.0, sum_g = 0.0;
   for (std::size_t j = 0; j < 4; ++j) {
-    const double cf = dt * s_.gamma_f * s(static_cast<Eigen::Index>(j));
-    const double cg = dt * s_.gamma_g * s(static_cast<Eigen::Index>(j)) * u;
+    const double cf = dt * s_.gamma_f * sliding_(static_cast<Eigen::Index>(j));
+    const double cg = dt * s_.gamma_g * sliding_(static_cast<Eigen::Index>(j)) * u;
     double* tf = &theta_f_[j * nr];
     double* tg = &theta_g_[j * nr];
     for (std::size_t k = 0; k < nr; ++k) {
@@ -252,11 +305,6 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
       norm_g_ = s_.theta_g_max;
     }
   }
-  if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) {
-    out.fault = Fault::non_finite_internal;
-    init_theta();
-  }
-  return out;
 }
 
 }  // namespace rigdrive::control::detail

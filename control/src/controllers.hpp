@@ -8,6 +8,7 @@
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/design.hpp"
 #include "rigdrive/control/fuzzy.hpp"
+#include "rigdrive/control/sampled.hpp"
 
 namespace rigdrive::control::detail {
 
@@ -69,7 +70,9 @@ class Pid final : public Controller {
 
 class AfHinf final : public Controller {
  public:
-  AfHinf(const ControllerSettings& s, const Mat8& p, std::string name);
+  // sampled: the gains of design_sampled() (used when s.design == Design::sampled).
+  AfHinf(const ControllerSettings& s, const Mat8& p, const SampledDesign& sampled,
+         std::string name);
   ControlOutput step(const ControlInput& in) noexcept override;
   void reset() noexcept override;
   [[nodiscard]] std::string_view name() const noexcept override { return name_; }
@@ -85,6 +88,13 @@ class AfHinf final : public Controller {
  private:
   void init_theta() noexcept;
   void update_norms() noexcept;
+  // The law's command before the actuator; fills s_ (B^T P e or its sampled analogue).
+  double paper_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
+                       const Vec4& g_star) noexcept;
+  double sampled_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
+                         const Vec4& g_star) noexcept;
+  void adapt(double dt, double u) noexcept;
+  ControlOutput fault_output(ControlOutput out, double t_s) noexcept;
 
   ControllerSettings s_;
   std::string name_;
@@ -95,6 +105,11 @@ class AfHinf final : public Controller {
   Mat4x8 k_;
   Mat4x8 btp_;                   // B^T P
   double uh_gain_;               // signed R^-1 / (2 (1 - kappa_g))
+  SampledDesign sampled_;
+  double g4_nominal_;                // nominal input gain of alpha [rad/s^2 per N m]
+  double feedforward_inertia_kgm2_;  // I1 + 1/g4: the whole drive follows x_r''
+  double prev_feedback_nm_ = 0.0;    // delay state of the sampled design
+  Vec4 sliding_ = Vec4::Zero();  // s = B^T P e (or its sampled analogue) of the last step
   std::vector<double> xi_;       // basis values (rules)
   std::vector<double> theta_f_;  // rules x 4, column-major
   std::vector<double> theta_g_;

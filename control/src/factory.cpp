@@ -1,5 +1,6 @@
 #include "controllers.hpp"
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/control/sampled.hpp"
 #include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
@@ -27,7 +28,15 @@ std::unique_ptr<Controller> make_afhinf_named(ControllerSettings s, std::string_
     return nullptr;
   }
   const PResult p = design_p(s);
-  return std::make_unique<detail::AfHinf>(s, p.p, std::string(name));
+  SampledDesign sampled;
+  if (s.design == Design::sampled) {
+    sampled = design_sampled(s);
+    if (sampled.error) {
+      if (error) *error = *sampled.error;
+      return nullptr;
+    }
+  }
+  return std::make_unique<detail::AfHinf>(s, p.p, sampled, std::string(name));
 }
 
 struct Entry {
@@ -56,6 +65,7 @@ const Entry kRegistry[] = {
        // As printed: literal u_h sign, sgn() switching, no parameter bound.
        ControllerSettings c = s;
        c.law = LawVariant::literal;
+       c.design = Design::paper;
        c.theta_bound = ThetaBound::none;
        c.boundary_layer = 0.0;
        return make_afhinf_named(c, "afhinf-literal", err);
@@ -91,7 +101,7 @@ std::unique_ptr<Controller> make_controller(std::string_view name, const Control
                                             std::string* error) {
   for (const auto& e : kRegistry) {
     if (name != e.name) continue;
-    if (auto err = validate(s)) {
+    if (auto err = validate(name, s)) {
       if (error) *error = *err;
       return nullptr;
     }

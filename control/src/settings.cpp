@@ -6,6 +6,7 @@
 
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/design.hpp"
+#include "rigdrive/control/sampled.hpp"
 #include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
@@ -100,6 +101,25 @@ const std::vector<Entry>& table() {
                    return std::nullopt;
                  },
                  std::nullopt});
+    e.push_back({"design",
+                 [](S& s, std::string_view v) -> std::optional<std::string> {
+                   if (v == "sampled")
+                     s.design = Design::sampled;
+                   else if (v == "paper")
+                     s.design = Design::paper;
+                   else
+                     return "expected 'sampled' or 'paper', got '" + std::string(v) + "'";
+                   return std::nullopt;
+                 },
+                 std::nullopt});
+    e.push_back({"loop_check",
+                 [](S& s, std::string_view v) -> std::optional<std::string> {
+                   auto b = parse_bool(v);
+                   if (!b) return "expected true|false, got '" + std::string(v) + "'";
+                   s.loop_check = *b;
+                   return std::nullopt;
+                 },
+                 std::nullopt});
     e.push_back({"solve_p",
                  [](S& s, std::string_view v) -> std::optional<std::string> {
                    auto b = parse_bool(v);
@@ -191,6 +211,12 @@ const std::vector<Entry>& table() {
         {"torque_limit_nm", &S::torque_limit_nm},
         {"slew_limit_nm_per_s", &S::slew_limit_nm_per_s},
         {"period_s", &S::period_s},
+        {"delay_s", &S::delay_s},
+        {"lq_q_angle", &S::lq_q_angle},
+        {"lq_q_speed", &S::lq_q_speed},
+        {"lq_r_torque", &S::lq_r_torque},
+        {"nominal_I1_kgm2", &S::nominal_I1_kgm2},
+        {"nominal_K_tor_nm_per_rad", &S::nominal_K_tor_nm_per_rad},
         {"pid_kp", &S::pid_kp},
         {"pid_ki", &S::pid_ki},
         {"pid_kd", &S::pid_kd},
@@ -292,6 +318,15 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   if (!positive(s.torque_limit_nm)) return "torque_limit_nm must be > 0";
   if (!nonneg(s.slew_limit_nm_per_s)) return "slew_limit_nm_per_s must be >= 0 (0 = unlimited)";
   if (!positive(s.period_s) || s.period_s > 1.0) return "period_s must be in (0, 1] s";
+  if (!(std::isfinite(s.delay_s) && s.delay_s >= 0.0 && s.delay_s <= s.period_s)) {
+    return "delay_s must be in [0, period_s] (sample to torque applied, at most one period)";
+  }
+  if (!positive(s.lq_q_angle) || !positive(s.lq_q_speed) || !positive(s.lq_r_torque)) {
+    return "lq_q_angle, lq_q_speed and lq_r_torque must be > 0";
+  }
+  if (!positive(s.nominal_I1_kgm2) || !positive(s.nominal_K_tor_nm_per_rad)) {
+    return "nominal_I1_kgm2 and nominal_K_tor_nm_per_rad must be > 0";
+  }
   if (!nonneg(s.pid_kp) || !nonneg(s.pid_ki) || !nonneg(s.pid_kd) || !nonneg(s.pid_inertia_ff)) {
     return "pid_kp, pid_ki, pid_kd and pid_inertia_ff must be >= 0";
   }
@@ -314,6 +349,13 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   const PResult p = design_p(s);
   if (p.error) return p.error;
   return std::nullopt;
+}
+
+std::optional<std::string> validate(std::string_view name, const ControllerSettings& s) {
+  if (auto err = validate(s)) return err;
+  if (!s.loop_check) return std::nullopt;
+  if (check_loop(name, s, false).ok) return std::nullopt;
+  return check_loop(name, s, true).message;  // again, with the longest period for the message
 }
 
 }  // namespace rigdrive::control

@@ -126,6 +126,8 @@ Trace simulate(rc::ControllerSettings s, const Fit& fit, double duration_s) {
 
 rc::ControllerSettings assumption_settings(const Fit& fit) {
   rc::ControllerSettings s;  // the paper's K, P, rho, R, Q, gamma_f, gamma_g, kappa_g
+  s.design = rc::Design::paper;  // the continuous-time law the proof is about
+  s.loop_check = false;          // this plant is not the rig's torsion channel
   s.theta_f_init = {0.0, 0.0, 0.0, 0.03};
   s.theta_g_init = {0.0, 0.0, 0.0, 1.0};  // wrong by a factor 2, same sign as g
   s.kappa_f = 1.2 * fit.max_err;          // |Delta F| <= kappa_f holds on the fitted region

@@ -17,10 +17,18 @@ rc::StateVec rest() {
 }
 }  // namespace
 
+// Research settings: every controller can be built, checked or not (the loop check itself is
+// tested in test_sampled.cpp).
+rc::ControllerSettings unchecked() {
+  rc::ControllerSettings s;
+  s.loop_check = false;
+  return s;
+}
+
 TEST(Factory, KnowsTheFourControllersAndRejectsOthersByName) {
   for (const char* n : {"none", "pid", "afhinf", "afhinf-literal"}) {
     std::string err;
-    auto c = rc::make_controller(n, rc::ControllerSettings{}, &err);
+    auto c = rc::make_controller(n, unchecked(), &err);
     ASSERT_NE(c, nullptr) << n << ": " << err;
     EXPECT_EQ(c->name(), n);
   }
@@ -39,7 +47,7 @@ TEST(Factory, InvalidSettingsAreRejectedWithTheReason) {
 
 TEST(Faults, NonFiniteInputGivesZeroTorqueAndAFlag) {
   for (const auto& name : rc::controller_names()) {
-    auto c = rc::make_controller(name, rc::ControllerSettings{});
+    auto c = rc::make_controller(name, unchecked());
     for (int k = 0; k < 20; ++k) c->step({k * 1e-3, rest()});
     for (double bad :
          {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
@@ -62,7 +70,7 @@ TEST(Faults, NonFiniteInputGivesZeroTorqueAndAFlag) {
 }
 
 TEST(Limits, TorqueAndSlewAreRespectedForArbitraryStates) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = unchecked();
   s.torque_limit_nm = 0.05;
   s.slew_limit_nm_per_s = 10.0;
   for (const auto& name : rc::controller_names()) {
@@ -83,7 +91,7 @@ TEST(Limits, TorqueAndSlewAreRespectedForArbitraryStates) {
 }
 
 TEST(Limits, ProjectionKeepsThetaInsideItsBall) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = unchecked();
   s.theta_f_max = 5.0;
   s.theta_g_max = 0.5;
   s.gamma_f = 1e4;  // learn fast so that the bound is hit
@@ -101,7 +109,7 @@ TEST(Limits, ProjectionKeepsThetaInsideItsBall) {
 }
 
 TEST(Theta, ShapeGetSetAndMismatchRejected) {
-  auto c = rc::make_controller("afhinf", rc::ControllerSettings{});
+  auto c = rc::make_controller("afhinf", unchecked());
   const auto shape = c->theta_shape();
   EXPECT_EQ(shape.rules, 100);
   EXPECT_EQ(shape.outputs, 4);
@@ -187,4 +195,25 @@ TEST(Pid, SpeedErrorPushesTorqueTheRightWay) {
   rc::StateVec fast = rest();
   fast(7) = 2.0;
   EXPECT_LT(c->step({0.0, fast}).torque_nm, 0.0);
+}
+
+TEST(Faults, NonFiniteAfterTheAdaptationGivesZeroTorqueByItself) {
+  // Theta so large that its norm overflows in the update (no bound to rescue it): the library
+  // itself must answer torque 0 with the fault, not the limited command of that step.
+  for (const char* name : {"afhinf", "afhinf-nominal"}) {
+    rc::ControllerSettings s = unchecked();
+    s.theta_bound = rc::ThetaBound::none;
+    auto c = rc::make_controller(name, s);
+    ASSERT_NE(c, nullptr);
+    (void)c->step({0.0, rest()});
+    const std::vector<double> huge(c->theta_f().size(), 1e200);
+    ASSERT_TRUE(c->set_theta_f(huge));
+    const auto o = c->step({1e-3, rest()});
+    EXPECT_EQ(o.fault, rc::Fault::non_finite_internal) << name;
+    EXPECT_EQ(o.torque_nm, 0.0) << name;
+    EXPECT_TRUE(std::isfinite(c->theta_f_norm())) << name;  // restarted from Theta(0)
+    const auto next = c->step({2e-3, rest()});
+    EXPECT_EQ(next.fault, rc::Fault::none) << name;
+    EXPECT_LE(std::abs(next.torque_nm), s.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
+  }
 }

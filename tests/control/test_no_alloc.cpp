@@ -103,6 +103,7 @@ TEST(NoAlloc, CounterSeesAllocations) {
 TEST(NoAlloc, StepNeverAllocates) {
   for (const auto& name : rc::controller_names()) {
     rc::ControllerSettings s;
+    s.loop_check = false;  // every controller, checked or not
     s.setpoints = {{1.0, 1.0}, {2.0, 0.2}};
     s.ref_accel_rad_s2 = 0.5;
     auto ctl = rc::make_controller(name, s);

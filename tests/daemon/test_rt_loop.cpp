@@ -32,7 +32,7 @@ std::unique_ptr<rc::Controller> make_afhinf() {
   rc::ControllerSettings s;
   s.period_s = 1e-3;
   std::string err;
-  auto c = rc::make_controller("afhinf", s, &err);
+  auto c = rc::make_controller("afhinf-nominal", s, &err);
   EXPECT_NE(c, nullptr) << err;
   return c;
 }

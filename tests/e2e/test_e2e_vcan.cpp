@@ -42,7 +42,7 @@ class E2e : public ::testing::Test {
         // its timers fire several ms late now and then.
         {"loop", {{"period_us", 20000}, {"collect_fraction", 0.9}, {"start_armed", false}}},
         {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
-        {"controller", {{"name", "afhinf"}}},
+        {"controller", {{"name", "afhinf-nominal"}}},
         {"faults",
          {{"pdo_missing_cycles", 8},  // the issue: FAULT within 10 cycles
           {"heartbeat_timeout_ms", 1500},

@@ -169,7 +169,7 @@ TEST(WhirlController, RegisteredAndSettable) {
   ASSERT_FALSE(control::apply_setting(s, "whirl_torque_max_nm=0.05"));
   ASSERT_FALSE(control::apply_setting(s, "whirl_inertia_kgm2=0.01"));
   EXPECT_DOUBLE_EQ(s.whirl_gain_ns, 2.5);
-  for (const char* n : {"afhinf-whirl", "pid-whirl"}) {
+  for (const char* n : {"afhinf-nominal-whirl", "pid-whirl"}) {
     std::string err;
     auto c = control::make_controller(n, s, &err);
     ASSERT_TRUE(c) << err;
@@ -212,7 +212,7 @@ ClosedLoopRun run(const std::string& name, const ControllerSettings& s, double d
 }
 
 TEST(WhirlController, GainZeroReproducesTheInnerLaw) {
-  for (const char* inner : {"pid", "afhinf"}) {
+  for (const char* inner : {"pid", "afhinf-nominal"}) {
     auto a = control::make_controller(inner, whirl_settings(0.0));
     auto b = control::make_controller(std::string(inner) + "-whirl", whirl_settings(0.0));
     ASSERT_TRUE(a && b);
@@ -227,7 +227,7 @@ TEST(WhirlController, GainZeroReproducesTheInnerLaw) {
 
 TEST(WhirlController, LimitsFaultsAndNoAllocation) {
   ControllerSettings s = whirl_settings(200.0);  // far into saturation
-  auto c = control::make_controller("afhinf-whirl", s);
+  auto c = control::make_controller("afhinf-nominal-whirl", s);
   ASSERT_TRUE(c);
   std::mt19937 rng(9);
   double last = 0.0;

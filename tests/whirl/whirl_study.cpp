@@ -31,7 +31,7 @@ using rigdrive::plant::Plant;
 using rigdrive::plant::State;
 
 struct RunConfig {
-  std::string controller = "afhinf-whirl";
+  std::string controller = "afhinf-nominal-whirl";
   ControllerSettings cs;
   Params params;
   double duration_s = 20.0;

@@ -23,6 +23,7 @@
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
+#include "rigdrive/control/sampled.hpp"
 #include "rigdrive/hal/socketcan_bus.hpp"
 
 namespace rigdrive::daemon {
@@ -140,7 +141,12 @@ std::optional<std::string> validate_controller_config(const Config& cfg) {
            ")";
   control::ControllerSettings s;
   if (auto err = controller_settings_from(cfg, s)) return err;
-  if (auto err = control::validate(s)) return "settings: " + *err;
+  if (!s.loop_check) {
+    return "settings.loop_check: the daemon never runs a design its loop check has not passed "
+           "(loop_check=false is for offline research only)";
+  }
+  // Ranges, (38), and the sampled closed loop at this period and delay (control::check_loop).
+  if (auto err = control::validate(cfg.controller.name, s)) return "settings: " + *err;
   return std::nullopt;
 }
 
@@ -170,7 +176,11 @@ int run_daemon(std::span<const char* const> argv) {
     return 2;
   }
   if (args.check_only) {
-    std::cout << to_json(cfg).dump(2) << "\n";
+    std::cout << to_json(cfg).dump(2) << "\n" << std::flush;
+    control::ControllerSettings s;
+    (void)controller_settings_from(cfg, s);  // validated above
+    std::cerr << "loop check: " << control::check_loop(cfg.controller.name, s, true).message
+              << "\n";
     return 0;
   }
 

@@ -59,6 +59,12 @@ enum class ThetaBound : std::uint8_t {
   sigma,       // sigma-modification: Theta_dot -= sigma_mod * gamma * Theta
 };
 
+// Where the law's linear gains come from (docs/control.md, "Design for the period").
+enum class Design : std::uint8_t {
+  sampled,  // the torsion channel designed for period_s and delay_s (discrete Riccati)
+  paper,    // the paper's continuous-time K, P and u_h, held over the period
+};
+
 struct InputRange {
   double min = 0.0;
   double max = 1.0;
@@ -74,6 +80,12 @@ struct SpeedSetpoint {
 struct ControllerSettings {
   // --- adaptive fuzzy H-infinity law (paper section III/IV) ---
   LawVariant law = LawVariant::proof;
+  Design design = Design::sampled;
+  // sampled design: LQ weights of the torsion channel, per second of the sampled cost
+  double lq_q_angle = 1000.0;  // on e_theta^2 and e_alpha^2 [1/rad^2]
+  double lq_q_speed = 1.0;    // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
+  double lq_r_torque = 25.0;  // on u^2 [1/(N m)^2]; doubled until the margins hold
+  bool loop_check = true;     // make_controller refuses a design whose sampled loop fails
   std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
   std::array<double, 4> k2{10.1, 9.0, 8.1, 13.1};
   bool solve_p = false;  // false: use p1..p4 below (paper); true: solve the Riccati equation
@@ -110,7 +122,8 @@ struct ControllerSettings {
   // --- actuator (applies to every controller) ---
   double torque_limit_nm = 0.1;
   double slew_limit_nm_per_s = 20.0;  // |du/dt| bound; 0 = unlimited
-  double period_s = 0.001;            // nominal control period (first step, dt clamp)
+  double period_s = 0.001;            // nominal control period (first step, dt clamp, design)
+  double delay_s = 0.0;  // sample at SYNC -> torque applied, in [0, period_s] (design and check)
   // --- PID rotor-speed baseline (paper ref. [9] class) ---
   double pid_kp = 0.05;                // N m per rad/s of rotor speed error
   double pid_ki = 0.2;                 // N m per rad
@@ -131,6 +144,9 @@ struct ControllerSettings {
   double nominal_m_b_kg = 7e-3;
   double nominal_I2_kgm2 = 1.9e-3;
   double nominal_e_m = 0.02;
+  // torsion channel of the sampled design and of the loop check (Table I)
+  double nominal_I1_kgm2 = 5.9e-3;
+  double nominal_K_tor_nm_per_rad = 4.69;
   // --- reference generator ---
   double ref_rho_m = 0.019;
   double ref_speed_rad_s = 0.5235987755982988;  // 5 rpm = pi/6 rad/s
@@ -153,6 +169,11 @@ struct ControllerSettings {
 // and satisfying the Riccati inequality (38) (or solvable when solve_p). Error names the
 // failed condition.
 [[nodiscard]] std::optional<std::string> validate(const ControllerSettings& s);
+// validate(s), then the sampled closed loop of the named controller at period_s and delay_s
+// (control/sampled.hpp: check_loop): unstable, gain margin < 6 dB or phase margin < 30 deg is an
+// error naming T, the spectral radius, the margins and the longest period that would hold.
+[[nodiscard]] std::optional<std::string> validate(std::string_view name,
+                                                  const ControllerSettings& s);
 
 struct ThetaShape {
   int rules = 0;    // basis functions per output

@@ -36,7 +36,7 @@ struct RtConfig {
 };
 
 struct ControllerConfig {
-  std::string name = "afhinf";
+  std::string name = "afhinf-nominal";  // the recommended law (docs/control.md)
   // NAME=VALUE pairs in key order (JSON objects are unordered), handed to control::apply_setting
   // (values as text).
   std::vector<std::pair<std::string, std::string>> settings;
