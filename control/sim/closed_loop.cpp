@@ -39,16 +39,16 @@ std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
   auto rms = [](double sum, long n) {
     return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
   };
-  return {{"rms_speed_err_theta", rms(sum_th_, n_late_)},
-          {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
-          {"max_abs_u", max_u_},
-          {"rms_du_dt", rms(sum_du2_, n_du_)},
-          {"torque_limit_fraction",
-           n_after_1s_ > 0 ? static_cast<double>(n_at_limit_) / static_cast<double>(n_after_1s_)
-                           : 0.0},
-          {"theta_f_norm", norm_f_},
-          {"theta_g_norm", norm_g_},
-          {"fault_periods", static_cast<double>(faults_)}};
+  return {
+      {"rms_speed_err_theta", rms(sum_th_, n_late_)},
+      {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
+      {"max_abs_u", max_u_},
+      {"rms_du_dt", rms(sum_du2_, n_du_)},
+      {"torque_limit_fraction",
+       n_after_1s_ > 0 ? static_cast<double>(n_at_limit_) / static_cast<double>(n_after_1s_) : 0.0},
+      {"theta_f_norm", norm_f_},
+      {"theta_g_norm", norm_g_},
+      {"fault_periods", static_cast<double>(faults_)}};
 }
 
 std::optional<std::string> OfflineControl::select(std::string_view name) {

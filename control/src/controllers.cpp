@@ -253,8 +253,8 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   // Damped pseudo-inverse of the 4x1 G^: G^T / (G^T G + reg^2).
   const Vec4 g_star = g_hat / (g_hat.squaredNorm() + s_.g_reg * s_.g_reg);
   const bool sampled = s_.design == Design::sampled;
-  const double u_raw = sampled ? sampled_command(e, r, f_hat, g_star)
-                               : paper_command(e, r, f_hat, g_star);
+  const double u_raw =
+      sampled ? sampled_command(e, r, f_hat, g_star) : paper_command(e, r, f_hat, g_star);
   if (!std::isfinite(u_raw)) return fault_output(out, in.t_s);
   out.torque_raw_nm = u_raw;
   const double u = act_.apply(u_raw, dt, in.t_s, out.saturated);

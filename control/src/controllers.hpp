@@ -103,15 +103,15 @@ class AfHinf final : public Controller {
   Actuator act_;
   int rules_;
   Mat4x8 k_;
-  Mat4x8 btp_;                   // B^T P
-  double uh_gain_;               // signed R^-1 / (2 (1 - kappa_g))
+  Mat4x8 btp_;      // B^T P
+  double uh_gain_;  // signed R^-1 / (2 (1 - kappa_g))
   SampledDesign sampled_;
   double g4_nominal_;                // nominal input gain of alpha [rad/s^2 per N m]
   double feedforward_inertia_kgm2_;  // I1 + 1/g4: the whole drive follows x_r''
   double prev_feedback_nm_ = 0.0;    // delay state of the sampled design
-  Vec4 sliding_ = Vec4::Zero();  // s = B^T P e (or its sampled analogue) of the last step
-  std::vector<double> xi_;       // basis values (rules)
-  std::vector<double> theta_f_;  // rules x 4, column-major
+  Vec4 sliding_ = Vec4::Zero();      // s = B^T P e (or its sampled analogue) of the last step
+  std::vector<double> xi_;           // basis values (rules)
+  std::vector<double> theta_f_;      // rules x 4, column-major
   std::vector<double> theta_g_;
   double norm_f_ = 0.0, norm_g_ = 0.0;
 };

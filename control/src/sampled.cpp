@@ -37,7 +37,9 @@ constexpr double kLayerGainFraction = 0.2;
 // Worst case of sum(xi^2) for a partition of unity: the adaptation's integrator gain bound.
 constexpr double kXiSquaredMax = 1.0;
 
-double mag_db(double k) { return 20.0 * std::log10(k); }
+double mag_db(double k) {
+  return 20.0 * std::log10(k);
+}
 
 // Damped pseudo-inverse of the initial G^ = Xi Theta_g(0) (a partition of unity: G^_j = init_j).
 Eigen::Vector4d initial_g_star(const ControllerSettings& s) {
@@ -297,8 +299,8 @@ std::optional<Eigen::MatrixXd> solve_dare(const Eigen::MatrixXd& a, const Eigen:
   }
   const Mat x = 0.5 * (hk + hk.transpose());
   const Mat btx = b.transpose() * x;
-  const Mat res = a.transpose() * x * a -
-                  (btx * a).transpose() * (r + btx * b).ldlt().solve(btx * a) + q - x;
+  const Mat res =
+      a.transpose() * x * a - (btx * a).transpose() * (r + btx * b).ldlt().solve(btx * a) + q - x;
   if (!converged || !(res.norm() <= 1e-8 * std::max(1.0, x.norm()))) return std::nullopt;
   return x;
 }
@@ -322,8 +324,8 @@ LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
   const Mat d_w = c.d * tw;
   const Mat b_w = c.b * tw;
   const double scale = std::max(1e-300, d_w.cwiseAbs().maxCoeff() + b_w.cwiseAbs().maxCoeff());
-  const bool drop_common = d_w.col(0).cwiseAbs().maxCoeff() + b_w.col(0).cwiseAbs().maxCoeff() <=
-                           1e-9 * scale;
+  const bool drop_common =
+      d_w.col(0).cwiseAbs().maxCoeff() + b_w.col(0).cwiseAbs().maxCoeff() <= 1e-9 * scale;
   const int first = drop_common ? 1 : 0;
   const int ny = 4 - first;
 
@@ -369,8 +371,9 @@ SampledDesign design_sampled(const ControllerSettings& s) {
     const Mat rr = Mat::Constant(1, 1, r * t);
     const auto x = solve_dare(aa, ba, qa, rr);
     if (!x) {
-      d.error = "sampled design: the discrete Riccati equation did not converge at T = " +
-                fmt("%g", t) + " s";
+      d.error =
+          "sampled design: the discrete Riccati equation did not converge at T = " + fmt("%g", t) +
+          " s";
       return d;
     }
     const Mat k = (rr + ba.transpose() * (*x) * ba).ldlt().solve(ba.transpose() * (*x) * aa);
@@ -395,10 +398,10 @@ SampledDesign design_sampled(const ControllerSettings& s) {
     // Inside the layer, M_e/((1-kappa_g) phi) s acts as a linear gain: start where it adds
     // kLayerGainFraction of the LQ gain and widen the layer until the margins hold with it.
     const double kn = d.k_state.norm();
-    const double layer0 = kn > 0.0 ? max_switching_gain(s) * d.s_row.norm() /
-                                         ((1.0 - s.kappa_g) * nominal_g4(s) *
-                                          kLayerGainFraction * kn)
-                                   : 1.0;
+    const double layer0 = kn > 0.0
+                              ? max_switching_gain(s) * d.s_row.norm() /
+                                    ((1.0 - s.kappa_g) * nominal_g4(s) * kLayerGainFraction * kn)
+                              : 1.0;
     for (double widen = 1.0; widen <= 1e6; widen *= 4.0) {
       d.boundary_layer = layer0 * widen;
       if (holds(d)) return d;
@@ -477,10 +480,10 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   }
   out.message = where + ": " + verdict;
   if (find_longest) {
-    out.message += out.longest_period_s > 0.0
-                       ? "; this design holds up to T = " +
-                             fmt("%.3g", out.longest_period_s * 1e3) + " ms"
-                       : "; this design holds at no period from 0.1 ms to 1 s";
+    out.message +=
+        out.longest_period_s > 0.0
+            ? "; this design holds up to T = " + fmt("%.3g", out.longest_period_s * 1e3) + " ms"
+            : "; this design holds at no period from 0.1 ms to 1 s";
   }
   return out;
 }

@@ -111,9 +111,8 @@ TEST(Dare, GainIsOptimalAgainstPerturbedGains) {
   const Eigen::MatrixXd r = Eigen::MatrixXd::Constant(1, 1, s.lq_r_torque * s.period_s);
   auto x = rc::solve_dare(p.phi, p.g_now, q, r);
   ASSERT_TRUE(x.has_value());
-  const Eigen::MatrixXd k = (r + p.g_now.transpose() * (*x) * p.g_now)
-                                .ldlt()
-                                .solve(p.g_now.transpose() * (*x) * p.phi);
+  const Eigen::MatrixXd k =
+      (r + p.g_now.transpose() * (*x) * p.g_now).ldlt().solve(p.g_now.transpose() * (*x) * p.phi);
   auto cost = [&](const Eigen::MatrixXd& kk) {
     Eigen::Vector4d z(0.1, 0.05, -0.2, 0.3);
     double j = 0.0;

@@ -13,3 +13,5 @@ rigdrive_add_gtest(NAME test_rigdrived_cli SOURCES test_rigdrived_cli.cpp LIBS n
 target_compile_definitions(test_rigdrived_cli PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
   RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
 add_dependencies(test_rigdrived_cli rigdrived)
+rigdrive_add_gtest(NAME test_daemon_estimator_truth SOURCES test_estimator_truth.cpp
+  LIBS rigdrive_daemon_core rigdrive::plant)

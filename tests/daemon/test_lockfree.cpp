@@ -48,21 +48,28 @@ struct Snap {
 TEST(Seqlock, ReaderNeverSeesATornSnapshot) {
   rd::Seqlock<Snap> s;
   std::atomic<bool> done{false};
+  std::atomic<uint64_t> reads{0};
   std::thread writer([&] {
-    for (uint64_t i = 1; i <= 300'000; ++i) s.store({i, i * 3, i * 7, static_cast<double>(i)});
+    // Writes on until the reader has overlapped it for a while (on a loaded machine the reader
+    // may start late: a fixed count alone can end before its first read).
+    uint64_t i = 1;
+    for (; i <= 300'000 || reads.load(std::memory_order_relaxed) < 10'000; ++i) {
+      s.store({i, i * 3, i * 7, static_cast<double>(i)});
+    }
     done = true;
   });
-  uint64_t reads = 0, last = 0;
+  uint64_t last = 0;
+  uint64_t torn = 0, backwards = 0;
   while (!done.load()) {
     const Snap v = s.load();
-    ASSERT_EQ(v.b, v.a * 3);
-    ASSERT_EQ(v.c, v.a * 7);
-    ASSERT_EQ(v.d, static_cast<double>(v.a));
-    ASSERT_GE(v.a, last) << "snapshots go forward";
+    if (v.b != v.a * 3 || v.c != v.a * 7 || v.d != static_cast<double>(v.a)) ++torn;
+    if (v.a < last) ++backwards;
     last = v.a;
-    ++reads;
+    reads.fetch_add(1, std::memory_order_relaxed);  // also after a failure: the writer ends
   }
   writer.join();
-  EXPECT_EQ(s.load().a, 300'000u);
-  EXPECT_GT(reads, 0u);
+  EXPECT_EQ(torn, 0u);
+  EXPECT_EQ(backwards, 0u) << "snapshots go forward";
+  EXPECT_GE(s.load().a, 300'000u);
+  EXPECT_GE(reads.load(), 10'000u);
 }

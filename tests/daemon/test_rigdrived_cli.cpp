@@ -80,8 +80,8 @@ TEST(RigdrivedCli, CheckConfigPrintsTheEffectiveConfigWithOverrides) {
   const auto at = r.out.find("loop check: ");
   ASSERT_NE(at, std::string::npos) << r.out;
   const std::string check = r.out.substr(at);
-  for (const char* part : {"T = 2.5 ms", "spectral radius", "gain margin", "phase margin",
-                           "holds up to T ="}) {
+  for (const char* part :
+       {"T = 2.5 ms", "spectral radius", "gain margin", "phase margin", "holds up to T ="}) {
     EXPECT_NE(check.find(part), std::string::npos) << part << " in " << check;
   }
   const auto j = nlohmann::json::parse(r.out.substr(0, at), nullptr, false);
@@ -96,28 +96,26 @@ TEST(RigdrivedCli, ControllerFailingThePeriodCheckIsExit2WithItsMargins) {
   // The paper's continuous-time gains at 20 ms: refused before anything starts, the message
   // names the period, the spectral radius and the longest period at which they would hold.
   const std::string path = write_config(
-      "period-check.json",
-      R"({"loop":{"period_us":20000},"estimator":{"velocity_cutoff_hz":10},)"
-      R"("controller":{"name":"afhinf-nominal",)"
-      R"("settings":{"design":"paper"}}})");
+      "period-check.json", R"({"loop":{"period_us":20000},"estimator":{"velocity_cutoff_hz":10},)"
+                           R"("controller":{"name":"afhinf-nominal",)"
+                           R"("settings":{"design":"paper"}}})");
   const Outcome r = run_rigdrived({"--check-config", path});
   EXPECT_EQ(r.code, 2) << r.out;
-  for (const char* part : {"controller: settings", "T = 20 ms", "spectral radius",
-                           "holds up to T ="}) {
+  for (const char* part :
+       {"controller: settings", "T = 20 ms", "spectral radius", "holds up to T ="}) {
     EXPECT_NE(r.out.find(part), std::string::npos) << part << " in " << r.out;
   }
   // The same law designed for the period passes.
   const std::string ok = write_config(
-      "period-ok.json",
-      R"({"loop":{"period_us":20000},"estimator":{"velocity_cutoff_hz":10},)"
-      R"("controller":{"name":"afhinf-nominal"}})");
+      "period-ok.json", R"({"loop":{"period_us":20000},"estimator":{"velocity_cutoff_hz":10},)"
+                        R"("controller":{"name":"afhinf-nominal"}})");
   const Outcome good = run_rigdrived({"--check-config", ok});
   EXPECT_EQ(good.code, 0) << good.out;
   EXPECT_NE(good.out.find("holds: spectral radius"), std::string::npos) << good.out;
   // An unchecked design is never accepted by the daemon.
-  const std::string unchecked = write_config(
-      "period-unchecked.json",
-      R"({"controller":{"name":"afhinf-nominal","settings":{"loop_check":false}}})");
+  const std::string unchecked =
+      write_config("period-unchecked.json",
+                   R"({"controller":{"name":"afhinf-nominal","settings":{"loop_check":false}}})");
   const Outcome u = run_rigdrived({"--check-config", unchecked});
   EXPECT_EQ(u.code, 2) << u.out;
   EXPECT_NE(u.out.find("loop_check"), std::string::npos) << u.out;

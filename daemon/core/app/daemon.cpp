@@ -17,13 +17,13 @@
 #include <thread>
 #include <variant>
 
+#include "rigdrive/control/sampled.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
-#include "rigdrive/control/sampled.hpp"
 #include "rigdrive/hal/socketcan_bus.hpp"
 
 namespace rigdrive::daemon {

@@ -151,8 +151,9 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
         "out of range: " + std::to_string(cfg.loop.period_ns / 1000) + " (allowed 100..1000000)");
   if (cfg.faults.heartbeat_timeout_ms * 1'000'000LL < 2 * cfg.loop.period_ns)
     throw ConfigError("faults.heartbeat_timeout_ms", "must be at least two loop periods");
-  if (cfg.estimator.velocity_cutoff_hz * 2.0 * 1e-9 * static_cast<double>(cfg.loop.period_ns) >=
-      1.0)
+  if (cfg.estimator.velocity_method == "derivative" &&
+      cfg.estimator.velocity_cutoff_hz * 2.0 * 1e-9 * static_cast<double>(cfg.loop.period_ns) >=
+          1.0)
     throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
   const double bus_max_nm =
       hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm / 1000.0;
@@ -222,7 +223,15 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
   }
   if (const json* j = top.object("estimator")) {
     Section s(*j, "estimator");
+    s.string("velocity_method", c.estimator.velocity_method);
+    if (c.estimator.velocity_method != "observer" && c.estimator.velocity_method != "derivative") {
+      throw ConfigError("estimator.velocity_method",
+                        "must be \"observer\" or \"derivative\", got \"" +
+                            c.estimator.velocity_method + "\"");
+    }
     s.number("velocity_cutoff_hz", c.estimator.velocity_cutoff_hz, 0.01, 1e5);
+    s.number("accel_noise_density", c.estimator.accel_noise_density, 1e-9, 1e6);
+    s.number("position_noise_m", c.estimator.position_noise_m, 1e-12, 1.0);
     s.finish();
   }
   if (const json* j = top.object("persistence")) {
@@ -299,7 +308,11 @@ json to_json(const Config& c) {
         {"overrun_window_cycles", c.faults.overrun_window_cycles},
         {"enable_timeout_ms", c.faults.enable_timeout_ms},
         {"wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms}}},
-      {"estimator", {{"velocity_cutoff_hz", c.estimator.velocity_cutoff_hz}}},
+      {"estimator",
+       {{"velocity_method", c.estimator.velocity_method},
+        {"velocity_cutoff_hz", c.estimator.velocity_cutoff_hz},
+        {"accel_noise_density", c.estimator.accel_noise_density},
+        {"position_noise_m", c.estimator.position_noise_m}}},
       {"persistence",
        {{"state_dir", c.persistence.state_dir},
         {"save_interval_s", c.persistence.save_interval_s}}},

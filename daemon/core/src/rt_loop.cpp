@@ -47,6 +47,19 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 }
 }  // namespace
 
+namespace {
+EstimatorSettings estimator_settings(const Config& cfg) {
+  EstimatorSettings e;
+  e.method = cfg.estimator.velocity_method == "derivative" ? VelocityMethod::derivative
+                                                           : VelocityMethod::observer;
+  e.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
+  e.velocity_cutoff_hz = cfg.estimator.velocity_cutoff_hz;
+  e.accel_noise_density = cfg.estimator.accel_noise_density;
+  e.position_noise_m = cfg.estimator.position_noise_m;
+  return e;
+}
+}  // namespace
+
 RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
                LoopClock clock)
     : ids_(node_ids(cfg.bus)),
@@ -69,7 +82,7 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
       ctl_(controller),
       clock_(clock),
       codec_(ids_),
-      est_(cfg.estimator.velocity_cutoff_hz),
+      est_(estimator_settings(cfg)),
       safety_(SafetyMachine::Params{cfg.loop.start_armed,
                                     int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
                                     int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,

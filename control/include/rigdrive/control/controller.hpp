@@ -83,9 +83,9 @@ struct ControllerSettings {
   Design design = Design::sampled;
   // sampled design: LQ weights of the torsion channel, per second of the sampled cost
   double lq_q_angle = 1000.0;  // on e_theta^2 and e_alpha^2 [1/rad^2]
-  double lq_q_speed = 1.0;    // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
-  double lq_r_torque = 25.0;  // on u^2 [1/(N m)^2]; doubled until the margins hold
-  bool loop_check = true;     // make_controller refuses a design whose sampled loop fails
+  double lq_q_speed = 1.0;     // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
+  double lq_r_torque = 25.0;   // on u^2 [1/(N m)^2]; doubled until the margins hold
+  bool loop_check = true;      // make_controller refuses a design whose sampled loop fails
   std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
   std::array<double, 4> k2{10.1, 9.0, 8.1, 13.1};
   bool solve_p = false;  // false: use p1..p4 below (paper); true: solve the Riccati equation

@@ -58,7 +58,10 @@ struct FaultConfig {
 };
 
 struct EstimatorConfig {
-  double velocity_cutoff_hz = 30.0;  // first-order filter on the differentiated rho, phi
+  std::string velocity_method = "observer";  // observer (Kalman) | derivative (filtered)
+  double velocity_cutoff_hz = 30.0;  // derivative: first-order filter on the differenced rho, phi
+  double accel_noise_density = 0.1;  // observer: unmodelled acceleration [m/s^2/sqrt(Hz)]
+  double position_noise_m = 1e-6;    // observer: probe noise
 };
 
 struct PersistenceConfig {
