@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <numbers>
 #include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
 
 #include "rigdrive/control/design.hpp"
 
@@ -306,7 +307,7 @@ std::optional<Eigen::MatrixXd> solve_dare(const Eigen::MatrixXd& a, const Eigen:
 }
 
 LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
-                         const LinearController& c) {
+                         const LinearController& c, double skip_phase_below_gm_db) {
   const SampledPlant p = sample_torsion(m, period_s, delay_s);
   // Coordinates w = [common angle, twist, theta', alpha'] (z = tw w): the common angle feeds
   // nothing back in the plant; when the controller ignores it too (a speed loop), it is a pure
@@ -347,6 +348,7 @@ LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
   if (!out.stable()) return out;
   out.gain_margin_up_db = mag_db(gain_limit(l, true));
   out.gain_margin_down_db = -mag_db(gain_limit(l, false));
+  if (out.gain_margin_db() < skip_phase_below_gm_db) return out;
   out.phase_margin_deg = phase_margin_deg(l);
   return out;
 }
@@ -386,7 +388,8 @@ SampledDesign design_sampled(const ControllerSettings& s) {
     d.r_torque = r;
     d.r_doublings = dbl;
     auto holds = [&](const SampledDesign& cand) {
-      const LoopMargins lm = loop_margins(m, t, tau, sampled_linear(s, cand, g_star4_nominal));
+      const LoopMargins lm =
+          loop_margins(m, t, tau, sampled_linear(s, cand, g_star4_nominal), kDesignGainMarginDb);
       return lm.stable() && lm.gain_margin_db() >= kDesignGainMarginDb &&
              lm.phase_margin_deg >= kDesignPhaseMarginDeg;
     };
@@ -454,13 +457,20 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   out.ok = lin.has_value() && out.margins.holds();
 
   if (find_longest) {
+    // Grid 0.1 ms * 1.25^i up to 1 s, searched from the top: the first that holds is the
+    // longest.
     const double delay_fraction = s.period_s > 0.0 ? out.delay_s / s.period_s : 0.0;
-    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) {
+    std::vector<double> grid;
+    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) grid.push_back(t);
+    for (auto it = grid.rbegin(); it != grid.rend(); ++it) {
       ControllerSettings c = s;
-      c.period_s = t;
-      c.delay_s = delay_fraction * t;
+      c.period_s = *it;
+      c.delay_s = delay_fraction * *it;
       const auto l = linearise(name, c);
-      if (l && loop_margins(m, t, c.delay_s, *l).holds()) out.longest_period_s = t;
+      if (l && loop_margins(m, *it, c.delay_s, *l, kMinGainMarginDb).holds()) {
+        out.longest_period_s = *it;
+        break;
+      }
     }
   }
   const std::string where = std::string(name) + " at T = " + fmt("%g", s.period_s * 1e3) +

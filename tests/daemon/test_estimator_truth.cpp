@@ -8,9 +8,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <utility>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
@@ -24,7 +24,9 @@ namespace rp = rigdrive::plant;
 
 namespace {
 
-double quantise(double v, double step) { return std::round(v / step) * step; }
+double quantise(double v, double step) {
+  return std::round(v / step) * step;
+}
 
 // Velocity of the rotor centre from the polar state (rho, psi, rho_dot, psi_dot).
 std::pair<double, double> centre_velocity(double rho, double psi, double rho_dot, double psi_dot) {
@@ -37,7 +39,8 @@ rd::SensorSample sense(const rp::State& x) {
   // 1e-6 rad / 1e-6 rad/s are far below anything seen here; use the displacement one only.
   const double psi = x[1] + x[2];
   rd::SensorSample s;
-  s.displacement_xy_m = {{quantise(x[0] * std::cos(psi), 1e-9), quantise(x[0] * std::sin(psi), 1e-9)}};
+  s.displacement_xy_m = {
+      {quantise(x[0] * std::cos(psi), 1e-9), quantise(x[0] * std::sin(psi), 1e-9)}};
   s.encoder_pos_vel = {{x[1], x[5]}};
   s.drive_pos_vel = {{x[3], x[7]}};
   return s;
@@ -54,8 +57,8 @@ struct Truth {
 
 // Runs the plant for duration_s under `controller`; the controller sees the estimate when
 // in_loop, else the true state. Errors are measured after the first second.
-Truth run(const std::string& controller, double t_s, const rd::EstimatorSettings& es,
-          bool in_loop, double duration_s = 10.0) {
+Truth run(const std::string& controller, double t_s, const rd::EstimatorSettings& es, bool in_loop,
+          double duration_s = 10.0) {
   rc::ControllerSettings cs;
   cs.period_s = t_s;
   auto ctl = rc::make_controller(controller, cs);
@@ -69,7 +72,8 @@ Truth run(const std::string& controller, double t_s, const rd::EstimatorSettings
   const long steps = std::lround(duration_s / t_s);
   for (long k = 0; k < steps && ctl; ++k) {
     const rp::State x = plant.state();
-    const auto xe = est.update(sense(x), static_cast<int64_t>(std::llround(static_cast<double>(k) * t_s * 1e9)));
+    const auto xe = est.update(
+        sense(x), static_cast<int64_t>(std::llround(static_cast<double>(k) * t_s * 1e9)));
     rc::StateVec seen;
     for (int i = 0; i < 8; ++i) seen(i) = in_loop ? xe[static_cast<std::size_t>(i)] : x[i];
     const double u = ctl->step({plant.time_s(), seen}).torque_nm;
@@ -170,10 +174,11 @@ TEST(EstimatorTruth, WhirlDampingLosesLittleToTheEstimate) {
     const Truth obs = run("afhinf-nominal-whirl", t, observer(t), true, 20.0);
     const Truth der = run("afhinf-nominal-whirl", t, derivative(t, hz), true, 20.0);
     ASSERT_TRUE(perfect.ok && obs.ok && der.ok);
-    std::printf("| %g ms | true state | %.3f |\n| %g ms | observer | %.3f |\n"
-                "| %g ms | derivative %d Hz | %.3f |\n",
-                t * 1e3, perfect.rms_rho_m * 1e3, t * 1e3, obs.rms_rho_m * 1e3, t * 1e3,
-                int(hz), der.rms_rho_m * 1e3);
+    std::printf(
+        "| %g ms | true state | %.3f |\n| %g ms | observer | %.3f |\n"
+        "| %g ms | derivative %d Hz | %.3f |\n",
+        t * 1e3, perfect.rms_rho_m * 1e3, t * 1e3, obs.rms_rho_m * 1e3, t * 1e3, int(hz),
+        der.rms_rho_m * 1e3);
     // With the observer, the damping keeps (nearly) what it achieves on the true state.
     EXPECT_LT(obs.rms_rho_m, perfect.rms_rho_m * 1.1 + 2e-4) << "T=" << t;
   }

@@ -225,9 +225,9 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     Section s(*j, "estimator");
     s.string("velocity_method", c.estimator.velocity_method);
     if (c.estimator.velocity_method != "observer" && c.estimator.velocity_method != "derivative") {
-      throw ConfigError("estimator.velocity_method",
-                        "must be \"observer\" or \"derivative\", got \"" +
-                            c.estimator.velocity_method + "\"");
+      throw ConfigError(
+          "estimator.velocity_method",
+          "must be \"observer\" or \"derivative\", got \"" + c.estimator.velocity_method + "\"");
     }
     s.number("velocity_cutoff_hz", c.estimator.velocity_cutoff_hz, 0.01, 1e5);
     s.number("accel_noise_density", c.estimator.accel_noise_density, 1e-9, 1e6);

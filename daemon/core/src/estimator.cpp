@@ -44,9 +44,10 @@ std::optional<AxisObserver> make_axis_observer(const EstimatorSettings& s) {
   q << qc * t * t * t / 3.0, qc * t * t / 2.0, qc * t * t / 2.0, qc * t;
   (void)g;
   const Eigen::MatrixXd h = (Eigen::MatrixXd(2, 1) << 1.0, 0.0).finished();
-  const Eigen::MatrixXd r = Eigen::MatrixXd::Constant(1, 1, s.position_noise_m * s.position_noise_m);
-  const auto p = control::solve_dare(phi.transpose(), h, q + 1e-30 * Eigen::Matrix2d::Identity(),
-                                     r);
+  const Eigen::MatrixXd r =
+      Eigen::MatrixXd::Constant(1, 1, s.position_noise_m * s.position_noise_m);
+  const auto p =
+      control::solve_dare(phi.transpose(), h, q + 1e-30 * Eigen::Matrix2d::Identity(), r);
   if (!p) return std::nullopt;
   const double innov = (*p)(0, 0) + r(0, 0);
   o.gain[0] = (*p)(0, 0) / innov;
@@ -111,7 +112,8 @@ void Estimator::observe(const std::array<double, 2>* xy, int64_t t_ns) noexcept 
     if (rho > 1e-9) {
       const double ux = px / rho, uy = py / rho;
       const double phi = x_[2];
-      const double radial = (m.k_r_n_per_m * m.rho0_m - m.k_t_n_per_m * rho * phi * phi) / m.mass_kg;
+      const double radial =
+          (m.k_r_n_per_m * m.rho0_m - m.k_t_n_per_m * rho * phi * phi) / m.mass_kg;
       const double tangential = -m.k_t_n_per_m * rho * phi / m.mass_kg;
       ax = radial * ux - tangential * uy;
       ay = radial * uy + tangential * ux;
@@ -129,7 +131,8 @@ void Estimator::observe(const std::array<double, 2>* xy, int64_t t_ns) noexcept 
   }
   if (xy == nullptr) return;
   for (int axis = 0; axis < 2; ++axis) {
-    const double innov = (*xy)[static_cast<std::size_t>(axis)] - pv_[static_cast<std::size_t>(axis)];
+    const double innov =
+        (*xy)[static_cast<std::size_t>(axis)] - pv_[static_cast<std::size_t>(axis)];
     pv_[static_cast<std::size_t>(axis)] += o.gain[0] * innov;
     pv_[static_cast<std::size_t>(axis + 2)] += o.gain[1] * innov;
   }

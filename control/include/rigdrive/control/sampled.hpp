@@ -84,8 +84,11 @@ struct LoopMargins {
   }
 };
 // The sampled closed loop of the plant and a linear controller at period_s / delay_s.
+// skip_phase_below_gm_db: when the gain margin is already below it, the phase margin (the
+// costly part) is not computed and left 0.
 [[nodiscard]] LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
-                                       const LinearController& c);
+                                       const LinearController& c,
+                                       double skip_phase_below_gm_db = -1e300);
 
 struct LoopCheck {
   bool applicable = false;  // false: no feedback to check (open loop)

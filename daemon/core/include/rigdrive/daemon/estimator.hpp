@@ -47,11 +47,11 @@ enum class VelocityMethod : uint8_t { observer, derivative };
 
 // Nominal lateral model of the observer (Table I).
 struct LateralModel {
-  double mass_kg = 0.715;            // M_t = m + m_b
-  double k_r_n_per_m = 27.2;         // radial stiffness
-  double k_t_n_per_m = 27.2;         // tangential bending stiffness (V = K_t (ρ φ)² / 2)
-  double rho0_m = 1e-3;              // unstressed radial position
-  double unbalance_kg_m = 1.4e-4;    // c = m_b e
+  double mass_kg = 0.715;          // M_t = m + m_b
+  double k_r_n_per_m = 27.2;       // radial stiffness
+  double k_t_n_per_m = 27.2;       // tangential bending stiffness (V = K_t (ρ φ)² / 2)
+  double rho0_m = 1e-3;            // unstressed radial position
+  double unbalance_kg_m = 1.4e-4;  // c = m_b e
 };
 
 struct EstimatorSettings {
