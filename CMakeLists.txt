@@ -22,6 +22,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
+add_subdirectory(common)
 add_subdirectory(hal)
 add_subdirectory(control)
 add_subdirectory(plant_sim)

@@ -24,4 +24,4 @@ add_library(rigdrive_plant_nodes STATIC src/nodes/rig_nodes.cpp src/nodes/faults
 target_include_directories(rigdrive_plant_nodes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_plant_nodes PUBLIC rigdrive::hal PRIVATE rigdrive_flags)
 target_sources(rigdrive_sim_cli PRIVATE app/run_command.cpp app/run_config.cpp)
-target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive_plant_nodes)
+target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive_plant_nodes PRIVATE rigdrive_common)

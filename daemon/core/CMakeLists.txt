@@ -15,6 +15,7 @@ add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
 target_include_directories(rigdrive_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_daemon_core
   PUBLIC rigdrive_hal rigdrive_control nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE rigdrive_common
   PRIVATE rigdrive_flags)
 
 add_executable(rigdrived app/main.cpp app/daemon.cpp)

@@ -8,16 +8,19 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
+
+#include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::plant::app {
 
 using Error = std::optional<std::string>;
 
 namespace {
+
+constexpr std::size_t kMaxConfigBytes = 1 << 20;
 
 Error parse_number(std::string_view text, std::string_view what, double& out) {
   const auto* end = text.data() + text.size();
@@ -59,6 +62,8 @@ Error get_number(const json& j, const std::string& key, double lo, double hi, do
 
 Error get_int(const json& j, const std::string& key, int64_t lo, int64_t hi, int64_t& out) {
   if (!j.is_number_integer()) return key + ": expected an integer";
+  if (j.is_number_unsigned() && j.get<uint64_t>() > static_cast<uint64_t>(hi))
+    return key + ": " + j.dump() + " is outside " + std::to_string(lo) + ".." + std::to_string(hi);
   const auto v = j.get<int64_t>();
   if (v < lo || v > hi) {
     return key + ": " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
@@ -240,11 +245,7 @@ const std::vector<Option>& options() {
 
 Error apply_config_json(const std::string& text, RunConfig& c) {
   json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::parse_error& e) {
-    return std::string("not valid JSON: ") + e.what();
-  }
+  if (auto err = common::parse_json_strict(text, j)) return err->text();
   if (!j.is_object()) return std::string("top level must be an object");
   for (const auto& [k, v] : j.items()) {
     int64_t i = 0;
@@ -302,11 +303,9 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     } else {
       continue;
     }
-    std::ifstream in(path);
-    if (!in) return "--config: cannot read '" + path + "': " + std::strerror(errno);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    if (auto e = apply_config_json(ss.str(), cfg)) return "--config " + path + ": " + *e;
+    std::string text;
+    if (auto e = common::read_text_file(path, kMaxConfigBytes, text)) return "--config: " + *e;
+    if (auto e = apply_config_json(text, cfg)) return "--config " + path + ": " + *e;
   }
   for (std::size_t i = 0; i < args.size(); ++i) {
     std::string_view a = args[i];
@@ -333,6 +332,8 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     if (auto e = opt->apply(cfg, value)) return e;
   }
   if (cfg.interface.empty()) return std::string("no CAN interface: give --bus IFACE");
+  if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
+    return "bus interface '" + cfg.interface + "': longer than 15 characters";
   if (auto e = validate(cfg.params)) return "plant parameters: " + *e;
   if (auto e = nodes::validate(cfg.nodes); !e.empty())
     return std::string("nodes: ") + std::string(e);

@@ -1,5 +1,7 @@
 # Unit tests of rigdrived's core (no real bus: the loop runs over in-process buses).
 rigdrive_add_gtest(NAME test_daemon_config SOURCES test_config.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_config_loader SOURCES test_config_loader.cpp
+  LIBS rigdrive_daemon_core rigdrive_common)
 rigdrive_add_gtest(NAME test_daemon_lockfree SOURCES test_lockfree.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_timing SOURCES test_timing.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_safety SOURCES test_safety.cpp LIBS rigdrive_daemon_core)

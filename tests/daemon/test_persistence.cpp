@@ -112,3 +112,50 @@ TEST_F(Persistence, UnwritableDirectoryIsAnErrorNotACrash) {
   ASSERT_TRUE(err.has_value());
   EXPECT_NE(err->find("cannot create"), std::string::npos) << *err;
 }
+
+// Issue 10: the loader's checks on text (parse_theta is what load_theta runs on the file).
+TEST_F(Persistence, HostileTextIsCorruptNeverAThrow) {
+  const char* const texts[] = {
+      "",
+      "{",
+      "[]",
+      "null",
+      "\xff",
+      R"({"format":"rigdrive-theta","format":"rigdrive-theta"})",
+      R"({"format":"rigdrive-theta","version":"1"})",
+      R"({"format":"rigdrive-theta","version":1e400})",
+      R"({"format":"rigdrive-theta","version":1,"controller":"afhinf","rules":4294967396,
+          "outputs":4,"theta_f":[],"theta_g":[],"checksum":""})",
+      R"({"format":"rigdrive-theta","version":1,"controller":"afhinf","rules":-1,"outputs":-4,
+          "theta_f":[],"theta_g":[],"checksum":""})",
+      R"({"format":"rigdrive-theta","version":1,"controller":"afhinf","rules":1,"outputs":1,
+          "theta_f":["x"],"theta_g":[1],"checksum":""})",
+      R"({"format":7})",
+  };
+  for (const char* t : texts) {
+    rd::LoadResult r;
+    EXPECT_NO_THROW(r = rd::parse_theta(t, "afhinf", 100, 4)) << t;
+    EXPECT_EQ(r.status, rd::LoadStatus::corrupt) << t;
+    EXPECT_FALSE(r.message.empty()) << t;
+  }
+  // A duplicate key names itself.
+  const rd::LoadResult d =
+      rd::parse_theta(R"({"format":"rigdrive-theta","version":1,"version":1})", "afhinf", 100, 4);
+  EXPECT_NE(d.message.find("version: duplicate key"), std::string::npos) << d.message;
+}
+
+TEST_F(Persistence, DuplicateKeyInAFileIsSetAside) {
+  ASSERT_FALSE(rd::save_theta(dir, record()));
+  std::string text;
+  {
+    std::ifstream in(file());
+    std::getline(in, text);
+  }
+  // Append a second "rules" (a valid value: without the duplicate check it would load).
+  text.insert(text.size() - 1, ",\"rules\":100");
+  std::ofstream(file(), std::ios::trunc) << text << "\n";
+  const rd::LoadResult r = rd::load_theta(dir, "afhinf", 100, 4);
+  EXPECT_EQ(r.status, rd::LoadStatus::corrupt);
+  EXPECT_NE(r.message.find("duplicate key"), std::string::npos) << r.message;
+  EXPECT_EQ(set_aside_count(), 1u);
+}

@@ -120,3 +120,52 @@ TEST(RigdrivedCli, ControllerFailingThePeriodCheckIsExit2WithItsMargins) {
   EXPECT_EQ(u.code, 2) << u.out;
   EXPECT_NE(u.out.find("loop_check"), std::string::npos) << u.out;
 }
+
+// Issue 10: the loader's exception paths, duplicate keys and the start-time checks, through the
+// real binary. Each must exit 2 (not 134 from an uncaught exception) naming the key or file.
+TEST(RigdrivedCli, HostileConfigsExit2NamingTheProblem) {
+  struct Case {
+    std::string text, expect;
+  };
+  const Case cases[] = {
+      {R"({"loop":{"period_us":1e400}})", "loop.period_us: number out of range"},
+      {R"({"loop":{"period_us":18446744073709551615}})", "loop.period_us: out of range"},
+      {R"({"loop":{"period_us":1000},"loop":{"period_us":2000}})", "loop: duplicate key"},
+      {R"({"bus":{"drive_node":16,"drive_node":17}})", "bus.drive_node: duplicate key"},
+      {R"({"bus":{"interface":"averyveryverylongname"}})", "bus.interface"},
+      {R"({"bus":{"interface":"can/0"}})", "bus.interface"},
+      {R"({"bus":{"drive_node":1}})", "bus.drive_node"},
+      {R"({"status":{"socket":"/)" + std::string(200, 'x') + "\"}}", "status.socket"},
+      {"\xff", "not valid JSON"},
+      {"", "not valid JSON"},
+  };
+  int i = 0;
+  for (const auto& c : cases) {
+    const std::string path = write_config("hostile" + std::to_string(i++) + ".json", c.text);
+    const Outcome r = run_rigdrived({"--check-config", path});
+    EXPECT_EQ(r.code, 2) << c.text << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.expect), std::string::npos) << c.text << "\n" << r.out;
+    EXPECT_EQ(r.out.find("terminate"), std::string::npos) << r.out;
+  }
+}
+
+TEST(RigdrivedCli, CheckConfigRefusesWhatTheStartWouldRefuse) {
+  // Overrides go through the same checks as the file.
+  Outcome r =
+      run_rigdrived({"--check-config", RIGDRIVE_EXAMPLE_CONFIG, "--bus", "vcan0123456789abc"});
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("bus.interface"), std::string::npos) << r.out;
+  r = run_rigdrived(
+      {"--check-config", RIGDRIVE_EXAMPLE_CONFIG, "--socket", "/" + std::string(150, 's')});
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("status.socket"), std::string::npos) << r.out;
+  // A directory or an endless file is not a config file.
+  r = run_rigdrived({"--check-config", ::testing::TempDir()});
+  EXPECT_EQ(r.code, 2) << r.out;
+  r = run_rigdrived({"--check-config", "/dev/zero"});
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("larger than"), std::string::npos) << r.out;
+  // A name that is not UTF-8 is still printed (replaced), not a crash.
+  r = run_rigdrived({"--check-config", RIGDRIVE_EXAMPLE_CONFIG, "--state-dir", "/tmp/\xff\xfe"});
+  EXPECT_EQ(r.code, 0) << r.out;
+}

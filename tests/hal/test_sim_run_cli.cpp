@@ -38,6 +38,7 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "vcan0", "--fault", "1:explode"}, "unknown fault command 'explode'"},
       {{"--bus", "vcan0", "--set", "mu=-1"}, "--set"},
       {{"--bus", "vcan0", "--lockstep=yes"}, "takes no value"},
+      {{"--bus", "averyveryverylongname"}, "longer than 15 characters"},
       {{"--bus", "vcan0", "--config", "/nonexistent/sim.json"},
        "cannot read '/nonexistent/sim.json'"},
       {{"--bus", "nosuchcan3"}, "nosuchcan3"},
@@ -63,6 +64,13 @@ TEST(SimRunCli, BadConfigFilesNameTheKey) {
       {R"({"plant": {"params": {"warp": 9}}})", "warp"},
       {R"({"faults": ["zz"]})", "expected T:COMMAND"},
       {R"({"period_us": 1.5})", "period_us: expected an integer"},
+      // Issue 10: no exception escapes the loader, duplicates are refused by name.
+      {R"({"period_us": 1e400})", "period_us: number out of range"},
+      {R"({"plant": {"x0": [0.02, 0, 0, 0, 0, 0, 0, 1e999]}})", "plant.x0[7]: number out of range"},
+      {R"({"period_us": 18446744073709551615})", "period_us: 18446744073709551615 is outside"},
+      {R"({"seed": 1, "seed": 2})", "seed: duplicate key"},
+      {R"({"bus": {"drive_node": 16, "drive_node": 17}})", "bus.drive_node: duplicate key"},
+      {"\xff", "not valid JSON"},
   };
   int i = 0;
   for (const auto& [text, expect] : cases) {

@@ -174,9 +174,17 @@ int run_daemon(std::span<const char* const> argv) {
   } catch (const ConfigError& e) {
     std::cerr << "rigdrived: config " << args.config_path << ": " << e.what() << "\n";
     return 2;
+  } catch (const std::exception& e) {
+    // Not expected (the loader turns every problem into a ConfigError); never abort on a file.
+    std::cerr << "rigdrived: config " << args.config_path << ": cannot be loaded: " << e.what()
+              << "\n";
+    return 2;
   }
   if (args.check_only) {
-    std::cout << to_json(cfg).dump(2) << "\n" << std::flush;
+    // Paths and names from the command line need not be UTF-8: replace, never throw.
+    std::cout << to_json(cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
+              << "\n"
+              << std::flush;
     control::ControllerSettings s;
     (void)controller_settings_from(cfg, s);  // validated above
     std::cerr << "loop check: " << control::check_loop(cfg.controller.name, s, true).message

@@ -1,11 +1,14 @@
 #include "rigdrive/daemon/config.hpp"
 
+#include <net/if.h>
+#include <sys/un.h>
+
 #include <cmath>
-#include <fstream>
 #include <limits>
 #include <set>
 #include <sstream>
 
+#include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/hal/protocol.hpp"
 
 namespace rigdrive::daemon {
@@ -33,6 +36,9 @@ class Section {
     if (v == nullptr) return;
     if (!v->is_number_integer())
       throw ConfigError(name(key), "must be an integer, got " + type_name(*v));
+    if (v->is_number_unsigned() && v->get<uint64_t>() > static_cast<uint64_t>(hi))
+      throw ConfigError(name(key), "out of range: " + v->dump() + " (allowed " +
+                                       std::to_string(lo) + ".." + std::to_string(hi) + ")");
     const int64_t x = v->get<int64_t>();
     if (x < lo || x > hi)
       throw ConfigError(name(key), "out of range: " + std::to_string(x) + " (allowed " +
@@ -138,13 +144,49 @@ json setting_json(const std::string& text) {
 
 constexpr int64_t kMaxInt = std::numeric_limits<int32_t>::max();
 
+// What the kernel accepts as a network interface name (net/core/dev.c dev_valid_name): 1..15
+// bytes, not "." or "..", no '/', ':' or whitespace. SocketCanBus::open would refuse it later.
+std::optional<std::string> interface_name_problem(const std::string& name) {
+  if (name.empty() || name.size() > IFNAMSIZ - 1)
+    return "'" + name + "' is not a valid interface name (1.." + std::to_string(IFNAMSIZ - 1) +
+           " characters, got " + std::to_string(name.size()) + ")";
+  if (name == "." || name == "..") return "'" + name + "' is not a valid interface name";
+  for (const char ch : name) {
+    const auto u = static_cast<unsigned char>(ch);
+    if (ch == '/' || ch == ':' || u <= 0x20 || u == 0x7f)
+      return "'" + name +
+             "' is not a valid interface name (no '/', ':', spaces or control characters)";
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 void check_config(const Config& cfg, const ControllerValidator& validate_controller) {
   const auto& b = cfg.bus;
+  if (auto err = interface_name_problem(b.interface)) throw ConfigError("bus.interface", *err);
   if (b.drive_node == b.encoder_node || b.drive_node == b.displacement_node ||
       b.encoder_node == b.displacement_node)
     throw ConfigError("bus", "drive_node, encoder_node and displacement_node must differ");
+  const int master = hal::NodeIds{}.master;
+  for (const auto& [key, id] :
+       {std::pair{"bus.drive_node", b.drive_node}, std::pair{"bus.encoder_node", b.encoder_node},
+        std::pair{"bus.displacement_node", b.displacement_node}}) {
+    if (id == master)
+      throw ConfigError(key, "node id " + std::to_string(id) +
+                                 " is the master's own id (its heartbeat is 0x701)");
+  }
+  // The status socket is bound at start; a path that does not fit sockaddr_un would fail there.
+  constexpr std::size_t kMaxSocketPath = sizeof(sockaddr_un::sun_path) - 1;
+  if (cfg.status.socket_path.empty() || cfg.status.socket_path.size() > kMaxSocketPath)
+    throw ConfigError("status.socket", "path must be 1.." + std::to_string(kMaxSocketPath) +
+                                           " bytes (a Unix socket address), got " +
+                                           std::to_string(cfg.status.socket_path.size()));
+  if (cfg.status.socket_path.find('\0') != std::string::npos)
+    throw ConfigError("status.socket", "path must not contain a NUL byte");
+  if (cfg.persistence.state_dir.empty() ||
+      cfg.persistence.state_dir.find('\0') != std::string::npos)
+    throw ConfigError("persistence.state_dir", "must be a non-empty path without NUL bytes");
   if (cfg.loop.period_ns < 100'000 || cfg.loop.period_ns > 1'000'000'000)
     throw ConfigError(
         "loop.period_us",
@@ -261,21 +303,23 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
   return c;
 }
 
-Config load_config_file(const std::string& path, const ControllerValidator& validate_controller) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError("", "cannot open config file '" + path + "'");
-  json doc = json::parse(in, nullptr, false, /*ignore_comments=*/true);
-  if (doc.is_discarded()) {
-    // Re-parse with exceptions only to get the position of the syntax error.
-    std::ifstream again(path);
-    try {
-      doc = json::parse(again, nullptr, true, true);
-    } catch (const json::parse_error& e) {
-      throw ConfigError("", "'" + path + "' is not valid JSON: " + e.what());
-    }
-    throw ConfigError("", "'" + path + "' is not valid JSON");
+Config parse_config_text(std::string_view text, const std::string& origin,
+                         const ControllerValidator& validate_controller) {
+  json doc;
+  if (auto err = common::parse_json_strict(text, doc, /*allow_comments=*/true)) {
+    if (err->message == "duplicate key")
+      throw ConfigError(err->path, "duplicate key in '" + origin + "' (each key at most once)");
+    if (!err->path.empty()) throw ConfigError(err->path, err->message);
+    throw ConfigError("", "'" + origin + "' is " + err->message);
   }
   return parse_config(doc, validate_controller);
+}
+
+Config load_config_file(const std::string& path, const ControllerValidator& validate_controller) {
+  std::string text;
+  if (auto err = common::read_text_file(path, kMaxConfigBytes, text))
+    throw ConfigError("", "config file: " + *err);
+  return parse_config_text(text, path, validate_controller);
 }
 
 json to_json(const Config& c) {

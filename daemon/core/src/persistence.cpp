@@ -8,9 +8,9 @@
 #include <cstdio>
 #include <cstring>
 #include <ctime>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
+
+#include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::daemon {
 namespace {
@@ -62,14 +62,18 @@ uint64_t fnv1a64(const void* data, std::size_t n, uint64_t h) noexcept {
   return h;
 }
 
-std::optional<std::string> save_theta(const std::string& dir, const ThetaRecord& rec) {
+std::string theta_text(const ThetaRecord& rec) {
   nlohmann::json j{
       {"format", "rigdrive-theta"},      {"version", kThetaFormatVersion},
       {"controller", rec.controller},    {"rules", rec.rules},
       {"outputs", rec.outputs},          {"saved_unix_s", static_cast<int64_t>(std::time(nullptr))},
       {"theta_f", rec.theta_f},          {"theta_g", rec.theta_g},
       {"checksum", hex64(checksum(rec))}};
-  const std::string text = j.dump() + "\n";
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+}
+
+std::optional<std::string> save_theta(const std::string& dir, const ThetaRecord& rec) {
+  const std::string text = theta_text(rec);
   const std::string path = dir + "/" + kThetaFileName;
   const std::string tmp = path + ".tmp";
 
@@ -110,57 +114,95 @@ std::optional<std::string> save_theta(const std::string& dir, const ThetaRecord&
   return std::nullopt;
 }
 
-LoadResult load_theta(const std::string& dir, const std::string& controller, int rules,
-                      int outputs) {
+LoadResult parse_theta(std::string_view text, const std::string& controller, int rules,
+                       int outputs) {
   LoadResult r;
-  const std::string path = dir + "/" + kThetaFileName;
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    if (errno == ENOENT) return r;  // missing: first start
-    r.status = LoadStatus::corrupt;
-    r.message = errtext("cannot read", path);
-    return r;
-  }
-  std::stringstream ss;
-  ss << in.rdbuf();
-  in.close();
-
   auto bad = [&](LoadStatus st, std::string msg) {
     r.status = st;
-    r.message = path + ": " + std::move(msg);
-    r.set_aside = set_aside(path);
+    r.message = std::move(msg);
     r.record = {};
     return r;
   };
-
-  const nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
-  if (j.is_discarded() || !j.is_object())
-    return bad(LoadStatus::corrupt, "not valid JSON (truncated?)");
-  try {
-    if (j.value("format", "") != "rigdrive-theta")
-      return bad(LoadStatus::corrupt, "not a theta file");
-    const int version = j.at("version").get<int>();
-    if (version != kThetaFormatVersion)
-      return bad(LoadStatus::incompatible, "format version " + std::to_string(version) +
-                                               ", expected " + std::to_string(kThetaFormatVersion));
-    r.record.controller = j.at("controller").get<std::string>();
-    r.record.rules = j.at("rules").get<int>();
-    r.record.outputs = j.at("outputs").get<int>();
-    r.record.theta_f = j.at("theta_f").get<std::vector<double>>();
-    r.record.theta_g = j.at("theta_g").get<std::vector<double>>();
-    const std::string sum = j.at("checksum").get<std::string>();
-    const auto n =
-        static_cast<std::size_t>(r.record.rules) * static_cast<std::size_t>(r.record.outputs);
-    if (r.record.theta_f.size() != n || r.record.theta_g.size() != n)
-      return bad(LoadStatus::corrupt, "vector lengths do not match rules x outputs");
-    if (sum != hex64(checksum(r.record))) return bad(LoadStatus::corrupt, "checksum mismatch");
-    for (double v : r.record.theta_f)
-      if (!std::isfinite(v)) return bad(LoadStatus::corrupt, "non-finite value in theta_f");
-    for (double v : r.record.theta_g)
-      if (!std::isfinite(v)) return bad(LoadStatus::corrupt, "non-finite value in theta_g");
-  } catch (const nlohmann::json::exception& e) {
-    return bad(LoadStatus::corrupt, std::string("missing or mistyped field: ") + e.what());
+  nlohmann::json j;
+  if (auto err = common::parse_json_strict(text, j)) {
+    if (err->message == "duplicate key") return bad(LoadStatus::corrupt, err->text());
+    return bad(LoadStatus::corrupt, "not valid JSON (truncated?): " + err->text());
   }
+  if (!j.is_object()) return bad(LoadStatus::corrupt, "not valid JSON (truncated?): not an object");
+  // Strict typed reads: a missing or mistyped field names itself.
+  std::string problem;
+  auto field = [&](const char* key) -> const nlohmann::json* {
+    const auto it = j.find(key);
+    if (it == j.end()) {
+      problem = std::string("missing field '") + key + "'";
+      return nullptr;
+    }
+    return &*it;
+  };
+  auto integer = [&](const char* key, int64_t lo, int64_t hi, int& out) {
+    const nlohmann::json* v = field(key);
+    if (v == nullptr) return false;
+    if (!v->is_number_integer() || (v->is_number_unsigned() && v->get<uint64_t>() > 1u << 30) ||
+        v->get<int64_t>() < lo || v->get<int64_t>() > hi) {
+      problem = std::string("field '") + key + "' must be an integer in " + std::to_string(lo) +
+                ".." + std::to_string(hi);
+      return false;
+    }
+    out = static_cast<int>(v->get<int64_t>());
+    return true;
+  };
+  auto text_field = [&](const char* key, std::string& out) {
+    const nlohmann::json* v = field(key);
+    if (v == nullptr) return false;
+    if (!v->is_string()) {
+      problem = std::string("field '") + key + "' must be a string";
+      return false;
+    }
+    out = v->get<std::string>();
+    return true;
+  };
+  auto numbers = [&](const char* key, std::vector<double>& out) {
+    const nlohmann::json* v = field(key);
+    if (v == nullptr) return false;
+    if (!v->is_array()) {
+      problem = std::string("field '") + key + "' must be an array of numbers";
+      return false;
+    }
+    out.clear();
+    out.reserve(v->size());
+    for (const auto& e : *v) {
+      if (!e.is_number()) {
+        problem = std::string("field '") + key + "' must be an array of numbers";
+        return false;
+      }
+      out.push_back(e.get<double>());
+    }
+    return true;
+  };
+  std::string format;
+  if (!text_field("format", format) || format != "rigdrive-theta")
+    return bad(LoadStatus::corrupt, "not a theta file");
+  int version = 0;
+  if (!integer("version", 0, 1 << 30, version))
+    return bad(LoadStatus::corrupt, "missing or mistyped field: " + problem);
+  if (version != kThetaFormatVersion)
+    return bad(LoadStatus::incompatible, "format version " + std::to_string(version) +
+                                             ", expected " + std::to_string(kThetaFormatVersion));
+  std::string sum;
+  if (!text_field("controller", r.record.controller) ||
+      !integer("rules", 0, 1 << 20, r.record.rules) ||
+      !integer("outputs", 0, 1 << 20, r.record.outputs) || !numbers("theta_f", r.record.theta_f) ||
+      !numbers("theta_g", r.record.theta_g) || !text_field("checksum", sum))
+    return bad(LoadStatus::corrupt, "missing or mistyped field: " + problem);
+  const auto n =
+      static_cast<std::size_t>(r.record.rules) * static_cast<std::size_t>(r.record.outputs);
+  if (r.record.theta_f.size() != n || r.record.theta_g.size() != n)
+    return bad(LoadStatus::corrupt, "vector lengths do not match rules x outputs");
+  if (sum != hex64(checksum(r.record))) return bad(LoadStatus::corrupt, "checksum mismatch");
+  for (double v : r.record.theta_f)
+    if (!std::isfinite(v)) return bad(LoadStatus::corrupt, "non-finite value in theta_f");
+  for (double v : r.record.theta_g)
+    if (!std::isfinite(v)) return bad(LoadStatus::corrupt, "non-finite value in theta_g");
   if (r.record.controller != controller || r.record.rules != rules || r.record.outputs != outputs) {
     return bad(LoadStatus::incompatible, "saved for controller '" + r.record.controller + "' " +
                                              std::to_string(r.record.rules) + "x" +
@@ -169,6 +211,28 @@ LoadResult load_theta(const std::string& dir, const std::string& controller, int
                                              std::to_string(outputs));
   }
   r.status = LoadStatus::loaded;
+  return r;
+}
+
+LoadResult load_theta(const std::string& dir, const std::string& controller, int rules,
+                      int outputs) {
+  LoadResult r;
+  const std::string path = dir + "/" + kThetaFileName;
+  std::string text;
+  int errnum = 0;
+  if (auto err = common::read_text_file(path, kMaxThetaFileBytes, text, &errnum)) {
+    if (errnum == ENOENT) return r;  // missing: first start
+    r.status = LoadStatus::corrupt;
+    r.message = *err;
+    // An oversized file is set aside like any bad one; an unreadable one cannot be moved safely.
+    if (err->find("larger than") != std::string::npos) r.set_aside = set_aside(path);
+    return r;
+  }
+  r = parse_theta(text, controller, rules, outputs);
+  if (r.status == LoadStatus::corrupt || r.status == LoadStatus::incompatible) {
+    r.message = path + ": " + r.message;
+    r.set_aside = set_aside(path);
+  }
   return r;
 }
 

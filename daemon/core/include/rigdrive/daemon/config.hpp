@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -107,6 +108,13 @@ using ControllerValidator = std::function<std::optional<std::string>(const Confi
 // Parses and validates a JSON document. Missing keys keep their defaults; unknown keys, wrong
 // types and out-of-range values throw ConfigError.
 Config parse_config(const nlohmann::json& doc, const ControllerValidator& validate_controller = {});
+// Parses the text of a config file (origin names it in messages): strict JSON (comments allowed,
+// duplicate keys rejected naming the key, numbers beyond a double rejected naming the key), then
+// parse_config. Throws only ConfigError (and std::bad_alloc).
+Config parse_config_text(std::string_view text, const std::string& origin,
+                         const ControllerValidator& validate_controller = {});
+// A config file larger than this is refused (it cannot be a config file).
+inline constexpr std::size_t kMaxConfigBytes = 1 << 20;
 // Reads FILE (ConfigError with key "" naming the file on I/O or JSON syntax errors).
 Config load_config_file(const std::string& path,
                         const ControllerValidator& validate_controller = {});

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace rigdrive::daemon {
@@ -27,6 +28,8 @@ struct ThetaRecord {
   std::vector<double> theta_g;
 };
 
+// The file's text for a record (what save_theta writes; parse_theta reads it back bit-exact).
+std::string theta_text(const ThetaRecord& rec);
 // Returns an error text (naming the path and the failing call with errno text) or nullopt.
 std::optional<std::string> save_theta(const std::string& state_dir, const ThetaRecord& rec);
 
@@ -49,6 +52,13 @@ struct LoadResult {
 // the next start does not report it again.
 LoadResult load_theta(const std::string& state_dir, const std::string& controller, int rules,
                       int outputs);
+
+// The checks of load_theta on a file's text, without touching the disk (no set-aside; message
+// without the path). Never throws (except std::bad_alloc).
+LoadResult parse_theta(std::string_view text, const std::string& controller, int rules,
+                       int outputs);
+// A theta file larger than this is corrupt (a 100x4 file is ~15 KB).
+inline constexpr std::size_t kMaxThetaFileBytes = 16 << 20;
 
 uint64_t fnv1a64(const void* data, std::size_t n, uint64_t h = 1469598103934665603ull) noexcept;
 
