@@ -12,6 +12,7 @@ endif()
 option(RIGDRIVE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(RIGDRIVE_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(RIGDRIVE_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(RIGDRIVE_WERROR "Treat compiler warnings as errors (ON in scripts/test.sh and CI)" OFF)
 
 include(cmake/RigdriveOptions.cmake)
 

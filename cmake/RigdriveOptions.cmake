@@ -1,8 +1,13 @@
 # Flags shared by every project target: strict warnings, a portable x86-64 baseline
 # (the binaries must also run in the TCG-emulated test VM, so never -march=native).
+# -Werror only with RIGDRIVE_WERROR (ON in scripts/test.sh and CI): a user's compiler or build
+# type may warn where ours does not, and that must not stop the build.
 add_library(rigdrive_flags INTERFACE)
-target_compile_options(rigdrive_flags INTERFACE -Wall -Wextra -Werror -Wshadow -Wconversion
+target_compile_options(rigdrive_flags INTERFACE -Wall -Wextra -Wshadow -Wconversion
   -Wno-sign-conversion)
+if(RIGDRIVE_WERROR)
+  target_compile_options(rigdrive_flags INTERFACE -Werror)
+endif()
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_compile_options(rigdrive_flags INTERFACE -march=x86-64 -mtune=generic)
 endif()

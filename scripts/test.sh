@@ -2,6 +2,8 @@
 # The project's test command (README): builds if needed, runs every test.
 #   scripts/test.sh              host tests, then the vcan-labelled tests on real vcan
 #   scripts/test.sh --sanitize   the same under AddressSanitizer + UndefinedBehaviorSanitizer
+#   scripts/test.sh --release    the same in a Release (-O3) build in build-release/ (CI's pass)
+# Every build here has -Werror (RIGDRIVE_WERROR=ON); the project's default for users is off.
 #
 # Layer 1: every test NOT labelled vcan, on the host (ctest -LE vcan, parallel).
 # Layer 2: every test labelled vcan, on real SocketCAN vcan, one at a time (they share the bus):
@@ -12,7 +14,8 @@
 #   RIGDRIVE_VCAN_MODE=auto|native|vm   force a vcan layer (default auto)
 #   RIGDRIVE_VCAN=IFACE                 interface the vcan tests use (default vcan0)
 #   RIGDRIVE_VM_TIMEOUT=S               guest timeout for the whole vcan suite (default 1800)
-#   RIGDRIVE_BUILD_DIR=DIR              build directory (default build/, build-asan/ with --sanitize)
+#   RIGDRIVE_BUILD_DIR=DIR              build directory (default build/, build-asan/ with --sanitize,
+#                                       build-release/ with --release)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
@@ -21,7 +24,8 @@ flavour=normal
 for a in "$@"; do
   case "$a" in
     --sanitize) build="${RIGDRIVE_BUILD_DIR:-$here/build-asan}"; flavour=sanitize; cmake_extra+=(-DRIGDRIVE_SANITIZE=ON -DRIGDRIVE_BUILD_BENCH=OFF) ;;
-    *) echo "test.sh: unknown argument '$a' (known: --sanitize)" >&2; exit 2 ;;
+    --release) build="${RIGDRIVE_BUILD_DIR:-$here/build-release}"; flavour=release ;;
+    *) echo "test.sh: unknown argument '$a' (known: --sanitize, --release)" >&2; exit 2 ;;
   esac
 done
 mode=${RIGDRIVE_VCAN_MODE:-auto}
@@ -34,7 +38,8 @@ now() { date +%s; }
 build_type=(-DCMAKE_BUILD_TYPE=RelWithDebInfo)
 # ASan's usual setting: -O1 keeps stack traces exact and compiles far faster than -O2 on 2 cores.
 [ "$flavour" = sanitize ] && build_type=(-DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1")
-cmake -S "$here" -B "$build" -G Ninja "${build_type[@]}" "${cmake_extra[@]}" >/dev/null
+[ "$flavour" = release ] && build_type=(-DCMAKE_BUILD_TYPE=Release)
+cmake -S "$here" -B "$build" -G Ninja "${build_type[@]}" -DRIGDRIVE_WERROR=ON "${cmake_extra[@]}" >/dev/null
 cmake --build "$build" -j "$(nproc)"
 
 # ---- layer 1: host

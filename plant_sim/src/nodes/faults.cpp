@@ -55,6 +55,22 @@ const char* kUsage =
     "drop FRACTION; error-frame passive|busoff|restarted|active; disturbance NM | disturbance "
     "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; status";
 
+// "'WORD' takes N argument(s), got M; <usage>". Built by appending: GCC 12 at -O3 reports a
+// false -Wrestrict (PR 105329) for `"'" + std::string(word) + ...`, which inserts at the front.
+std::string arity_error(std::string_view word, std::size_t want, std::size_t got) {
+  std::string m;
+  m.reserve(word.size() + std::char_traits<char>::length(kUsage) + 48);
+  m += '\'';
+  m.append(word);
+  m += "' takes ";
+  m += std::to_string(want);
+  m += " argument(s), got ";
+  m += std::to_string(got);
+  m += "; ";
+  m += kUsage;
+  return m;
+}
+
 }  // namespace
 
 std::optional<std::string> parse_fault_command(std::string_view text, FaultCommand& out) {
@@ -63,10 +79,7 @@ std::optional<std::string> parse_fault_command(std::string_view text, FaultComma
   if (w.empty()) return std::string("empty fault command; ") + kUsage;
   FaultCommand c;
   auto need = [&](std::size_t n) -> std::optional<std::string> {
-    if (w.size() != n) {
-      return "'" + std::string(w[0]) + "' takes " + std::to_string(n - 1) + " argument(s), got " +
-             std::to_string(w.size() - 1) + "; " + kUsage;
-    }
+    if (w.size() != n) return arity_error(w[0], n - 1, w.size() - 1);
     return std::nullopt;
   };
   if (w[0] == "heartbeat") {
