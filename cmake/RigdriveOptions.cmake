@@ -21,6 +21,17 @@ if(RIGDRIVE_SANITIZE)
   target_link_options(rigdrive_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
+if(RIGDRIVE_FUZZ)
+  # libFuzzer builds (scripts/fuzz.sh): every project target gets coverage instrumentation and
+  # ASan + UBSan; the fuzz_* executables add -fsanitize=fuzzer (tests/fuzz/CMakeLists.txt).
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "RIGDRIVE_FUZZ=ON needs clang for libFuzzer: CC=clang CXX=clang++ cmake ...")
+  endif()
+  target_compile_options(rigdrive_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  target_link_options(rigdrive_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
 # rigdrive_add_gtest(NAME <name> SOURCES <src...> LIBS <targets...> [LABELS <labels...>])
 # One test binary per feature; each TEST becomes its own ctest entry (discovered at test time,
 # so discovery also works inside the test VM).

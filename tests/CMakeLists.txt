@@ -1,6 +1,6 @@
 include(GoogleTest)
 # One folder per library/feature area; each owns its CMakeLists.txt.
-foreach(area plant control whirl hal daemon status vm e2e)
+foreach(area plant control whirl hal daemon status vm e2e fuzz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
     add_subdirectory(${area})
   endif()

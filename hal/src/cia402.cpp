@@ -224,7 +224,9 @@ uint16_t next_controlword(uint16_t statusword, Goal goal, uint16_t last_controlw
       // A reset needs a fresh 0 -> 1 edge on bit 7.
       return (last_controlword & kCwFaultReset) ? kCwDisableVoltage : kCwFaultReset;
     }
-    return faulted ? kCwDisableVoltage : kCwShutdown;
+    // Not (or no longer) in fault: on to ready to switch on, as Goal::ready (quick stop active
+    // has no shutdown transition: disable voltage first; found by fuzzing).
+    return faulted || s == State::quick_stop_active ? kCwDisableVoltage : kCwShutdown;
   }
   // Never clear a fault implicitly (bit 7 stays low); wait while the drive initialises.
   if (faulted || s == State::not_ready_to_switch_on) return kCwDisableVoltage;

@@ -190,6 +190,9 @@ bool is_rig_node(const NodeIds& ids, uint32_t node) noexcept {
 DecodeError decode(const CanFrame& f, const NodeIds& ids, Message& out) noexcept {
   if (f.flags & (kFrameExtended | kFrameRtr | kFrameError)) return DecodeError::unknown_cob_id;
   if (f.dlc > 8) return DecodeError::wrong_dlc;
+  // A standard frame has an 11-bit id; anything above (a bad driver or test bus) is not ours.
+  // Without this, 0x10701 would be masked into the master's heartbeat 0x701 (found by fuzzing).
+  if (f.id > kStdIdMask) return DecodeError::unknown_cob_id;
   const uint32_t id = f.id;
   if (id == kCobNmt) {
     if (f.dlc != 2) return DecodeError::wrong_dlc;

@@ -265,7 +265,10 @@ TEST(Cia402, MasterHelperReachesEachGoalFromEveryHealthyState) {
   const std::pair<Goal, State> goals[] = {{Goal::operation_enabled, State::operation_enabled},
                                           {Goal::switched_on, State::switched_on},
                                           {Goal::ready, State::ready_to_switch_on},
-                                          {Goal::disabled, State::switch_on_disabled}};
+                                          {Goal::disabled, State::switch_on_disabled},
+                                          // Nothing to reset: on to ready (from quick stop
+                                          // active too; found by fuzzing, it stayed there).
+                                          {Goal::fault_reset, State::ready_to_switch_on}};
   for (State s : kAllStates) {
     if (s == State::fault || s == State::fault_reaction_active ||
         s == State::not_ready_to_switch_on) {

@@ -259,6 +259,15 @@ TEST(Codec, UnknownCobIdsRejectedAndCounted) {
     f.flags = flag;
     EXPECT_EQ(codec.decode(f, m), DecodeError::unknown_cob_id);
   }
+  // A standard frame whose id does not fit 11 bits is not masked into a rig id (found by
+  // fuzzing: 0x10701 decoded as the master's heartbeat 0x701).
+  for (uint32_t id : {0x10701u, 0x800u | 0x190u, 0xFFFFFFFFu, 0x800u}) {
+    CanFrame f;
+    f.id = id;
+    f.dlc = id == 0x10701u ? 1 : 6;
+    f.data[0] = 0x05;
+    EXPECT_EQ(codec.decode(f, m), DecodeError::unknown_cob_id) << std::hex << id;
+  }
 }
 
 TEST(Codec, OutOfRangeValuesRejectedAndCounted) {

@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Fuzzing (issue 10, docs/reliability.md): builds the libFuzzer harnesses with clang
+# (build-fuzz/, -DRIGDRIVE_FUZZ=ON, ASan + UBSan) if needed, runs each for SECONDS (default 60)
+# one after the other, prints execs and coverage per harness, and FAILS if any harness crashed
+# or violated a property. Every crashing input is kept: copied to
+# tests/fuzz/<harness>/regressions/ (commit it: ctest's fuzz_regress.<harness> then replays it in
+# every normal build) and left in build-fuzz/crashes/<harness>/.
+#   scripts/fuzz.sh [SECONDS] [HARNESS...]     e.g. scripts/fuzz.sh 600 can_frame theta
+# Environment: RIGDRIVE_FUZZ_BUILD_DIR (default build-fuzz), RIGDRIVE_FUZZ_JOBS (build -j,
+# default nproc), CC/CXX (default clang/clang++).
+# The working corpus grows in build-fuzz/corpus/<harness>/ (seeded from tests/fuzz/<harness>/
+# corpus/, which stays small and committed); a later run continues from it.
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd -P)
+seconds=${1:-60}
+shift || true
+case "$seconds" in ''|*[!0-9]*) echo "fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2 ;; esac
+[ "$seconds" -gt 0 ] || { echo "fuzz.sh: SECONDS must be > 0" >&2; exit 2; }
+all=(can_frame cia402 status_request daemon_config sim_config theta fault_command)
+harnesses=("$@")
+[ ${#harnesses[@]} -gt 0 ] || harnesses=("${all[@]}")
+for h in "${harnesses[@]}"; do
+  [[ " ${all[*]} " == *" $h "* ]] || { echo "fuzz.sh: unknown harness '$h' (known: ${all[*]})" >&2; exit 2; }
+done
+build="${RIGDRIVE_FUZZ_BUILD_DIR:-$here/build-fuzz}"
+export CC=${CC:-clang} CXX=${CXX:-clang++}
+command -v "$CXX" >/dev/null || { echo "fuzz.sh: $CXX not found (apt-get install clang)" >&2; exit 2; }
+
+t0=$(date +%s)
+# -O1 -g: the usual sanitizer setting; compiles much faster than -O2 on 2 cores.
+cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g" \
+  -DRIGDRIVE_FUZZ=ON -DRIGDRIVE_BUILD_TESTS=OFF -DRIGDRIVE_BUILD_BENCH=OFF >/dev/null
+targets=()
+for h in "${harnesses[@]}"; do targets+=("fuzz_$h"); done
+cmake --build "$build" -j "${RIGDRIVE_FUZZ_JOBS:-$(nproc)}" --target "${targets[@]}"
+echo "fuzz.sh: build $(($(date +%s) - t0)) s"
+
+# A smaller quarantine and shorter malloc stacks: 2-3x the execs/s on the JSON harnesses (the
+# default 256 MB quarantine made RSS, not the code, the bottleneck). Reproduce a crash with the
+# defaults: build-fuzz/tests/fuzz/fuzz_<harness> <crash file>.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1:quarantine_size_mb=16:malloc_context_size=8}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+summary="$build/fuzz-summary.txt"
+: >"$summary"
+failed=()
+for h in "${harnesses[@]}"; do
+  corpus="$build/corpus/$h"
+  crashes="$build/crashes/$h"
+  mkdir -p "$corpus" "$crashes"
+  # Crashes of earlier runs were copied to regressions/ then; count this run's only.
+  find "$crashes" -type f -delete
+  log="$build/fuzz-$h.log"
+  echo "fuzz.sh: [$h] ${seconds} s"
+  rc=0
+  # New inputs go to the first directory; the committed seeds are read only.
+  "$build/tests/fuzz/fuzz_$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+    -max_len=8192 -print_final_stats=1 -artifact_prefix="$crashes/" \
+    "$corpus" "$here/tests/fuzz/$h/corpus" >"$log" 2>&1 || rc=$?
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
+  last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
+  cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
+  ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
+  units=$(find "$corpus" -type f | wc -l)
+  ncrash=$(find "$crashes" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \) | wc -l)
+  line=$(printf '%-15s execs %-10s cov %-6s ft %-6s corpus %-5s rc %s crashes %s' \
+    "$h" "${execs:-?}" "${cov:-?}" "${ft:-?}" "$units" "$rc" "$ncrash")
+  echo "fuzz.sh:   $line"
+  echo "$line" >>"$summary"
+  if [ "$rc" != 0 ] || [ "$ncrash" != 0 ]; then
+    failed+=("$h")
+    mkdir -p "$here/tests/fuzz/$h/regressions"
+    find "$crashes" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \) \
+      -exec cp -n {} "$here/tests/fuzz/$h/regressions/" \;
+    echo "fuzz.sh:   FAILED: see $log; inputs copied to tests/fuzz/$h/regressions/" >&2
+    grep -E 'ERROR|property violated|SUMMARY' "$log" | head -5 >&2 || true
+  fi
+done
+echo "fuzz.sh: ===== summary ($seconds s per harness, $(($(date +%s) - t0)) s in total) ====="
+cat "$summary"
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "fuzz.sh: FAIL: ${failed[*]}" >&2
+  exit 1
+fi
+echo "fuzz.sh: PASS (0 crashes)"
