@@ -8,6 +8,8 @@ rigdrive_add_gtest(NAME test_daemon_safety SOURCES test_safety.cpp LIBS rigdrive
 rigdrive_add_gtest(NAME test_daemon_estimator SOURCES test_estimator.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_persistence SOURCES test_persistence.cpp
   LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_persistence_faults SOURCES test_persistence_faults.cpp
+  LIBS rigdrive_daemon_core TIMEOUT 120)
 target_compile_definitions(test_daemon_config PRIVATE
   RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
 rigdrive_add_gtest(NAME test_daemon_rt_loop SOURCES test_rt_loop.cpp LIBS rigdrive_daemon_core)
