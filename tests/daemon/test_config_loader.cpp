@@ -119,3 +119,12 @@ TEST(StrictJson, PathsAndDuplicates) {
   EXPECT_TRUE(rigdrive::common::parse_json_strict("// c\n{}", j));
   EXPECT_FALSE(rigdrive::common::parse_json_strict("// c\n{}", j, true));
 }
+
+TEST(ConfigLoader, ControlCharactersInKeysDoNotHideTheProblem) {
+  // Found by fuzzing: a key with \u0000 ended what() (a C string) before the problem.
+  const rd::ConfigError e = error_of(R"({"lo\u0000op":{}})");
+  EXPECT_EQ(e.key(), std::string("lo\0op", 5));
+  EXPECT_STREQ(e.what(), "lo\\x00op: unknown key");
+  EXPECT_STREQ(error_of(R"({"log_level":"a\u001b[31m"})").what(),
+               "log_level: must be one of trace, debug, info, warn, error; got 'a\\x1b[31m'");
+}

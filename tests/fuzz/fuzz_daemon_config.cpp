@@ -4,6 +4,7 @@
 // and survives to_json -> parse_config unchanged (the loader's documented round trip). The
 // controller settings go through control::apply_setting (the daemon's validator without the
 // Riccati design check, which is slow and numeric, not a parser).
+#include <cstring>
 #include <string>
 
 #include "fuzz_check.hpp"
@@ -28,8 +29,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   try {
     cfg = daemon::parse_config_text(text, "fuzz.json", settings_only);
   } catch (const daemon::ConfigError& e) {
-    FUZZ_CHECK(std::string(e.what()).size() > e.key().size(), "error without a message: '%s'",
-               e.what());
+    // what() is a C string: the problem must be visible after the (escaped) key.
+    FUZZ_CHECK(std::strlen(e.what()) > daemon::printable(e.key()).size() + 2,
+               "error without a message: '%s'", e.what());
     return 0;
   } catch (const std::exception& e) {
     FUZZ_CHECK(false, "not a ConfigError: %s", e.what());

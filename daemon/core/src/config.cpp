@@ -86,12 +86,12 @@ class Section {
 
   void finish() const {
     for (const auto& [k, v] : obj_->items()) {
-      if (seen_.count(k) == 0) throw ConfigError(name(k.c_str()), "unknown key");
+      if (seen_.count(k) == 0) throw ConfigError(name(k), "unknown key");
     }
   }
 
-  [[nodiscard]] std::string name(const char* key) const {
-    return path_.empty() ? std::string(key) : path_ + "." + key;
+  [[nodiscard]] std::string name(std::string_view key) const {
+    return path_.empty() ? std::string(key) : path_ + "." + std::string(key);
   }
 
  private:
@@ -168,7 +168,8 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (b.drive_node == b.encoder_node || b.drive_node == b.displacement_node ||
       b.encoder_node == b.displacement_node)
     throw ConfigError("bus", "drive_node, encoder_node and displacement_node must differ");
-  const int master = hal::NodeIds{}.master;
+  const hal::NodeIds protocol_defaults;
+  const int master = protocol_defaults.master;
   for (const auto& [key, id] :
        {std::pair{"bus.drive_node", b.drive_node}, std::pair{"bus.encoder_node", b.encoder_node},
         std::pair{"bus.displacement_node", b.displacement_node}}) {

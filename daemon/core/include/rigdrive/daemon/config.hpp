@@ -89,11 +89,32 @@ struct Config {
   std::string log_level = "info";
 };
 
-// One configuration problem. key is the dotted path ("loop.period_us"), or "" for the file.
+// Control characters (and so NUL, which would cut what() short) from a file's keys and values
+// are shown as \xNN in messages (found by fuzzing: a key with \u0000 hid the problem).
+inline std::string printable(std::string_view text) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(text.size());
+  for (const char ch : text) {
+    const auto u = static_cast<unsigned char>(ch);
+    if (u < 0x20 || u == 0x7f) {
+      out += "\\x";
+      out += kHex[u >> 4];
+      out += kHex[u & 0xf];
+    } else {
+      out += ch;
+    }
+  }
+  return out;
+}
+
+// One configuration problem. key is the dotted path ("loop.period_us"), or "" for the file;
+// what() is "key: problem" with control characters escaped.
 class ConfigError : public std::runtime_error {
  public:
   ConfigError(std::string key, const std::string& problem)
-      : std::runtime_error(key.empty() ? problem : key + ": " + problem), key_(std::move(key)) {}
+      : std::runtime_error(printable(key.empty() ? problem : key + ": " + problem)),
+        key_(std::move(key)) {}
   [[nodiscard]] const std::string& key() const noexcept { return key_; }
 
  private:
