@@ -4,6 +4,7 @@
 // is either the last complete Θ or absent; never a half-written file, never a crash.
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <poll.h>
 #include <sched.h>
 #include <signal.h>
 #include <sys/mount.h>
@@ -58,36 +59,50 @@ TEST(PersistenceFaults, SigkillWhileSavingAtFullRateNeverLeavesAHalfFile) {
   const std::string dir = make_temp_dir("rigdrive-kill");
   ASSERT_FALSE(dir.empty());
   std::mt19937 rng(20261215);
-  std::uniform_int_distribution<int> delay_us(0, 30'000);
+  std::uniform_real_distribution<double> fraction(0.0, 2.0);
   int64_t last = 0;
   int during_write = 0;  // kills that left a temp file behind: the kill hit a save in progress
   for (int kill_no = 0; kill_no < 50; ++kill_no) {
+    int progress[2];
+    ASSERT_EQ(::pipe(progress), 0);
+    const auto started = std::chrono::steady_clock::now();
     const pid_t pid = ::fork();
     ASSERT_GE(pid, 0);
     if (pid == 0) {
-      // Saver: continues from what is on disk, as a restarted rigdrived would.
+      // Saver: continues from what is on disk, as a restarted rigdrived would, and reports
+      // each completed save with one byte on the pipe.
+      ::close(progress[0]);
       const rd::LoadResult r = rd::load_theta(dir, "afhinf", 100, 4);
       int64_t g =
           r.status == rd::LoadStatus::loaded ? static_cast<int64_t>(r.record.theta_f[0]) : 0;
       for (;;) {
         if (rd::save_theta(dir, generation(++g))) ::_exit(3);
+        const char done = 1;
+        (void)!::write(progress[1], &done, 1);
       }
     }
-    std::this_thread::sleep_for(std::chrono::microseconds(5'000 + delay_us(rng)));
+    ::close(progress[1]);
+    // Kill at a random moment within about two saves after the first completed one (timing
+    // from this very life, so the test holds on a loaded machine too).
+    pollfd pfd{progress[0], POLLIN, 0};
+    ASSERT_EQ(::poll(&pfd, 1, 20'000), 1) << "kill " << kill_no << ": no save completed in 20 s";
+    const auto one_save = std::chrono::steady_clock::now() - started;
+    std::this_thread::sleep_for(std::chrono::duration_cast<std::chrono::microseconds>(
+        one_save * fraction(rng)));
     ASSERT_EQ(::kill(pid, SIGKILL), 0);
     int status = 0;
     ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    ::close(progress[0]);
     ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
         << "the saver stopped by itself (status " << status << "): a save failed";
     if (fs::exists(dir + "/theta.json.tmp")) ++during_write;
     const int64_t g = stored_generation(dir);
-    ASSERT_GE(g, last) << "kill " << kill_no << ": not the last complete Θ (-1: corrupt)";
+    ASSERT_GT(g, last) << "kill " << kill_no << ": not the last complete Θ (-1: corrupt)";
     last = g;
     for (const auto& e : fs::directory_iterator(dir))
       ASSERT_EQ(e.path().filename().string().find(".bad-"), std::string::npos)
           << "a file was set aside after kill " << kill_no;
   }
-  EXPECT_GT(last, 0) << "no save ever completed";
   // The test is only meaningful if some kills landed inside a save.
   EXPECT_GT(during_write, 0) << "no kill hit a save in progress";
   std::printf("[ info ] 50 kills, %d during a write, last generation %lld\n", during_write,
