@@ -214,7 +214,6 @@ class RtLoop {
   bool saturated_ = false;
   uint8_t controller_fault_ = 0;
   bool cmd_arm_ = false, cmd_disarm_ = false, cmd_reset_ = false, cmd_stop_ = false;
-  uint64_t pending_reset_seq_ = 0;
 
   // overruns: per-cycle missed periods over the last N cycles
   std::vector<uint16_t> overrun_window_;
