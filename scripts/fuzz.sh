@@ -7,7 +7,8 @@
 # every normal build) and left in build-fuzz/crashes/<harness>/.
 #   scripts/fuzz.sh [SECONDS] [HARNESS...]     e.g. scripts/fuzz.sh 600 can_frame theta
 # Environment: RIGDRIVE_FUZZ_BUILD_DIR (default build-fuzz), RIGDRIVE_FUZZ_JOBS (build -j,
-# default nproc), CC/CXX (default clang/clang++).
+# default nproc), RIGDRIVE_FUZZ_RUNS (also stop a harness after this many execs; long runs),
+# CC/CXX (default clang/clang++).
 # The working corpus grows in build-fuzz/corpus/<harness>/ (seeded from tests/fuzz/<harness>/
 # corpus/, which stays small and committed); a later run continues from it.
 set -euo pipefail
@@ -53,7 +54,9 @@ for h in "${harnesses[@]}"; do
   echo "fuzz.sh: [$h] ${seconds} s"
   rc=0
   # New inputs go to the first directory; the committed seeds are read only.
-  "$build/tests/fuzz/fuzz_$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  runs=()
+  [ -z "${RIGDRIVE_FUZZ_RUNS:-}" ] || runs=(-runs="$RIGDRIVE_FUZZ_RUNS")
+  "$build/tests/fuzz/fuzz_$h" "${runs[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=8192 -print_final_stats=1 -artifact_prefix="$crashes/" \
     "$corpus" "$here/tests/fuzz/$h/corpus" >"$log" 2>&1 || rc=$?
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
