@@ -4,6 +4,7 @@ add_library(rigdrive_hal STATIC
   src/canopen.cpp
   src/cia402.cpp
   src/fake_bus.cpp
+  src/inproc_bus.cpp
   src/protocol.cpp
   src/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)
