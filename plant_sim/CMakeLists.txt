@@ -25,3 +25,13 @@ target_include_directories(rigdrive_plant_nodes PUBLIC ${CMAKE_CURRENT_SOURCE_DI
 target_link_libraries(rigdrive_plant_nodes PUBLIC rigdrive::hal PRIVATE rigdrive_flags)
 target_sources(rigdrive_sim_cli PRIVATE app/run_command.cpp app/run_config.cpp)
 target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive_plant_nodes)
+
+# The simulated rig on a bus (the loop of `rigdrive-sim run`) and EmbeddedRig: that loop on its
+# own thread over hal's in-process bus. rigdrived links this for `--bus sim`; the daemon core
+# library does not (daemon -> control, hal; plant_sim -> hal).
+add_library(rigdrive_bus_sim STATIC src/bus_sim/bus_sim.cpp)
+add_library(rigdrive::bus_sim ALIAS rigdrive_bus_sim)
+target_include_directories(rigdrive_bus_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_bus_sim PUBLIC rigdrive::plant rigdrive_plant_nodes rigdrive::hal
+  Threads::Threads PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive_bus_sim)

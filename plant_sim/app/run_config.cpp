@@ -173,6 +173,12 @@ const std::vector<Option>& options() {
          c.lockstep = true;
          return std::nullopt;
        }},
+      {"--hold-until-enabled", "",
+       "hold the rig at x0 (rig time 0) until the drive is first enabled: control starts at x0",
+       [](RunConfig& c, std::string_view) -> Error {
+         c.hold_until_enabled = true;
+         return std::nullopt;
+       }},
       {"--period-us", "US", "lock-step: simulated time per SYNC (default 1000)",
        [](RunConfig& c, std::string_view v) -> Error {
          int64_t us = 0;
@@ -272,6 +278,9 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
     } else if (k == "seed") {
       if (auto e = get_int(v, k, 0, INT64_MAX, i)) return e;
       c.nodes.seed = static_cast<uint64_t>(i);
+    } else if (k == "hold_until_enabled") {
+      if (!v.is_boolean()) return k + ": expected true or false";
+      c.hold_until_enabled = v.get<bool>();
     } else if (k == "faults") {
       if (!v.is_array()) return std::string("faults: expected an array of \"T:COMMAND\" strings");
       for (const auto& f : v) {
@@ -283,7 +292,7 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
     } else {
       return "unknown key '" + k +
              "' (known: bus, sensors, plant, period_us, realtime_step_us, heartbeat_ms, "
-             "rpdo_timeout_ms, master_heartbeat_timeout_ms, seed, faults)";
+             "rpdo_timeout_ms, master_heartbeat_timeout_ms, seed, hold_until_enabled, faults)";
     }
   }
   return std::nullopt;

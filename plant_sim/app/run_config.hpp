@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rigdrive/plant/bus_sim.hpp"
 #include "rigdrive/plant/dynamics.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
@@ -14,19 +15,11 @@
 
 namespace rigdrive::plant::app {
 
-struct RunConfig {
+// The bus simulator's settings (rigdrive/plant/bus_sim.hpp) plus what only the process has.
+struct RunConfig : BusSimConfig {
   std::string interface;  // --bus or bus.interface
-  bool lockstep = false;
-  int64_t period_ns = 1'000'000;         // lock-step: simulated time per SYNC
-  int64_t realtime_step_ns = 1'000'000;  // real time: plant integration tick
-  double duration_s = 0.0;               // 0 = until SIGINT/SIGTERM
   std::string csv_path;
   std::string control_path;  // run-time fault socket (empty = none)
-  Params params;
-  State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();
-  nodes::RigNodesConfig nodes;
-  std::vector<nodes::TimedFault> faults;
-  double initial_disturbance_nm = 0.0;
 };
 
 // Parses the arguments after "run" (the config file first, then the options over it).

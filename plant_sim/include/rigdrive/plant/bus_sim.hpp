@@ -1,0 +1,141 @@
+// The simulated rig on a CAN bus: the 4-DOF plant behind the emulated CANopen nodes (drive,
+// stator encoder, displacement probes), over any hal::CanBus. One loop serves both
+// `rigdrive-sim run` (SocketCAN, its own process) and rigdrived's embedded bus (`--bus sim`:
+// an in-process bus, the simulator on its own thread, EmbeddedRig below).
+//
+// Lock-step: the plant advances by exactly one period per SYNC (deterministic). Real time: the
+// plant follows CLOCK_MONOTONIC from the first SYNC. At each SYNC the nodes answer with sensor
+// TPDOs sampled from the true state; the torque the drive holds is applied over the following
+// interval (zero-order hold).
+//
+// hold_until_enabled: the rig is held at x0 (no integration, rig time 0) until the first SYNC at
+// which the drive is in "operation enabled". That SYNC's sample is x0 exactly, and rigdrived runs
+// its first control step on it (the cycle that enters RUNNING), so the state at the moment control
+// starts is x0 -- the initial state of `rigdrive-sim offline --x0`. Rig time (and --duration,
+// --fault T:..., the CSV's t) then counts from the moment control starts.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <iosfwd>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/plant/dynamics.hpp"
+#include "rigdrive/plant/nodes/faults.hpp"
+#include "rigdrive/plant/nodes/rig_nodes.hpp"
+#include "rigdrive/plant/params.hpp"
+#include "rigdrive/plant/plant.hpp"
+#include "rigdrive/plant/runner.hpp"
+
+namespace rigdrive::hal {
+class InProcessBus;
+}
+
+namespace rigdrive::plant {
+
+struct BusSimConfig {
+  bool lockstep = false;
+  int64_t period_ns = 1'000'000;         // lock-step: simulated time per SYNC
+  int64_t realtime_step_ns = 1'000'000;  // real time: plant integration tick
+  double duration_s = 0.0;               // 0 = until stopped
+  bool hold_until_enabled = false;       // rig held at x0 until the drive is first enabled
+  Params params;
+  State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();  // the paper's initial state
+  nodes::RigNodesConfig nodes;
+  std::vector<nodes::TimedFault> faults;
+  double initial_disturbance_nm = 0.0;
+};
+
+// Checks what the bus simulator needs beyond the parsers' ranges: plant parameters, node config.
+std::optional<std::string> validate(const BusSimConfig& c);
+// Sets one sensor setting by name (the keys of rigdrive-sim's "sensors" config section:
+// encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, rate_noise_rad_s,
+// displacement_noise_m, delay_periods). Error names the setting and the allowed range.
+std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view name, double value);
+
+class BusSimulator {
+ public:
+  // csv (optional): one row per SYNC with the truth the sensors saw and the torque held after it.
+  BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv = nullptr);
+
+  // Called once per loop iteration (at least every 20 ms) with CLOCK_MONOTONIC now; returning
+  // false stops the run.
+  using Hook = std::function<bool(int64_t now_ns)>;
+  // Runs until the hook says stop, request_stop(), or duration_s of rig time. Error status if
+  // the bus failed or the model stopped (message says why).
+  Status run(const Hook& hook = {});
+  // Any thread.
+  void request_stop() noexcept { stop_.store(true, std::memory_order_release); }
+
+  // A run-time fault command (nodes::parse_fault_command grammar); returns the reply line.
+  std::string control_command(const std::string& line, int64_t now_ns);
+  // "t_s ...\nsyncs ...\n..." summary of the run (rigdrive-sim run prints it at exit).
+  void print_summary(std::ostream& out) const;
+
+  [[nodiscard]] const Plant& plant() const noexcept { return plant_; }
+  [[nodiscard]] const nodes::RigNodes& nodes() const noexcept { return nodes_; }
+  [[nodiscard]] bool holding() const noexcept { return holding_; }
+  [[nodiscard]] uint64_t late_steps() const noexcept { return late_steps_; }
+
+ private:
+  bool advance_to(double t_s);
+  bool advance(double dt_s);
+  bool on_sync(int64_t now);
+  void flush_row();
+
+  BusSimConfig cfg_;
+  hal::CanBus& bus_;
+  std::ostream* csv_;
+  Plant plant_;
+  nodes::RigNodes nodes_;
+  nodes::Disturbance disturbance_;
+  std::vector<nodes::TimedFault> faults_;
+  std::size_t next_fault_ = 0;
+  bool synced_ = false;
+  bool holding_ = false;
+  int64_t sync0_ns_ = 0;
+  std::atomic<bool> stop_{false};
+  bool has_pending_ = false;
+  Sample pending_;
+  uint64_t late_steps_ = 0;
+  Status status_;
+};
+
+// rigdrived's embedded bus: an in-process hal bus with the simulator on its own (non-RT) thread.
+// master_bus() is the daemon's end. Lock-step when cfg.lockstep (the master's receive waits for
+// the simulator, see hal/inproc_bus.hpp), real time otherwise. stop() (or the destructor) ends
+// the thread; it never blocks the master: a simulator that stopped by itself closes its end.
+class EmbeddedRig {
+ public:
+  explicit EmbeddedRig(const BusSimConfig& cfg);
+  ~EmbeddedRig();
+  EmbeddedRig(const EmbeddedRig&) = delete;
+  EmbeddedRig& operator=(const EmbeddedRig&) = delete;
+
+  hal::CanBus& master_bus() noexcept;
+  // Starts the simulator thread (the nodes power on and send their boot-up).
+  void start();
+  // Stops and joins the simulator thread. Idempotent.
+  void stop() noexcept;
+  // The thread ended by itself (model or bus error); error() says why. Any thread.
+  [[nodiscard]] bool failed() const noexcept { return failed_.load(std::memory_order_acquire); }
+  [[nodiscard]] std::string error() const;  // valid once failed()
+  [[nodiscard]] const BusSimConfig& config() const noexcept { return cfg_; }
+
+ private:
+  BusSimConfig cfg_;
+  std::unique_ptr<hal::InProcessBus> bus_;
+  std::unique_ptr<BusSimulator> sim_;
+  std::thread thread_;
+  std::atomic<bool> failed_{false};
+  std::string error_;
+};
+
+}  // namespace rigdrive::plant

@@ -1,0 +1,228 @@
+#include "rigdrive/plant/bus_sim.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <ostream>
+
+#include "rigdrive/hal/inproc_bus.hpp"
+#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/socketcan_bus.hpp"
+
+namespace rigdrive::plant {
+
+namespace {
+nodes::PlantSample sample_of(const State& x) {
+  return nodes::sample_from_state(x[kRho], x[kTheta], x[kPhi], x[kAlpha], x[4 + kTheta],
+                                  x[4 + kAlpha]);
+}
+}  // namespace
+
+std::optional<std::string> validate(const BusSimConfig& c) {
+  if (auto e = validate(c.params)) return "plant parameters: " + *e;
+  if (auto e = nodes::validate(c.nodes); !e.empty()) return std::string("nodes: ") + std::string(e);
+  if (!(c.x0[kRho] > 0.0)) return std::string("x0: rho (first value) must be > 0");
+  for (int i = 0; i < 8; ++i) {
+    if (!std::isfinite(c.x0[i])) return std::string("x0: values must be finite");
+  }
+  if (c.period_ns <= 0 || c.realtime_step_ns <= 0) return std::string("periods must be > 0");
+  return std::nullopt;
+}
+
+std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view name, double value) {
+  auto range = [&](double lo, double hi, bool integer) -> std::optional<std::string> {
+    if (!std::isfinite(value) || value < lo || value > hi ||
+        (integer && value != std::floor(value)))
+      return std::string(name) + ": " + std::to_string(value) + " is not " +
+             (integer ? "an integer " : "") + "in " + std::to_string(lo) + ".." +
+             std::to_string(hi);
+    return std::nullopt;
+  };
+  std::optional<std::string> e;
+  if (name == "encoder_counts_per_rev") {
+    if (!(e = range(1, 1 << 20, true))) s.encoder_counts_per_rev = static_cast<int64_t>(value);
+  } else if (name == "displacement_resolution_m") {
+    if (!(e = range(1e-9, 1e-3, false))) s.displacement_resolution_m = value;
+  } else if (name == "angle_noise_rad") {
+    if (!(e = range(0, 1, false))) s.angle_noise_rad = value;
+  } else if (name == "rate_noise_rad_s") {
+    if (!(e = range(0, 10, false))) s.rate_noise_rad_s = value;
+  } else if (name == "displacement_noise_m") {
+    if (!(e = range(0, 1e-2, false))) s.displacement_noise_m = value;
+  } else if (name == "delay_periods") {
+    if (!(e = range(0, nodes::kMaxDelayPeriods, true))) s.delay_periods = static_cast<int>(value);
+  } else {
+    return "unknown sensor setting '" + std::string(name) +
+           "' (known: encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, "
+           "rate_noise_rad_s, displacement_noise_m, delay_periods)";
+  }
+  return e;
+}
+
+BusSimulator::BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv)
+    : cfg_(cfg),
+      bus_(bus),
+      csv_(csv),
+      plant_(cfg.params, cfg.x0),
+      nodes_(cfg.nodes, bus),
+      holding_(cfg.hold_until_enabled) {
+  disturbance_.constant_nm = cfg.initial_disturbance_nm;
+  faults_ = cfg.faults;
+  std::stable_sort(faults_.begin(), faults_.end(),
+                   [](const auto& a, const auto& b) { return a.at_s < b.at_s; });
+}
+
+Status BusSimulator::run(const Hook& hook) {
+  const int64_t start = hal::monotonic_now_ns();
+  nodes_.power_on(start);
+  int64_t next_step = start + cfg_.realtime_step_ns;
+  status_ = Status{};
+  while (!stop_.load(std::memory_order_acquire)) {
+    const int64_t now0 = hal::monotonic_now_ns();
+    int64_t deadline = std::min(nodes_.next_poll_ns(), now0 + 20'000'000);
+    if (!cfg_.lockstep) deadline = std::min(deadline, next_step);
+    hal::CanFrame frame;
+    const hal::ReceiveResult r = bus_.receive(frame, deadline);
+    const int64_t now = hal::monotonic_now_ns();
+    if (r == hal::ReceiveResult::error) {
+      status_ = Status::error("bus receive failed: " + hal::describe_can_errno(bus_.last_error()));
+      break;
+    }
+    // Real time: the plant clock starts at the first SYNC (the rig waits for its master), or
+    // with hold_until_enabled at the first SYNC that finds the drive enabled.
+    if (!cfg_.lockstep && synced_ && !holding_ &&
+        !advance_to(static_cast<double>(now - sync0_ns_) * 1e-9)) {
+      break;
+    }
+    if (r == hal::ReceiveResult::frame) {
+      const auto ev = nodes_.on_frame(frame, now);
+      if (ev == nodes::RigNodes::Event::sync && !on_sync(now)) break;
+    }
+    if (!cfg_.lockstep && now >= next_step) {
+      next_step += cfg_.realtime_step_ns;
+      if (next_step <= now) {
+        ++late_steps_;  // fell behind real time: count, resynchronise
+        next_step = now + cfg_.realtime_step_ns;
+      }
+    }
+    nodes_.poll(now);
+    if (hook && !hook(now)) break;
+    if (cfg_.duration_s > 0 && plant_.time_s() >= cfg_.duration_s - 1e-12) break;
+  }
+  flush_row();
+  return status_;
+}
+
+bool BusSimulator::advance_to(double t_s) {
+  const double dt = t_s - plant_.time_s();
+  if (dt <= 0) return true;
+  return advance(dt);
+}
+
+bool BusSimulator::advance(double dt_s) {
+  plant_.set_disturbance_torque(disturbance_.torque_at(plant_.time_s()));
+  const Status st = plant_.advance(dt_s, nodes_.applied_torque_nm());
+  if (!st.ok) {
+    status_ = Status::error("simulation stopped at t=" + std::to_string(plant_.time_s()) +
+                            " s: " + st.message);
+    return false;
+  }
+  return true;
+}
+
+bool BusSimulator::on_sync(int64_t now) {
+  const bool was_holding = holding_;
+  if (holding_ && nodes_.drive().state() == hal::cia402::State::operation_enabled) {
+    // Control starts on this SYNC's sample: the rig is still exactly at x0.
+    holding_ = false;
+  }
+  if (cfg_.lockstep) {
+    if (synced_) {
+      flush_row();
+      if (!was_holding && !advance(static_cast<double>(cfg_.period_ns) * 1e-9)) return false;
+    }
+    synced_ = true;
+  } else {
+    if (!synced_ || was_holding) sync0_ns_ = now;
+    synced_ = true;
+    flush_row();
+  }
+  while (next_fault_ < faults_.size() && faults_[next_fault_].at_s <= plant_.time_s() + 1e-12) {
+    nodes::apply_fault(faults_[next_fault_].command, nodes_, disturbance_, bus_, now,
+                       plant_.time_s());
+    ++next_fault_;
+  }
+  nodes_.answer_sync(sample_of(plant_.state()), now);
+  pending_ = Sample{plant_.time_s(), plant_.state(), 0.0, plant_.contact()};
+  has_pending_ = true;
+  return true;
+}
+
+void BusSimulator::flush_row() {
+  if (!has_pending_ || csv_ == nullptr) return;
+  pending_.u_nm = nodes_.applied_torque_nm();
+  write_csv_row(*csv_, pending_);
+  has_pending_ = false;
+}
+
+std::string BusSimulator::control_command(const std::string& line, int64_t now_ns) {
+  nodes::FaultCommand c;
+  if (auto e = nodes::parse_fault_command(line, c)) return "error: " + *e;
+  return nodes::apply_fault(c, nodes_, disturbance_, bus_, now_ns, plant_.time_s());
+}
+
+void BusSimulator::print_summary(std::ostream& out) const {
+  const auto& s = nodes_.stats();
+  out << "t_s " << plant_.time_s() << "\nsyncs " << s.syncs << "\ntpdos_sent " << s.tpdos_sent
+      << "\nrpdos " << s.rpdos << "\nnmt_commands " << s.nmt_commands << "\nrejected_frames "
+      << s.rejected_frames << "\nframes_dropped_by_fault " << s.frames_dropped_by_fault
+      << "\nsend_failures " << s.send_failures << "\nlate_steps " << late_steps_ << "\ndrive_state "
+      << hal::cia402::to_string(nodes_.drive().state()) << '\n';
+}
+
+// ---- EmbeddedRig ----
+
+EmbeddedRig::EmbeddedRig(const BusSimConfig& cfg) : cfg_(cfg) {
+  hal::InProcessBus::Options o;
+  o.lockstep = cfg.lockstep;
+  bus_ = std::make_unique<hal::InProcessBus>(o);
+  sim_ = std::make_unique<BusSimulator>(cfg_, bus_->nodes());
+}
+
+EmbeddedRig::~EmbeddedRig() {
+  stop();
+}
+
+hal::CanBus& EmbeddedRig::master_bus() noexcept {
+  return bus_->master();
+}
+
+void EmbeddedRig::start() {
+  if (thread_.joinable()) return;
+  thread_ = std::thread([this] {
+    Status st;
+    try {
+      st = sim_->run();
+    } catch (const std::exception& e) {
+      st = Status::error(std::string("simulator thread: ") + e.what());
+    }
+    // From here on nobody answers: the master's lock-step waits must end at once.
+    bus_->nodes().close();
+    if (!st.ok) {
+      error_ = st.message;
+      failed_.store(true, std::memory_order_release);
+    }
+  });
+}
+
+void EmbeddedRig::stop() noexcept {
+  if (!thread_.joinable()) return;
+  sim_->request_stop();
+  bus_->nodes().close();  // also wakes the simulator from its receive()
+  thread_.join();
+}
+
+std::string EmbeddedRig::error() const {
+  return failed() ? error_ : std::string();
+}
+
+}  // namespace rigdrive::plant
