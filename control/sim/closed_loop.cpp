@@ -9,6 +9,8 @@ void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutpu
                                double dt_s) {
   const double u = out.torque_nm;
   max_u_ = std::max(max_u_, std::abs(u));
+  sum_u2_ += u * u;
+  ++n_u_;
   if (out.fault != Fault::none) ++faults_;
   if (t_s >= kLimitFrom_s) {
     ++n_after_1s_;
@@ -43,6 +45,7 @@ std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
       {"rms_speed_err_theta", rms(sum_th_, n_late_)},
       {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
       {"max_abs_u", max_u_},
+      {"rms_u", rms(sum_u2_, n_u_)},
       {"rms_du_dt", rms(sum_du2_, n_du_)},
       {"torque_limit_fraction",
        n_after_1s_ > 0 ? static_cast<double>(n_at_limit_) / static_cast<double>(n_after_1s_) : 0.0},
