@@ -17,9 +17,10 @@ target_link_libraries(rigdrive_daemon_core
   PUBLIC rigdrive_hal rigdrive_control nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE rigdrive_flags)
 
-add_executable(rigdrived app/main.cpp app/daemon.cpp)
-target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status spdlog::spdlog
-  PkgConfig::SYSTEMD rigdrive_flags)
+# rigdrived links the plant only for the embedded simulator bus (--bus sim, app/embedded_bus.cpp).
+add_executable(rigdrived app/main.cpp app/daemon.cpp app/embedded_bus.cpp)
+target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status rigdrive::bus_sim
+  spdlog::spdlog PkgConfig::SYSTEMD rigdrive_flags)
 install(TARGETS rigdrived RUNTIME DESTINATION sbin)
 install(FILES ${PROJECT_SOURCE_DIR}/config/rigdrive.json DESTINATION /etc/rigdrive
   PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ)

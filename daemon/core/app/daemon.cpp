@@ -13,10 +13,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <thread>
 #include <variant>
 
+#include "embedded_bus.hpp"
 #include "rigdrive/control/sampled.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
@@ -175,6 +177,12 @@ int run_daemon(std::span<const char* const> argv) {
     std::cerr << "rigdrived: config " << args.config_path << ": " << e.what() << "\n";
     return 2;
   }
+  // bus.sim is checked whatever the interface (a typo must not wait until someone uses it).
+  plant::BusSimConfig sim_cfg;
+  if (auto e = sim_config_from(cfg, sim_cfg)) {
+    std::cerr << "rigdrived: config " << args.config_path << ": " << *e << "\n";
+    return 2;
+  }
   if (args.check_only) {
     std::cout << to_json(cfg).dump(2) << "\n" << std::flush;
     control::ControllerSettings s;
@@ -234,10 +242,20 @@ int run_daemon(std::span<const char* const> argv) {
     }
   }
 
-  // ---- bus ----
-  hal::SocketCanOptions bo;
-  bo.interface = cfg.bus.interface;
-  {
+  // ---- bus: SocketCAN, or the embedded simulator (its thread starts before the loop) ----
+  std::unique_ptr<hal::CanBus> socket_bus;
+  std::unique_ptr<plant::EmbeddedRig> rig;
+  hal::CanBus* bus = nullptr;
+  if (cfg.bus.interface == kSimInterface) {
+    rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
+    rig->start();
+    bus = &rig->master_bus();
+    spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
+                 sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
+                 nlohmann::json(cfg.bus.sim.x0).dump(), sim_cfg.hold_until_enabled);
+  } else {
+    hal::SocketCanOptions bo;
+    bo.interface = cfg.bus.interface;
     hal::NodeIds ids;
     ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
     ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
@@ -245,11 +263,12 @@ int run_daemon(std::span<const char* const> argv) {
     uint32_t accept[16];
     const std::size_t n = hal::master_receive_ids(ids, accept);
     bo.accept_ids.assign(accept, accept + n);
-  }
-  auto bus = hal::SocketCanBus::open(bo, &err);
-  if (!bus) {
-    spdlog::critical("CAN bus: {}", err);
-    return 1;
+    socket_bus = hal::SocketCanBus::open(bo, &err);
+    if (!socket_bus) {
+      spdlog::critical("CAN bus: {}", err);
+      return 1;
+    }
+    bus = socket_bus.get();
   }
 
   // ---- RT settings (process part), loop, status socket ----
@@ -350,8 +369,13 @@ int run_daemon(std::span<const char* const> argv) {
   uint64_t cycles_at_ping = loop.timing().cycles.load();
   uint64_t missed_at_ping = loop.timing().missed_periods.load();
   bool stop_posted = false;
+  bool rig_failure_logged = false;
 
   while (!loop.finished()) {
+    if (rig && rig->failed() && !rig_failure_logged) {
+      spdlog::error("embedded simulator stopped: {}", rig->error());
+      rig_failure_logged = true;
+    }
     server.poll_once(10);
     while (auto e = loop.pop_event()) log_event(*e, loop);
     const auto now = std::chrono::steady_clock::now();
@@ -382,9 +406,21 @@ int run_daemon(std::span<const char* const> argv) {
     }
   }
   rt.join();
+  if (rig) rig->stop();  // after the loop: nobody waits on the simulator any more
   while (auto e = loop.pop_event()) log_event(*e, loop);
   const Snapshot last = loop.snapshot();
   int rc = 0;
+  if (args.metrics_json) {
+    std::ofstream mf(*args.metrics_json);
+    mf << run_metrics(last, cfg.loop.period_ns).dump(2) << "\n";
+    mf.close();
+    if (!mf) {
+      spdlog::error("cannot write --metrics-json {}", *args.metrics_json);
+      rc = 1;
+    } else {
+      spdlog::info("run metrics written to {}", *args.metrics_json);
+    }
+  }
   if (auto e = persist.save(loop)) {
     spdlog::error("saving Θ at shutdown: {}", *e);
     rc = 1;

@@ -6,8 +6,8 @@
 namespace rigdrive::daemon {
 
 std::string usage_text() {
-  return "usage: rigdrived [--config FILE] [--bus IFACE] [--socket PATH] [--state-dir DIR]\n"
-         "                 [--period-us N] [--armed] [--foreground]\n"
+  return "usage: rigdrived [--config FILE] [--bus IFACE|sim] [--socket PATH] [--state-dir DIR]\n"
+         "                 [--period-us N] [--armed] [--foreground] [--metrics-json FILE]\n"
          "       rigdrived --check-config FILE [overrides...]   validate, print effective config\n"
          "       rigdrived --help | --version\n"
          "Default config file: " +
@@ -52,6 +52,10 @@ std::variant<CliArgs, CliError> parse_cli(std::span<const char* const> argv) {
       auto v = value(arg);
       if (!v || v->empty()) return missing(arg);
       a.state_dir = *v;
+    } else if (arg == "--metrics-json") {
+      auto v = value(arg);
+      if (!v || v->empty()) return missing(arg);
+      a.metrics_json = *v;
     } else if (arg == "--period-us") {
       auto v = value(arg);
       if (!v || v->empty()) return missing(arg);

@@ -70,6 +70,9 @@ class Section {
     out = std::move(s);
   }
 
+  // Any value (caller checks it); nullptr when absent.
+  const json* find_value(const char* key) { return find(key); }
+
   // Nested object; nullptr when absent.
   const json* object(const char* key) {
     const json* v = find(key);
@@ -138,6 +141,46 @@ json setting_json(const std::string& text) {
 
 constexpr int64_t kMaxInt = std::numeric_limits<int32_t>::max();
 
+// NAME -> number pairs of an object (names are checked later by whoever knows them).
+std::vector<std::pair<std::string, double>> number_map(const json& obj, const std::string& path) {
+  std::vector<std::pair<std::string, double>> out;
+  for (const auto& [k, v] : obj.items()) {
+    if (!v.is_number()) throw ConfigError(path + "." + k, "must be a number, got " + type_name(v));
+    const double x = v.get<double>();
+    if (!std::isfinite(x)) throw ConfigError(path + "." + k, "must be finite");
+    out.emplace_back(k, x);
+  }
+  return out;
+}
+
+void parse_sim(const json& j, SimConfig& sim) {
+  Section s(j, "bus.sim");
+  std::string mode = sim.lockstep ? "lockstep" : "realtime";
+  s.string("mode", mode);
+  if (mode != "lockstep" && mode != "realtime")
+    throw ConfigError("bus.sim.mode", "must be \"lockstep\" or \"realtime\", got '" + mode + "'");
+  sim.lockstep = mode == "lockstep";
+  if (const json* x = s.find_value("x0")) {
+    if (!x->is_array() || x->size() != 8)
+      throw ConfigError("bus.sim.x0",
+                        "must be an array of 8 numbers (rho, theta, phi, alpha and their rates)");
+    for (std::size_t i = 0; i < 8; ++i) {
+      const json& e = (*x)[i];
+      if (!e.is_number() || !std::isfinite(e.get<double>()))
+        throw ConfigError("bus.sim.x0",
+                          "element " + std::to_string(i) + " must be a finite number");
+      sim.x0[i] = e.get<double>();
+    }
+    if (!(sim.x0[0] > 0.0)) throw ConfigError("bus.sim.x0", "rho (element 0) must be > 0");
+  }
+  s.boolean("hold_until_enabled", sim.hold_until_enabled);
+  s.integer("seed", sim.seed, 0, std::numeric_limits<int64_t>::max());
+  s.integer("realtime_step_us", sim.realtime_step_us, 100, 100'000);
+  if (const json* p = s.object("params")) sim.params = number_map(*p, "bus.sim.params");
+  if (const json* p = s.object("sensors")) sim.sensors = number_map(*p, "bus.sim.sensors");
+  s.finish();
+}
+
 }  // namespace
 
 void check_config(const Config& cfg, const ControllerValidator& validate_controller) {
@@ -161,6 +204,8 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
     throw ConfigError("limits.torque_max_nm",
                       "exceeds the largest torque the drive RPDO can carry (" +
                           std::to_string(bus_max_nm) + " N m)");
+  if (cfg.metrics.window_s > 0.0 && cfg.metrics.settle_s >= cfg.metrics.window_s)
+    throw ConfigError("metrics.settle_s", "must be shorter than metrics.window_s");
   if (validate_controller) {
     if (auto err = validate_controller(cfg)) throw ConfigError("controller", *err);
   }
@@ -176,6 +221,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("encoder_node", c.bus.encoder_node, 1, 127);
     s.integer("displacement_node", c.bus.displacement_node, 1, 127);
     s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
+    if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim);
     s.finish();
   }
   if (const json* j = top.object("loop")) {
@@ -234,6 +280,12 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.number("position_noise_m", c.estimator.position_noise_m, 1e-12, 1.0);
     s.finish();
   }
+  if (const json* j = top.object("metrics")) {
+    Section s(*j, "metrics");
+    s.number("settle_s", c.metrics.settle_s, 0.0, 1e6);
+    s.number("window_s", c.metrics.window_s, 0.0, 1e7);
+    s.finish();
+  }
   if (const json* j = top.object("persistence")) {
     Section s(*j, "persistence");
     s.string("state_dir", c.persistence.state_dir);
@@ -278,6 +330,22 @@ Config load_config_file(const std::string& path, const ControllerValidator& vali
   return parse_config(doc, validate_controller);
 }
 
+namespace {
+json sim_json(const SimConfig& sim) {
+  json params = json::object();
+  for (const auto& [k, v] : sim.params) params[k] = v;
+  json sensors = json::object();
+  for (const auto& [k, v] : sim.sensors) sensors[k] = v;
+  return {{"mode", sim.lockstep ? "lockstep" : "realtime"},
+          {"x0", sim.x0},
+          {"hold_until_enabled", sim.hold_until_enabled},
+          {"seed", sim.seed},
+          {"realtime_step_us", sim.realtime_step_us},
+          {"params", params},
+          {"sensors", sensors}};
+}
+}  // namespace
+
 json to_json(const Config& c) {
   json settings = json::object();
   for (const auto& [k, v] : c.controller.settings) settings[k] = setting_json(v);
@@ -287,7 +355,8 @@ json to_json(const Config& c) {
         {"drive_node", c.bus.drive_node},
         {"encoder_node", c.bus.encoder_node},
         {"displacement_node", c.bus.displacement_node},
-        {"master_heartbeat_ms", c.bus.master_heartbeat_ms}}},
+        {"master_heartbeat_ms", c.bus.master_heartbeat_ms},
+        {"sim", sim_json(c.bus.sim)}}},
       {"loop",
        {{"period_us", c.loop.period_ns / 1000},
         {"collect_fraction", c.loop.collect_fraction},
@@ -320,6 +389,7 @@ json to_json(const Config& c) {
        {{"socket", c.status.socket_path},
         {"control_group", c.status.control_group},
         {"publish_hz", c.status.publish_hz}}},
+      {"metrics", {{"settle_s", c.metrics.settle_s}, {"window_s", c.metrics.window_s}}},
       {"log_level", c.log_level},
   };
 }

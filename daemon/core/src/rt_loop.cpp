@@ -78,6 +78,11 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
           1, static_cast<uint64_t>(
                  1e9 / (cfg.status.publish_hz * static_cast<double>(cfg.loop.period_ns))))),
       rt_cfg_(cfg.rt),
+      period_s_(static_cast<double>(cfg.loop.period_ns) * 1e-9),
+      settle_cycles_(static_cast<uint64_t>(std::ceil(
+          cfg.metrics.settle_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
+      window_cycles_(static_cast<uint64_t>(
+          std::llround(cfg.metrics.window_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9)))),
       bus_(bus),
       ctl_(controller),
       clock_(clock),
@@ -233,6 +238,67 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
   }
   run_t0_ns_ = t_ns;
   angle_offset_ = est_.state()[1];
+  // Fresh run metrics.
+  snap_.running_cycles = 0;
+  snap_.metrics_complete = false;
+  snap_.n_speed = snap_.n_u = snap_.n_du = snap_.n_rho = snap_.fault_periods = 0;
+  snap_.sum_e_theta_dot_sq = snap_.sum_e_alpha_dot_sq = snap_.sum_u_sq = snap_.sum_du_dt_sq = 0.0;
+  snap_.sum_rho_sq = snap_.sum_rho_dev_sq = snap_.max_rho_m = snap_.max_abs_u_nm = 0.0;
+  snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
+  snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
+  prev_u_nm_ = 0.0;
+}
+
+control::ControlOutput RtLoop::step_controller(const std::array<double, 8>& x, int64_t deadline_ns,
+                                               FaultMask& faults) noexcept {
+  control::ControlInput in;
+  in.t_s = static_cast<double>(deadline_ns - run_t0_ns_) * 1e-9;
+  for (int i = 0; i < 8; ++i) in.x(i) = x[static_cast<std::size_t>(i)];
+  in.x(1) -= angle_offset_;  // θ and α relative to where the run started
+  in.x(3) -= angle_offset_;
+  const control::ControlOutput out = ctl_.step(in);
+  if (out.fault != control::Fault::none || !std::isfinite(out.torque_nm)) faults |= kFaultNonFinite;
+  if (!ctl_.theta_in_bound()) faults |= kFaultThetaBound;
+  return out;
+}
+
+void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
+                                const std::array<double, 8>& x) noexcept {
+  // k: index of this control step in the run (0 = the step at controller time 0).
+  const uint64_t k = snap_.running_cycles++;
+  const bool in_window = window_cycles_ == 0 || k < window_cycles_;
+  auto sample_rho = [&] {
+    const double rho = x[0], dev = rho - 0.019;
+    ++snap_.n_rho;
+    snap_.sum_rho_sq += rho * rho;
+    snap_.sum_rho_dev_sq += dev * dev;
+    snap_.max_rho_m = std::max(snap_.max_rho_m, rho);
+  };
+  if (in_window) {
+    sample_rho();
+    ++snap_.n_u;
+    snap_.sum_u_sq += u * u;
+    snap_.max_abs_u_nm = std::max(snap_.max_abs_u_nm, std::abs(u));
+    if (k > 0) {
+      const double du = (u - prev_u_nm_) / period_s_;
+      snap_.sum_du_dt_sq += du * du;
+      ++snap_.n_du;
+    }
+    prev_u_nm_ = u;
+    if (k >= settle_cycles_) {
+      const double et = out.e(5), ea = out.e(7);
+      ++snap_.n_speed;
+      snap_.sum_e_theta_dot_sq += et * et;
+      snap_.sum_e_alpha_dot_sq += ea * ea;
+    }
+    if (out.fault != control::Fault::none) ++snap_.fault_periods;
+    snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
+    snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
+  } else if (!snap_.metrics_complete) {
+    // The state after the window's last period (the offline run samples it too), then freeze.
+    sample_rho();
+    snap_.metrics_complete = true;
+  }
 }
 
 void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
@@ -391,20 +457,13 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
 
   // 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
   //    Θ out of bound) stop the drive in this same cycle.
-  FaultMask faults = detect_faults(deadline_ns, got);
+  FaultMask faults = detect_faults(deadline_ns, got) | carried_faults_;
+  carried_faults_ = 0;
   control::ControlOutput out{};
   bool stepped = false;
   if (safety_.state() == State::running && est_.valid()) {
-    control::ControlInput in;
-    in.t_s = static_cast<double>(deadline_ns - run_t0_ns_) * 1e-9;
-    for (int i = 0; i < 8; ++i) in.x(i) = x[static_cast<std::size_t>(i)];
-    in.x(1) -= angle_offset_;  // θ and α relative to where the run started
-    in.x(3) -= angle_offset_;
-    out = ctl_.step(in);
+    out = step_controller(x, deadline_ns, faults);
     stepped = true;
-    if (out.fault != control::Fault::none || !std::isfinite(out.torque_nm))
-      faults |= kFaultNonFinite;
-    if (!ctl_.theta_in_bound()) faults |= kFaultThetaBound;
   }
 
   // 6. Safety state machine.
@@ -424,6 +483,19 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   const State before = safety_.state();
   const SafetyOutputs so = safety_.step(si);
   if (so.entered) on_enter(before, so.state, deadline_ns);
+  // The cycle that enters RUNNING takes the first control step (controller time 0) on this
+  // cycle's sample: control starts from the state the sensors saw at this SYNC. Its faults are
+  // checked here (torque 0 this cycle) and reach the state machine in the next cycle.
+  bool first_step_failed = false;
+  if (so.entered && so.state == State::running && so.apply_control && est_.valid()) {
+    FaultMask f = 0;
+    out = step_controller(x, deadline_ns, f);
+    stepped = true;
+    if (f != 0) {
+      carried_faults_ = f;
+      first_step_failed = true;
+    }
+  }
   AckResult ack = AckResult::accepted;
   if (so.reset_reply == CommandReply::rejected_cause_active) ack = AckResult::rejected_cause_active;
   if (so.reset_reply == CommandReply::rejected_not_in_fault) ack = AckResult::rejected_not_in_fault;
@@ -442,17 +514,12 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
 
   // 7. Torque.
   double torque = 0.0;
-  if (so.apply_control && stepped) {
+  if (so.apply_control && stepped && !first_step_failed) {
     torque = out.torque_nm;
     torque_raw_nm_ = out.torque_raw_nm;
     saturated_ = out.saturated;
     snap_.x_r = to_array(out.x_r);
     snap_.e = to_array(out.e);
-    const double ep = out.e(0), et = out.e(5), ea = out.e(7);
-    ++snap_.running_cycles;
-    snap_.sum_e_rho_sq += ep * ep;
-    snap_.sum_e_theta_dot_sq += et * et;
-    snap_.sum_e_alpha_dot_sq += ea * ea;
   } else if (so.ramp_torque) {
     const double step = stop_ramp_nm_per_cycle_;
     torque = torque_nm_ > 0.0 ? std::max(0.0, torque_nm_ - step) : std::min(0.0, torque_nm_ + step);
@@ -466,10 +533,7 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   if (!std::isfinite(torque)) torque = 0.0;
   torque = std::clamp(torque, -torque_max_nm_, torque_max_nm_);
   torque_nm_ = torque;
-  if (so.apply_control) {
-    snap_.sum_u_sq += torque * torque;
-    snap_.max_abs_u_nm = std::max(snap_.max_abs_u_nm, std::abs(torque));
-  }
+  if (so.apply_control && stepped) accumulate_metrics(out, torque, x);
 
   // 8. Drive RPDO.
   if (so.send_rpdo) {

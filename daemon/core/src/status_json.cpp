@@ -28,15 +28,26 @@ nlohmann::json fault_list(FaultMask m) {
 }  // namespace
 
 nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
-  const double n = static_cast<double>(s.running_cycles);
-  auto rms = [&](double sum) { return n > 0 ? std::sqrt(sum / n) : 0.0; };
-  return {{"running_s", n * static_cast<double>(period_ns) * 1e-9},
-          {"running_cycles", s.running_cycles},
-          {"rms_e_rho_m", rms(s.sum_e_rho_sq)},
-          {"rms_speed_err_theta_rad_s", rms(s.sum_e_theta_dot_sq)},
-          {"rms_speed_err_alpha_rad_s", rms(s.sum_e_alpha_dot_sq)},
-          {"rms_u_nm", rms(s.sum_u_sq)},
-          {"max_abs_u_nm", s.max_abs_u_nm}};
+  auto rms = [](double sum, uint64_t n) {
+    return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+  };
+  // Names and definitions of `rigdrive-sim offline --metrics-json` (control/sim/closed_loop.cpp,
+  // plant RunMetrics), measured by the daemon on its estimate; see docs/daemon.md.
+  return {
+      {"running_s", static_cast<double>(s.running_cycles) * static_cast<double>(period_ns) * 1e-9},
+      {"running_cycles", s.running_cycles},
+      {"complete", s.metrics_complete},
+      {"rms_speed_err_theta", rms(s.sum_e_theta_dot_sq, s.n_speed)},
+      {"rms_speed_err_alpha", rms(s.sum_e_alpha_dot_sq, s.n_speed)},
+      {"max_abs_u", s.max_abs_u_nm},
+      {"rms_u", rms(s.sum_u_sq, s.n_u)},
+      {"rms_du_dt", rms(s.sum_du_dt_sq, s.n_du)},
+      {"theta_f_norm", s.metrics_theta_f_norm},
+      {"theta_g_norm", s.metrics_theta_g_norm},
+      {"fault_periods", s.fault_periods},
+      {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
+      {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
+      {"max_rho_m", s.max_rho_m}};
 }
 
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx) {

@@ -26,6 +26,7 @@ struct CliArgs {
   std::optional<std::string> state_dir;
   std::optional<int64_t> period_us;
   bool armed = false;
+  std::optional<std::string> metrics_json;  // --metrics-json FILE: run metrics written at exit
 };
 
 struct CliError {

@@ -2,6 +2,7 @@
 // Every problem is reported as one ConfigError naming the key (dotted path) and what is wrong.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -13,13 +14,29 @@
 
 namespace rigdrive::daemon {
 
+// bus.sim: the embedded simulator bus (bus.interface = "sim"; rigdrived links the plant for it,
+// this library only carries the settings). Plant parameter and sensor names are checked by
+// rigdrived against the plant library (SimValidator).
+struct SimConfig {
+  bool lockstep = true;  // "mode": "lockstep" (one period of rig time per SYNC) or "realtime"
+  std::array<double, 8> x0{0.019, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  // the paper's state
+  bool hold_until_enabled = true;  // rig held at x0 until the drive is first enabled
+  int64_t seed = 1;                // sensor noise / frame drop seed
+  int realtime_step_us = 1000;     // realtime: plant integration tick
+  std::vector<std::pair<std::string, double>> params;   // plant parameter NAME -> value
+  std::vector<std::pair<std::string, double>> sensors;  // sensor setting NAME -> value
+};
+
 struct BusConfig {
   std::string interface = "can0";
   int drive_node = 0x10;
   int encoder_node = 0x20;
   int displacement_node = 0x30;
   int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
+  SimConfig sim;
 };
+
+inline constexpr const char* kSimInterface = "sim";
 
 struct LoopConfig {
   int64_t period_ns = 1'000'000;
@@ -75,6 +92,12 @@ struct StatusConfig {
   double publish_hz = 50.0;  // snapshot rate from the RT thread to the status thread
 };
 
+// Run metrics (the offline closed loop's names), measured from the moment control starts.
+struct MetricsConfig {
+  double settle_s = 2.0;  // speed errors count from this time after control started
+  double window_s = 0.0;  // metrics cover this long a stretch of control, then freeze; 0 = all
+};
+
 struct Config {
   BusConfig bus;
   LoopConfig loop;
@@ -85,6 +108,7 @@ struct Config {
   EstimatorConfig estimator;
   PersistenceConfig persistence;
   StatusConfig status;
+  MetricsConfig metrics;
   std::string log_level = "info";
 };
 

@@ -76,13 +76,26 @@ struct Snapshot {
   uint64_t receive_errors = 0;
   uint64_t events_dropped = 0;
   uint64_t overrun_window_missed = 0;
-  // Run metrics over the cycles spent in RUNNING.
-  uint64_t running_cycles = 0;
-  double sum_e_rho_sq = 0.0;
+  // Run metrics of the current control run, from its first control step (the cycle that
+  // enters RUNNING, controller time 0) over metrics.window_s (0 = the whole run); the offline
+  // closed loop's definitions (control/sim/closed_loop.cpp, plant RunMetrics) on the estimate.
+  uint64_t running_cycles = 0;    // control steps in this run
+  bool metrics_complete = false;  // the window is over (metrics frozen)
+  uint64_t n_speed = 0;           // steps at or after metrics.settle_s
   double sum_e_theta_dot_sq = 0.0;
   double sum_e_alpha_dot_sq = 0.0;
+  uint64_t n_u = 0;
   double sum_u_sq = 0.0;
   double max_abs_u_nm = 0.0;
+  uint64_t n_du = 0;
+  double sum_du_dt_sq = 0.0;
+  uint64_t n_rho = 0;  // rho samples: one per step plus the one at the end of the window
+  double sum_rho_sq = 0.0;
+  double sum_rho_dev_sq = 0.0;  // (rho - 19 mm)^2, as RunMetrics
+  double max_rho_m = 0.0;
+  uint64_t fault_periods = 0;
+  double metrics_theta_f_norm = 0.0;  // at the end of the window (or now)
+  double metrics_theta_g_norm = 0.0;
 };
 
 enum class CommandKind : uint8_t { arm, disarm, reset, stop };
@@ -166,6 +179,10 @@ class RtLoop {
   void push_event(const LoopEvent& e) noexcept;
   void on_enter(State from, State to, int64_t t_ns) noexcept;
   void prepare_controller(int64_t t_ns) noexcept;
+  control::ControlOutput step_controller(const std::array<double, 8>& x, int64_t deadline_ns,
+                                         FaultMask& faults) noexcept;
+  void accumulate_metrics(const control::ControlOutput& out, double torque_nm,
+                          const std::array<double, 8>& x) noexcept;
   void serve_theta_request() noexcept;
   void publish(int64_t t_ns) noexcept;
 
@@ -182,6 +199,9 @@ class RtLoop {
   double rho_max_m_;
   uint64_t publish_every_;
   RtConfig rt_cfg_;
+  double period_s_;
+  uint64_t settle_cycles_;
+  uint64_t window_cycles_;  // 0 = unbounded
 
   hal::CanBus& bus_;
   control::Controller& ctl_;
@@ -215,6 +235,8 @@ class RtLoop {
   uint8_t controller_fault_ = 0;
   bool cmd_arm_ = false, cmd_disarm_ = false, cmd_reset_ = false, cmd_stop_ = false;
   uint64_t pending_reset_seq_ = 0;
+  FaultMask carried_faults_ = 0;  // faults of a control step taken after this cycle's checks
+  double prev_u_nm_ = 0.0;
 
   // overruns: per-cycle missed periods over the last N cycles
   std::vector<uint16_t> overrun_window_;

@@ -1,0 +1,31 @@
+#include "embedded_bus.hpp"
+
+#include <algorithm>
+
+namespace rigdrive::daemon {
+
+std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfig& b) {
+  const SimConfig& s = cfg.bus.sim;
+  b.lockstep = s.lockstep;
+  b.period_ns = cfg.loop.period_ns;
+  b.realtime_step_ns = int64_t{s.realtime_step_us} * 1000;
+  b.hold_until_enabled = s.hold_until_enabled;
+  for (int i = 0; i < 8; ++i) b.x0[i] = s.x0[static_cast<std::size_t>(i)];
+  for (const auto& [name, value] : s.params) {
+    if (auto e = plant::set_param(b.params, name, value))
+      return "bus.sim.params." + name + ": " + *e;
+  }
+  for (const auto& [name, value] : s.sensors) {
+    if (auto e = plant::set_sensor(b.nodes.sensors, name, value)) return "bus.sim.sensors." + *e;
+  }
+  b.nodes.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+  b.nodes.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+  b.nodes.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  b.nodes.seed = static_cast<uint64_t>(s.seed);
+  // The emulated drive's RPDO watchdog must allow for the loop period.
+  b.nodes.rpdo_timeout_ns = std::max<int64_t>(50'000'000, 3 * cfg.loop.period_ns);
+  if (auto e = plant::validate(b)) return "bus.sim: " + *e;
+  return std::nullopt;
+}
+
+}  // namespace rigdrive::daemon
