@@ -16,7 +16,8 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
       return "bus.sim.params." + name + ": " + *e;
   }
   for (const auto& [name, value] : s.sensors) {
-    if (auto e = plant::set_sensor(b.nodes.sensors, name, value)) return "bus.sim.sensors." + *e;
+    if (auto e = plant::set_sensor(b.nodes.sensors, name, value))
+      return "bus.sim.sensors." + name + ": " + *e;
   }
   b.nodes.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
   b.nodes.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);

@@ -420,7 +420,11 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   }
 
   // 2. SYNC, then our heartbeat when due.
-  send(hal::encode(hal::SyncMessage{}), deadline_ns);
+  // The counter (1..240) is the period index on the deadline grid: it jumps when periods were
+  // skipped, so a lock-step simulator knows how much rig time passed.
+  const int64_t grid_index = (deadline_ns - snap_.start_ns) / period_ns_;
+  send(hal::encode(hal::SyncMessage{static_cast<uint8_t>(grid_index % hal::kSyncCounterMax + 1)}),
+       deadline_ns);
   if (master_hb_ns_ > 0 && deadline_ns - last_master_hb_ns_ >= master_hb_ns_) {
     send(hal::encode(hal::HeartbeatMessage{ids_.master, hal::NmtState::operational}), deadline_ns);
     last_master_hb_ns_ = deadline_ns;

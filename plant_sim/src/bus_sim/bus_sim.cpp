@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <ostream>
+#include <sstream>
 
 #include "rigdrive/hal/inproc_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
@@ -31,10 +32,12 @@ std::optional<std::string> validate(const BusSimConfig& c) {
 std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view name, double value) {
   auto range = [&](double lo, double hi, bool integer) -> std::optional<std::string> {
     if (!std::isfinite(value) || value < lo || value > hi ||
-        (integer && value != std::floor(value)))
-      return std::string(name) + ": " + std::to_string(value) + " is not " +
-             (integer ? "an integer " : "") + "in " + std::to_string(lo) + ".." +
-             std::to_string(hi);
+        (integer && value != std::floor(value))) {
+      std::ostringstream m;
+      m << value << " is not " << (integer ? "an integer " : "a number ") << "in " << lo << ".."
+        << hi;
+      return m.str();
+    }
     return std::nullopt;
   };
   std::optional<std::string> e;
@@ -51,9 +54,10 @@ std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view n
   } else if (name == "delay_periods") {
     if (!(e = range(0, nodes::kMaxDelayPeriods, true))) s.delay_periods = static_cast<int>(value);
   } else {
-    return "unknown sensor setting '" + std::string(name) +
-           "' (known: encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, "
-           "rate_noise_rad_s, displacement_noise_m, delay_periods)";
+    return std::string(
+        "unknown sensor setting (known: encoder_counts_per_rev, displacement_resolution_m, "
+        "angle_noise_rad, "
+        "rate_noise_rad_s, displacement_noise_m, delay_periods)");
   }
   return e;
 }
@@ -136,9 +140,20 @@ bool BusSimulator::on_sync(int64_t now) {
     holding_ = false;
   }
   if (cfg_.lockstep) {
+    // One period per SYNC; a SYNC counter that jumps (the master skipped periods it was too late
+    // for) advances as many periods, with the torque held, as a real rig would have moved.
+    const uint8_t counter = nodes_.last_sync_counter();
+    int64_t periods = 1;
+    if (counter != 0 && last_counter_ != 0) {
+      periods = (counter - last_counter_ + hal::kSyncCounterMax) % hal::kSyncCounterMax;
+      if (periods == 0) periods = 1;
+    }
+    last_counter_ = counter;
     if (synced_) {
       flush_row();
-      if (!was_holding && !advance(static_cast<double>(cfg_.period_ns) * 1e-9)) return false;
+      skipped_periods_ += static_cast<uint64_t>(periods - 1);
+      if (!was_holding && !advance(static_cast<double>(periods * cfg_.period_ns) * 1e-9))
+        return false;
     }
     synced_ = true;
   } else {
@@ -175,7 +190,8 @@ void BusSimulator::print_summary(std::ostream& out) const {
   out << "t_s " << plant_.time_s() << "\nsyncs " << s.syncs << "\ntpdos_sent " << s.tpdos_sent
       << "\nrpdos " << s.rpdos << "\nnmt_commands " << s.nmt_commands << "\nrejected_frames "
       << s.rejected_frames << "\nframes_dropped_by_fault " << s.frames_dropped_by_fault
-      << "\nsend_failures " << s.send_failures << "\nlate_steps " << late_steps_ << "\ndrive_state "
+      << "\nsend_failures " << s.send_failures << "\nlate_steps " << late_steps_
+      << "\nskipped_periods " << skipped_periods_ << "\ndrive_state "
       << hal::cia402::to_string(nodes_.drive().state()) << '\n';
 }
 

@@ -136,8 +136,9 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
     if (any) ++stats_.nmt_commands;
     return Event::nmt;
   }
-  if (std::holds_alternative<hal::SyncMessage>(msg)) {
+  if (const auto* sy = std::get_if<hal::SyncMessage>(&msg)) {
     ++stats_.syncs;
+    last_sync_counter_ = sy->counter;
     return Event::sync;
   }
   if (const auto* r = std::get_if<hal::DriveRpdo>(&msg)) {

@@ -58,6 +58,7 @@ struct NmtMessage {  // COB 0x000, DLC 2: [command, target node (0 = all)]
 struct SyncMessage {    // COB 0x080, DLC 0 (no counter) or 1 (counter 1..240)
   uint8_t counter = 0;  // 0 = no counter byte
 };
+inline constexpr int kSyncCounterMax = 240;  // CiA 301 synchronous counter overflow value
 struct HeartbeatMessage {  // COB 0x700+id, DLC 1: NMT state (0 = boot-up)
   uint8_t node = 0;
   NmtState state = NmtState::boot_up;

@@ -3,7 +3,10 @@
 // `rigdrive-sim run` (SocketCAN, its own process) and rigdrived's embedded bus (`--bus sim`:
 // an in-process bus, the simulator on its own thread, EmbeddedRig below).
 //
-// Lock-step: the plant advances by exactly one period per SYNC (deterministic). Real time: the
+// Lock-step: the plant advances by exactly one period per SYNC (deterministic); when the SYNC
+// carries a counter (rigdrived's does) and it jumps because the master skipped periods it was
+// too late for, by that many periods (the torque held), so rig time stays the master's time.
+// Real time: the
 // plant follows CLOCK_MONOTONIC from the first SYNC. At each SYNC the nodes answer with sensor
 // TPDOs sampled from the true state; the torque the drive holds is applied over the following
 // interval (zero-order hold).
@@ -57,7 +60,7 @@ struct BusSimConfig {
 std::optional<std::string> validate(const BusSimConfig& c);
 // Sets one sensor setting by name (the keys of rigdrive-sim's "sensors" config section:
 // encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, rate_noise_rad_s,
-// displacement_noise_m, delay_periods). Error names the setting and the allowed range.
+// displacement_noise_m, delay_periods). Error says why (unknown name, allowed range).
 std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view name, double value);
 
 class BusSimulator {
@@ -83,6 +86,7 @@ class BusSimulator {
   [[nodiscard]] const nodes::RigNodes& nodes() const noexcept { return nodes_; }
   [[nodiscard]] bool holding() const noexcept { return holding_; }
   [[nodiscard]] uint64_t late_steps() const noexcept { return late_steps_; }
+  [[nodiscard]] uint64_t skipped_periods() const noexcept { return skipped_periods_; }
 
  private:
   bool advance_to(double t_s);
@@ -105,6 +109,8 @@ class BusSimulator {
   bool has_pending_ = false;
   Sample pending_;
   uint64_t late_steps_ = 0;
+  uint8_t last_counter_ = 0;
+  uint64_t skipped_periods_ = 0;  // lock-step: periods the master's SYNC counter skipped
   Status status_;
 };
 

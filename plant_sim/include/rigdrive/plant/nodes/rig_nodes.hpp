@@ -109,6 +109,8 @@ class RigNodes {
   // The raw values the sensors last sent (what a frozen sensor keeps sending).
   const hal::EncoderTpdo& last_encoder() const noexcept { return last_enc_; }
   const hal::DisplacementTpdo& last_displacement() const noexcept { return last_disp_; }
+  // Counter of the last SYNC (1..240), 0 when the SYNC carried none.
+  uint8_t last_sync_counter() const noexcept { return last_sync_counter_; }
   // Injects a drive fault (EMCY generic, fault reaction, zero torque).
   void fault_drive(uint16_t emcy_code = hal::cia402::kEmcyGeneric) noexcept;
 
@@ -129,6 +131,7 @@ class RigNodes {
   NodeStats stats_{};
   std::array<int64_t, kNodeCount> next_heartbeat_ns_{};
   int64_t last_rpdo_ns_ = 0;
+  uint8_t last_sync_counter_ = 0;
   int64_t last_master_heartbeat_ns_ = -1;
   bool master_heartbeat_lost_ = false;
   std::array<PlantSample, kMaxDelayPeriods + 1> history_{};
