@@ -21,8 +21,13 @@ void __libc_free(void*);
 namespace rigdrive::test {
 inline std::atomic<bool> g_counting{false};
 inline std::atomic<long> g_allocations{0};
+// Per-thread mode: only threads that set t_counted count (the RT thread, not a simulator thread
+// beside it).
+inline std::atomic<bool> g_marked_threads_only{false};
+inline thread_local bool t_counted = false;
 inline void note_allocation() noexcept {
-  if (g_counting.load(std::memory_order_relaxed))
+  if (g_counting.load(std::memory_order_relaxed) &&
+      (!g_marked_threads_only.load(std::memory_order_relaxed) || t_counted))
     g_allocations.fetch_add(1, std::memory_order_relaxed);
 }
 struct CountAllocations {

@@ -4,3 +4,18 @@ rigdrive_add_gtest(NAME e2e_daemon_vcan_test SOURCES test_e2e_vcan.cpp LIBS rigd
 target_compile_definitions(e2e_daemon_vcan_test PRIVATE
   RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>" RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
 add_dependencies(e2e_daemon_vcan_test rigdrived rigdrive-sim)
+
+# rigdrived over the embedded simulator bus (--bus sim): native, no vcan needed.
+foreach(t rigdrived_sim bus_vs_offline)
+  rigdrive_add_gtest(NAME e2e_${t}_test SOURCES test_${t}.cpp LIBS rigdrive_status TIMEOUT 180)
+  add_dependencies(e2e_${t}_test rigdrived rigdrive-sim)
+endforeach()
+# The same comparison against rigdrive-sim run over real vcan (the test VM here).
+rigdrive_add_gtest(NAME e2e_bus_vs_offline_vcan_test SOURCES test_bus_vs_offline_vcan.cpp
+  LIBS rigdrive_status LABELS vcan TIMEOUT 600)
+add_dependencies(e2e_bus_vs_offline_vcan_test rigdrived rigdrive-sim)
+foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan_test)
+  target_compile_definitions(${t} PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
+    RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>"
+    RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
+endforeach()

@@ -10,6 +10,9 @@ rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_
 rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketcan_open.cpp
   LIBS rigdrive_hal TIMEOUT 60)
 
+rigdrive_add_gtest(NAME test_hal_inproc_bus SOURCES test_inproc_bus.cpp LIBS rigdrive_hal
+  TIMEOUT 60)
+
 rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp LIBS rigdrive_hal
   LABELS vcan TIMEOUT 120)
 # The vcan guest always sees the build tree; give it a copy of the DBC there (kept in sync by

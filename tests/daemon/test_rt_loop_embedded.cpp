@@ -1,0 +1,98 @@
+// The real RT loop over the embedded simulator bus (rigdrived --bus sim): the simulator's nodes on
+// their own thread, lock-step, 1 ms. Proves the loop still allocates nothing on its thread (the
+// simulator thread beside it is not RT and is not counted), reaches RUNNING, tracks with pid, and
+// stops cleanly.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include "alloc_counter.hpp"
+#include "embedded_bus.hpp"
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/plant/bus_sim.hpp"
+
+namespace rd = rigdrive::daemon;
+namespace rc = rigdrive::control;
+namespace rp = rigdrive::plant;
+
+TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread) {
+  rd::Config cfg;
+  cfg.bus.interface = "sim";
+  cfg.loop.period_ns = 1'000'000;
+  cfg.loop.start_armed = true;
+  cfg.rt.fifo_priority = 0;
+  cfg.rt.lock_memory = false;
+  cfg.faults.overrun_limit = 1'000'000;  // a loaded CI machine must not turn this into FAULT
+  cfg.status.publish_hz = 1000;
+  cfg.metrics.settle_s = 1.0;
+  cfg.metrics.window_s = 2.0;
+  rc::ControllerSettings s;
+  s.period_s = 1e-3;
+  std::string err;
+  auto ctl = rc::make_controller("pid", s, &err);
+  ASSERT_NE(ctl, nullptr) << err;
+  rp::BusSimConfig sc;
+  ASSERT_FALSE(rd::sim_config_from(cfg, sc).has_value());
+  ASSERT_TRUE(sc.lockstep);
+
+  rp::EmbeddedRig rig(sc);
+  rig.start();
+  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+
+  rigdrive::test::g_marked_threads_only = true;
+  long allocations = -1;
+  rd::Snapshot end{};
+  {
+    rigdrive::test::CountAllocations count;
+    std::thread rt([&] {
+      rigdrive::test::t_counted = true;
+      loop.run();
+      rigdrive::test::t_counted = false;
+    });
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (loop.snapshot().running_cycles < 2200 && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    (void)loop.post(rd::CommandKind::stop, 1);
+    rt.join();
+    allocations = count.stop();
+    end = loop.snapshot();
+  }
+  rigdrive::test::g_marked_threads_only = false;
+  rig.stop();
+
+  EXPECT_EQ(allocations, 0) << "the RT thread must not touch the heap over the embedded bus";
+  EXPECT_EQ(end.state, rd::State::stopped);
+  EXPECT_FALSE(rig.failed()) << rig.error();
+  ASSERT_TRUE(end.metrics_complete) << end.running_cycles << " control steps";
+  EXPECT_EQ(end.n_u, 2000u);      // exactly the 2 s window at 1 ms
+  EXPECT_EQ(end.n_speed, 1000u);  // from settle_s = 1 s on
+  const double rms_alpha = std::sqrt(end.sum_e_alpha_dot_sq / static_cast<double>(end.n_speed));
+  EXPECT_LT(rms_alpha, 0.1 * 0.5235987755982988) << "pid does not track over the embedded bus";
+  EXPECT_EQ(end.latched, 0u);
+}
+
+TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
+  rigdrive::test::g_marked_threads_only = true;
+  long n = -1;
+  {
+    rigdrive::test::CountAllocations count;
+    std::thread marked([] {
+      rigdrive::test::t_counted = true;
+      void* volatile p = std::malloc(16);
+      std::free(p);
+      rigdrive::test::t_counted = false;
+    });
+    marked.join();
+    std::thread unmarked([] {
+      void* volatile p = std::malloc(16);
+      std::free(p);
+    });
+    unmarked.join();
+    n = count.stop();
+  }
+  rigdrive::test::g_marked_threads_only = false;
+  EXPECT_EQ(n, 1);
+}

@@ -1,0 +1,205 @@
+// Helpers of the bus tests: rigdrived (over the embedded simulator bus or vcan) run from the same
+// initial state and period as `rigdrive-sim offline`, and the comparison of their run metrics.
+//
+// The fair comparison (docs/daemon.md, "Bus vs offline"): the simulator holds the rig at x0 until
+// the drive is enabled (hold_until_enabled), rigdrived takes its first control step on that SYNC's
+// sample at controller time 0, the metrics cover metrics.window_s of control with the same
+// settle time (2 s) as the offline run of --duration window_s.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "process.hpp"
+#include "rigdrive/daemon/status_client.hpp"
+
+namespace rigdrive::test {
+
+using nlohmann::json;
+
+inline std::string env_or(const char* name, const char* dflt) {
+  const char* v = std::getenv(name);
+  return v && *v ? v : dflt;
+}
+
+inline std::string make_temp_dir(const char* tag) {
+  std::string tmpl = env_or("TMPDIR", "/tmp") + "/" + tag + "-XXXXXX";
+  if (::mkdtemp(tmpl.data()) == nullptr) return {};
+  return tmpl;
+}
+
+// The paper's initial state: rest at rho = 19 mm.
+inline const std::vector<double> kPaperX0{0.019, 0, 0, 0, 0, 0, 0, 0};
+constexpr double kWindowS = 5.0;  // control stretch compared (settle 2 s, as offline)
+constexpr double kSettleS = 2.0;
+
+struct ControllerChoice {
+  std::string name;
+  json settings = json::object();
+};
+
+// controller.name and .settings of the shipped config (the recommended controller).
+inline ControllerChoice recommended_controller(const std::string& config_path) {
+  std::ifstream in(config_path);
+  const json j = json::parse(in, nullptr, false, true);
+  ControllerChoice c;
+  if (j.is_discarded() || !j.contains("controller")) return c;
+  c.name = j["controller"].value("name", "");
+  if (j["controller"].contains("settings")) c.settings = j["controller"]["settings"];
+  return c;
+}
+
+// A settings value as apply_setting text (the daemon's config.cpp rule, for --controller-set).
+inline std::string setting_text(const json& v) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_boolean()) return v.get<bool>() ? "true" : "false";
+  if (v.is_array()) {
+    std::string s;
+    for (const auto& e : v) s += (s.empty() ? "" : ",") + e.dump();
+    return s;
+  }
+  return v.dump();
+}
+
+// Cut-off of the estimator's velocity filter for a period (below Nyquist: 10 Hz at 20 ms).
+inline double cutoff_for(int64_t period_us) {
+  return period_us >= 10000 ? 10.0 : 30.0;
+}
+
+inline json daemon_config(const ControllerChoice& c, int64_t period_us, const std::string& iface,
+                          const std::string& dir, const std::vector<double>& x0) {
+  json settings = c.settings;
+  return {
+      {"bus",
+       {{"interface", iface},
+        {"sim", {{"mode", "lockstep"}, {"x0", x0}, {"hold_until_enabled", true}}}}},
+      {"loop", {{"period_us", period_us}, {"collect_fraction", 0.9}, {"start_armed", true}}},
+      {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
+      {"controller", {{"name", c.name}, {"settings", settings}}},
+      // Generous fault limits: a loaded machine or the TCG guest runs late now and then; the
+      // comparison is about control, not timing.
+      {"faults",
+       {{"pdo_missing_cycles", 8},
+        {"heartbeat_timeout_ms", 2000},
+        {"overrun_limit", 1000000},
+        {"enable_timeout_ms", 10000}}},
+      {"estimator", {{"velocity_cutoff_hz", cutoff_for(period_us)}}},
+      {"metrics", {{"settle_s", kSettleS}, {"window_s", kWindowS}}},
+      {"persistence", {{"state_dir", dir + "/state"}, {"save_interval_s", 0}}},
+      {"status", {{"socket", dir + "/rigdrive.sock"}, {"control_group", "root"}}},
+  };
+}
+
+inline json read_json_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return nullptr;
+  const json j = json::parse(in, nullptr, false);
+  return j.is_discarded() ? json() : j;
+}
+
+inline json status_of(const std::string& sock) {
+  try {
+    daemon::StatusClient c(sock);
+    const json r = c.call("status", json::object(), 5000);
+    return r.is_object() && r.contains("result") ? r["result"] : json();
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
+struct DaemonRun {
+  json metrics;      // --metrics-json file
+  json last_status;  // status when the window was complete
+  int exit_code = -1;
+  std::string log;
+};
+
+// Runs rigdrived with `cfg` (start_armed) until its metrics window is complete, then SIGTERM.
+inline DaemonRun run_daemon_window(const std::string& rigdrived, const json& cfg,
+                                   const std::string& dir, int timeout_ms) {
+  DaemonRun r;
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = cfg["status"]["socket"];
+  Child d({rigdrived, "--config", dir + "/rigdrive.json", "--foreground", "--metrics-json",
+           dir + "/metrics.json"},
+          dir + "/rigdrived.log");
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < until && d.running()) {
+    const json s = status_of(sock);
+    if (s.is_object() && s["metrics"].value("complete", false)) {
+      r.last_status = s;
+      break;
+    }
+    if (d.wait_for(0)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(30000);
+  r.exit_code = rc ? *rc : -1;
+  r.metrics = read_json_file(dir + "/metrics.json");
+  r.log = d.log_tail();
+  return r;
+}
+
+inline json run_offline(const std::string& sim, const ControllerChoice& c, int64_t period_us,
+                        const std::vector<double>& x0, const std::string& dir) {
+  const double t = static_cast<double>(period_us) * 1e-6;
+  std::ostringstream ts, ws, xs;
+  ts.precision(17);
+  ts << t;
+  ws << kWindowS;
+  for (std::size_t i = 0; i < x0.size(); ++i) xs << (i ? "," : "") << x0[i];
+  std::vector<std::string> argv{sim,
+                                "offline",
+                                "--controller",
+                                c.name,
+                                "--dt-control",
+                                ts.str(),
+                                "--controller-set",
+                                "period_s=" + ts.str(),
+                                "--duration",
+                                ws.str(),
+                                "--x0",
+                                xs.str(),
+                                "--metrics-json",
+                                dir + "/offline.json"};
+  for (const auto& [k, v] : c.settings.items()) {
+    argv.push_back("--controller-set");
+    argv.push_back(k + "=" + setting_text(v));
+  }
+  Child p(argv, dir + "/offline.log");
+  const auto rc = p.wait_for(120000);
+  if (!rc || *rc != 0) return nullptr;
+  return read_json_file(dir + "/offline.json");
+}
+
+// The agreement: within 10 %, or within an absolute floor where the figures are tiny.
+inline void expect_agree(const json& offline, const json& bus, const std::string& what) {
+  struct Rule {
+    const char* name;
+    double floor;
+  };
+  const Rule rules[] = {{"rms_speed_err_alpha", 0.002}, {"rms_rho_m", 0.0002}, {"rms_u", 0.001}};
+  for (const auto& r : rules) {
+    ASSERT_TRUE(offline.contains(r.name) && bus.contains(r.name)) << what << ": " << r.name;
+    const double a = offline[r.name].get<double>();
+    const double b = bus[r.name].get<double>();
+    ASSERT_TRUE(std::isfinite(a) && std::isfinite(b)) << what << ": " << r.name;
+    const double diff = std::abs(a - b);
+    EXPECT_TRUE(diff <= 0.1 * std::abs(a) || diff <= r.floor)
+        << what << ": " << r.name << " offline " << a << " vs bus " << b << " (differ by " << diff
+        << ", allowed max(10 % = " << 0.1 * std::abs(a) << ", " << r.floor << "))";
+  }
+}
+
+}  // namespace rigdrive::test

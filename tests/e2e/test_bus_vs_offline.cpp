@@ -1,0 +1,54 @@
+// Item 6 of issue 9, the two native ways: one scenario (the paper's initial state at the moment
+// control starts, kWindowS of control, 2 s settle) run offline (`rigdrive-sim offline`) and by
+// rigdrived over the embedded simulator bus, for pid and the recommended adaptive controller
+// (controller.name/settings of config/rigdrive.json), at 20 ms and 1 ms. rms α̇ error, rms ρ and
+// rms u agree within 10 % (or 0.002 rad/s, 0.2 mm, 1 mN·m). The vcan way is
+// test_bus_vs_offline_vcan.cpp.
+#include <gtest/gtest.h>
+
+#include "bus_run.hpp"
+
+using namespace rigdrive::test;
+namespace fs = std::filesystem;
+
+namespace {
+struct Case {
+  bool recommended;  // else pid
+  int64_t period_us;
+};
+
+class BusVsOffline : public ::testing::TestWithParam<Case> {};
+
+std::string case_name(const ::testing::TestParamInfo<Case>& i) {
+  return std::string(i.param.recommended ? "Recommended" : "Pid") + "_" +
+         std::to_string(i.param.period_us) + "us";
+}
+}  // namespace
+
+TEST_P(BusVsOffline, EmbeddedBusGivesWhatOfflineGives) {
+  const Case c = GetParam();
+  const ControllerChoice ctl =
+      c.recommended ? recommended_controller(RIGDRIVE_EXAMPLE_CONFIG) : ControllerChoice{"pid"};
+  ASSERT_FALSE(ctl.name.empty()) << "no controller.name in " << RIGDRIVE_EXAMPLE_CONFIG;
+  const std::string dir = make_temp_dir("rigdrive-bus-vs-offline");
+  ASSERT_FALSE(dir.empty());
+  const json off = run_offline(RIGDRIVE_SIM_BIN, ctl, c.period_us, kPaperX0, dir);
+  ASSERT_TRUE(off.is_object()) << "offline run failed";
+  const DaemonRun run = run_daemon_window(
+      RIGDRIVED_BIN, daemon_config(ctl, c.period_us, "sim", dir, kPaperX0), dir, 60000);
+  ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n" << run.log;
+  EXPECT_EQ(run.exit_code, 0) << run.log;
+  ASSERT_TRUE(run.metrics.is_object()) << run.log;
+  std::cout << "[ figures  ] " << ctl.name << " at " << c.period_us << " us: offline "
+            << off["rms_speed_err_alpha"] << " rad/s, " << off["rms_rho_m"] << " m, "
+            << off["rms_u"] << " N m | embedded " << run.metrics["rms_speed_err_alpha"]
+            << " rad/s, " << run.metrics["rms_rho_m"] << " m, " << run.metrics["rms_u"]
+            << " N m (missed periods " << run.last_status["timing"]["missed_periods"] << ")\n";
+  expect_agree(off, run.metrics, ctl.name + " at " + std::to_string(c.period_us) + " us");
+  if (!HasFailure()) fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(Periods, BusVsOffline,
+                         ::testing::Values(Case{false, 20000}, Case{true, 20000}, Case{false, 1000},
+                                           Case{true, 1000}),
+                         case_name);
