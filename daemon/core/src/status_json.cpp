@@ -37,6 +37,7 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
       {"running_s", static_cast<double>(s.running_cycles) * static_cast<double>(period_ns) * 1e-9},
       {"running_cycles", s.running_cycles},
       {"complete", s.metrics_complete},
+      {"metrics_s", static_cast<double>(s.n_u) * static_cast<double>(period_ns) * 1e-9},
       {"rms_speed_err_theta", rms(s.sum_e_theta_dot_sq, s.n_speed)},
       {"rms_speed_err_alpha", rms(s.sum_e_alpha_dot_sq, s.n_speed)},
       {"max_abs_u", s.max_abs_u_nm},
