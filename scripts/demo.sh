@@ -1,36 +1,73 @@
 #!/usr/bin/env bash
 # The hardware-in-the-loop demo: rigdrive-sim emulates the rig's CAN nodes, rigdrived controls it
 # over real SocketCAN vcan, exactly as on a rig. One command:
-#   scripts/demo.sh [--seconds S] [--controller NAME] [--period-us N]
-# Builds if needed; uses vcan0 natively when the kernel has vcan (or it can be created), else runs
-# itself inside the test VM (scripts/vcan-vm). Starts the simulator (lock-step: one period of rig
-# time per SYNC) and rigdrived, arms, shows live status until S seconds of rig time (default 20)
-# were spent in RUNNING, then prints the run's metrics and stops rigdrived with SIGTERM
-# (torque ramped to 0, drive disabled, Θ saved).
+#   scripts/demo.sh [--seconds S] [--controller NAME] [--period-us N] [--metrics-json FILE]
+#                   [--embedded]
+# Runs the default controller (controller.name and .settings of config/rigdrive.json, or NAME)
+# and then pid on the same bus, each from the paper's initial state (the rig is held there until
+# the drive is enabled): arms, shows live status for S seconds of control (default 20), prints
+# both runs' metrics side by side (the daemon's names, those of rigdrive-sim offline), stops
+# rigdrived with SIGTERM (torque ramped to 0, drive disabled, Θ saved). --metrics-json FILE
+# writes {"NAME": {metric: value, ...}, ...} to FILE (on this machine, also when the demo runs
+# in the test VM). Uses vcan0 natively when the kernel has vcan (or it can be created), else runs
+# itself inside the test VM (scripts/vcan-vm, period 20 ms). --embedded: no CAN at all,
+# rigdrived's embedded simulator bus (--bus sim), natively, period 1 ms.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
 seconds=20
-# afhinf-nominal: the paper's law with Θ_g(0) at the nominal input gain, the smallest change that
-# makes it track (docs/control.md); `--controller afhinf` runs the law exactly as specified.
-controller=afhinf-nominal
+controller=""
 period_us=""
+metrics_json=""
+embedded=0
 iface=${RIGDRIVE_VCAN:-vcan0}
+usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds=${2:?--seconds needs a value}; shift 2 ;;
     --controller) controller=${2:?--controller needs a value}; shift 2 ;;
     --period-us) period_us=${2:?--period-us needs a value}; shift 2 ;;
-    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N)" >&2; exit 2 ;;
+    --metrics-json) metrics_json=${2:?--metrics-json needs a file}; shift 2 ;;
+    --embedded) embedded=1; shift ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded)" >&2; exit 2 ;;
   esac
 done
-case "$seconds" in ''|*[!0-9.]*) echo "demo.sh: --seconds must be a number" >&2; exit 2 ;; esac
+case "$seconds" in ''|*[!0-9.]*|.*|*.*.*) echo "demo.sh: --seconds must be a positive number, got '$seconds'" >&2; exit 2 ;; esac
+awk "BEGIN{exit !($seconds > 2)}" || { echo "demo.sh: --seconds must be more than the 2 s settle time, got $seconds" >&2; exit 2; }
+case "$period_us" in ''|[1-9]|[1-9]*[0-9]) ;; *) echo "demo.sh: --period-us must be a positive integer, got '$period_us'" >&2; exit 2 ;; esac
+case "$period_us" in *[!0-9]*) echo "demo.sh: --period-us must be a positive integer, got '$period_us'" >&2; exit 2 ;; esac
+if [ -n "$metrics_json" ]; then
+  # Absolute, so that it means the same file inside the VM (its directory is shared read-write).
+  mdir=$(cd "$(dirname "$metrics_json")" 2>/dev/null && pwd -P) ||
+    { echo "demo.sh: --metrics-json: directory of '$metrics_json' does not exist" >&2; exit 2; }
+  metrics_json="$mdir/$(basename "$metrics_json")"
+  [ -w "$mdir" ] || { echo "demo.sh: --metrics-json: cannot write in $mdir" >&2; exit 2; }
+fi
 PATH="$PATH:/usr/sbin:/sbin"
+# Debian's python3 (a pyenv shim on PATH is slow to start, and painfully so in the TCG guest).
+py=/usr/bin/python3
+[ -x "$py" ] || py=python3
 
 sim="$build/plant_sim/rigdrive-sim"
 daemon="$build/daemon/core/rigdrived"
 cli="$build/daemon/cli/rigdrive"
+
+# The default controller and its settings come from the shipped configuration.
+config="$here/config/rigdrive.json"
+read_config() {  # read_config name|settings
+  "$py" -c 'import json,sys; c=json.load(open(sys.argv[1]))["controller"]
+print(c["name"] if sys.argv[2]=="name" else json.dumps(c.get("settings", {})))' "$config" "$1"
+}
+default_name=$(read_config name) || { echo "demo.sh: cannot read controller.name from $config" >&2; exit 2; }
+if [ -z "$controller" ]; then
+  controller=$default_name
+  controller_settings=$(read_config settings)
+elif [ "$controller" = "$default_name" ]; then
+  controller_settings=$(read_config settings)
+else
+  controller_settings='{}'  # another controller: its own defaults
+fi
 
 if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
   if [ ! -x "$sim" ] || [ ! -x "$daemon" ] || [ ! -x "$cli" ]; then
@@ -38,60 +75,47 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
     cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
     cmake --build "$build" --target rigdrive-sim rigdrived rigdrive -j "$(nproc)"
   fi
-  sudo_cmd=()
-  [ "$(id -u)" = 0 ] || sudo_cmd=(sudo -n)
-  if [ ! -e "/sys/class/net/$iface" ]; then
-    "${sudo_cmd[@]}" modprobe vcan 2>/dev/null || true
-    "${sudo_cmd[@]}" ip link add dev "$iface" type vcan 2>/dev/null || true
-  fi
-  if [ "$(cat "/sys/class/net/$iface/type" 2>/dev/null)" = 280 ]; then
-    "${sudo_cmd[@]}" ip link set up "$iface" 2>/dev/null || true
-    echo "demo.sh: native $iface"
+  if [ "$embedded" = 1 ]; then
+    echo "demo.sh: embedded simulator bus (rigdrived --bus sim), no CAN needed"
     export RIGDRIVE_DEMO_PERIOD_US=${period_us:-1000}
   else
-    echo "demo.sh: this kernel has no vcan; running the demo inside the test VM (scripts/vcan-vm)"
-    # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
-    exec "$here/scripts/vcan-vm" --timeout $((300 + ${seconds%.*} * 20)) --share-ro "$here" --share "$build" \
-      --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
-      --env RIGDRIVE_VCAN="$iface" -- \
-      bash "$here/scripts/demo.sh" --seconds "$seconds" --controller "$controller"
+    sudo_cmd=()
+    [ "$(id -u)" = 0 ] || sudo_cmd=(sudo -n)
+    if [ ! -e "/sys/class/net/$iface" ]; then
+      "${sudo_cmd[@]}" modprobe vcan 2>/dev/null || true
+      "${sudo_cmd[@]}" ip link add dev "$iface" type vcan 2>/dev/null || true
+    fi
+    if [ "$(cat "/sys/class/net/$iface/type" 2>/dev/null)" = 280 ]; then
+      "${sudo_cmd[@]}" ip link set up "$iface" 2>/dev/null || true
+      echo "demo.sh: native $iface"
+      export RIGDRIVE_DEMO_PERIOD_US=${period_us:-1000}
+    else
+      echo "demo.sh: this kernel has no vcan; running the demo inside the test VM (scripts/vcan-vm)"
+      # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
+      vm_args=(--timeout $((300 + ${seconds%.*} * 40)) --share-ro "$here" --share "$build")
+      inner_args=(--seconds "$seconds" --controller "$controller")
+      if [ -n "$metrics_json" ]; then
+        vm_args+=(--share "$(dirname "$metrics_json")")
+        inner_args+=(--metrics-json "$metrics_json")
+      fi
+      exec "$here/scripts/vcan-vm" "${vm_args[@]}" \
+        --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
+        --env RIGDRIVE_VCAN="$iface" -- bash "$here/scripts/demo.sh" "${inner_args[@]}"
+    fi
   fi
 fi
 
 period_us=${RIGDRIVE_DEMO_PERIOD_US:-${period_us:-1000}}
+cutoff=30
+[ "$period_us" -ge 10000 ] && cutoff=10  # the estimator's filter stays below Nyquist
+bus_name=$iface
+[ "$embedded" = 1 ] && bus_name=sim
 work=$(mktemp -d "${TMPDIR:-/tmp}/rigdrive-demo-XXXXXX")
-sock="$work/rigdrive.sock"
-cat >"$work/rigdrive.json" <<JSON
-{
-  "bus": {"interface": "$iface"},
-  "loop": {"period_us": $period_us, "collect_fraction": 0.9},
-  "rt": {"fifo_priority": 0, "lock_memory": false},
-  "controller": {"name": "$controller"},
-  "faults": {"pdo_missing_cycles": 8, "heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
-  "estimator": {"velocity_cutoff_hz": 10},
-  "persistence": {"state_dir": "$work/state", "save_interval_s": 0},
-  "status": {"socket": "$sock", "control_group": "root"}
-}
-JSON
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; }
 trap cleanup EXIT
 
-# The rig starts whirling slowly (phi_dot = 0.5 rad/s, otherwise the paper's state): from rest,
-# the drive-off stretch before `arm` (zero torque) would take the orbit through rho = 0 within
-# 0.26 s of rig time, where the polar model is singular and the simulator stops.
-echo '{"plant": {"x0": [0.019, 0, 0, 0, 0, 0, 0.5, 0]}}' >"$work/sim.json"
-"$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
-  --config "$work/sim.json" >"$work/sim.log" 2>&1 &
-pids+=($!)
-"$daemon" --config "$work/rigdrive.json" --foreground >"$work/rigdrived.log" 2>&1 &
-daemon_pid=$!
-pids+=($daemon_pid)
-
 status_json() { "$cli" status --socket "$sock" --json 2>/dev/null; }
-# Debian's python3 (a pyenv shim on PATH is slow to start, and painfully so in the TCG guest).
-py=/usr/bin/python3
-[ -x "$py" ] || py=python3
 field() {  # field EXPR: evaluate a Python expression on the status JSON `s`
   "$py" -c "import json,sys; s=json.load(sys.stdin); s=s.get('result', s); print($1)" 2>/dev/null
 }
@@ -100,41 +124,100 @@ wait_state() {
     # grep, not python: one cheap process per poll (the status JSON is compact).
     st=$(status_json | grep -o '"state":"[A-Z_]*"' | head -n 1 | cut -d'"' -f4) || true
     [ "$st" = "$1" ] && return 0
-    kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; tail -20 "$work/rigdrived.log"; exit 1; }
+    kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; tail -20 "$run/rigdrived.log"; exit 1; }
     sleep 0.1
   done
-  echo "demo.sh: timed out waiting for $1 (state: ${st:-none})"; tail -20 "$work/rigdrived.log"; exit 1
+  echo "demo.sh: timed out waiting for $1 (state: ${st:-none})"; tail -20 "$run/rigdrived.log"; exit 1
 }
 
-echo "demo.sh: period ${period_us} us, controller $controller, ${seconds} s of rig time"
-wait_state DISARMED
-"$cli" arm --socket "$sock"
-wait_state RUNNING
-echo "   rig_s  state     rho[mm]  theta_dot  alpha_dot   u[mNm]  |Θ_f|     |Θ_g|"
-while :; do
-  out=$(status_json | field '"%s\n%7.2f  %-8s %8.4f %10.4f %10.4f %8.3f  %-9.4g %-9.4g" % (s["metrics"]["running_s"] >= '"$seconds"' or s["state"] != "RUNNING", s["metrics"]["running_s"], s["state"], s["x"][0]*1e3, s["x"][5], s["x"][7], s["u_nm"]*1e3, s["theta_f_norm"], s["theta_g_norm"])') || true
-  [ -n "$out" ] && echo "${out#*$'\n'}"
-  [ "${out%%$'\n'*}" = True ] && break
-  kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; exit 1; }
-  sleep 1
-done
+# run_one NAME SETTINGS_JSON: one controller from the paper's initial state, S seconds of control.
+run_one() {
+  local name=$1 settings=$2
+  run="$work/$name"
+  mkdir -p "$run"
+  sock="$run/rigdrive.sock"
+  cat >"$run/rigdrive.json" <<JSON
+{
+  "bus": {"interface": "$bus_name",
+          "sim": {"mode": "lockstep", "x0": [0.019, 0, 0, 0, 0, 0, 0, 0], "hold_until_enabled": true}},
+  "loop": {"period_us": $period_us, "collect_fraction": 0.9},
+  "rt": {"fifo_priority": 0, "lock_memory": false},
+  "controller": {"name": "$name", "settings": $settings},
+  "faults": {"pdo_missing_cycles": 8, "heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
+  "estimator": {"velocity_cutoff_hz": $cutoff},
+  "metrics": {"settle_s": 2, "window_s": $seconds},
+  "persistence": {"state_dir": "$run/state", "save_interval_s": 0},
+  "status": {"socket": "$sock", "control_group": "root"}
+}
+JSON
+  local sim_pid=""
+  if [ "$embedded" != 1 ]; then
+    # The rig is held at the paper's initial state (rest at 19 mm) until the drive is enabled:
+    # control starts from exactly that state, as `rigdrive-sim offline` does.
+    echo '{"plant": {"x0": [0.019, 0, 0, 0, 0, 0, 0, 0]}, "hold_until_enabled": true}' >"$run/sim.json"
+    "$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
+      --config "$run/sim.json" >"$run/sim.log" 2>&1 &
+    sim_pid=$!
+    pids+=("$sim_pid")
+  fi
+  "$daemon" --config "$run/rigdrive.json" --foreground --metrics-json "$run/metrics.json" \
+    >"$run/rigdrived.log" 2>&1 &
+  daemon_pid=$!
+  pids+=("$daemon_pid")
 
-echo "demo.sh: metrics of the run"
-status_json | "$py" -c '
+  echo
+  echo "demo.sh: ===== $name: period ${period_us} us, bus $bus_name, ${seconds} s of control ====="
+  wait_state DISARMED
+  "$cli" arm --socket "$sock"
+  wait_state RUNNING
+  echo "   rig_s  state     rho[mm]  theta_dot  alpha_dot   u[mNm]  |Θ_f|     |Θ_g|"
+  while :; do
+    out=$(status_json | field '"%s\n%7.2f  %-8s %8.4f %10.4f %10.4f %8.3f  %-9.4g %-9.4g" % (s["metrics"]["complete"] or s["state"] != "RUNNING", s["metrics"]["running_s"], s["state"], s["x"][0]*1e3, s["x"][5], s["x"][7], s["u_nm"]*1e3, s["theta_f_norm"], s["theta_g_norm"])') || true
+    [ -n "$out" ] && echo "${out#*$'\n'}"
+    [ "${out%%$'\n'*}" = True ] && break
+    kill -0 "$daemon_pid" 2>/dev/null || { echo "demo.sh: rigdrived exited"; tail -20 "$run/rigdrived.log"; exit 1; }
+    sleep 1
+  done
+  status_json | "$py" -c '
 import json, sys
 s = json.load(sys.stdin)
 s = s.get("result", s)
-print("  state            ", s["state"], ("fault: " + ",".join(s["fault"]["causes"])) if s["fault"]["active"] else "")
-for k, v in s["metrics"].items(): print("  %-26s %.6g" % (k, v))
+print("  state", s["state"], ("fault: " + ",".join(s["fault"]["causes"])) if s["fault"]["active"] else "")
 t = s["timing"]
 for h in ("wakeup_latency", "compute", "cycle_to_rpdo"):
     x = t[h]; print("  %-14s us: min %.1f mean %.1f p99 %d max %.1f (n=%d)" % (h, x["min_us"], x["mean_us"], x["p99_us"], x["max_us"], x["count"]))
 print("  overruns %d, missed periods %d, cycles %d" % (t["overruns"], t["missed_periods"], t["cycles"]))
 print("  bus: in %d out %d rejected %d dropped %d; rt: %s" % (s["bus"]["frames_in"], s["bus"]["frames_out"], s["bus"]["rejected"], s["bus"]["dropped"], "all applied" if s["rt"]["all_applied"] else "not all applied"))
 '
-kill -TERM "$daemon_pid"
-rc=0
-wait "$daemon_pid" || rc=$?
-echo "demo.sh: rigdrived exited with $rc after SIGTERM; Θ file: $(ls "$work/state" 2>/dev/null | tr '\n' ' ')"
-tail -3 "$work/rigdrived.log"
-exit "$rc"
+  kill -TERM "$daemon_pid"
+  local rc=0
+  wait "$daemon_pid" || rc=$?
+  echo "demo.sh: $name: rigdrived exited with $rc after SIGTERM; Θ file: $(ls "$run/state" 2>/dev/null | tr '\n' ' ')"
+  if [ -n "$sim_pid" ]; then kill -TERM "$sim_pid" 2>/dev/null || true; wait "$sim_pid" 2>/dev/null || true; fi
+  [ "$rc" = 0 ] || { tail -5 "$run/rigdrived.log"; exit "$rc"; }
+  [ -s "$run/metrics.json" ] || { echo "demo.sh: $name: no metrics written"; exit 1; }
+}
+
+names=("$controller")
+[ "$controller" = pid ] || names+=(pid)
+run_one "$controller" "$controller_settings"
+[ "$controller" = pid ] || run_one pid '{}'
+
+echo
+echo "demo.sh: ===== metrics over ${seconds} s of control (speed errors after 2 s), period ${period_us} us, bus $bus_name ====="
+"$py" - "$work" "$metrics_json" "${names[@]}" <<'PY'
+import json, os, sys
+work, out, names = sys.argv[1], sys.argv[2], sys.argv[3:]
+runs = {n: json.load(open(os.path.join(work, n, "metrics.json"))) for n in names}
+print("  %-22s" % "metric" + "".join("%18s" % n for n in names))
+for k in runs[names[0]]:
+    if k == "complete":
+        continue
+    print("  %-22s" % k + "".join("%18.6g" % runs[n][k] for n in names))
+if out:
+    with open(out + ".tmp", "w") as f:
+        json.dump(runs, f, indent=2)
+        f.write("\n")
+    os.replace(out + ".tmp", out)
+    print("demo.sh: metrics written to", out)
+PY
