@@ -144,7 +144,7 @@ TEST_F(E2e, RunFaultResetStopRestore) {
     ASSERT_TRUE(v.is_number()) << k;
     EXPECT_TRUE(std::isfinite(v.get<double>())) << k;
   }
-  EXPECT_LE(s["metrics"]["max_abs_u_nm"].get<double>(), 0.1 + 1e-12);
+  EXPECT_LE(s["metrics"]["max_abs_u"].get<double>(), 0.1 + 1e-12);
   EXPECT_LE(std::abs(s["u_nm"].get<double>()), 0.1 + 1e-12);
   EXPECT_GT(s["timing"]["cycles"].get<uint64_t>(), 100u);  // 3 s at 20 ms
 

@@ -64,6 +64,7 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   EXPECT_TRUE(in_state(s, "RUNNING")) << s.dump();
   EXPECT_EQ(s["timing"]["period_us"].get<int64_t>(), 1000) << "not the 1 ms loop";
   const json& m = s["metrics"];
+  EXPECT_NEAR(m["metrics_s"].get<double>(), 3.0, 1e-9) << "not the configured window";
   // 5 rpm reference: pid keeps the rotor speed error under 10 % of it after settling.
   EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
   EXPECT_LT(m["rms_speed_err_theta"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
