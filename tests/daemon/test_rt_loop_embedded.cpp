@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <thread>
+#include <utility>
 
 #include "alloc_counter.hpp"
 #include "embedded_bus.hpp"
@@ -72,6 +73,54 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
   const double rms_alpha = std::sqrt(end.sum_e_alpha_dot_sq / static_cast<double>(end.n_speed));
   EXPECT_LT(rms_alpha, 0.1 * 0.5235987755982988) << "pid does not track over the embedded bus";
   EXPECT_EQ(end.latched, 0u);
+}
+
+namespace {
+// One lock-step run at 20 ms (overruns are rare even on a loaded host): 1 s of control with pid; the end snapshot and the missed periods.
+std::pair<rd::Snapshot, uint64_t> lockstep_run() {
+  rd::Config cfg;
+  cfg.bus.interface = "sim";
+  cfg.loop.period_ns = 20'000'000;
+  cfg.loop.start_armed = true;
+  cfg.rt.fifo_priority = 0;
+  cfg.rt.lock_memory = false;
+  cfg.faults.overrun_limit = 1'000'000;
+  cfg.status.publish_hz = 50;
+  cfg.estimator.velocity_cutoff_hz = 10.0;  // below the 25 Hz Nyquist rate
+  cfg.metrics.settle_s = 0.4;
+  cfg.metrics.window_s = 1.0;
+  rc::ControllerSettings s;
+  s.period_s = 20e-3;
+  std::string err;
+  auto ctl = rc::make_controller("pid", s, &err);
+  rp::BusSimConfig sc;
+  EXPECT_FALSE(rd::sim_config_from(cfg, sc).has_value());
+  rp::EmbeddedRig rig(sc);
+  rig.start();
+  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+  std::thread rt([&] { loop.run(); });
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (!loop.snapshot().metrics_complete && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  (void)loop.post(rd::CommandKind::stop, 1);
+  rt.join();
+  rig.stop();
+  return {loop.snapshot(), loop.timing().missed_periods.load()};
+}
+}  // namespace
+
+// Lock-step is deterministic: with no skipped period, two runs give bit-identical metrics.
+TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
+  const auto [a, missed_a] = lockstep_run();
+  const auto [b, missed_b] = lockstep_run();
+  ASSERT_TRUE(a.metrics_complete && b.metrics_complete);
+  ASSERT_EQ(missed_a + missed_b, 0u) << "the host skipped periods: runs are not comparable";
+  EXPECT_EQ(a.n_u, 50u);
+  EXPECT_GT(a.sum_e_alpha_dot_sq, 0.0);
+  EXPECT_EQ(a.sum_e_alpha_dot_sq, b.sum_e_alpha_dot_sq);
+  EXPECT_EQ(a.sum_u_sq, b.sum_u_sq);
+  EXPECT_EQ(a.sum_rho_sq, b.sum_rho_sq);
+  EXPECT_EQ(a.sum_du_dt_sq, b.sum_du_dt_sq);
 }
 
 TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
