@@ -132,6 +132,18 @@ void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got
     nodes_[static_cast<std::size_t>(node)].nmt_state =
         static_cast<uint8_t>(hal::NmtState::operational);
   };
+  // A sensor PDO received before this cycle's SYNC went out answers an earlier SYNC (it came too
+  // late for its own cycle): taking it would feed the loop a sample one period old, for good if
+  // the node keeps lagging. It is dropped and counted; the node counts as missing this cycle
+  // unless its fresh answer arrives.
+  const bool sensor_pdo = std::holds_alternative<hal::DriveTpdo1>(m) ||
+                          std::holds_alternative<hal::DriveTpdo2>(m) ||
+                          std::holds_alternative<hal::EncoderTpdo>(m) ||
+                          std::holds_alternative<hal::DisplacementTpdo>(m);
+  if (sensor_pdo && f.rx_timestamp_ns != 0 && f.rx_timestamp_ns < sync_t_ns_) {
+    ++stale_pdos_;
+    return;
+  }
   if (const auto* hb = std::get_if<hal::HeartbeatMessage>(&m)) {
     const int n = node_of(hb->node);
     if (n < 0) return;
@@ -384,6 +396,7 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   snap_.send_failures = send_failures_;
   snap_.receive_errors = receive_errors_;
   snap_.events_dropped = events_dropped_;
+  snap_.stale_pdos = stale_pdos_;
   snap_.overrun_window_missed = overrun_sum_;
   snapshot_.store(snap_);
 }
@@ -423,6 +436,7 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   // The counter (1..240) is the period index on the deadline grid: it jumps when periods were
   // skipped, so a lock-step simulator knows how much rig time passed.
   const int64_t grid_index = (deadline_ns - snap_.start_ns) / period_ns_;
+  sync_t_ns_ = now();
   send(hal::encode(hal::SyncMessage{static_cast<uint8_t>(grid_index % hal::kSyncCounterMax + 1)}),
        deadline_ns);
   if (master_hb_ns_ > 0 && deadline_ns - last_master_hb_ns_ >= master_hb_ns_) {

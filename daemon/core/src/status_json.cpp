@@ -115,6 +115,7 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
         {"frames_out", s.bus.frames_out},
         {"rejected", s.bus.rejected},
         {"dropped", s.bus.dropped},
+        {"stale_pdos", s.stale_pdos},
         {"tx_would_block", s.bus.tx_would_block},
         {"errors", s.bus.errors},
         {"error_frames", s.bus.error_frames},

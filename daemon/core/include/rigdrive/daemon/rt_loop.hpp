@@ -75,6 +75,7 @@ struct Snapshot {
   uint64_t send_failures = 0;
   uint64_t receive_errors = 0;
   uint64_t events_dropped = 0;
+  uint64_t stale_pdos = 0;  // sensor PDOs received before the SYNC of their cycle (dropped)
   uint64_t overrun_window_missed = 0;
   // Run metrics of the current control run, from its first control step (the cycle that
   // enters RUNNING, controller time 0) over metrics.window_s (0 = the whole run); the offline
@@ -261,6 +262,8 @@ class RtLoop {
   static constexpr uint64_t kNmtRetryCycles = 10;  // NMT start repeated while a node is not started
   uint64_t last_nmt_start_cycle_ = 0;
   uint64_t events_dropped_ = 0;
+  uint64_t stale_pdos_ = 0;
+  int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
 };
