@@ -76,7 +76,8 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
 }
 
 namespace {
-// One lock-step run at 20 ms (overruns are rare even on a loaded host): 1 s of control with pid; the end snapshot and the missed periods.
+// One lock-step run at 20 ms (overruns are rare even on a loaded host): 1 s of control with pid;
+// the end snapshot and the missed periods.
 std::pair<rd::Snapshot, uint64_t> lockstep_run() {
   rd::Config cfg;
   cfg.bus.interface = "sim";

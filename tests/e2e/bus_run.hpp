@@ -84,7 +84,9 @@ inline json daemon_config(const ControllerChoice& c, int64_t period_us, const st
        {{"interface", iface},
         {"sim", {{"mode", "lockstep"}, {"x0", x0}, {"hold_until_enabled", true}}}}},
       {"loop", {{"period_us", period_us}, {"collect_fraction", 0.9}, {"start_armed", true}}},
-      {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
+      // SCHED_FIFO where allowed (root in the test VM, CI): fewer skipped periods on a loaded
+      // host; when refused the daemon reports it and runs on.
+      {"rt", {{"fifo_priority", 50}, {"lock_memory", false}}},
       {"controller", {{"name", c.name}, {"settings", settings}}},
       // Generous fault limits: a loaded machine or the TCG guest runs late now and then; the
       // comparison is about control, not timing.

@@ -6,6 +6,8 @@
 // test_bus_vs_offline_vcan.cpp.
 #include <gtest/gtest.h>
 
+#include <ostream>
+
 #include "bus_run.hpp"
 
 using namespace rigdrive::test;
@@ -16,6 +18,10 @@ struct Case {
   bool recommended;  // else pid
   int64_t period_us;
 };
+
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << (c.recommended ? "recommended" : "pid") << " at " << c.period_us << " us";
+}
 
 class BusVsOffline : public ::testing::TestWithParam<Case> {};
 

@@ -44,7 +44,8 @@ TEST_P(BusVsOfflineVcan, VcanGivesWhatOfflineGives) {
             << off["rms_u"] << " N m | vcan " << run.metrics["rms_speed_err_alpha"] << " rad/s, "
             << run.metrics["rms_rho_m"] << " m, " << run.metrics["rms_u"] << " N m (missed periods "
             << run.last_status["timing"]["missed_periods"] << ", pdo missing "
-            << run.last_status["estimator"].dump() << ")\n";
+            << run.last_status["estimator"].dump() << ", stale PDOs dropped "
+            << run.last_status["bus"]["stale_pdos"] << ")\n";
   expect_agree(off, run.metrics, ctl.name + " over vcan at 20 ms");
   if (!HasFailure()) fs::remove_all(dir);
 }

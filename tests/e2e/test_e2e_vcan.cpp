@@ -141,6 +141,7 @@ TEST_F(E2e, RunFaultResetStopRestore) {
   ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
   for (const auto& v : s["x"]) EXPECT_TRUE(v.is_number()) << s["x"].dump();
   for (const auto& [k, v] : s["metrics"].items()) {
+    if (k == "complete") continue;  // the window flag
     ASSERT_TRUE(v.is_number()) << k;
     EXPECT_TRUE(std::isfinite(v.get<double>())) << k;
   }
