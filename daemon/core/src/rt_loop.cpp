@@ -81,6 +81,8 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
       period_s_(static_cast<double>(cfg.loop.period_ns) * 1e-9),
       settle_cycles_(static_cast<uint64_t>(std::ceil(
           cfg.metrics.settle_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
+      limit_from_cycles_(static_cast<uint64_t>(
+          std::ceil(1.0 / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
       window_cycles_(static_cast<uint64_t>(
           std::llround(cfg.metrics.window_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9)))),
       bus_(bus),
@@ -254,6 +256,7 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
   snap_.running_cycles = 0;
   snap_.metrics_complete = false;
   snap_.n_speed = snap_.n_u = snap_.n_du = snap_.n_rho = snap_.fault_periods = 0;
+  snap_.n_after_1s = snap_.n_at_limit = 0;
   snap_.sum_e_theta_dot_sq = snap_.sum_e_alpha_dot_sq = snap_.sum_u_sq = snap_.sum_du_dt_sq = 0.0;
   snap_.sum_rho_sq = snap_.sum_rho_dev_sq = snap_.max_rho_m = snap_.max_abs_u_nm = 0.0;
   snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
@@ -304,6 +307,10 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
       snap_.sum_e_alpha_dot_sq += ea * ea;
     }
     if (out.fault != control::Fault::none) ++snap_.fault_periods;
+    if (k >= limit_from_cycles_) {
+      ++snap_.n_after_1s;
+      if (std::abs(u) >= torque_max_nm_ * (1.0 - 1e-9)) ++snap_.n_at_limit;
+    }
     snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
     snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
   } else if (!snap_.metrics_complete) {

@@ -46,6 +46,9 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
       {"theta_f_norm", s.metrics_theta_f_norm},
       {"theta_g_norm", s.metrics_theta_g_norm},
       {"fault_periods", s.fault_periods},
+      {"torque_limit_fraction",
+       s.n_after_1s > 0 ? static_cast<double>(s.n_at_limit) / static_cast<double>(s.n_after_1s)
+                        : 0.0},
       {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
       {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
       {"max_rho_m", s.max_rho_m}};

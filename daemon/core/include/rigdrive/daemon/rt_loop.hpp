@@ -95,6 +95,8 @@ struct Snapshot {
   double sum_rho_dev_sq = 0.0;  // (rho - 19 mm)^2, as RunMetrics
   double max_rho_m = 0.0;
   uint64_t fault_periods = 0;
+  uint64_t n_after_1s = 0;  // steps from 1 s on, and those at the torque limit
+  uint64_t n_at_limit = 0;
   double metrics_theta_f_norm = 0.0;  // at the end of the window (or now)
   double metrics_theta_g_norm = 0.0;
 };
@@ -202,7 +204,8 @@ class RtLoop {
   RtConfig rt_cfg_;
   double period_s_;
   uint64_t settle_cycles_;
-  uint64_t window_cycles_;  // 0 = unbounded
+  uint64_t limit_from_cycles_;  // torque_limit_fraction counts from 1 s, as offline
+  uint64_t window_cycles_;      // 0 = unbounded
 
   hal::CanBus& bus_;
   control::Controller& ctl_;
