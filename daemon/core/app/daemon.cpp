@@ -248,7 +248,9 @@ int run_daemon(std::span<const char* const> argv) {
   hal::CanBus* bus = nullptr;
   if (cfg.bus.interface == kSimInterface) {
     rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
-    rig->start();
+    // In lock-step the loop waits for the simulator: with an RT loop, the simulator thread runs
+    // just below it (best effort; it is still not an RT thread in what it may do).
+    rig->start(sim_cfg.lockstep && cfg.rt.fifo_priority > 1 ? cfg.rt.fifo_priority - 1 : 0);
     bus = &rig->master_bus();
     spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
                  sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",

@@ -23,8 +23,11 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   b.nodes.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
   b.nodes.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
   b.nodes.seed = static_cast<uint64_t>(s.seed);
-  // The emulated drive's RPDO watchdog must allow for the loop period.
-  b.nodes.rpdo_timeout_ns = std::max<int64_t>(50'000'000, 3 * cfg.loop.period_ns);
+  // The emulated drive's RPDO watchdog (wall clock) must allow for the loop period; in lock-step
+  // rig time stands still while the loop is held up, so a loaded host must not trip it (1 s, as
+  // the vcan tests give `rigdrive-sim run --rpdo-timeout-ms`).
+  b.nodes.rpdo_timeout_ns =
+      std::max<int64_t>(s.lockstep ? 1'000'000'000 : 50'000'000, 3 * cfg.loop.period_ns);
   if (auto e = plant::validate(b)) return "bus.sim: " + *e;
   return std::nullopt;
 }

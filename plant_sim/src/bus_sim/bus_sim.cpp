@@ -1,5 +1,8 @@
 #include "rigdrive/plant/bus_sim.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
 #include <cmath>
 #include <ostream>
@@ -212,9 +215,14 @@ hal::CanBus& EmbeddedRig::master_bus() noexcept {
   return bus_->master();
 }
 
-void EmbeddedRig::start() {
+void EmbeddedRig::start(int fifo_priority) {
   if (thread_.joinable()) return;
-  thread_ = std::thread([this] {
+  thread_ = std::thread([this, fifo_priority] {
+    if (fifo_priority > 0) {
+      sched_param sp{};
+      sp.sched_priority = fifo_priority;
+      (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);  // best effort
+    }
     Status st;
     try {
       st = sim_->run();

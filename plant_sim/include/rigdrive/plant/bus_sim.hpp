@@ -126,8 +126,10 @@ class EmbeddedRig {
   EmbeddedRig& operator=(const EmbeddedRig&) = delete;
 
   hal::CanBus& master_bus() noexcept;
-  // Starts the simulator thread (the nodes power on and send their boot-up).
-  void start();
+  // Starts the simulator thread (the nodes power on and send their boot-up). fifo_priority > 0
+  // asks SCHED_FIFO for it (best effort, ignored when refused): in lock-step the master's cycle
+  // waits for this thread, so a starved simulator makes the loop skip periods.
+  void start(int fifo_priority = 0);
   // Stops and joins the simulator thread. Idempotent.
   void stop() noexcept;
   // The thread ended by itself (model or bus error); error() says why. Any thread.
