@@ -138,8 +138,9 @@ inline DaemonRun run_daemon_window(const std::string& rigdrived, const json& cfg
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   while (std::chrono::steady_clock::now() < until && d.running()) {
     const json s = status_of(sock);
-    if (s.is_object() && s["metrics"].value("complete", false)) {
-      r.last_status = s;
+    if (s.is_object() &&
+        (s["metrics"].value("complete", false) || s.value("state", "") == "FAULT")) {
+      r.last_status = s;  // a FAULT ends the run: the caller reports its causes
       break;
     }
     if (d.wait_for(0)) break;

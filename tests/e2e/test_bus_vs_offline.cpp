@@ -43,6 +43,10 @@ TEST_P(BusVsOffline, EmbeddedBusGivesWhatOfflineGives) {
   const DaemonRun run = run_daemon_window(
       RIGDRIVED_BIN, daemon_config(ctl, c.period_us, "sim", dir, kPaperX0), dir, 60000);
   ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n" << run.log;
+  ASSERT_TRUE(run.last_status["metrics"].value("complete", false))
+      << "the run ended in " << run.last_status.value("state", "?") << ": "
+      << run.last_status["fault"].dump() << "\n"
+      << run.log;
   EXPECT_EQ(run.exit_code, 0) << run.log;
   ASSERT_TRUE(run.metrics.is_object()) << run.log;
   std::cout << "[ figures  ] " << ctl.name << " at " << c.period_us << " us: offline "

@@ -37,6 +37,10 @@ TEST_P(BusVsOfflineVcan, VcanGivesWhatOfflineGives) {
   ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n"
                                            << run.log << "\n--- sim ---\n"
                                            << sim.log_tail();
+  ASSERT_TRUE(run.last_status["metrics"].value("complete", false))
+      << "the run ended in " << run.last_status.value("state", "?") << ": "
+      << run.last_status["fault"].dump() << "\n"
+      << run.log;
   EXPECT_EQ(run.exit_code, 0) << run.log;
   ASSERT_TRUE(run.metrics.is_object()) << run.log;
   std::cout << "[ figures  ] " << ctl.name << " at " << kPeriodUs << " us: offline "
