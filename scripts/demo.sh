@@ -141,7 +141,7 @@ run_one() {
   "bus": {"interface": "$bus_name",
           "sim": {"mode": "lockstep", "x0": [0.019, 0, 0, 0, 0, 0, 0, 0], "hold_until_enabled": true}},
   "loop": {"period_us": $period_us, "collect_fraction": 0.9},
-  "rt": {"fifo_priority": 0, "lock_memory": false},
+  "rt": {"fifo_priority": 50, "lock_memory": false},
   "controller": {"name": "$name", "settings": $settings},
   "faults": {"pdo_missing_cycles": 8, "heartbeat_timeout_ms": 2000, "overrun_limit": 100000, "enable_timeout_ms": 10000},
   "estimator": {"velocity_cutoff_hz": $cutoff},
@@ -155,7 +155,11 @@ JSON
     # The rig is held at the paper's initial state (rest at 19 mm) until the drive is enabled:
     # control starts from exactly that state, as `rigdrive-sim offline` does.
     echo '{"plant": {"x0": [0.019, 0, 0, 0, 0, 0, 0, 0]}, "hold_until_enabled": true}' >"$run/sim.json"
-    "$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
+    # SCHED_FIFO just below rigdrived where allowed (chrt; best effort): in lock-step the loop
+    # waits for the simulator, and the TCG guest is slow.
+    chrt_cmd=()
+    command -v chrt >/dev/null && chrt -f 49 true 2>/dev/null && chrt_cmd=(chrt -f 49)
+    "${chrt_cmd[@]}" "$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
       --config "$run/sim.json" >"$run/sim.log" 2>&1 &
     sim_pid=$!
     pids+=("$sim_pid")
