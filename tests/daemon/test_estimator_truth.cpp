@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -150,12 +151,15 @@ TEST(EstimatorTruth, ObserverBeatsTheFilteredDerivativeAtOneAndTwentyMs) {
     const Truth der = run("afhinf-nominal", t, derivative(t, hz), false);
     ASSERT_TRUE(obs.ok && der.ok);
     for (const auto& [name, r] : {std::pair{"observer", obs}, std::pair{"derivative", der}}) {
-      const std::string label =
-          std::string(name) + (std::string(name) == "derivative"
-                                   ? " " + std::to_string(static_cast<int>(hz)) + " Hz"
-                                   : "");
+      // (snprintf, not string concatenation: GCC 12 at -O3 warns falsely on the latter.)
+      char label[48];
+      if (std::string_view(name) == "derivative") {
+        std::snprintf(label, sizeof label, "derivative %d Hz", static_cast<int>(hz));
+      } else {
+        std::snprintf(label, sizeof label, "%s", name);
+      }
       std::printf("| %g ms | %s | %.3g | %.3g | %.3g | %.3g | %.3g | %.3g |\n", t * 1e3,
-                  label.c_str(), r.rms_err_v * 1e3, r.rms_v * 1e3, r.lag_ms,
+                  label, r.rms_err_v * 1e3, r.rms_v * 1e3, r.lag_ms,
                   r.rms_err_rho_dot * 1e3, r.rms_err_phi_dot, r.rms_phi_dot);
     }
     // The observer follows the motion: error well below the signal, no lag of a whole period,
