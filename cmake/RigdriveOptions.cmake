@@ -7,6 +7,12 @@ target_compile_options(rigdrive_flags INTERFACE -Wall -Wextra -Wshadow -Wconvers
   -Wno-sign-conversion)
 if(RIGDRIVE_WERROR)
   target_compile_options(rigdrive_flags INTERFACE -Werror)
+  # GCC 12 at -O3 reports -Wrestrict inside libstdc++'s char_traits for ordinary
+  # "literal" + std::string concatenation (GCC PR 105329, fixed in GCC 13): it stays a warning
+  # there, not an error, so the Release build of the tests and benchmarks is not stopped by it.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(rigdrive_flags INTERFACE -Wno-error=restrict)
+  endif()
 endif()
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_compile_options(rigdrive_flags INTERFACE -march=x86-64 -mtune=generic)
