@@ -129,16 +129,17 @@ TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
   long n = -1;
   {
     rigdrive::test::CountAllocations count;
+    // operator new, not malloc: under AddressSanitizer only the operator new family is counted.
     std::thread marked([] {
       rigdrive::test::t_counted = true;
-      void* volatile p = std::malloc(16);
-      std::free(p);
+      char* volatile p = new char[16];
+      delete[] p;
       rigdrive::test::t_counted = false;
     });
     marked.join();
     std::thread unmarked([] {
-      void* volatile p = std::malloc(16);
-      std::free(p);
+      char* volatile p = new char[16];
+      delete[] p;
     });
     unmarked.join();
     n = count.stop();
