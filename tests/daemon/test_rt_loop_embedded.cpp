@@ -125,25 +125,23 @@ TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
 }
 
 TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
+  // operator new, not malloc: under AddressSanitizer only the operator new family is counted
+  // (without it, new is counted once more through the interposed malloc).
   rigdrive::test::g_marked_threads_only = true;
-  long n = -1;
-  {
+  auto count_in_thread = [](bool marked) {
     rigdrive::test::CountAllocations count;
-    // operator new, not malloc: under AddressSanitizer only the operator new family is counted.
-    std::thread marked([] {
-      rigdrive::test::t_counted = true;
+    std::thread t([marked] {
+      rigdrive::test::t_counted = marked;
       char* volatile p = new char[16];
       delete[] p;
       rigdrive::test::t_counted = false;
     });
-    marked.join();
-    std::thread unmarked([] {
-      char* volatile p = new char[16];
-      delete[] p;
-    });
-    unmarked.join();
-    n = count.stop();
-  }
+    t.join();
+    return count.stop();
+  };
+  const long in_marked = count_in_thread(true);
+  const long in_unmarked = count_in_thread(false);
   rigdrive::test::g_marked_threads_only = false;
-  EXPECT_EQ(n, 1);
+  EXPECT_GE(in_marked, 1);
+  EXPECT_EQ(in_unmarked, 0);
 }
