@@ -73,6 +73,14 @@ vcan_rc=0
 vcan_how=""
 t=$(now)
 ctest_vcan=(ctest --test-dir "$build" -L vcan --output-on-failure -j 1)
+if [ "$flavour" = sanitize ]; then
+  # The vcan bus-vs-offline comparison measures control agreement at 20 ms in the emulated
+  # guest; an ASan build there misses periods and PDOs (seen: 14 missed periods), which is a
+  # timing result, not a memory error. It runs in the normal (Release) pass; here it is left out,
+  # said out loud.
+  echo "test.sh: [vcan] sanitize build: BusVsOfflineVcan is run by the normal pass, not here"
+  ctest_vcan+=(-E BusVsOfflineVcan)
+fi
 if [ "$vcan_count" = 0 ]; then
   echo "test.sh: [vcan] FAIL: no test labelled vcan in $build (at least tests/vm's smoke test must be there)" >&2
   vcan_rc=1
