@@ -94,13 +94,30 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
       # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
       vm_args=(--timeout $((300 + ${seconds%.*} * 40)) --share-ro "$here" --share "$build")
       inner_args=(--seconds "$seconds" --controller "$controller")
+      # The guest writes the metrics into the (shared) build tree; the file is moved to FILE on
+      # the host afterwards. Sharing FILE's own directory could hide the guest's tmpfs (/tmp),
+      # where the demo's sockets live (a socket cannot be bound on 9p: ENXIO).
+      out_dir=""
       if [ -n "$metrics_json" ]; then
-        vm_args+=(--share "$(dirname "$metrics_json")")
-        inner_args+=(--metrics-json "$metrics_json")
+        out_dir=$(mktemp -d "$build/demo-out.XXXXXX")
+        inner_args+=(--metrics-json "$out_dir/metrics.json")
       fi
-      exec "$here/scripts/vcan-vm" "${vm_args[@]}" \
+      # The guest is an emulated computer on a shared host: the host's other work (a build, say)
+      # takes its CPU and the guest then misses whole periods. Where allowed, QEMU runs at a
+      # higher CPU weight (nice -10; never real-time: its I/O thread must keep running).
+      nice_cmd=()
+      nice -n -10 true 2>/dev/null && nice_cmd=(nice -n -10)
+      vm_rc=0
+      "${nice_cmd[@]}" "$here/scripts/vcan-vm" "${vm_args[@]}" \
         --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
-        --env RIGDRIVE_VCAN="$iface" -- bash "$here/scripts/demo.sh" "${inner_args[@]}"
+        --env RIGDRIVE_VCAN="$iface" -- bash "$here/scripts/demo.sh" "${inner_args[@]}" || vm_rc=$?
+      if [ -n "$out_dir" ]; then
+        if [ -s "$out_dir/metrics.json" ]; then
+          mv "$out_dir/metrics.json" "$metrics_json" && echo "demo.sh: metrics moved to $metrics_json"
+        fi
+        rm -rf "$out_dir"
+      fi
+      exit "$vm_rc"
     fi
   fi
 fi
@@ -190,8 +207,12 @@ print("  state", s["state"], ("fault: " + ",".join(s["fault"]["causes"])) if s["
 t = s["timing"]
 for h in ("wakeup_latency", "compute", "cycle_to_rpdo"):
     x = t[h]; print("  %-14s us: min %.1f mean %.1f p99 %d max %.1f (n=%d)" % (h, x["min_us"], x["mean_us"], x["p99_us"], x["max_us"], x["count"]))
-print("  overruns %d, missed periods %d, cycles %d" % (t["overruns"], t["missed_periods"], t["cycles"]))
+print("  overruns %d (late starts %d, missed periods %d), cycles %d" % (t["overruns"], t["late_starts"], t["missed_periods"], t["cycles"]))
 print("  bus: in %d out %d rejected %d dropped %d; rt: %s" % (s["bus"]["frames_in"], s["bus"]["frames_out"], s["bus"]["rejected"], s["bus"]["dropped"], "all applied" if s["rt"]["all_applied"] else "not all applied"))
+if t["cycles"] and t["missed_periods"] > 0.01 * t["cycles"]:
+    print("  WARNING: this computer did not keep the period: %d of %d periods skipped (%.1f %%), each a torque held"
+          " over two periods; the figures below then say more about the load on the host than about the law"
+          " (docs/daemon.md, \"Late cycles\")" % (t["missed_periods"], t["cycles"], 100.0 * t["missed_periods"] / t["cycles"]))
 '
   kill -TERM "$daemon_pid"
   local rc=0

@@ -22,16 +22,20 @@ from compare_controllers import NOMINAL, LOST_SPEED_RAD_S, fmt, run_sim  # noqa:
 
 PERIODS_MS = [1, 2, 5, 10, 20, 50]
 FROZEN = ["--controller-set", "gamma_f=0", "--controller-set", "gamma_g=0"]
+# The shipped configuration's design delay (config/rigdrive.json): half a period.
+SHIPPED = ["--controller-set", "delay_periods=0.5"]
 # (label, controller, extra arguments)
 VARIANTS = [
     ("pid", "pid", []),
-    ("afhinf-nominal", "afhinf-nominal", []),
-    ("afhinf-nominal frozen", "afhinf-nominal", FROZEN),
-    ("afhinf-nominal-whirl", "afhinf-nominal-whirl", []),
-    ("afhinf-nominal-whirl frozen", "afhinf-nominal-whirl", FROZEN),
+    ("afhinf-nominal (shipped: delay_periods=0.5)", "afhinf-nominal", SHIPPED),
+    ("afhinf-nominal (shipped) frozen", "afhinf-nominal", SHIPPED + FROZEN),
+    ("afhinf-nominal delay_periods=0", "afhinf-nominal", []),
+    ("afhinf-nominal-whirl (delay_periods=0.5)", "afhinf-nominal-whirl", SHIPPED),
+    ("afhinf-nominal-whirl frozen", "afhinf-nominal-whirl", SHIPPED + FROZEN),
     ("afhinf-nominal design=paper (unchecked)", "afhinf-nominal",
      ["--controller-set", "design=paper", "--controller-set", "loop_check=false"]),
 ]
+MONTE_CARLO = [0, 1, 3, 4]  # indices into VARIANTS
 METRICS = ["rms_speed_err_alpha", "rms_speed_err_theta", "rms_du_dt", "torque_limit_fraction",
            "impacts", "rms_rho_m", "theta_f_norm"]
 
@@ -86,7 +90,7 @@ def main():
     plants = [{k: v * rng.uniform(1 - a.spread, 1 + a.spread) for k, v in NOMINAL.items()}
               for _ in range(a.runs)]
     mc = {}
-    for label, ctl, extra in VARIANTS[:4]:
+    for label, ctl, extra in (VARIANTS[i] for i in MONTE_CARLO):
         runs = [run(a.sim, ctl, extra, 0.02, p) for p in plants]
         ok = [r for r in runs if r["ok"]]
         mc[label] = {

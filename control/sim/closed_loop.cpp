@@ -86,10 +86,38 @@ std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, dou
   return std::nullopt;
 }
 
+std::optional<std::string> OfflineControl::set_skip_probability(double p) {
+  if (!(p >= 0.0 && p < 1.0)) return std::string("--skip-probability: must be in [0, 1)");
+  skip_p_ = p;
+  return std::nullopt;
+}
+
+namespace {
+// splitmix64: a fixed, portable sequence (std:: distributions differ between libraries).
+uint64_t splitmix64(uint64_t& state) {
+  uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+}  // namespace
+
 plant::TorqueSource OfflineControl::torque_source() {
+  skip_state_ = skip_seed_;
+  steps_ = skipped_ = held_periods_ = 0;
   return [this](double t_s, const plant::State& x) {
+    if (steps_++ > 0 && skip_p_ > 0.0) {
+      const double u01 = static_cast<double>(splitmix64(skip_state_) >> 11) * 0x1.0p-53;
+      if (u01 < skip_p_) {
+        ++skipped_;
+        ++held_periods_;
+        return last_torque_nm_;  // the loop did not run: the drive holds the last torque
+      }
+    }
     const ControlOutput out = ctl_->step({t_s, x});
-    metrics_.sample(t_s, x, out, dt_s_);
+    metrics_.sample(t_s, x, out, dt_s_ * static_cast<double>(1 + held_periods_));
+    held_periods_ = 0;
+    last_torque_nm_ = out.torque_nm;
     return out.torque_nm;
   };
 }

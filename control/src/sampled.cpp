@@ -353,11 +353,15 @@ LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
   return out;
 }
 
+double design_delay_s(const ControllerSettings& s) noexcept {
+  return std::clamp(s.delay_s + s.delay_periods * s.period_s, 0.0, s.period_s);
+}
+
 SampledDesign design_sampled(const ControllerSettings& s) {
   SampledDesign d;
   const TorsionModel m = nominal_torsion(s);
   const double t = s.period_s;
-  const double tau = std::clamp(s.delay_s, 0.0, t);
+  const double tau = design_delay_s(s);
   const SampledPlant p = sample_torsion(m, t, tau);
   Mat aa = Mat::Zero(5, 5);  // [z; previous torque]
   aa.topLeftCorner(4, 4) = p.phi;
@@ -437,7 +441,7 @@ std::optional<LinearController> linearise(std::string_view name, const Controlle
 LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool find_longest) {
   LoopCheck out;
   out.period_s = s.period_s;
-  out.delay_s = std::clamp(s.delay_s, 0.0, s.period_s);
+  out.delay_s = design_delay_s(s);
   const std::string_view base = inner_name(name);
   if (base == "none") {
     out.message = "open loop: no feedback to check";
@@ -453,7 +457,13 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
     design_error = design_sampled(c).error;
   }
   const auto lin = design_error ? std::nullopt : linearise(name, s);
-  if (lin) out.margins = loop_margins(m, s.period_s, out.delay_s, *lin);
+  if (lin) {
+    out.margins = loop_margins(m, s.period_s, out.delay_s, *lin);
+    if (find_longest) {
+      out.margins_no_delay = loop_margins(m, s.period_s, 0.0, *lin);
+      out.margins_period_delay = loop_margins(m, s.period_s, s.period_s, *lin);
+    }
+  }
   out.ok = lin.has_value() && out.margins.holds();
 
   if (find_longest) {
@@ -466,6 +476,7 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
       ControllerSettings c = s;
       c.period_s = *it;
       c.delay_s = delay_fraction * *it;
+      c.delay_periods = 0.0;
       const auto l = linearise(name, c);
       if (l && loop_margins(m, *it, c.delay_s, *l, kMinGainMarginDb).holds()) {
         out.longest_period_s = *it;
@@ -489,6 +500,14 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
     verdict = "holds: " + describe(out.margins);
   }
   out.message = where + ": " + verdict;
+  if (find_longest && lin) {
+    auto brief = [](const LoopMargins& lm) {
+      return lm.stable() ? describe(lm)
+                         : "unstable (spectral radius " + fmt("%.4f", lm.spectral_radius) + ")";
+    };
+    out.message += "; if the real delay is 0: " + brief(out.margins_no_delay) +
+                   "; if it is a whole period: " + brief(out.margins_period_delay);
+  }
   if (find_longest) {
     out.message +=
         out.longest_period_s > 0.0

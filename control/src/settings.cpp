@@ -212,6 +212,7 @@ const std::vector<Entry>& table() {
         {"slew_limit_nm_per_s", &S::slew_limit_nm_per_s},
         {"period_s", &S::period_s},
         {"delay_s", &S::delay_s},
+        {"delay_periods", &S::delay_periods},
         {"lq_q_angle", &S::lq_q_angle},
         {"lq_q_speed", &S::lq_q_speed},
         {"lq_r_torque", &S::lq_r_torque},
@@ -320,6 +321,12 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   if (!positive(s.period_s) || s.period_s > 1.0) return "period_s must be in (0, 1] s";
   if (!(std::isfinite(s.delay_s) && s.delay_s >= 0.0 && s.delay_s <= s.period_s)) {
     return "delay_s must be in [0, period_s] (sample to torque applied, at most one period)";
+  }
+  if (!(std::isfinite(s.delay_periods) && s.delay_periods >= 0.0 && s.delay_periods <= 1.0)) {
+    return "delay_periods must be in [0, 1] (the delay as a fraction of the period)";
+  }
+  if (s.delay_s + s.delay_periods * s.period_s > s.period_s * (1.0 + 1e-12)) {
+    return "delay_s + delay_periods * period_s must not exceed period_s (at most one period)";
   }
   if (!positive(s.lq_q_angle) || !positive(s.lq_q_speed) || !positive(s.lq_r_torque)) {
     return "lq_q_angle, lq_q_speed and lq_r_torque must be > 0";

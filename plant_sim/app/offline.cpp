@@ -111,6 +111,25 @@ const std::vector<Option>& options() {
        [](OfflineConfig& c, std::string_view v) { return c.control.select(v); }},
       {"--controller-set", "NAME=VALUE", "controller setting (repeatable; docs/control.md)",
        [](OfflineConfig& c, std::string_view v) { return c.control.set(v); }},
+      {"--skip-probability", "P",
+       "skip each control period with probability P, torque held (a loop that misses "
+       "deadlines; default 0)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         double p = 0.0;
+         if (auto e = parse_double(v, "--skip-probability", p)) return e;
+         return c.control.set_skip_probability(p);
+       }},
+      {"--skip-seed", "N", "seed of the skipped periods' pseudo-random sequence (default 1)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         uint64_t seed = 0;
+         const auto* end = v.data() + v.size();
+         auto [ptr, ec] = std::from_chars(v.data(), end, seed);
+         if (v.empty() || ec != std::errc() || ptr != end) {
+           return "--skip-seed: not a non-negative integer: '" + std::string(v) + "'";
+         }
+         c.control.set_skip_seed(seed);
+         return std::nullopt;
+       }},
   };
   return kOptions;
 }
@@ -190,6 +209,10 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
 
   auto summary = r.metrics.summary();
   for (auto& m : cfg.control.metrics()) summary.push_back(std::move(m));
+  if (cfg.control.skip_probability() > 0.0) {
+    summary.push_back(
+        {"skipped_periods", static_cast<double>(cfg.control.skipped_periods()), true});
+  }
   out << std::setprecision(6);
   for (const auto& m : summary) out << m.name << ' ' << m.value << '\n';
   if (!cfg.metrics_json_path.empty()) {

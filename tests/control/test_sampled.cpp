@@ -234,6 +234,37 @@ TEST(LoopCheck, DelayOutOfRangeRejectedByName) {
   EXPECT_NE(err->find("delay_s"), std::string::npos);
 }
 
+TEST(LoopCheck, DelayPeriodsIsAFractionOfThePeriodAddedToDelayS) {
+  rc::ControllerSettings s = at_period(0.02);
+  s.delay_periods = 0.5;
+  EXPECT_DOUBLE_EQ(rc::design_delay_s(s), 0.01);
+  // The same design as the absolute delay it stands for.
+  const rc::SampledDesign a = rc::design_sampled(s);
+  const rc::SampledDesign b = rc::design_sampled(at_period(0.02, 0.01));
+  ASSERT_FALSE(a.error || b.error);
+  EXPECT_EQ(a.k_state, b.k_state);
+  EXPECT_EQ(a.k_prev, b.k_prev);
+  EXPECT_NE(a.k_prev, 0.0);
+  // The check reports the same controller at both ends of the delay range 0..T.
+  const rc::LoopCheck c = rc::check_loop("afhinf-nominal", s, true);
+  EXPECT_DOUBLE_EQ(c.delay_s, 0.01);
+  EXPECT_NE(c.message.find("delay 10 ms"), std::string::npos) << c.message;
+  EXPECT_NE(c.message.find("if the real delay is 0: "), std::string::npos) << c.message;
+  EXPECT_NE(c.message.find("if it is a whole period: "), std::string::npos) << c.message;
+  EXPECT_GT(c.margins_no_delay.spectral_radius, 0.0);
+  EXPECT_GT(c.margins_period_delay.spectral_radius, 0.0);
+  // Out of range, or more than a period in total: refused by name.
+  s.delay_periods = 1.5;
+  auto err = rc::validate(s);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_NE(err->find("delay_periods"), std::string::npos) << *err;
+  s.delay_periods = 0.5;
+  s.delay_s = 0.015;
+  err = rc::validate(s);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_NE(err->find("at most one period"), std::string::npos) << *err;
+}
+
 TEST(SampledLaw, LateCyclesAdaptOneSampleAndKeepTheTorqueBounded) {
   // Steps arriving at 3 T (a loop running late): the discrete law integrates one nominal
   // sample per step (not 3 T), and the command stays within the limits.

@@ -22,5 +22,5 @@ rigdrive_add_gtest(NAME test_daemon_estimator_truth SOURCES test_estimator_truth
 # The RT loop over the embedded simulator bus (links the plant: tests may; the core library may not).
 rigdrive_add_gtest(NAME test_daemon_rt_loop_embedded
   SOURCES test_rt_loop_embedded.cpp ${PROJECT_SOURCE_DIR}/daemon/core/app/embedded_bus.cpp
-  LIBS rigdrive_daemon_core rigdrive::bus_sim TIMEOUT 120)
+  LIBS rigdrive_daemon_core rigdrive::bus_sim TIMEOUT 120 SERIAL)
 target_include_directories(test_daemon_rt_loop_embedded PRIVATE ${PROJECT_SOURCE_DIR}/daemon/core/app)

@@ -71,7 +71,7 @@ TEST(Estimator, FilteredDerivativeConvergesToTheTrueRates) {
   EXPECT_EQ(e.counters().displacement_missing, 71u);
 }
 
-TEST(Estimator, MissingSamplesHoldTheLastValueAndAreCounted) {
+TEST(Estimator, MissingSamplesArePredictedFromTheLastOneAndCounted) {
   rd::Estimator e(30.0);
   rd::SensorSample s;
   s.encoder_pos_vel = {{1.0, 2.0}};
@@ -79,14 +79,29 @@ TEST(Estimator, MissingSamplesHoldTheLastValueAndAreCounted) {
   s.displacement_xy_m = {{0.019, 0.0}};
   e.update(s, 0);
   rd::SensorSample none;
+  // 1 ms without any PDO: the angles move on at their last rates (2.0 and 2.5 rad/s), the rates
+  // and (derivative method) the displacement keep their values.
   const auto x = e.update(none, 1'000'000);
-  EXPECT_EQ(x[1], 1.0);
-  EXPECT_EQ(x[3], 1.5);
+  EXPECT_DOUBLE_EQ(x[1], 1.0 + 2.0e-3);
+  EXPECT_DOUBLE_EQ(x[3], 1.5 + 2.5e-3);
+  EXPECT_EQ(x[5], 2.0);
+  EXPECT_EQ(x[7], 2.5);
   EXPECT_EQ(x[0], 0.019);
   EXPECT_EQ(e.counters().encoder_missing, 1u);
   EXPECT_EQ(e.counters().drive_missing, 1u);
   EXPECT_EQ(e.counters().displacement_missing, 1u);
   EXPECT_EQ(e.displacement_age(), 1);
+  // 2 ms: still from the last fresh sample, not compounded.
+  const auto x2 = e.update(none, 2'000'000);
+  EXPECT_DOUBLE_EQ(x2[1], 1.0 + 4.0e-3);
+  // The next fresh sample replaces the prediction with the measured continuous angle.
+  rd::SensorSample back;
+  back.encoder_pos_vel = {{1.0035, 1.8}};
+  back.drive_pos_vel = {{1.504, 2.0}};
+  const auto x3 = e.update(back, 3'000'000);
+  EXPECT_DOUBLE_EQ(x3[1], 1.0035);
+  EXPECT_DOUBLE_EQ(x3[3], 1.504);
+  EXPECT_EQ(x3[5], 1.8);
 }
 
 TEST(Estimator, NotValidUntilEverySourceWasSeen) {

@@ -4,8 +4,11 @@
 // stops cleanly.
 #include <gtest/gtest.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <ctime>
+#include <string>
 #include <thread>
 #include <utility>
 
@@ -76,9 +79,34 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
 }
 
 namespace {
-// One lock-step run at 20 ms (overruns are rare even on a loaded host): 1 s of control with pid;
-// the end snapshot and the missed periods.
-std::pair<rd::Snapshot, uint64_t> lockstep_run() {
+// A clock that wakes every `every`-th cycle `late_ns` after its deadline (a host that took the
+// CPU away), and otherwise like the real one.
+struct LateWakeClock {
+  int every = 0;
+  int64_t late_ns = 0;
+  int calls = 0;
+  static int64_t now(void*) { return rigdrive::hal::monotonic_now_ns(); }
+  static void sleep(void* ctx, int64_t t_ns) {
+    auto* c = static_cast<LateWakeClock*>(ctx);
+    if (c->every > 0 && ++c->calls % c->every == 0) t_ns += c->late_ns;
+    timespec ts{static_cast<time_t>(t_ns / 1'000'000'000), static_cast<long>(t_ns % 1'000'000'000)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    }
+  }
+};
+
+struct LockstepRun {
+  rd::Snapshot end;
+  uint64_t missed = 0;
+  uint64_t late_starts = 0;
+};
+
+// One lock-step run at 20 ms (overruns are rare even on a loaded host): 1 s of control; the end
+// snapshot and the loop's overrun counters.
+// A late start keeps lock-step runs identical, so the comparisons allow it wide (0.9 periods):
+// only a host that stalls the loop for more than that can make them incomparable.
+LockstepRun lockstep_run(const std::string& controller = "pid", LateWakeClock* late = nullptr,
+                         double late_start_fraction = 0.9) {
   rd::Config cfg;
   cfg.bus.interface = "sim";
   cfg.loop.period_ns = 20'000'000;
@@ -90,15 +118,19 @@ std::pair<rd::Snapshot, uint64_t> lockstep_run() {
   cfg.estimator.velocity_cutoff_hz = 10.0;  // below the 25 Hz Nyquist rate
   cfg.metrics.settle_s = 0.4;
   cfg.metrics.window_s = 1.0;
+  cfg.loop.late_start_fraction = late_start_fraction;
   rc::ControllerSettings s;
   s.period_s = 20e-3;
   std::string err;
-  auto ctl = rc::make_controller("pid", s, &err);
+  auto ctl = rc::make_controller(controller, s, &err);
+  EXPECT_NE(ctl, nullptr) << err;
   rp::BusSimConfig sc;
   EXPECT_FALSE(rd::sim_config_from(cfg, sc).has_value());
   rp::EmbeddedRig rig(sc);
   rig.start();
-  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+  rd::LoopClock clock;
+  if (late != nullptr) clock = {&LateWakeClock::now, late, &LateWakeClock::sleep};
+  rd::RtLoop loop(cfg, rig.master_bus(), *ctl, clock);
   std::thread rt([&] { loop.run(); });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   while (!loop.snapshot().metrics_complete && std::chrono::steady_clock::now() < until)
@@ -106,16 +138,18 @@ std::pair<rd::Snapshot, uint64_t> lockstep_run() {
   (void)loop.post(rd::CommandKind::stop, 1);
   rt.join();
   rig.stop();
-  return {loop.snapshot(), loop.timing().missed_periods.load()};
+  return {loop.snapshot(), loop.timing().missed_periods.load(), loop.timing().late_starts.load()};
 }
 }  // namespace
 
 // Lock-step is deterministic: with no skipped period, two runs give bit-identical metrics.
 TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
-  const auto [a, missed_a] = lockstep_run();
-  const auto [b, missed_b] = lockstep_run();
+  const LockstepRun run_a = lockstep_run();
+  const LockstepRun run_b = lockstep_run();
+  const rd::Snapshot& a = run_a.end;
+  const rd::Snapshot& b = run_b.end;
   ASSERT_TRUE(a.metrics_complete && b.metrics_complete);
-  ASSERT_EQ(missed_a + missed_b, 0u) << "the host skipped periods: runs are not comparable";
+  ASSERT_EQ(run_a.missed + run_b.missed, 0u) << "the host skipped periods: runs are not comparable";
   EXPECT_EQ(a.n_u, 50u);
   EXPECT_GT(a.sum_e_alpha_dot_sq, 0.0);
   EXPECT_EQ(a.sum_e_alpha_dot_sq, b.sum_e_alpha_dot_sq);
@@ -144,4 +178,27 @@ TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
   rigdrive::test::g_marked_threads_only = false;
   EXPECT_GE(in_marked, 1);
   EXPECT_EQ(in_unmarked, 0);
+}
+
+// A cycle that wakes 1.1 periods late ends after the next deadline. Run late at once (within
+// loop.late_start_fraction), that deadline is kept: the lock-step rig sees every
+// period and the run equals an undisturbed one bit for bit. Skipped (fraction 0), the rig holds
+// the torque over two periods and the run differs. The shipped law, 20 ms, 4 late wake-ups.
+TEST(RtLoopEmbedded, ALateCycleRunLateKeepsThePeriodASkipHoldsTheTorqueTwice) {
+  const auto ref = lockstep_run("afhinf-nominal");
+  LateWakeClock late{10, 22'000'000};
+  const auto kept = lockstep_run("afhinf-nominal", &late);
+  LateWakeClock late0{10, 22'000'000};
+  const auto skipped = lockstep_run("afhinf-nominal", &late0, 0.0);
+  ASSERT_TRUE(ref.end.metrics_complete && kept.end.metrics_complete &&
+              skipped.end.metrics_complete);
+  ASSERT_EQ(ref.missed, 0u) << "the host skipped periods: runs are not comparable";
+  ASSERT_EQ(kept.missed, 0u) << "the host skipped periods: runs are not comparable";
+  EXPECT_GE(kept.late_starts, 4u);
+  EXPECT_EQ(kept.end.sum_e_alpha_dot_sq, ref.end.sum_e_alpha_dot_sq);
+  EXPECT_EQ(kept.end.sum_u_sq, ref.end.sum_u_sq);
+  EXPECT_EQ(kept.end.sum_rho_sq, ref.end.sum_rho_sq);
+  EXPECT_EQ(skipped.late_starts, 0u);
+  EXPECT_GE(skipped.missed, 4u);
+  EXPECT_NE(skipped.end.sum_e_alpha_dot_sq, ref.end.sum_e_alpha_dot_sq);
 }

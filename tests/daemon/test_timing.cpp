@@ -1,6 +1,7 @@
 // Deadline arithmetic (skip missed periods) and the constant-memory histogram.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include "rigdrive/daemon/timing.hpp"
@@ -28,6 +29,44 @@ TEST(NextDeadline, OverrunSkipsMissedPeriodsAndStaysOnTheGrid) {
     EXPECT_EQ((k.deadline_ns - 1000) % 1000, 0);
     EXPECT_LE(k.deadline_ns - now, 1000);
   }
+}
+
+TEST(NextDeadline, AnOverrunWithinTheLateStartToleranceRunsTheNextDeadlineLate) {
+  // Period 1000, tolerance 500: ended at 2300, deadline 2000 passed by 300 -> run it, late.
+  const auto n = rd::next_deadline(1000, 2300, 1000, 500);
+  EXPECT_EQ(n.deadline_ns, 2000);
+  EXPECT_EQ(n.missed, 0);
+  EXPECT_TRUE(n.late);
+  // Passed by exactly the tolerance or more: skipped as without one.
+  const auto m = rd::next_deadline(1000, 2500, 1000, 500);
+  EXPECT_EQ(m.deadline_ns, 3000);
+  EXPECT_EQ(m.missed, 1);
+  EXPECT_FALSE(m.late);
+  // Several periods behind: only the grid point after now, never a burst of catch-up cycles.
+  const auto k = rd::next_deadline(1000, 4300, 1000, 500);
+  EXPECT_EQ(k.deadline_ns, 5000);
+  EXPECT_EQ(k.missed, 3);
+  EXPECT_FALSE(k.late);
+  // On time: not late, whatever the tolerance.
+  EXPECT_FALSE(rd::next_deadline(1000, 1999, 1000, 500).late);
+  // A loop that stays slow (every cycle 1.2 periods long) runs late, falls behind until the
+  // tolerance is used up, then skips: the deadline never trails now by the tolerance or more.
+  int64_t deadline = 1000;
+  int64_t prev_end = 0;
+  int64_t skipped = 0;
+  int late = 0;
+  for (int i = 0; i < 100; ++i) {
+    const int64_t end = std::max(deadline, prev_end) + 1200;
+    const auto nd = rd::next_deadline(deadline, end, 1000, 500);
+    EXPECT_LT(end - nd.deadline_ns, 500);
+    EXPECT_EQ((nd.deadline_ns - 1000) % 1000, 0);
+    skipped += nd.missed;
+    late += nd.late ? 1 : 0;
+    prev_end = end;
+    deadline = nd.deadline_ns;
+  }
+  EXPECT_GT(late, 0);
+  EXPECT_GT(skipped, 0);
 }
 
 TEST(Histogram, BinsCountsAndExtremes) {

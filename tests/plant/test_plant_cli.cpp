@@ -51,6 +51,11 @@ TEST(PlantCli, BadArgumentsExitTwoWithMessageAndUsage) {
       {{"--x0", "0.01,0,0,0,0,0,0,0,0"}, "8"},
       {{"--x0", "0,0,0,0,0,0,0,0"}, "rho"},
       {{"--x0", "0.01,0,0,x,0,0,0,0"}, "--x0"},
+      {{"--skip-probability", "1"}, "--skip-probability"},
+      {{"--skip-probability", "-0.1"}, "--skip-probability"},
+      {{"--skip-probability", "abc"}, "--skip-probability"},
+      {{"--skip-seed", "-1"}, "--skip-seed"},
+      {{"--skip-seed", "1x"}, "--skip-seed"},
   };
   for (const auto& [args, needle] : cases) {
     const Outcome o = offline(args);
@@ -58,6 +63,39 @@ TEST(PlantCli, BadArgumentsExitTwoWithMessageAndUsage) {
     EXPECT_NE(o.err.find(needle), std::string::npos) << o.err;
     EXPECT_NE(o.err.find("usage:"), std::string::npos) << o.err;
   }
+}
+
+// A loop that skips periods: deterministic per seed, counted, and absent when not asked for.
+TEST(PlantCli, SkippedPeriodsRepeatPerSeedAndAreCounted) {
+  const std::vector<std::string> base = {"--duration", "1", "--dt-control", "0.02",
+                                         "--controller", "pid", "--controller-set",
+                                         "period_s=0.02"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = base;
+    a.insert(a.end(), extra.begin(), extra.end());
+    return offline(a);
+  };
+  const Outcome plain = offline(base);
+  const Outcome zero = with({"--skip-probability", "0"});
+  const Outcome s1 = with({"--skip-probability", "0.3", "--skip-seed", "7"});
+  const Outcome s1_again = with({"--skip-probability", "0.3", "--skip-seed", "7"});
+  const Outcome s2 = with({"--skip-probability", "0.3", "--skip-seed", "8"});
+  for (const Outcome* o : {&plain, &zero, &s1, &s1_again, &s2}) ASSERT_EQ(o->code, 0) << o->err;
+  auto sim_only = [](std::string text) {  // all but the wall-clock line
+    const auto at = text.find("wall_seconds ");
+    if (at != std::string::npos) text.erase(at, text.find('\n', at) - at + 1);
+    return text;
+  };
+  EXPECT_EQ(sim_only(zero.out), sim_only(plain.out));
+  EXPECT_EQ(plain.out.find("skipped_periods"), std::string::npos);
+  EXPECT_EQ(sim_only(s1.out), sim_only(s1_again.out));
+  EXPECT_NE(sim_only(s1.out), sim_only(s2.out));
+  const auto pos = s1.out.find("skipped_periods ");
+  ASSERT_NE(pos, std::string::npos) << s1.out;
+  const long skipped = std::stol(s1.out.substr(pos + 16));
+  // 50 periods, the first always run: about 0.3 * 49 skipped.
+  EXPECT_GT(skipped, 5);
+  EXPECT_LT(skipped, 25);
 }
 
 TEST(PlantCli, UnknownParameterListsValidNames) {

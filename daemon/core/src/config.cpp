@@ -273,6 +273,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("period_us", period_us, 100, 1'000'000);
     c.loop.period_ns = period_us * 1000;
     s.number("collect_fraction", c.loop.collect_fraction, 0.05, 0.9);
+    s.number("late_start_fraction", c.loop.late_start_fraction, 0.0, 0.9);
     s.boolean("start_armed", c.loop.start_armed);
     s.finish();
   }
@@ -405,6 +406,7 @@ json to_json(const Config& c) {
       {"loop",
        {{"period_us", c.loop.period_ns / 1000},
         {"collect_fraction", c.loop.collect_fraction},
+        {"late_start_fraction", c.loop.late_start_fraction},
         {"start_armed", c.loop.start_armed}}},
       {"rt",
        {{"fifo_priority", c.rt.fifo_priority},

@@ -144,25 +144,31 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
     const double raw = (*s.encoder_pos_vel)[0];
     // Continuous θ: the first sample sets it, later ones add the wrapped increment, so a
     // single-turn encoder (or counter wrap) still gives a multi-turn angle.
-    x_[1] = have_enc_ ? x_[1] + wrap_pi(raw - last_theta_raw_) : raw;
+    theta_meas_ = have_enc_ ? theta_meas_ + wrap_pi(raw - last_theta_raw_) : raw;
     last_theta_raw_ = raw;
+    x_[1] = theta_meas_;
     x_[5] = (*s.encoder_pos_vel)[1];
     have_enc_ = true;
     enc_age_ = 0;
+    enc_t_ns_ = t_ns;
   } else {
     ++counters_.encoder_missing;
     ++enc_age_;
+    if (have_enc_) x_[1] = theta_meas_ + x_[5] * static_cast<double>(t_ns - enc_t_ns_) * 1e-9;
   }
   if (s.drive_pos_vel) {
     const double raw = (*s.drive_pos_vel)[0];
-    x_[3] = have_drive_ ? x_[3] + wrap_pi(raw - last_alpha_raw_) : raw;
+    alpha_meas_ = have_drive_ ? alpha_meas_ + wrap_pi(raw - last_alpha_raw_) : raw;
     last_alpha_raw_ = raw;
+    x_[3] = alpha_meas_;
     x_[7] = (*s.drive_pos_vel)[1];
     have_drive_ = true;
     drive_age_ = 0;
+    drive_t_ns_ = t_ns;
   } else {
     ++counters_.drive_missing;
     ++drive_age_;
+    if (have_drive_) x_[3] = alpha_meas_ + x_[7] * static_cast<double>(t_ns - drive_t_ns_) * 1e-9;
   }
   if (s.displacement_xy_m) {
     const double px = (*s.displacement_xy_m)[0];
@@ -191,7 +197,16 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
   } else {
     ++counters_.displacement_missing;
     ++disp_age_;
-    if (obs_ && have_obs_) observe(nullptr, t_ns);  // predict only; ρ, φ keep the last sample
+    if (obs_ && have_obs_) {
+      observe(nullptr, t_ns);  // predict only
+      const double r2 = pv_[0] * pv_[0] + pv_[1] * pv_[1];
+      if (r2 > 0.0) {
+        x_[0] = std::sqrt(r2);
+        x_[2] = wrap_pi(std::atan2(pv_[1], pv_[0]) - x_[1]);
+        x_[4] = (pv_[0] * pv_[2] + pv_[1] * pv_[3]) / x_[0];
+        x_[6] = (pv_[0] * pv_[3] - pv_[1] * pv_[2]) / r2 - x_[5];
+      }
+    }
   }
   return x_;
 }

@@ -66,6 +66,8 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
       period_ns_(cfg.loop.period_ns),
       collect_ns_(static_cast<int64_t>(cfg.loop.collect_fraction *
                                        static_cast<double>(cfg.loop.period_ns))),
+      late_start_ns_(static_cast<int64_t>(cfg.loop.late_start_fraction *
+                                          static_cast<double>(cfg.loop.period_ns))),
       heartbeat_timeout_ns_(int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000),
       master_hb_ns_(int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000),
       pdo_missing_cycles_(static_cast<uint32_t>(cfg.faults.pdo_missing_cycles)),
@@ -216,6 +218,15 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (est_.valid() && est_.state()[0] > rho_max_m_) f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   return f;
+}
+
+// An overrun whose next deadline is still run, late: no period is missed (the overrun window
+// counts missed periods), but the cycle did end after the next deadline.
+void RtLoop::account_late_start() noexcept {
+  timing_.overruns.store(timing_.overruns.load(std::memory_order_relaxed) + 1,
+                         std::memory_order_relaxed);
+  timing_.late_starts.store(timing_.late_starts.load(std::memory_order_relaxed) + 1,
+                            std::memory_order_relaxed);
 }
 
 void RtLoop::account_missed(int64_t missed) noexcept {
@@ -453,7 +464,9 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
 
   // 3. Collect until every sensor PDO is in or the collection deadline passes.
   Collected got;
-  const int64_t collect_until = deadline_ns + collect_ns_;
+  // The window opens with the SYNC actually sent, so a cycle that starts late (see
+  // next_deadline) still gives the nodes their time, but it closes by the next deadline.
+  const int64_t collect_until = std::min(sync_t_ns_ + collect_ns_, deadline_ns + period_ns_);
   hal::CanFrame frame;
   while (!got.all()) {
     const hal::ReceiveResult r = bus_.receive(frame, collect_until);
@@ -597,7 +610,8 @@ void RtLoop::run() noexcept {
     clock_.sleep_until(clock_.ctx, deadline);
     const int64_t end = run_cycle(deadline);
     if (safety_.state() == State::stopped) break;
-    const NextDeadline nd = next_deadline(deadline, end, period_ns_);
+    const NextDeadline nd = next_deadline(deadline, end, period_ns_, late_start_ns_);
+    if (nd.late) account_late_start();
     account_missed(nd.missed);
     deadline = nd.deadline_ns;
   }

@@ -54,6 +54,7 @@ void LoopTiming::clear() noexcept {
   cycles.store(0, std::memory_order_relaxed);
   overruns.store(0, std::memory_order_relaxed);
   missed_periods.store(0, std::memory_order_relaxed);
+  late_starts.store(0, std::memory_order_relaxed);
 }
 
 nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
@@ -79,6 +80,7 @@ nlohmann::json timing_to_json(const LoopTiming& t) {
   return {{"cycles", t.cycles.load(std::memory_order_relaxed)},
           {"overruns", t.overruns.load(std::memory_order_relaxed)},
           {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
+          {"late_starts", t.late_starts.load(std::memory_order_relaxed)},
           {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
           {"compute", histogram_to_json(t.compute, false)},
           {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)}};

@@ -124,6 +124,9 @@ struct ControllerSettings {
   double slew_limit_nm_per_s = 20.0;  // |du/dt| bound; 0 = unlimited
   double period_s = 0.001;            // nominal control period (first step, dt clamp, design)
   double delay_s = 0.0;  // sample at SYNC -> torque applied, in [0, period_s] (design and check)
+  // The same delay as a fraction of period_s, added to delay_s: a design that follows the period
+  // (0.5 = the middle of the 0..T a real loop has; docs/control.md, "Delay").
+  double delay_periods = 0.0;
   // --- PID rotor-speed baseline (paper ref. [9] class) ---
   double pid_kp = 0.05;                // N m per rad/s of rotor speed error
   double pid_ki = 0.2;                 // N m per rad

@@ -90,11 +90,18 @@ struct LoopMargins {
                                        const LinearController& c,
                                        double skip_phase_below_gm_db = -1e300);
 
+// The transport delay the design and the check assume: delay_s + delay_periods * period_s,
+// within [0, period_s].
+[[nodiscard]] double design_delay_s(const ControllerSettings& s) noexcept;
+
 struct LoopCheck {
   bool applicable = false;  // false: no feedback to check (open loop)
   double period_s = 0.0;
   double delay_s = 0.0;
   LoopMargins margins;
+  // The same controller when the real delay is 0 or a whole period (the range a loop has):
+  // reported, not required.
+  LoopMargins margins_no_delay, margins_period_delay;
   double longest_period_s = 0.0;  // longest period (same delay fraction) that holds; 0 = none
   bool ok = true;
   std::string message;  // names T, the spectral radius, the margins and the longest period

@@ -3,6 +3,7 @@
 // (rigdrive_closed_loop) so that rigdrive_control itself stays free of the plant.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -49,6 +50,13 @@ class OfflineControl {
   // Builds the controller once all options are parsed. The open-loop controller "none" uses
   // open_loop_torque_nm (from --torque); period_s is set to the control period.
   [[nodiscard]] std::optional<std::string> build(double open_loop_torque_nm, double dt_control_s);
+  // Emulates a loop that skips periods: each control period after the first is skipped with
+  // probability p (0 <= p < 1; the controller is not stepped and the torque is held), drawn from
+  // a fixed pseudo-random sequence of `seed`, so a run repeats exactly.
+  [[nodiscard]] std::optional<std::string> set_skip_probability(double p);
+  void set_skip_seed(uint64_t seed) { skip_seed_ = seed; }
+  [[nodiscard]] long skipped_periods() const { return skipped_; }
+  [[nodiscard]] double skip_probability() const { return skip_p_; }
   // Torque source for run_offline(); refers to *this, which must outlive the run.
   [[nodiscard]] plant::TorqueSource torque_source();
   // The issue-3 metrics (call after the run).
@@ -63,6 +71,11 @@ class OfflineControl {
   std::unique_ptr<Controller> ctl_;
   ClosedLoopMetrics metrics_;
   double dt_s_ = 1e-3;
+  double skip_p_ = 0.0;
+  uint64_t skip_seed_ = 1;
+  uint64_t skip_state_ = 0;
+  long steps_ = 0, skipped_ = 0, held_periods_ = 0;
+  double last_torque_nm_ = 0.0;
 };
 
 }  // namespace rigdrive::control::sim

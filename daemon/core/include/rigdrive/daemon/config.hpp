@@ -44,6 +44,9 @@ struct LoopConfig {
   // Sensor PDOs are collected until this fraction of the period after the SYNC; what has not
   // arrived by then counts as missing for this cycle.
   double collect_fraction = 0.5;
+  // An overrun that passes the next deadline by less than this fraction of the period runs that
+  // cycle at once, late; by more, the passed deadlines are skipped. 0 = always skip.
+  double late_start_fraction = 0.5;
   bool start_armed = false;
 };
 

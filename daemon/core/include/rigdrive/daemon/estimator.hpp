@@ -17,7 +17,10 @@
 //     first-order low-pass ("dirty derivative"): v ← v + a (d − v), a = 1 − exp(−2π f_c Δt),
 //     f_c = velocity_cutoff_hz. Δt is the true time between fresh samples, so a missing sample
 //     neither fakes a zero velocity nor doubles the next difference.
-// - A missing sample (no PDO this cycle) keeps the last value; it is counted per source.
+// - A missing sample (no PDO this cycle) is counted per source and predicted from the last one:
+//   θ and α move on at their last measured rate (a sampled law takes a held angle for a one-
+//   period delay), θ̇ and α̇ keep their values, and with the observer ρ, φ, ρ̇, φ̇ come from its
+//   prediction (with the derivative method they keep the last sample).
 // Pure and allocation-free.
 #pragma once
 
@@ -104,6 +107,8 @@ class Estimator {
   EstimatorCounters counters_{};
   bool have_disp_ = false, have_enc_ = false, have_drive_ = false;
   double last_theta_raw_ = 0.0, last_alpha_raw_ = 0.0;
+  double theta_meas_ = 0.0, alpha_meas_ = 0.0;  // continuous angles of the last fresh samples
+  int64_t enc_t_ns_ = 0, drive_t_ns_ = 0;       // when they were taken
   double rho_prev_ = 0.0, phi_prev_ = 0.0;
   int64_t disp_t_ns_ = 0;
   int64_t obs_t_ns_ = 0;

@@ -146,6 +146,7 @@ class RtLoop {
   void run() noexcept;
   // Overrun bookkeeping after a cycle (called by run(); public for tests).
   void account_missed(int64_t missed) noexcept;
+  void account_late_start() noexcept;
 
   // ---- any thread ----
   // Non-RT → RT. False when the ring is full.
@@ -193,6 +194,7 @@ class RtLoop {
   hal::NodeIds ids_;
   int64_t period_ns_;
   int64_t collect_ns_;
+  int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
   int64_t heartbeat_timeout_ns_;
   int64_t master_hb_ns_;
   uint32_t pdo_missing_cycles_;

@@ -13,17 +13,22 @@
 namespace rigdrive::daemon {
 
 // Next absolute deadline after a cycle that started at `deadline_ns` and ended at `now_ns`.
-// Normally deadline + period. If that is already past (overrun), the missed periods are skipped:
-// the result is the first deadline on the period grid strictly after now, and `missed` says how
-// many grid points were skipped.
+// Normally deadline + period. If that is already past (overrun) by less than `late_start_ns`, it
+// is still taken, at once and late (`late`): a hold of T + lateness instead of 2 T, which a
+// sampled control law designed for T tolerates far better (docs/daemon.md, "Late cycles"). A
+// deadline passed by more is skipped with every other one passed: the result is the first grid
+// point strictly after now and `missed` says how many were skipped. Never a burst: at most the
+// one deadline just passed is run late, and a loop that stays slow falls behind until it skips.
 struct NextDeadline {
   int64_t deadline_ns;
   int64_t missed;
+  bool late = false;
 };
-constexpr NextDeadline next_deadline(int64_t deadline_ns, int64_t now_ns,
-                                     int64_t period_ns) noexcept {
+constexpr NextDeadline next_deadline(int64_t deadline_ns, int64_t now_ns, int64_t period_ns,
+                                     int64_t late_start_ns = 0) noexcept {
   const int64_t next = deadline_ns + period_ns;
   if (now_ns < next) return {next, 0};
+  if (now_ns - next < late_start_ns) return {next, 0, true};
   const int64_t missed = (now_ns - next) / period_ns + 1;
   return {next + missed * period_ns, missed};
 }
@@ -80,6 +85,7 @@ struct LoopTiming {
   std::atomic<uint64_t> cycles{0};
   std::atomic<uint64_t> overruns{0};        // cycles that ended after the next deadline
   std::atomic<uint64_t> missed_periods{0};  // periods skipped because of overruns
+  std::atomic<uint64_t> late_starts{0};     // overruns whose next deadline was still run, late
 
   void clear() noexcept;
 };
