@@ -67,9 +67,9 @@ TEST(PlantCli, BadArgumentsExitTwoWithMessageAndUsage) {
 
 // A loop that skips periods: deterministic per seed, counted, and absent when not asked for.
 TEST(PlantCli, SkippedPeriodsRepeatPerSeedAndAreCounted) {
-  const std::vector<std::string> base = {"--duration", "1", "--dt-control", "0.02",
-                                         "--controller", "pid", "--controller-set",
-                                         "period_s=0.02"};
+  const std::vector<std::string> base = {
+      "--duration",   "1",   "--dt-control",     "0.02",
+      "--controller", "pid", "--controller-set", "period_s=0.02"};
   auto with = [&](std::vector<std::string> extra) {
     std::vector<std::string> a = base;
     a.insert(a.end(), extra.begin(), extra.end());
