@@ -12,6 +12,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 
@@ -51,7 +52,8 @@ int64_t realtime_now_ns() noexcept {
 }
 // CLOCK_REALTIME - CLOCK_MONOTONIC, from the tightest of three mono/real/mono bracketings (an
 // interrupt between the reads would otherwise shift the converted stamps by its duration).
-int64_t realtime_minus_monotonic_ns() noexcept {
+// mono_now_ns: CLOCK_MONOTONIC at the measurement.
+int64_t realtime_minus_monotonic_ns(int64_t& mono_now_ns) noexcept {
   int64_t best_gap = INT64_MAX;
   int64_t best = 0;
   for (int i = 0; i < 3; ++i) {
@@ -61,11 +63,32 @@ int64_t realtime_minus_monotonic_ns() noexcept {
     if (m2 - m1 < best_gap) {
       best_gap = m2 - m1;
       best = r - (m1 + (m2 - m1) / 2);
+      mono_now_ns = m2;
     }
   }
   return best;
 }
 }  // namespace
+
+int64_t RxStampConverter::to_monotonic(int64_t stamp_real_ns, int64_t offset_ns,
+                                       int64_t mono_now_ns) noexcept {
+  if (have_ && (offset_ns - offset_ > kStepNs || offset_ - offset_ns > kStepNs)) {
+    prev_offset_ = offset_;
+    have_prev_ = true;
+    ++steps_;
+  }
+  offset_ = offset_ns;  // small changes (slew, measurement noise) are followed
+  const auto plausible = [&](int64_t t) {
+    return t <= mono_now_ns + kSlackNs && (!have_ || t >= last_ - kSlackNs);
+  };
+  int64_t t = stamp_real_ns - offset_;
+  if (!plausible(t) && have_prev_ && plausible(stamp_real_ns - prev_offset_))
+    t = stamp_real_ns - prev_offset_;
+  t = std::min(t, mono_now_ns);  // never in the future
+  last_ = have_ ? std::max(last_, t) : t;
+  have_ = true;
+  return t;
+}
 
 std::unique_ptr<SocketCanBus> SocketCanBus::open(const SocketCanOptions& o, std::string* error) {
   auto set_error = [&](std::string msg) {
@@ -235,9 +258,15 @@ int SocketCanBus::read_one(CanFrame& out) noexcept {
   if (cf.can_id & CAN_RTR_FLAG) out.flags |= kFrameRtr;
   out.dlc = cf.len;
   std::memcpy(out.data.data(), cf.data, cf.len);
-  // Kernel stamps are CLOCK_REALTIME; shift them onto CLOCK_MONOTONIC with the current offset.
-  out.rx_timestamp_ns =
-      stamp_real_ns != 0 ? stamp_real_ns - realtime_minus_monotonic_ns() : monotonic_now_ns();
+  // Kernel stamps are CLOCK_REALTIME; shift them onto CLOCK_MONOTONIC with the current offset
+  // (robust to a step of the realtime clock: RxStampConverter).
+  if (stamp_real_ns != 0) {
+    int64_t mono_now = 0;
+    const int64_t offset = realtime_minus_monotonic_ns(mono_now);
+    out.rx_timestamp_ns = stamps_.to_monotonic(stamp_real_ns, offset, mono_now);
+  } else {
+    out.rx_timestamp_ns = monotonic_now_ns();
+  }
   return 1;
 }
 

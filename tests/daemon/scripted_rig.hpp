@@ -36,6 +36,11 @@ class ScriptedRig final : public hal::CanBus {
     bus_state_ = off ? hal::BusState::bus_off : hal::BusState::error_active;
   }
   void set_nan_probe(bool nan) noexcept { nan_probe_ = nan; }
+  // A stuck sensor: node 0 drive (α, α̇; the statusword stays live), 1 encoder, 2 probes keep
+  // sending the values of the last SYNC before the freeze.
+  void set_frozen(int node, bool frozen) noexcept {
+    frozen_[static_cast<std::size_t>(node)] = frozen;
+  }
   [[nodiscard]] const hal::cia402::Drive& drive() const noexcept { return drive_; }
   [[nodiscard]] double last_target_nm() const noexcept { return last_target_nm_; }
   [[nodiscard]] uint64_t syncs() const noexcept { return syncs_; }
@@ -114,12 +119,22 @@ class ScriptedRig final : public hal::CanBus {
         push(hal::encode(hal::HeartbeatMessage{id, st}));
     }
     if (!operational_) return;
-    hal::DriveTpdo1 d1{drive_.statusword(), hal::scaling::rad_to_counts(alpha_)};
-    hal::DriveTpdo2 d2{hal::scaling::radps_to_counts_per_s(0.5 + speed_), drive_.torque_permille()};
-    hal::EncoderTpdo en{hal::scaling::rad_to_counts(theta_),
-                        hal::scaling::radps_to_counts_per_s(0.5)};
-    hal::DisplacementTpdo ds{hal::scaling::metres_to_nm(rho * std::cos(psi)),
-                             hal::scaling::metres_to_nm(rho * std::sin(psi))};
+    if (!frozen_[0]) {
+      alpha_counts_ = hal::scaling::rad_to_counts(alpha_);
+      alpha_vel_counts_ = hal::scaling::radps_to_counts_per_s(0.5 + speed_);
+    }
+    if (!frozen_[1]) {
+      en_ = hal::EncoderTpdo{hal::scaling::rad_to_counts(theta_),
+                             hal::scaling::radps_to_counts_per_s(0.5)};
+    }
+    if (!frozen_[2]) {
+      ds_ = hal::DisplacementTpdo{hal::scaling::metres_to_nm(rho * std::cos(psi)),
+                                  hal::scaling::metres_to_nm(rho * std::sin(psi))};
+    }
+    hal::DriveTpdo1 d1{drive_.statusword(), alpha_counts_};
+    hal::DriveTpdo2 d2{alpha_vel_counts_, drive_.torque_permille()};
+    hal::EncoderTpdo en = en_;
+    hal::DisplacementTpdo ds = ds_;
     if (nan_probe_) ds.x_nm = hal::scaling::kMaxDisplacementNm;  // 50 mm: beyond rho_max
     push(hal::encode(d1, ids_));
     push(hal::encode(d2, ids_));
@@ -139,6 +154,10 @@ class ScriptedRig final : public hal::CanBus {
   bool alive_ = true;
   bool operational_ = false;
   bool nan_probe_ = false;
+  std::array<bool, 3> frozen_{};
+  int32_t alpha_counts_ = 0, alpha_vel_counts_ = 0;
+  hal::EncoderTpdo en_{};
+  hal::DisplacementTpdo ds_{};
   std::array<hal::CanFrame, 64> q_{};
   std::size_t head_ = 0, tail_ = 0;
   int64_t t_ns_ = 1'000'000'000;

@@ -165,6 +165,44 @@ TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
   }
 }
 
+TEST(RtLoop, AFrozenSensorFaultsAfterExactlyTheConfiguredSamples) {
+  // Each sensor in turn keeps repeating its last reading while the rig turns (0.5 rad/s): FAULT
+  // sensor_stuck in the cycle of the K-th repeated sample, torque 0 in that cycle's RPDO.
+  constexpr int kStuck = 40;
+  const char* const names[] = {"drive", "encoder", "displacement"};
+  for (int node = 0; node < 3; ++node) {
+    ScriptedRig rig;
+    auto ctl = make_afhinf();
+    auto cfg = test_config();
+    cfg.faults.stuck_sensor_cycles = kStuck;
+    rd::RtLoop loop(cfg, rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    int64_t deadline = rig.now_ns();
+    ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
+                           [&] { return loop.snapshot().state == rd::State::running; }),
+              0);
+    // A live rig runs on without the fault.
+    ASSERT_EQ(cycles_until(loop, rig, deadline, 3 * kStuck,
+                           [&] { return loop.snapshot().state != rd::State::running; }),
+              -1)
+        << names[node];
+    rig.set_frozen(node, true);
+    const int n = cycles_until(loop, rig, deadline, 10 * kStuck,
+                               [&] { return loop.snapshot().state == rd::State::fault; });
+    EXPECT_EQ(n, kStuck) << names[node];
+    const rd::Snapshot s = loop.snapshot();
+    EXPECT_EQ(s.first_cause, rd::kFaultSensorStuck)
+        << names[node] << ": " << rd::fault_names(s.first_cause);
+    EXPECT_EQ(rig.last_target_nm(), 0.0) << names[node];
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(s.fault_nodes[static_cast<std::size_t>(i)].stuck, i == node) << names[node];
+      if (i == node) {
+        EXPECT_EQ(s.fault_nodes[static_cast<std::size_t>(i)].unchanged_run,
+                  static_cast<uint32_t>(kStuck));
+      }
+    }
+  }
+}
+
 TEST(RtLoop, OverrunsBeyondTheLimitFault) {
   ScriptedRig rig;
   auto ctl = make_afhinf();

@@ -97,10 +97,10 @@ TEST(Safety, StartArmedGoesStraightToRunning) {
 }
 
 TEST(Safety, EveryOperatingFaultStopsTheDriveInTheSameStep) {
-  const rd::FaultMask faults[] = {rd::kFaultPdoMissing, rd::kFaultHeartbeat, rd::kFaultDriveStatus,
-                                  rd::kFaultEmcy,       rd::kFaultBusOff,    rd::kFaultNonFinite,
-                                  rd::kFaultThetaBound, rd::kFaultOverruns,  rd::kFaultSensorRange,
-                                  rd::kFaultNodeState};
+  const rd::FaultMask faults[] = {rd::kFaultPdoMissing, rd::kFaultHeartbeat,  rd::kFaultDriveStatus,
+                                  rd::kFaultEmcy,       rd::kFaultBusOff,     rd::kFaultNonFinite,
+                                  rd::kFaultThetaBound, rd::kFaultOverruns,   rd::kFaultSensorRange,
+                                  rd::kFaultNodeState,  rd::kFaultSensorStuck};
   for (const auto f : faults) {
     Rig r(true);
     r.bring_to(rd::State::running);

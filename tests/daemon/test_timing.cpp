@@ -62,3 +62,18 @@ TEST(Histogram, QuantilesOfAUniformSpread) {
   EXPECT_EQ(j["count"], 1000);
   EXPECT_EQ(j["bins"].size(), 1000u);
 }
+
+TEST(Histogram, CoarseBucketsSplitAtTheirEdges) {
+  // Edges 50, 100, 200, 500 us, 1, 2, 5, 10, 20 ms; a value on an edge belongs to the bucket
+  // above it (buckets are [lower, upper)).
+  rd::DurationHistogram h;
+  for (const int64_t us :
+       {0, 49, 50, 99, 100, 499, 500, 999, 1000, 1999, 4999, 5000, 19'999, 20'000, 1'000'000})
+    h.record(us * 1000);
+  const auto b = rd::coarse_buckets(h);
+  const std::array<uint64_t, rd::kTimingBucketCount> want{2, 2, 1, 1, 2, 2, 1, 1, 1, 2};
+  EXPECT_EQ(b, want);
+  const auto j = rd::histogram_to_json(h, false);
+  EXPECT_EQ(j["bucket_counts"].size(), rd::kTimingBucketCount);
+  EXPECT_EQ(j["bucket_counts"][9], 2);
+}

@@ -19,3 +19,16 @@ foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan
     RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>"
     RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
 endforeach()
+
+# Fault injection on real vcan (issue 10, docs/reliability.md §4): one ctest entry per case.
+rigdrive_add_gtest(NAME e2e_faults_vcan_test SOURCES test_faults_vcan.cpp
+  LIBS rigdrive_status rigdrive_hal LABELS vcan TIMEOUT 300)
+# rigdrived's Θ persistence under SIGKILL, a full and a read-only state directory, over the
+# embedded simulator bus (no CAN needed: persistence does not depend on the bus).
+rigdrive_add_gtest(NAME e2e_daemon_persistence_test SOURCES test_daemon_persistence.cpp
+  LIBS rigdrive_status TIMEOUT 300)
+foreach(t e2e_faults_vcan_test e2e_daemon_persistence_test)
+  target_compile_definitions(${t} PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
+    RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
+  add_dependencies(${t} rigdrived rigdrive-sim)
+endforeach()

@@ -100,10 +100,15 @@ struct Persist {
   int64_t last_save_unix_s = 0;
   std::string last_error;
   uint64_t saves = 0;
+  uint64_t failures = 0;         // failed saves since start
+  std::string logged_error;      // the periodic-save error last logged ("" = none outstanding)
+  uint64_t failures_logged = 0;  // `failures` at the first failure of the current outage
 
   nlohmann::json to_json() const {
-    return {{"state_dir", dir}, {"file", dir + "/" + kThetaFileName},   {"restore", restore},
-            {"saves", saves},   {"last_save_unix_s", last_save_unix_s}, {"last_error", last_error}};
+    return {{"state_dir", dir},        {"file", dir + "/" + kThetaFileName},
+            {"restore", restore},      {"saves", saves},
+            {"failures", failures},    {"last_save_unix_s", last_save_unix_s},
+            {"last_error", last_error}};
   }
 
   // Saves what the loop hands over. Returns an error text or nullopt.
@@ -112,16 +117,34 @@ struct Persist {
     ThetaRecord rec{controller, shape.rules, shape.outputs, {}, {}};
     if (!loop.copy_theta(rec.theta_f, rec.theta_g, 2'000'000'000)) {
       last_error = "the RT loop did not hand over Θ in time";
+      ++failures;
       return last_error;
     }
     if (auto err = save_theta(dir, rec)) {
       last_error = *err;
+      ++failures;
       return err;
     }
     last_error.clear();
     ++saves;
     last_save_unix_s = static_cast<int64_t>(std::time(nullptr));
     return std::nullopt;
+  }
+
+  // A periodic save's outcome for the log: each distinct error once (a full or read-only disk
+  // at a short save_interval_s must not flood the journal; status counts every failure), and
+  // the recovery once.
+  void log_periodic(const std::optional<std::string>& err) {
+    if (err) {
+      if (*err != logged_error) {
+        spdlog::error("saving Θ: {} (repeats are counted in status persistence.failures)", *err);
+        if (logged_error.empty()) failures_logged = failures;  // the outage's first failure
+        logged_error = *err;
+      }
+    } else if (!logged_error.empty()) {
+      spdlog::info("saving Θ works again after {} failed saves", failures - failures_logged + 1);
+      logged_error.clear();
+    }
   }
 };
 
@@ -190,8 +213,7 @@ int run_daemon(std::span<const char* const> argv) {
   }
   if (args.check_only) {
     // Paths and names from the command line need not be UTF-8: replace, never throw.
-    std::cout << to_json(cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
-              << "\n"
+    std::cout << to_json(cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n"
               << std::flush;
     control::ControllerSettings s;
     (void)controller_settings_from(cfg, s);  // validated above
@@ -234,6 +256,8 @@ int run_daemon(std::span<const char* const> argv) {
       const bool ok =
           controller->set_theta_f(lr.record.theta_f) && controller->set_theta_g(lr.record.theta_g);
       if (ok) {
+        persist.restore["theta_f_norm"] = controller->theta_f_norm();
+        persist.restore["theta_g_norm"] = controller->theta_g_norm();
         spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir,
                      kThetaFileName, controller->theta_f_norm(), controller->theta_g_norm());
       } else {
@@ -411,7 +435,7 @@ int run_daemon(std::span<const char* const> argv) {
     }
     if (cfg.persistence.save_interval_s > 0 &&
         now - last_save >= std::chrono::duration<double>(cfg.persistence.save_interval_s)) {
-      if (auto e = persist.save(loop)) spdlog::error("saving Θ: {}", *e);
+      persist.log_periodic(persist.save(loop));
       last_save = now;
     }
   }

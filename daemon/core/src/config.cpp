@@ -308,6 +308,8 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("overrun_window_cycles", c.faults.overrun_window_cycles, 1, 4096);
     s.integer("enable_timeout_ms", c.faults.enable_timeout_ms, 1, 600000);
     s.integer("wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms, 0, 86'400'000);
+    s.integer("stuck_sensor_cycles", c.faults.stuck_sensor_cycles, 0, 100000);
+    s.number("stuck_min_speed_rad_s", c.faults.stuck_min_speed_rad_s, 1e-6, 1e3);
     s.finish();
   }
   if (const json* j = top.object("estimator")) {
@@ -421,7 +423,9 @@ json to_json(const Config& c) {
         {"overrun_limit", c.faults.overrun_limit},
         {"overrun_window_cycles", c.faults.overrun_window_cycles},
         {"enable_timeout_ms", c.faults.enable_timeout_ms},
-        {"wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms}}},
+        {"wait_nodes_timeout_ms", c.faults.wait_nodes_timeout_ms},
+        {"stuck_sensor_cycles", c.faults.stuck_sensor_cycles},
+        {"stuck_min_speed_rad_s", c.faults.stuck_min_speed_rad_s}}},
       {"estimator",
        {{"velocity_method", c.estimator.velocity_method},
         {"velocity_cutoff_hz", c.estimator.velocity_cutoff_hz},

@@ -90,6 +90,8 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
       clock_(clock),
       codec_(ids_),
       est_(estimator_settings(cfg)),
+      plausibility_(
+          PlausibilitySettings{cfg.faults.stuck_sensor_cycles, cfg.faults.stuck_min_speed_rad_s}),
       safety_(SafetyMachine::Params{cfg.loop.start_armed,
                                     int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
                                     int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
@@ -200,7 +202,10 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
       ++n.missing_run;
       ++n.missing_total;
     }
+    n.missing_run_max = std::max(n.missing_run_max, n.missing_run);
     if (n.missing_run >= pdo_missing_cycles_) f |= kFaultPdoMissing;
+    n.unchanged_run = plausibility_.unchanged_run(i);
+    n.stuck = (plausibility_.stuck_mask() >> i) & 1u;
     n.alive = n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
     if (!n.alive) f |= kFaultHeartbeat;
     if (n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational)) f |= kFaultNodeState;
@@ -215,6 +220,7 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (!finite8(est_.state())) f |= kFaultNonFinite;
   if (est_.valid() && est_.state()[0] > rho_max_m_) f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
+  if (plausibility_.stuck_mask() != 0) f |= kFaultSensorStuck;
   return f;
 }
 
@@ -326,11 +332,16 @@ void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
   if (to == State::fault) {
     snap_.fault_t_ns = t_ns;
     snap_.fault_after_cycles = static_cast<int64_t>(cycle_) - last_complete_cycle_;
+    snap_.fault_nodes = nodes_;
   }
   if (to == State::enabling) emcy_active_ = false;  // stale EMCYs from before the (re)start
-  if (to == State::running) prepare_controller(t_ns);
+  if (to == State::running) {
+    prepare_controller(t_ns);
+    for (auto& n : nodes_) n.missing_run_max = n.missing_run;  // gaps of this run
+  }
   if (from == State::fault && to == State::wait_nodes) {
-    for (auto& n : nodes_) n.missing_run = 0;
+    for (auto& n : nodes_) n.missing_run = n.missing_run_max = 0;
+    plausibility_.reset();
     emcy_active_ = false;
     // A Θ that left its bound is not worth keeping: start from the configured values.
     if (!ctl_.theta_in_bound()) ctl_.reset();
@@ -477,6 +488,9 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   if (got.drive1)
     s.drive_pos_vel = std::array<double, 2>{drive_pos_raw_rad_, drive_velocity_rad_s_};
   const std::array<double, 8> x = est_.update(s, deadline_ns);
+  (void)plausibility_.update(s.drive_pos_vel ? &*s.drive_pos_vel : nullptr,
+                             s.encoder_pos_vel ? &*s.encoder_pos_vel : nullptr,
+                             s.displacement_xy_m ? &*s.displacement_xy_m : nullptr);
   if (got.drive1 && got.encoder && got.displacement)
     last_complete_cycle_ = static_cast<int64_t>(cycle_);
 

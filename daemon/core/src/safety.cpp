@@ -54,6 +54,8 @@ std::string_view fault_bit_name(FaultBit bit) noexcept {
       return "node_not_operational";
     case kFaultWaitNodesTimeout:
       return "wait_nodes_timeout";
+    case kFaultSensorStuck:
+      return "sensor_stuck";
   }
   return "unknown";
 }
@@ -143,7 +145,7 @@ FaultMask SafetyMachine::relevant_faults(State s) noexcept {
   constexpr FaultMask nodes_started = always | kFaultHeartbeat;
   constexpr FaultMask operating = nodes_started | kFaultPdoMissing | kFaultDriveStatus |
                                   kFaultEmcy | kFaultNonFinite | kFaultSensorRange |
-                                  kFaultNodeState;
+                                  kFaultNodeState | kFaultSensorStuck;
   switch (s) {
     case State::wait_nodes:
       return always;

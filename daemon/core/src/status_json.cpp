@@ -55,12 +55,14 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
 }
 
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx) {
-  nlohmann::json nodes = nlohmann::json::object();
-  for (int i = 0; i < kNodeCount; ++i) {
-    const auto& n = s.nodes[static_cast<std::size_t>(i)];
+  // One node's health; heartbeat ages relative to `at_ns` (now, or the moment of the FAULT).
+  auto node_json = [](const NodeHealth& n, int64_t at_ns) {
     nlohmann::json j{{"alive", n.alive},
                      {"pdo_missing_run", n.missing_run},
+                     {"pdo_missing_run_max", n.missing_run_max},
                      {"pdo_missing_total", n.missing_total},
+                     {"unchanged_run", n.unchanged_run},
+                     {"stuck", n.stuck},
                      {"boot_ups", n.boot_ups},
                      {"emcys", n.emcys},
                      {"last_emcy_code", n.last_emcy_code}};
@@ -73,14 +75,22 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
     j["heartbeat_age_ms"] =
         n.last_heartbeat_ns == 0
             ? nlohmann::json(nullptr)
-            : nlohmann::json(static_cast<double>(ctx.now_ns - n.last_heartbeat_ns) * 1e-6);
-    nodes[kNodeNames[i]] = std::move(j);
+            : nlohmann::json(static_cast<double>(at_ns - n.last_heartbeat_ns) * 1e-6);
+    return j;
+  };
+  const bool in_fault = s.state == State::fault;
+  nlohmann::json nodes = nlohmann::json::object();
+  nlohmann::json fault_nodes = nlohmann::json::object();
+  for (int i = 0; i < kNodeCount; ++i) {
+    nodes[kNodeNames[i]] = node_json(s.nodes[static_cast<std::size_t>(i)], ctx.now_ns);
+    if (in_fault)
+      fault_nodes[kNodeNames[i]] =
+          node_json(s.fault_nodes[static_cast<std::size_t>(i)], s.fault_t_ns);
   }
   nlohmann::json t = timing_to_json(timing);
   t["period_us"] = ctx.period_ns / 1000;
   t["overrun_window_missed"] = s.overrun_window_missed;
 
-  const bool in_fault = s.state == State::fault;
   char sw[8], cw[8];
   std::snprintf(sw, sizeof sw, "0x%04x", s.statusword);
   std::snprintf(cw, sizeof cw, "0x%04x", s.controlword);
@@ -97,6 +107,7 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
         {"causes", fault_list(in_fault ? s.latched : 0)},
         {"first_cause", fault_list(in_fault ? s.first_cause : 0)},
         {"after_cycles", in_fault ? s.fault_after_cycles : 0},
+        {"nodes", fault_nodes},
         {"age_s", in_fault ? static_cast<double>(ctx.now_ns - s.fault_t_ns) * 1e-9 : 0.0}}},
       {"x", vec8(s.x)},
       {"x_r", vec8(s.x_r)},

@@ -56,6 +56,19 @@ void LoopTiming::clear() noexcept {
   missed_periods.store(0, std::memory_order_relaxed);
 }
 
+std::array<uint64_t, kTimingBucketCount> coarse_buckets(const DurationHistogram& h) noexcept {
+  std::array<uint64_t, kTimingBucketCount> out{};
+  std::size_t b = 0;
+  for (int i = 0; i < DurationHistogram::kBins; ++i) {
+    // Bin i covers [low(i), low(i + 1)); the bucket edges are bin edges.
+    while (b < kTimingBucketUpperUs.size() &&
+           DurationHistogram::bin_low_us(i) >= kTimingBucketUpperUs[b])
+      ++b;
+    out[b] += h.bin(i);
+  }
+  return out;
+}
+
 nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
   nlohmann::json j{{"count", h.count()},
                    {"min_us", static_cast<double>(h.min_ns()) / 1000.0},
@@ -63,7 +76,8 @@ nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
                    {"max_us", static_cast<double>(h.max_ns()) / 1000.0},
                    {"p50_us", h.quantile_us(0.5)},
                    {"p99_us", h.quantile_us(0.99)},
-                   {"p999_us", h.quantile_us(0.999)}};
+                   {"p999_us", h.quantile_us(0.999)},
+                   {"bucket_counts", coarse_buckets(h)}};
   if (with_bins) {
     // Sparse: [[low_us, count], ...] for the non-empty bins.
     nlohmann::json bins = nlohmann::json::array();
@@ -77,6 +91,7 @@ nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
 
 nlohmann::json timing_to_json(const LoopTiming& t) {
   return {{"cycles", t.cycles.load(std::memory_order_relaxed)},
+          {"bucket_upper_us", kTimingBucketUpperUs},
           {"overruns", t.overruns.load(std::memory_order_relaxed)},
           {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
           {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},

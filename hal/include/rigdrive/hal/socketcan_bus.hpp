@@ -19,6 +19,28 @@ struct SocketCanOptions {
   int receive_buffer_bytes = 1 << 20;  // SO_RCVBUF(FORCE) request; the kernel may cap it
 };
 
+// Kernel receive stamps (SO_TIMESTAMPNS) are CLOCK_REALTIME; the loop compares them with
+// CLOCK_MONOTONIC deadlines, so each is shifted by the offset REALTIME − MONOTONIC measured when
+// the frame is read. A step of the realtime clock (date -s, an NTP step) between a frame's arrival
+// and its read would move that frame's converted stamp by the whole step (an hour forward makes a
+// fresh PDO look an hour old: dropped as stale). The converter remembers the offset before the
+// last step and uses it for a frame whose stamp only makes sense with it: a converted stamp later
+// than now, or earlier than a frame already read (a socket queue is in arrival order). Pure.
+class RxStampConverter {
+ public:
+  static constexpr int64_t kStepNs = 1'000'000;   // an offset change beyond this is a step
+  static constexpr int64_t kSlackNs = 1'000'000;  // stamp order / offset measurement tolerance
+  // stamp_real_ns: the kernel stamp; offset_ns: REALTIME − MONOTONIC now; mono_now_ns: now.
+  int64_t to_monotonic(int64_t stamp_real_ns, int64_t offset_ns, int64_t mono_now_ns) noexcept;
+  [[nodiscard]] uint64_t steps() const noexcept { return steps_; }  // realtime steps seen
+
+ private:
+  bool have_ = false, have_prev_ = false;
+  int64_t offset_ = 0, prev_offset_ = 0;
+  int64_t last_ = 0;  // latest converted stamp (valid once have_)
+  uint64_t steps_ = 0;
+};
+
 class SocketCanBus final : public CanBus {
  public:
   // Opens and binds the socket. On failure returns nullptr and sets *error to a message naming
@@ -36,6 +58,8 @@ class SocketCanBus final : public CanBus {
   int fd() const noexcept { return fd_; }
   const std::string& interface() const noexcept { return interface_; }
   int effective_receive_buffer_bytes() const noexcept { return rcvbuf_bytes_; }
+  // CLOCK_REALTIME steps seen while converting receive stamps (RxStampConverter).
+  uint64_t realtime_steps() const noexcept { return stamps_.steps(); }
 
  private:
   SocketCanBus(int fd, std::string interface, int rcvbuf_bytes);
@@ -48,6 +72,7 @@ class SocketCanBus final : public CanBus {
   BusState state_ = BusState::error_active;
   BusCounters counters_{};
   int last_errno_ = 0;
+  RxStampConverter stamps_;
 };
 
 // Human text for an errno from socket(AF_CAN)/bind/ioctl, with a hint for common causes.

@@ -73,6 +73,10 @@ struct FaultConfig {
   int overrun_window_cycles = 1000;  // ... within this many cycles -> fault
   int enable_timeout_ms = 2000;      // CiA 402 enable sequence must finish in this time
   int wait_nodes_timeout_ms = 0;     // 0 = wait for the nodes forever (no fault)
+  // A sensor reading bit-identical for this many fresh samples while the rig turns is stuck
+  // (plausibility.hpp); 0 = off.
+  int stuck_sensor_cycles = 100;
+  double stuck_min_speed_rad_s = 0.05;  // |velocity| that counts as turning for that check
 };
 
 struct EstimatorConfig {

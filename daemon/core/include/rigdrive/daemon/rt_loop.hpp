@@ -17,6 +17,7 @@
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/config.hpp"
 #include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/daemon/plausibility.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/safety.hpp"
 #include "rigdrive/daemon/seqlock.hpp"
@@ -35,7 +36,10 @@ struct NodeHealth {
   uint8_t nmt_state = 0xFF;       // last heartbeat state byte (0xFF = none)
   bool alive = false;             // heartbeat within faults.heartbeat_timeout_ms
   uint32_t missing_run = 0;       // consecutive cycles without this node's TPDO (sensors)
+  uint32_t missing_run_max = 0;   // longest such run since the last start of RUNNING / reset
   uint64_t missing_total = 0;
+  uint32_t unchanged_run = 0;  // fresh samples in a row with a bit-identical reading
+  bool stuck = false;          // that reading is stuck (StuckSensorMonitor)
   uint64_t boot_ups = 0;
   uint16_t last_emcy_code = 0;
   uint64_t emcys = 0;
@@ -53,6 +57,7 @@ struct Snapshot {
   int64_t fault_t_ns = 0;
   // Cycles between the last complete set of sensor PDOs and the FAULT (for PDO/heartbeat loss).
   int64_t fault_after_cycles = 0;
+  std::array<NodeHealth, kNodeCount> fault_nodes{};  // node health in the cycle of the FAULT
   std::array<double, 8> x{};
   std::array<double, 8> x_r{};
   std::array<double, 8> e{};
@@ -212,6 +217,7 @@ class RtLoop {
   LoopClock clock_;
   hal::Codec codec_;
   Estimator est_;
+  StuckSensorMonitor plausibility_;
   SafetyMachine safety_;
 
   // drive / nodes

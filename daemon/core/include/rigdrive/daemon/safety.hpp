@@ -45,9 +45,10 @@ enum FaultBit : uint32_t {
   kFaultSensorRange = 1u << 9,        // displacement beyond limits.rho_max_m
   kFaultNodeState = 1u << 10,         // a node left operational (boot-up / stopped) while in use
   kFaultWaitNodesTimeout = 1u << 11,  // nodes did not appear within faults.wait_nodes_timeout_ms
+  kFaultSensorStuck = 1u << 12,       // a sensor's reading frozen while the rig turns
 };
 using FaultMask = uint32_t;
-inline constexpr int kFaultBitCount = 12;
+inline constexpr int kFaultBitCount = 13;
 // Name of one bit ("pdo_missing", "heartbeat_timeout", ...).
 std::string_view fault_bit_name(FaultBit bit) noexcept;
 // "pdo_missing,heartbeat_timeout" (empty for 0). Not RT-safe (allocates): status thread only.

@@ -85,6 +85,13 @@ struct LoopTiming {
 };
 
 // Summary for status: min/mean/max/p50/p99/p99.9 of each histogram, counters.
+// Coarse buckets of a histogram for status: counts below each upper edge (µs) in turn, the last
+// bucket >= 20 ms. Cumulative since start like the histograms, so the difference of two status
+// replies is the histogram of the cycles between them (docs/daemon.md "Timing statistics").
+inline constexpr std::array<int64_t, 9> kTimingBucketUpperUs{50,   100,  200,   500,  1000,
+                                                             2000, 5000, 10000, 20000};
+inline constexpr std::size_t kTimingBucketCount = kTimingBucketUpperUs.size() + 1;
+std::array<uint64_t, kTimingBucketCount> coarse_buckets(const DurationHistogram& h) noexcept;
 nlohmann::json timing_to_json(const LoopTiming& t);
 nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins);
 
