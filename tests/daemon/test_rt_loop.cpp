@@ -241,7 +241,10 @@ TEST(RtLoop, ThreadedRunServesCommandsAndTheta) {
   loop.post(rd::CommandKind::arm, 7);
   EXPECT_TRUE(wait_for(rd::State::running));
   EXPECT_EQ(loop.acked_seq(), 7u);
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // Let it run 150 cycles (not a fixed 100 ms: on a loaded machine the loop skips periods, and
+  // a fixed sleep saw only 50 cycles once).
+  for (int i = 0; i < 5000 && loop.timing().cycles.load() < 150; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   std::vector<double> f, g;
   EXPECT_TRUE(loop.copy_theta(f, g, 2'000'000'000));
   EXPECT_EQ(f.size(), static_cast<std::size_t>(ctl->theta_shape().size()));

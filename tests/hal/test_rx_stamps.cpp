@@ -27,6 +27,9 @@ TEST(RxStamps, WithoutStepsTheStampIsTheArrivalTime) {
   EXPECT_EQ(convert(c, 110 * kMs, kOffset0, 160 * kMs, kOffset0), 110 * kMs);
   // A slew (NTP adjusting by microseconds) is followed, not taken for a step.
   EXPECT_EQ(convert(c, 170 * kMs, kOffset0 + 20'000, 171 * kMs, kOffset0 + 20'000), 170 * kMs);
+  // Jitter of the offset measurement (milliseconds under emulation) is not a step either: the
+  // stamp moves by the jitter, never by a remembered older offset.
+  EXPECT_EQ(convert(c, 180 * kMs, kOffset0, 180 * kMs, kOffset0 + 5 * kMs), 175 * kMs);
   EXPECT_EQ(c.steps(), 0u);
 }
 

@@ -28,7 +28,10 @@ struct SocketCanOptions {
 // than now, or earlier than a frame already read (a socket queue is in arrival order). Pure.
 class RxStampConverter {
  public:
-  static constexpr int64_t kStepNs = 1'000'000;   // an offset change beyond this is a step
+  // An offset change beyond this is a step. NTP steps only beyond 128 ms (it slews below), and
+  // under emulation the offset measurement itself jitters by milliseconds: smaller changes are
+  // followed, not treated as steps.
+  static constexpr int64_t kStepNs = 50'000'000;
   static constexpr int64_t kSlackNs = 1'000'000;  // stamp order / offset measurement tolerance
   // stamp_real_ns: the kernel stamp; offset_ns: REALTIME − MONOTONIC now; mono_now_ns: now.
   int64_t to_monotonic(int64_t stamp_real_ns, int64_t offset_ns, int64_t mono_now_ns) noexcept;
