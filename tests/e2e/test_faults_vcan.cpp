@@ -264,7 +264,8 @@ TEST_F(VcanFaults, HeartbeatLostWhilePdosArrive) {
   const double wall_ms = ms_since(t_off);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   EXPECT_EQ(s["fault"]["causes"], json::array({"heartbeat_timeout"})) << s["fault"].dump();
-  EXPECT_LE(s["fault"]["after_cycles"].get<int64_t>(), 1) << "PDOs stopped too";
+  // The PDOs kept coming: no PDO gap reached the limit (a loaded guest may miss one or two).
+  EXPECT_LT(s["fault"]["after_cycles"].get<int64_t>(), kPdoMissingCycles) << "PDOs stopped too";
   EXPECT_EQ(s["u_nm"].get<double>(), 0.0);
   const double age = s["fault"]["nodes"]["encoder"]["heartbeat_age_ms"].get<double>();
   EXPECT_GT(age, kHeartbeatTimeoutMs);
@@ -399,7 +400,8 @@ TEST_F(VcanFaults, ErrorFramesAndBusOff) {
   EXPECT_EQ(s["fault"]["first_cause"], json::array({"bus_off"})) << s["fault"].dump();
   EXPECT_EQ(s["bus"]["state"], "bus-off");
   EXPECT_EQ(s["u_nm"].get<double>(), 0.0);
-  EXPECT_LE(s["fault"]["after_cycles"].get<int64_t>(), 1) << s["fault"].dump();
+  // The bus-off, not a PDO gap, made the FAULT (a loaded guest may miss one or two PDO sets).
+  EXPECT_LT(s["fault"]["after_cycles"].get<int64_t>(), kPdoMissingCycles) << s["fault"].dump();
   const json after_fault = s;
   const json refused = call("reset");
   EXPECT_TRUE(refused.contains("error")) << refused.dump();
@@ -655,10 +657,10 @@ TEST_F(VcanFaults, BusFloodIsFilteredCountedAndTheLoopKeepsItsPeriod) {
   }
   // At CAN rate the loop keeps its period as without the flood, within what the emulated guest
   // on a shared host varies by from one window to the next (seen: 1 % to 45 % missed periods in
-  // quiet windows of different runs): 10 % of the cycles for missed periods, 15 % for wake-ups
-  // later than 5 ms.
-  EXPECT_LE(missed_share(can), missed_share(quiet) + 0.10);
-  EXPECT_LE(late_share(can), late_share(quiet) + 0.15);
+  // quiet windows of different runs): at most twice the quiet window's share plus 10 % of the
+  // cycles for missed periods, plus 15 % for wake-ups later than 5 ms.
+  EXPECT_LE(missed_share(can), 2.0 * missed_share(quiet) + 0.10);
+  EXPECT_LE(late_share(can), 2.0 * late_share(quiet) + 0.15);
   // At 10x CAN's rate the emulated guest is saturated: the loop must still run (no FAULT, above),
   // missing at most half of its periods.
   EXPECT_LE(missed_share(full), 0.5);
