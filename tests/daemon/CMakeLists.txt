@@ -12,7 +12,8 @@ rigdrive_add_gtest(NAME test_daemon_persistence_faults SOURCES test_persistence_
   LIBS rigdrive_daemon_core TIMEOUT 120)
 target_compile_definitions(test_daemon_config PRIVATE
   RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
-rigdrive_add_gtest(NAME test_daemon_rt_loop SOURCES test_rt_loop.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_rt_loop SOURCES test_rt_loop.cpp
+  LIBS rigdrive_daemon_core rigdrive_test_support)
 rigdrive_add_gtest(NAME test_rigdrived_cli SOURCES test_rigdrived_cli.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_rigdrived_cli PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
   RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
@@ -22,5 +23,5 @@ rigdrive_add_gtest(NAME test_daemon_estimator_truth SOURCES test_estimator_truth
 # The RT loop over the embedded simulator bus (links the plant: tests may; the core library may not).
 rigdrive_add_gtest(NAME test_daemon_rt_loop_embedded
   SOURCES test_rt_loop_embedded.cpp ${PROJECT_SOURCE_DIR}/daemon/core/app/embedded_bus.cpp
-  LIBS rigdrive_daemon_core rigdrive::bus_sim TIMEOUT 120)
+  LIBS rigdrive_daemon_core rigdrive::bus_sim rigdrive_test_support TIMEOUT 120)
 target_include_directories(test_daemon_rt_loop_embedded PRIVATE ${PROJECT_SOURCE_DIR}/daemon/core/app)

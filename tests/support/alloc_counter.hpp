@@ -1,6 +1,8 @@
 // Counts heap allocations made while counting is on: every global operator new variant and the
 // C allocator entry points (malloc/calloc/realloc/aligned_alloc/posix_memalign, interposed and
-// forwarded to glibc's __libc_* functions). Include in exactly one test source.
+// forwarded to glibc's __libc_* functions). Under AddressSanitizer malloc cannot be interposed;
+// then only operator new is counted. Include in exactly one source of a test binary (target
+// rigdrive_test_support); it replaces the global operator new/delete of that binary.
 #pragma once
 
 #include <stdlib.h>
@@ -74,6 +76,9 @@ void free(void* p) noexcept {
 }
 #endif
 
+// operator new/delete replaced as a pair (malloc/free): GCC cannot see that they match (it warns
+// at -O1, the sanitizer build).
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   rigdrive::test::note_allocation();
   if (void* p = std::malloc(n ? n : 1)) return p;
@@ -110,6 +115,12 @@ void operator delete(void* p, std::size_t) noexcept {
   std::free(p);
 }
 void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, const std::nothrow_t&) noexcept {
   std::free(p);
 }
 void operator delete(void* p, std::align_val_t) noexcept {

@@ -1,5 +1,6 @@
 # Whirl damping (issue 6): tests and the study tool behind docs/whirl-damping.md.
-rigdrive_add_gtest(NAME test_whirl SOURCES test_whirl.cpp LIBS rigdrive::control rigdrive::plant
+rigdrive_add_gtest(NAME test_whirl SOURCES test_whirl.cpp
+  LIBS rigdrive::control rigdrive::plant rigdrive_test_support
   TIMEOUT 120)
 
 add_executable(whirl_study whirl_study.cpp)

@@ -4,59 +4,15 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 #include <random>
 
+#include "alloc_counter.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/whirl.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "whirl_energy.hpp"
-
-namespace {
-std::atomic<long> g_allocs{0};
-}  // namespace
-
-// operator new/delete replaced as a pair (malloc/free): GCC cannot see that they match (it warns at
-// -O1, the sanitizer build).
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-// Every form std:: uses (std::stable_sort's buffer is nothrow new), so no pointer from the
-// sanitizer's own operator new reaches the free() below.
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  return std::malloc(n == 0 ? 1 : n);
-}
-void* operator new[](std::size_t n) {
-  return ::operator new(n);
-}
-void* operator new[](std::size_t n, const std::nothrow_t& t) noexcept {
-  return ::operator new(n, t);
-}
-void operator delete(void* p) noexcept {
-  std::free(p);
-}
-void operator delete[](void* p) noexcept {
-  std::free(p);
-}
-void operator delete[](void* p, std::size_t) noexcept {
-  std::free(p);
-}
-void operator delete(void* p, const std::nothrow_t&) noexcept {
-  std::free(p);
-}
-void operator delete[](void* p, const std::nothrow_t&) noexcept {
-  std::free(p);
-}
-void operator delete(void* p, std::size_t) noexcept {
-  std::free(p);
-}
 
 namespace rigdrive::whirl {
 namespace {
@@ -231,7 +187,7 @@ TEST(WhirlController, LimitsFaultsAndNoAllocation) {
   ASSERT_TRUE(c);
   std::mt19937 rng(9);
   double last = 0.0;
-  const long before = g_allocs.load();
+  rigdrive::test::CountAllocations count;
   for (int k = 0; k < 2000; ++k) {
     const auto out = c->step({1e-3 * k, to_control(random_state(rng))});
     ASSERT_LE(std::abs(out.torque_nm), s.torque_limit_nm + 1e-15);
@@ -240,7 +196,7 @@ TEST(WhirlController, LimitsFaultsAndNoAllocation) {
     }
     last = out.torque_nm;
   }
-  EXPECT_EQ(g_allocs.load(), before) << "step() allocated";
+  EXPECT_EQ(count.stop(), 0) << "step() allocated";
   StateVec bad = StateVec::Zero();
   bad(4) = std::nan("");
   const auto out = c->step({2.0, bad});
