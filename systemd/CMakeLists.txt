@@ -26,8 +26,9 @@ endforeach()
 install(FILES 80-vcan0.netdev 80-vcan0.network DESTINATION lib/systemd/network)
 install(FILES rigdrive.sysusers DESTINATION lib/sysusers.d RENAME rigdrive.conf)
 
-# The example configuration (owned by daemon/core): always as rigdrive.json.example, and as
-# rigdrive.json only when none exists yet, so a reinstall never clobbers a tuned rig's file.
+# The example configuration (config/rigdrive.json; its only install rule): always as
+# rigdrive.json.example, and as rigdrive.json only when none exists yet, so a reinstall never
+# clobbers a tuned rig's file.
 # Prefix /usr means /etc (FHS); any other prefix gets <prefix>/etc, decided at install time.
 set(RIGDRIVE_EXAMPLE_CONFIG ${PROJECT_SOURCE_DIR}/config/rigdrive.json)
 if(EXISTS ${RIGDRIVE_EXAMPLE_CONFIG})

@@ -23,5 +23,4 @@ add_executable(rigdrived app/main.cpp app/daemon.cpp app/embedded_bus.cpp)
 target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status rigdrive::bus_sim
   spdlog::spdlog PkgConfig::SYSTEMD rigdrive_flags)
 install(TARGETS rigdrived RUNTIME DESTINATION sbin)
-install(FILES ${PROJECT_SOURCE_DIR}/config/rigdrive.json DESTINATION /etc/rigdrive
-  PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ)
+# The example configuration is installed by systemd/CMakeLists.txt (never over an existing one).
