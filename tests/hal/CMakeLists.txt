@@ -1,5 +1,5 @@
-# hal tests. Host: codec, DBC agreement, CiA 402, NMT, fake bus, node emulation.
-# vcan (run on real vcan, in scripts/vcan-vm here): SocketCAN behaviour, can-utils interop, sim on the bus.
+# hal tests. Host: codec, DBC agreement, CiA 402, NMT, fake bus, in-process bus.
+# vcan (run on real vcan, in scripts/vcan-vm here): SocketCAN behaviour, can-utils interop.
 set(RIGDRIVE_DBC_FILE ${PROJECT_SOURCE_DIR}/hal/rig.dbc)
 
 rigdrive_add_gtest(NAME test_hal_codec SOURCES test_protocol_codec.cpp LIBS rigdrive_hal TIMEOUT 60)
@@ -13,20 +13,11 @@ rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketc
 rigdrive_add_gtest(NAME test_hal_inproc_bus SOURCES test_inproc_bus.cpp LIBS rigdrive_hal
   TIMEOUT 60)
 
-rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp LIBS rigdrive_hal
+rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp
+  LIBS rigdrive_hal rigdrive_test_support
   LABELS vcan TIMEOUT 120)
 # The vcan guest always sees the build tree; give it a copy of the DBC there (kept in sync by
 # configure_file).
 configure_file(${RIGDRIVE_DBC_FILE} ${CMAKE_CURRENT_BINARY_DIR}/rig.dbc COPYONLY)
 target_compile_definitions(test_hal_vcan PRIVATE
   RIGDRIVE_DBC_FILE="${CMAKE_CURRENT_BINARY_DIR}/rig.dbc")
-
-# The simulator's bus nodes (plant_sim/src/nodes) over FakeBus, and `rigdrive-sim run` bad input.
-rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_plant_nodes
-  TIMEOUT 60)
-rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
-  TIMEOUT 60)
-rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_vcan_sim.cpp LIBS rigdrive_hal
-  LABELS vcan TIMEOUT 240)
-target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
-add_dependencies(test_sim_vcan rigdrive-sim)

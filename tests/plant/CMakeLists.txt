@@ -1,4 +1,5 @@
-# Plant model tests: laws of physics (symmetry, energy, independent derivation, convergence).
+# Plant model tests: laws of physics (symmetry, energy, independent derivation, convergence),
+# and the simulator around the model: the offline CLI, the bus nodes, `rigdrive-sim run`.
 rigdrive_add_gtest(NAME test_plant_dynamics SOURCES test_plant_dynamics.cpp LIBS rigdrive::plant
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_plant_integrator SOURCES test_plant_integrator.cpp
@@ -7,3 +8,14 @@ rigdrive_add_gtest(NAME test_plant_cli SOURCES test_plant_cli.cpp LIBS rigdrive_
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_plant_metrics SOURCES test_plant_metrics.cpp LIBS rigdrive::plant
   TIMEOUT 60)
+
+# The simulator's bus nodes (plant_sim/nodes) over FakeBus, `rigdrive-sim run` bad input, and the
+# simulator on real vcan against a scripted master (label vcan: native or in scripts/vcan-vm).
+rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_plant_nodes
+  TIMEOUT 60)
+rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
+  TIMEOUT 60)
+rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_sim_vcan.cpp LIBS rigdrive_hal
+  rigdrive_test_support LABELS vcan TIMEOUT 240)
+target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
+add_dependencies(test_sim_vcan rigdrive-sim)
