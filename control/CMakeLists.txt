@@ -11,11 +11,3 @@ add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)
 set_target_properties(rigdrive_control PROPERTIES POSITION_INDEPENDENT_CODE ON)
-
-# Offline closed loop (controller as the plant runner's torque source + issue-3 metrics). Kept
-# out of rigdrive_control, which must not depend on the plant.
-add_library(rigdrive_closed_loop STATIC sim/closed_loop.cpp)
-add_library(rigdrive::closed_loop ALIAS rigdrive_closed_loop)
-target_include_directories(rigdrive_closed_loop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/sim/include)
-target_link_libraries(rigdrive_closed_loop PUBLIC rigdrive::control rigdrive::plant
-  PRIVATE rigdrive_flags)

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "rigdrive/control/closed_loop.hpp"
+#include "offline_control.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "rigdrive/plant/runner.hpp"
@@ -29,7 +29,7 @@ struct OfflineConfig {
   double torque_nm = 1.02e-2;  // Table I
   std::string csv_path;
   std::string metrics_json_path;
-  rigdrive::control::sim::OfflineControl control;  // --controller (control/sim, issue 3)
+  OfflineControl control;  // --controller, --controller-set
 };
 
 using Error = std::optional<std::string>;

@@ -1,4 +1,4 @@
-// The simulator's fault-command parser (plant_sim/src/nodes/faults.cpp): one grammar for
+// The simulator's fault-command parser (plant_sim/nodes/src/faults.cpp): one grammar for
 // --fault T:COMMAND and the control socket. Any text is parsed or refused with a message naming
 // the bad word; an accepted command has its fields in the documented ranges, and its canonical
 // text parses back to the same command (the parser is deterministic on what it accepted).

@@ -6,6 +6,8 @@ rigdrive_add_gtest(NAME test_plant_integrator SOURCES test_plant_integrator.cpp
   LIBS rigdrive::plant TIMEOUT 120)
 rigdrive_add_gtest(NAME test_plant_cli SOURCES test_plant_cli.cpp LIBS rigdrive_sim_cli
   TIMEOUT 60)
+rigdrive_add_gtest(NAME test_closed_loop SOURCES test_closed_loop.cpp LIBS rigdrive::closed_loop
+  TIMEOUT 120)
 rigdrive_add_gtest(NAME test_plant_metrics SOURCES test_plant_metrics.cpp LIBS rigdrive::plant
   TIMEOUT 60)
 

@@ -31,7 +31,7 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
   auto rms = [](double sum, uint64_t n) {
     return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
   };
-  // Names and definitions of `rigdrive-sim offline --metrics-json` (control/sim/closed_loop.cpp,
+  // Names and definitions of `rigdrive-sim offline --metrics-json` (plant_sim/closed_loop,
   // plant RunMetrics), measured by the daemon on its estimate; see docs/daemon.md.
   return {
       {"running_s", static_cast<double>(s.running_cycles) * static_cast<double>(period_ns) * 1e-9},

@@ -79,7 +79,7 @@ struct Snapshot {
   uint64_t overrun_window_missed = 0;
   // Run metrics of the current control run, from its first control step (the cycle that
   // enters RUNNING, controller time 0) over metrics.window_s (0 = the whole run); the offline
-  // closed loop's definitions (control/sim/closed_loop.cpp, plant RunMetrics) on the estimate.
+  // closed loop's definitions (plant_sim/closed_loop, plant RunMetrics) on the estimate.
   uint64_t running_cycles = 0;    // control steps in this run
   bool metrics_complete = false;  // the window is over (metrics frozen)
   uint64_t n_speed = 0;           // steps at or after metrics.settle_s

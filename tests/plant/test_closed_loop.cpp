@@ -4,8 +4,9 @@
 
 #include <cmath>
 #include <string>
+#include <utility>
 
-#include "rigdrive/control/closed_loop.hpp"
+#include "rigdrive/closed_loop/closed_loop.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
@@ -25,25 +26,28 @@ struct Outcome {
 };
 
 Outcome run(const std::string& name, double duration_s) {
-  rc::sim::OfflineControl oc;
-  EXPECT_FALSE(oc.select(name).has_value());
+  rc::ControllerSettings s;
   // The research laws (afhinf, afhinf-literal) fail the loop check; they run here unchecked.
-  if (name == "afhinf" || name == "afhinf-literal") {
-    EXPECT_FALSE(oc.set("loop_check=false").has_value());
-  }
-  EXPECT_FALSE(oc.build(1.02e-2, 1e-3).has_value());
+  s.loop_check = !(name == "afhinf" || name == "afhinf-literal");
+  s.open_loop_torque_nm = 1.02e-2;
+  s.period_s = 1e-3;
+  std::string err;
+  auto ctl = rc::make_controller(name, s, &err);
+  EXPECT_TRUE(ctl) << name << ": " << err;
+  if (!ctl) return {};
+  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), s.torque_limit_nm, s.period_s);
   rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished());
   Outcome o;
   double prev_u = 0.0;
   const rp::RunResult r =
-      rp::run_offline(plant, {duration_s, 1e-3}, oc.torque_source(), [&](const rp::Sample& s) {
+      rp::run_offline(plant, {duration_s, 1e-3}, loop.torque_source(), [&](const rp::Sample& s) {
         o.finite = o.finite && s.x.allFinite() && std::isfinite(s.u_nm);
         o.max_abs_u = std::max(o.max_abs_u, std::abs(s.u_nm));
         o.max_du = std::max(o.max_du, std::abs(s.u_nm - prev_u));
         prev_u = s.u_nm;
       });
   o.ok = r.status.ok;
-  for (const auto& m : oc.metrics()) {
+  for (const auto& m : loop.metrics()) {
     if (m.name == "rms_speed_err_alpha") o.rms_speed_err_alpha = m.value;
   }
   return o;

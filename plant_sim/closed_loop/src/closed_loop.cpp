@@ -1,9 +1,15 @@
-#include "rigdrive/control/closed_loop.hpp"
+#include "rigdrive/closed_loop/closed_loop.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
-namespace rigdrive::control::sim {
+namespace rigdrive::closed_loop {
+
+using control::ControlOutput;
+using control::Controller;
+using control::Fault;
+using control::StateVec;
 
 void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutput& out,
                                double dt_s) {
@@ -54,39 +60,11 @@ std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
       {"fault_periods", static_cast<double>(faults_)}};
 }
 
-std::optional<std::string> OfflineControl::select(std::string_view name) {
-  const auto names = controller_names();
-  if (std::find(names.begin(), names.end(), name) == names.end()) {
-    std::string list;
-    for (const auto& n : names) list += (list.empty() ? "" : "|") + n;
-    return "--controller: unknown controller '" + std::string(name) + "' (expected " + list + ")";
-  }
-  name_ = name;
-  return std::nullopt;
-}
+ClosedLoop::ClosedLoop(std::unique_ptr<Controller> controller, double torque_limit_nm,
+                       double dt_control_s, double settle_s)
+    : ctl_(std::move(controller)), metrics_(settle_s, torque_limit_nm), dt_s_(dt_control_s) {}
 
-std::optional<std::string> OfflineControl::set(std::string_view assignment) {
-  if (auto err = apply_setting(settings_, assignment)) return "--controller-set: " + *err;
-  settings_touched_ = true;
-  return std::nullopt;
-}
-
-std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, double dt_control_s) {
-  if (!active()) {
-    if (settings_touched_) return std::string("--controller-set needs --controller");
-    return std::nullopt;
-  }
-  settings_.open_loop_torque_nm = open_loop_torque_nm;
-  settings_.period_s = dt_control_s;
-  dt_s_ = dt_control_s;
-  metrics_ = ClosedLoopMetrics(2.0, settings_.torque_limit_nm);
-  std::string err;
-  ctl_ = make_controller(name_, settings_, &err);
-  if (!ctl_) return "--controller " + name_ + ": " + err;
-  return std::nullopt;
-}
-
-plant::TorqueSource OfflineControl::torque_source() {
+plant::TorqueSource ClosedLoop::torque_source() {
   return [this](double t_s, const plant::State& x) {
     const ControlOutput out = ctl_->step({t_s, x});
     metrics_.sample(t_s, x, out, dt_s_);
@@ -94,10 +72,9 @@ plant::TorqueSource OfflineControl::torque_source() {
   };
 }
 
-std::vector<plant::Metric> OfflineControl::metrics() {
-  if (!ctl_) return {};
+std::vector<plant::Metric> ClosedLoop::metrics() {
   metrics_.finish(*ctl_);
   return metrics_.summary();
 }
 
-}  // namespace rigdrive::control::sim
+}  // namespace rigdrive::closed_loop

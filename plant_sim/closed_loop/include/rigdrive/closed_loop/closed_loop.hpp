@@ -1,0 +1,57 @@
+// Offline closed loop: a control::Controller as the torque source of the plant's offline runner,
+// and the metrics of such a run. Its own library (rigdrive_closed_loop) above both control and
+// the plant, so that neither knows the other.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/plant/metrics.hpp"
+#include "rigdrive/plant/runner.hpp"
+
+namespace rigdrive::closed_loop {
+
+// Controller metrics of a closed-loop run, sampled once per control period by the torque source.
+class ClosedLoopMetrics {
+ public:
+  explicit ClosedLoopMetrics(double settle_s = 2.0, double torque_limit_nm = 0.1)
+      : settle_s_(settle_s), limit_nm_(torque_limit_nm) {}
+  void sample(double t_s, const control::StateVec& x, const control::ControlOutput& out,
+              double dt_s);
+  void finish(const control::Controller& c);
+  // rms_speed_err_theta, rms_speed_err_alpha (rad/s, after settle_s), max_abs_u, rms_u (N m),
+  // rms_du_dt (N m/s), torque_limit_fraction (share of periods after the first second with |u|
+  // at the torque limit), theta_f_norm, theta_g_norm, fault_periods.
+  [[nodiscard]] std::vector<plant::Metric> summary() const;
+
+ private:
+  static constexpr double kLimitFrom_s = 1.0;
+  double settle_s_;
+  double limit_nm_;
+  long n_late_ = 0, n_du_ = 0, n_u_ = 0, faults_ = 0, n_after_1s_ = 0, n_at_limit_ = 0;
+  double sum_th_ = 0.0, sum_al_ = 0.0, sum_du2_ = 0.0, sum_u2_ = 0.0, max_u_ = 0.0;
+  bool has_prev_ = false;
+  double prev_u_ = 0.0;
+  double norm_f_ = 0.0, norm_g_ = 0.0;
+};
+
+// A controller closing the loop around the plant's offline runner at one control period.
+class ClosedLoop {
+ public:
+  // The metrics settle after settle_s; the torque limit is the controller's.
+  ClosedLoop(std::unique_ptr<control::Controller> controller, double torque_limit_nm,
+             double dt_control_s, double settle_s = 2.0);
+  // Torque source for plant::run_offline(); refers to *this, which must outlive the run.
+  [[nodiscard]] plant::TorqueSource torque_source();
+  // The controller metrics (call after the run).
+  [[nodiscard]] std::vector<plant::Metric> metrics();
+  [[nodiscard]] const control::Controller& controller() const { return *ctl_; }
+
+ private:
+  std::unique_ptr<control::Controller> ctl_;
+  ClosedLoopMetrics metrics_;
+  double dt_s_;
+};
+
+}  // namespace rigdrive::closed_loop
