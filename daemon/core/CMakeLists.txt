@@ -1,10 +1,9 @@
-# rigdrive_daemon_core: rigdrived's RT loop, state machine, estimator, config, persistence and
+# rigdrive_daemon_core: rigdrived's RT loop, state machine, config, persistence and
 # status JSON, as a library so that tests drive them directly (no sockets, no systemd).
 # rigdrived: the daemon (non-RT thread: status socket, logging, sd_notify, persistence).
 add_library(rigdrive_daemon_core STATIC
   src/cli_args.cpp
   src/config.cpp
-  src/estimator.cpp
   src/persistence.cpp
   src/rt_loop.cpp
   src/rt_settings.cpp
@@ -14,7 +13,7 @@ add_library(rigdrive_daemon_core STATIC
 add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
 target_include_directories(rigdrive_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_daemon_core
-  PUBLIC rigdrive_hal rigdrive_control nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC rigdrive_hal rigdrive_control rigdrive::estimator nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE rigdrive_common
   PRIVATE rigdrive_flags)
 

@@ -5,7 +5,6 @@ rigdrive_add_gtest(NAME test_daemon_config_loader SOURCES test_config_loader.cpp
 rigdrive_add_gtest(NAME test_daemon_lockfree SOURCES test_lockfree.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_timing SOURCES test_timing.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_safety SOURCES test_safety.cpp LIBS rigdrive_daemon_core)
-rigdrive_add_gtest(NAME test_daemon_estimator SOURCES test_estimator.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_persistence SOURCES test_persistence.cpp
   LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_persistence_faults SOURCES test_persistence_faults.cpp

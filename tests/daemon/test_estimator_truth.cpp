@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
-#include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 

@@ -4,5 +4,5 @@ rigdrive_add_gtest(NAME test_whirl SOURCES test_whirl.cpp
   TIMEOUT 120)
 
 add_executable(whirl_study whirl_study.cpp)
-target_link_libraries(whirl_study PRIVATE rigdrive::control rigdrive::plant
+target_link_libraries(whirl_study PRIVATE rigdrive::control rigdrive::estimator rigdrive::plant
   nlohmann_json::nlohmann_json rigdrive_flags)

@@ -8,7 +8,9 @@
 // --mc N runs N plant-parameter draws, each physical parameter uniform in +-20% of nominal
 // (the controller keeps its nominal design); --csv writes t,rho,theta_dot,alpha_dot,u,E_w.
 
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "whirl_energy.hpp"
 
@@ -37,23 +40,21 @@ struct RunConfig {
   double duration_s = 20.0;
   double dt_s = 1e-3;
   std::string csv;
-  // Daemon-like estimate instead of the true state (0 = true state): rho_dot and phi_dot by a
-  // backward difference through a first-order low-pass at est_hz (phi wrapped to (-pi, pi]),
-  // probes x, y with Gaussian noise, the whole sample delay_periods old.
+  // The daemon's estimate instead of the true state (0 = true state): its derivative method at
+  // est_hz (rho_dot, phi_dot by a filtered backward difference), probes x, y with Gaussian noise,
+  // the whole sample delay_periods old.
   double est_hz = 0.0;
   double probe_noise_m = 0.0;
   int delay_periods = 0;
 };
 
-double wrap_pi(double a) {
-  a = std::remainder(a, 2.0 * M_PI);
-  return a <= -M_PI ? a + 2.0 * M_PI : a;
-}
-
-class DaemonLikeEstimator {
+// The daemon's estimator (rigdrive::estimator, derivative method at est_hz) fed with what the
+// rig's sensors would send from a state delay_periods old: the probes' x, y with Gaussian noise,
+// the encoder's theta, theta_dot and the drive's alpha, alpha_dot.
+class SensedEstimate {
  public:
-  DaemonLikeEstimator(double hz, double noise_m, int delay, unsigned seed)
-      : hz_(hz), noise_(noise_m), delay_(delay), rng_(seed) {}
+  SensedEstimate(double hz, double noise_m, int delay, unsigned seed)
+      : est_(hz), noise_(noise_m), delay_(delay), rng_(seed) {}
   State update(const State& truth, double dt) {
     hist_.push_back(truth);
     if (static_cast<int>(hist_.size()) > delay_ + 1) hist_.erase(hist_.begin());
@@ -61,31 +62,22 @@ class DaemonLikeEstimator {
     std::normal_distribution<double> n(0.0, noise_);
     const double px = x[0] * std::cos(x[1] + x[2]) + (noise_ > 0 ? n(rng_) : 0.0);
     const double py = x[0] * std::sin(x[1] + x[2]) + (noise_ > 0 ? n(rng_) : 0.0);
-    const double rho = std::hypot(px, py);
-    const double phi = wrap_pi(std::atan2(py, px) - x[1]);
-    State e = x;
-    e[0] = rho;
-    e[2] = phi;
-    if (!first_) {
-      const double a = 1.0 - std::exp(-2.0 * M_PI * hz_ * dt);
-      rho_dot_ += a * ((rho - rho_prev_) / dt - rho_dot_);
-      phi_dot_ += a * (wrap_pi(phi - phi_prev_) / dt - phi_dot_);
-    }
-    first_ = false;
-    rho_prev_ = rho;
-    phi_prev_ = phi;
-    e[4] = rho_dot_;
-    e[6] = phi_dot_;
-    return e;
+    rigdrive::estimator::SensorSample s;
+    s.displacement_xy_m = {{px, py}};
+    s.encoder_pos_vel = {{x[1], x[5]}};
+    s.drive_pos_vel = {{x[3], x[7]}};
+    const std::array<double, 8> e = est_.update(s, t_ns_);
+    t_ns_ += std::llround(dt * 1e9);
+    return Eigen::Map<const State>(e.data());
   }
 
  private:
-  double hz_, noise_;
+  rigdrive::estimator::Estimator est_;
+  double noise_;
   int delay_;
   std::mt19937 rng_;
   std::vector<State> hist_;
-  bool first_ = true;
-  double rho_prev_ = 0, phi_prev_ = 0, rho_dot_ = 0, phi_dot_ = 0;
+  std::int64_t t_ns_ = 0;
 };
 
 nlohmann::json run_one(const RunConfig& c) {
@@ -117,7 +109,7 @@ nlohmann::json run_one(const RunConfig& c) {
   long n_last5 = 0;
   bool ok = true;
   std::string msg;
-  DaemonLikeEstimator est(c.est_hz, c.probe_noise_m, c.delay_periods, 17);
+  SensedEstimate est(c.est_hz, c.probe_noise_m, c.delay_periods, 17);
   const bool use_est = c.est_hz > 0.0;
   for (long k = 0; k < periods; ++k) {
     const double t = plant.time_s();

@@ -48,8 +48,9 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 }  // namespace
 
 namespace {
-EstimatorSettings estimator_settings(const Config& cfg) {
-  EstimatorSettings e;
+estimator::EstimatorSettings estimator_settings(const Config& cfg) {
+  using estimator::VelocityMethod;
+  estimator::EstimatorSettings e;
   e.method = cfg.estimator.velocity_method == "derivative" ? VelocityMethod::derivative
                                                            : VelocityMethod::observer;
   e.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
@@ -471,7 +472,7 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
     handle_frame(frame, now(), got);
 
   // 4. Estimate.
-  SensorSample s;
+  estimator::SensorSample s;
   if (got.displacement) s.displacement_xy_m = disp_sample_;
   if (got.encoder) s.encoder_pos_vel = enc_sample_;
   if (got.drive1)

@@ -16,7 +16,7 @@
 
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/config.hpp"
-#include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/safety.hpp"
 #include "rigdrive/daemon/seqlock.hpp"
@@ -68,7 +68,7 @@ struct Snapshot {
   uint8_t drive_state = 0xFF;  // hal::cia402::State, 0xFF = unknown
   double drive_torque_actual_nm = 0.0;
   std::array<NodeHealth, kNodeCount> nodes{};
-  EstimatorCounters estimator{};
+  estimator::EstimatorCounters estimator{};
   hal::BusCounters bus{};
   hal::BusState bus_state = hal::BusState::error_active;
   hal::DecodeCounters decode{};
@@ -211,7 +211,7 @@ class RtLoop {
   control::Controller& ctl_;
   LoopClock clock_;
   hal::Codec codec_;
-  Estimator est_;
+  estimator::Estimator est_;
   SafetyMachine safety_;
 
   // drive / nodes

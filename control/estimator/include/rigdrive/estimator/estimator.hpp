@@ -26,7 +26,7 @@
 #include <optional>
 #include <utility>
 
-namespace rigdrive::daemon {
+namespace rigdrive::estimator {
 
 struct SensorSample {
   // Each group is present when its PDO arrived this cycle.
@@ -110,4 +110,4 @@ class Estimator {
   int64_t disp_age_ = 0, enc_age_ = 0, drive_age_ = 0;
 };
 
-}  // namespace rigdrive::daemon
+}  // namespace rigdrive::estimator

@@ -1,4 +1,4 @@
-#include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -8,7 +8,7 @@
 
 #include "rigdrive/control/sampled.hpp"
 
-namespace rigdrive::daemon {
+namespace rigdrive::estimator {
 
 double wrap_pi(double a) noexcept {
   constexpr double two_pi = 2.0 * std::numbers::pi;
@@ -196,4 +196,4 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
   return x_;
 }
 
-}  // namespace rigdrive::daemon
+}  // namespace rigdrive::estimator

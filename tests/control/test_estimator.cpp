@@ -5,9 +5,9 @@
 #include <cmath>
 #include <numbers>
 
-#include "rigdrive/daemon/estimator.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 
-namespace rd = rigdrive::daemon;
+namespace rd = rigdrive::estimator;
 constexpr double kPi = std::numbers::pi;
 
 TEST(Estimator, WrapPi) {
