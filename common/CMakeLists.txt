@@ -1,5 +1,11 @@
-# rigdrive_common: header-only helpers shared by the daemon and the simulator (no CAN, no control).
+# rigdrive_common: header-only helpers shared by the daemon and the simulator (no CAN, no control):
+# strict JSON input.
 add_library(rigdrive_common INTERFACE)
 add_library(rigdrive::common ALIAS rigdrive_common)
 target_include_directories(rigdrive_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_common INTERFACE nlohmann_json::nlohmann_json)
+
+# rigdrive_state: the state layout (state_index.hpp) shared by the plant, control and the daemon.
+add_library(rigdrive_state INTERFACE)
+add_library(rigdrive::state ALIAS rigdrive_state)
+target_include_directories(rigdrive_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -9,7 +9,7 @@ add_library(rigdrive_control
   src/whirl.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)
 set_target_properties(rigdrive_control PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # estimator: the controller's state from what the rig's sensors send (probes, encoder, drive), as
@@ -17,4 +17,5 @@ set_target_properties(rigdrive_control PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(rigdrive_estimator STATIC estimator/src/estimator.cpp)
 add_library(rigdrive::estimator ALIAS rigdrive_estimator)
 target_include_directories(rigdrive_estimator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/estimator/include)
-target_link_libraries(rigdrive_estimator PRIVATE rigdrive::control Eigen3::Eigen rigdrive_flags)
+target_link_libraries(rigdrive_estimator PUBLIC rigdrive::state
+  PRIVATE rigdrive::control Eigen3::Eigen rigdrive_flags)

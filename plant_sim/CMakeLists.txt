@@ -12,7 +12,7 @@ add_library(rigdrive_plant
   src/runner.cpp)
 add_library(rigdrive::plant ALIAS rigdrive_plant)
 target_include_directories(rigdrive_plant PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)
 
 # The rig's CAN nodes over hal::CanBus (drive, encoder, displacement probes; injected faults).
 add_library(rigdrive_plant_nodes STATIC nodes/src/rig_nodes.cpp nodes/src/faults.cpp)

@@ -75,12 +75,12 @@ ControlOutput Pid::step(const ControlInput& in) noexcept {
   out.e = in.x - r.x_r;
   // Rotor speed loop on alpha_dot (the motor acts on alpha): PI on the error, D on the
   // measurement (no derivative kick at set-point changes), acceleration feed-forward.
-  const double speed = in.x(7);
-  const double err = r.x_r(7) - speed;
+  const double speed = in.x(state::kAlphaDot);
+  const double err = r.x_r(state::kAlphaDot) - speed;
   const double deriv = (has_last_ && dt > 0.0) ? (speed - last_speed_) / dt : 0.0;
   last_speed_ = speed;
   has_last_ = true;
-  const double u_pd = s_.pid_kp * err - s_.pid_kd * deriv + s_.pid_inertia_ff * r.xdd_r(3);
+  const double u_pd = s_.pid_kp * err - s_.pid_kd * deriv + s_.pid_inertia_ff * r.xdd_r(state::kAlpha);
   const double u_raw = u_pd + integral_nm_;
   out.torque_raw_nm = u_raw;
   out.torque_nm = act_.apply(u_raw, dt, in.t_s, out.saturated);
@@ -197,17 +197,18 @@ double AfHinf::paper_command(const StateVec& e, const Reference& r, const Vec4& 
 // under-actuated channels get no linear demand (docs/control.md, "Design for the period").
 double AfHinf::sampled_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
                                const Vec4& g_star) noexcept {
-  const Eigen::Vector4d z(e(1), e(3), e(5), e(7));
+  const Eigen::Vector4d z(e(state::kTheta), e(state::kAlpha), e(state::kThetaDot),
+                          e(state::kAlphaDot));
   const double g4 = g4_nominal_;
   const double u_fb = -sampled_.k_state.dot(z) - sampled_.k_prev * prev_feedback_nm_;
   sliding_ = Vec4::Zero();
-  sliding_(3) = sampled_.s_row.dot(z);
+  sliding_(state::kAlpha) = sampled_.s_row.dot(z);
   Vec4 v0 = -f_hat + r.xdd_r;
-  v0(3) += g4 * (u_fb + s_.nominal_I1_kgm2 * r.xdd_r(3));
+  v0(state::kAlpha) += g4 * (u_fb + s_.nominal_I1_kgm2 * r.xdd_r(state::kAlpha));
   const double inv1k = 1.0 / (1.0 - s_.kappa_g);
-  const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(3));
+  const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(state::kAlpha));
   Vec4 v = v0;
-  v(3) -= m_e * inv1k * switch_fn(sliding_(3), sampled_.boundary_layer);
+  v(state::kAlpha) -= m_e * inv1k * switch_fn(sliding_(state::kAlpha), sampled_.boundary_layer);
   return g_star.dot(v);
 }
 
@@ -260,7 +261,7 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   const double u = act_.apply(u_raw, dt, in.t_s, out.saturated);
   out.torque_nm = u;
   // The delay state is what the drive was told, less the feed-forward part.
-  prev_feedback_nm_ = u - feedforward_inertia_kgm2_ * r.xdd_r(3);
+  prev_feedback_nm_ = u - feedforward_inertia_kgm2_ * r.xdd_r(state::kAlpha);
 
   // The sampled law is a discrete law: one update per sample, whatever the jitter (a late
   // cycle neither integrates a longer step nor breaks the design's sample period).

@@ -197,7 +197,7 @@ ReferenceGenerator::ReferenceGenerator(const ControllerSettings& s) : rho_m_(s.r
 
 Reference ReferenceGenerator::at(double t_s) const noexcept {
   Reference r;
-  r.x_r(0) = rho_m_;
+  r.x_r(state::kRho) = rho_m_;
   const double t = std::max(0.0, t_s);
   std::size_t i = 0;
   while (i + 1 < segments_.size() && segments_[i + 1].t0 <= t) ++i;
@@ -207,12 +207,12 @@ Reference ReferenceGenerator::at(double t_s) const noexcept {
   const double w_ramp = seg.w0 + seg.accel * tr;
   const double angle = seg.angle0 + seg.w0 * tr + 0.5 * seg.accel * tr * tr + w_ramp * (tau - tr);
   const double acc = tau < seg.t_end_ramp - seg.t0 ? seg.accel : 0.0;
-  r.x_r(1) = angle;
-  r.x_r(3) = angle;
-  r.x_r(5) = w_ramp;
-  r.x_r(7) = w_ramp;
-  r.xdd_r(1) = acc;
-  r.xdd_r(3) = acc;
+  r.x_r(state::kTheta) = angle;
+  r.x_r(state::kAlpha) = angle;
+  r.x_r(state::kThetaDot) = w_ramp;
+  r.x_r(state::kAlphaDot) = w_ramp;
+  r.xdd_r(state::kTheta) = acc;
+  r.xdd_r(state::kAlpha) = acc;
   return r;
 }
 

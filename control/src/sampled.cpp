@@ -87,7 +87,8 @@ LinearController paper_linear(const ControllerSettings& s) {
   const double uh_gain = sign / (s.r_scale * s.rho_att * s.rho_att) / (2.0 * (1.0 - s.kappa_g));
   const double layer_gain =
       s.boundary_layer > 0.0 ? s.kappa_f / ((1.0 - s.kappa_g) * s.boundary_layer) : 0.0;
-  constexpr int kIdx[4] = {1, 3, 5, 7};  // z = x components theta, alpha, theta', alpha'
+  // z = the x components theta, alpha, theta', alpha'
+  constexpr int kIdx[4] = {state::kTheta, state::kAlpha, state::kThetaDot, state::kAlphaDot};
   const bool adapt = s.gamma_f > 0.0;
   const int nc = adapt ? 2 : 0;
   LinearController c;

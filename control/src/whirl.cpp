@@ -8,10 +8,10 @@
 namespace rigdrive::control {
 
 double whirl_velocity_m_s(const StateVec& x) noexcept {
-  const double rho = x(0);
-  const double beta = x(3) - x(1) - x(2);
-  const double psi_dot = x(5) + x(6);
-  return rho * psi_dot * std::cos(beta) - x(4) * std::sin(beta);
+  const double rho = x(state::kRho);
+  const double beta = x(state::kAlpha) - x(state::kTheta) - x(state::kPhi);
+  const double psi_dot = x(state::kThetaDot) + x(state::kPhiDot);
+  return rho * psi_dot * std::cos(beta) - x(state::kRhoDot) * std::sin(beta);
 }
 
 double whirl_damping_torque_nm(double s_w_m_s, double gain_ns, double torque_max_nm) noexcept {
@@ -52,10 +52,10 @@ class WhirlDamped final : public Controller {
     }
     const double dt = act_.dt(in.t_s);
     ControlInput seen = in;
-    seen.x(1) -= d_angle_rad_;
-    seen.x(3) -= d_angle_rad_;
-    seen.x(5) -= d_speed_rad_s_;
-    seen.x(7) -= d_speed_rad_s_;
+    seen.x(state::kTheta) -= d_angle_rad_;
+    seen.x(state::kAlpha) -= d_angle_rad_;
+    seen.x(state::kThetaDot) -= d_speed_rad_s_;
+    seen.x(state::kAlphaDot) -= d_speed_rad_s_;
     const ControlOutput inner = inner_->step(seen);
     out = inner;
     out.e = in.x - inner.x_r;

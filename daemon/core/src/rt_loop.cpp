@@ -8,6 +8,7 @@
 #include <variant>
 
 #include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/common/state_index.hpp"
 
 namespace rigdrive::daemon {
 
@@ -214,7 +215,7 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (emcy_active_) f |= kFaultEmcy;
   if (bus_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
   if (!finite8(est_.state())) f |= kFaultNonFinite;
-  if (est_.valid() && est_.state()[0] > rho_max_m_) f |= kFaultSensorRange;
+  if (est_.valid() && est_.state()[state::kRho] > rho_max_m_) f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   return f;
 }
@@ -252,7 +253,7 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
     (void)ctl_.set_theta_g(keep_g_);
   }
   run_t0_ns_ = t_ns;
-  angle_offset_ = est_.state()[1];
+  angle_offset_ = est_.state()[state::kTheta];
   // Fresh run metrics.
   snap_.running_cycles = 0;
   snap_.metrics_complete = false;
@@ -270,8 +271,8 @@ control::ControlOutput RtLoop::step_controller(const std::array<double, 8>& x, i
   control::ControlInput in;
   in.t_s = static_cast<double>(deadline_ns - run_t0_ns_) * 1e-9;
   for (int i = 0; i < 8; ++i) in.x(i) = x[static_cast<std::size_t>(i)];
-  in.x(1) -= angle_offset_;  // θ and α relative to where the run started
-  in.x(3) -= angle_offset_;
+  in.x(state::kTheta) -= angle_offset_;  // θ and α relative to where the run started
+  in.x(state::kAlpha) -= angle_offset_;
   const control::ControlOutput out = ctl_.step(in);
   if (out.fault != control::Fault::none || !std::isfinite(out.torque_nm)) faults |= kFaultNonFinite;
   if (!ctl_.theta_in_bound()) faults |= kFaultThetaBound;
@@ -284,7 +285,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
   const uint64_t k = snap_.running_cycles++;
   const bool in_window = window_cycles_ == 0 || k < window_cycles_;
   auto sample_rho = [&] {
-    const double rho = x[0], dev = rho - 0.019;
+    const double rho = x[state::kRho], dev = rho - 0.019;
     ++snap_.n_rho;
     snap_.sum_rho_sq += rho * rho;
     snap_.sum_rho_dev_sq += dev * dev;
@@ -302,7 +303,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
     }
     prev_u_nm_ = u;
     if (k >= settle_cycles_) {
-      const double et = out.e(5), ea = out.e(7);
+      const double et = out.e(state::kThetaDot), ea = out.e(state::kAlphaDot);
       ++snap_.n_speed;
       snap_.sum_e_theta_dot_sq += et * et;
       snap_.sum_e_alpha_dot_sq += ea * ea;

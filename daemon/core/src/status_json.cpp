@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/common/state_index.hpp"
 
 namespace rigdrive::daemon {
 
@@ -142,8 +143,8 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
 std::string status_line(const Snapshot& s) {
   char buf[192];
   std::snprintf(buf, sizeof buf, "%s%s rho=%.5f m theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
-                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[0], s.x[5],
-                s.x[7], s.torque_nm);
+                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[state::kRho],
+                s.x[state::kThetaDot], s.x[state::kAlphaDot], s.torque_nm);
   std::string out = buf;
   if (s.state == State::fault) out += " fault=" + fault_names(s.latched);
   return out;

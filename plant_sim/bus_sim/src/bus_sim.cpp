@@ -16,8 +16,8 @@ namespace rigdrive::plant {
 
 namespace {
 nodes::PlantSample sample_of(const State& x) {
-  return nodes::sample_from_state(x[kRho], x[kTheta], x[kPhi], x[kAlpha], x[4 + kTheta],
-                                  x[4 + kAlpha]);
+  return nodes::sample_from_state(x[kRho], x[kTheta], x[kPhi], x[kAlpha], x[kThetaDot],
+                                  x[kAlphaDot]);
 }
 }  // namespace
 

@@ -1,4 +1,5 @@
 #include "rigdrive/closed_loop/closed_loop.hpp"
+#include "rigdrive/common/state_index.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -30,8 +31,8 @@ void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutpu
   has_prev_ = true;
   prev_u_ = u;
   if (t_s >= settle_s_) {
-    const double eth = x(5) - out.x_r(5);
-    const double eal = x(7) - out.x_r(7);
+    const double eth = x(state::kThetaDot) - out.x_r(state::kThetaDot);
+    const double eal = x(state::kAlphaDot) - out.x_r(state::kAlphaDot);
     sum_th_ += eth * eth;
     sum_al_ += eal * eal;
     ++n_late_;

@@ -248,10 +248,10 @@ std::string apply_fault(const FaultCommand& c, RigNodes& nodes, Disturbance& d, 
       std::ostringstream s;
       s << "t=" << t_s << " drive=" << hal::cia402::to_string(nodes.drive().state())
         << " torque_nm=" << nodes.applied_torque_nm();
-      for (int i = 0; i < kNodeCount; ++i) {
-        s << ' ' << to_string(static_cast<NodeKind>(i)) << '='
-          << hal::to_string(nodes.nmt(static_cast<NodeKind>(i)).state())
-          << (f.heartbeat_stopped[i] ? ",hb-off" : "") << (f.frozen[i] ? ",frozen" : "");
+      for (const NodeKind k : kNodeKinds) {
+        s << ' ' << to_string(k) << '=' << hal::to_string(nodes.nmt(k).state())
+          << (f.heartbeat_stopped[index(k)] ? ",hb-off" : "")
+          << (f.frozen[index(k)] ? ",frozen" : "");
       }
       s << " drop=" << f.drop_fraction << " disturbance_nm=" << d.torque_at(t_s)
         << " syncs=" << nodes.stats().syncs << " tpdos=" << nodes.stats().tpdos_sent;

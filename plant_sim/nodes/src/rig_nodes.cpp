@@ -92,7 +92,7 @@ void RigNodes::send(const hal::CanFrame& f, NodeKind from) noexcept {
 
 void RigNodes::send_emcy(NodeKind from, uint16_t code) noexcept {
   hal::EmcyMessage m;
-  m.node = nmt_[static_cast<int>(from)].id();
+  m.node = nmt(from).id();
   m.error_code = code;
   // Error register 0x1001: bit 0 generic, bit 4 communication (CiA 301).
   m.error_register = code == cia402::kEmcyErrorReset ? 0x00
@@ -103,11 +103,10 @@ void RigNodes::send_emcy(NodeKind from, uint16_t code) noexcept {
 }
 
 void RigNodes::power_on(int64_t now_ns) noexcept {
-  for (int i = 0; i < kNodeCount; ++i) {
-    nmt_[i].boot();
-    send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), hal::NmtState::boot_up}),
-         static_cast<NodeKind>(i));
-    next_heartbeat_ns_[i] = now_ns + cfg_.heartbeat_period_ns;
+  for (const NodeKind k : kNodeKinds) {
+    nmt_[index(k)].boot();
+    send(hal::encode(hal::HeartbeatMessage{nmt(k).id(), hal::NmtState::boot_up}), k);
+    next_heartbeat_ns_[index(k)] = now_ns + cfg_.heartbeat_period_ns;
   }
   drive_.power_on();
 }
@@ -120,17 +119,16 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
   }
   if (const auto* nmt = std::get_if<hal::NmtMessage>(&msg)) {
     bool any = false;
-    for (int i = 0; i < kNodeCount; ++i) {
-      const auto e = nmt_[i].on_command(nmt->command, nmt->target);
+    for (const NodeKind k : kNodeKinds) {
+      const auto e = nmt_[index(k)].on_command(nmt->command, nmt->target);
       any = any || e.applies;
       if (e.send_boot_up) {
-        if (static_cast<NodeKind>(i) == NodeKind::drive) {
+        if (k == NodeKind::drive) {
           drive_ = cia402::Drive(
               cia402::Drive::Config{cfg_.rpdo_timeout_ns, scaling::kMaxTorquePermille});
           drive_.power_on();
         }
-        send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), hal::NmtState::boot_up}),
-             static_cast<NodeKind>(i));
+        send(hal::encode(hal::HeartbeatMessage{this->nmt(k).id(), hal::NmtState::boot_up}), k);
       }
     }
     if (any) ++stats_.nmt_commands;
@@ -142,7 +140,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
     return Event::sync;
   }
   if (const auto* r = std::get_if<hal::DriveRpdo>(&msg)) {
-    if (!nmt_[0].pdo_allowed()) return Event::none;  // PDOs only in operational
+    if (!nmt(NodeKind::drive).pdo_allowed()) return Event::none;  // PDOs only in operational
     drive_.on_rpdo(r->controlword, r->target_torque_permille, now_ns);
     last_rpdo_ns_ = now_ns;
     ++stats_.rpdos;
@@ -159,8 +157,9 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
 
 double RigNodes::noise(NodeKind k, double base_std, int64_t now_ns) noexcept {
   double s = base_std;
-  const int i = static_cast<int>(k);
-  if (now_ns < faults_.noise_burst_until_ns[i]) s = std::hypot(s, faults_.noise_burst_std[i]);
+  if (now_ns < faults_.noise_burst_until_ns[index(k)]) {
+    s = std::hypot(s, faults_.noise_burst_std[index(k)]);
+  }
   return s > 0.0 ? s * normal_(rng_) : 0.0;
 }
 
@@ -201,7 +200,7 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
   const int age = std::min(cfg_.sensors.delay_periods, history_count_ - 1);
   const PlantSample& s = history_[(history_head_ - age + cap) % cap];
 
-  if (nmt_[0].pdo_allowed()) {
+  if (nmt(NodeKind::drive).pdo_allowed()) {
     if (!faults_.frozen[0]) measure_drive(s, now_ns);
     last_tpdo1_.statusword = drive_.statusword();
     last_tpdo2_.torque_permille = drive_.torque_permille();
@@ -209,12 +208,12 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
     send(hal::encode(last_tpdo2_, cfg_.ids), NodeKind::drive);
     stats_.tpdos_sent += 2;
   }
-  if (nmt_[1].pdo_allowed()) {
+  if (nmt(NodeKind::encoder).pdo_allowed()) {
     if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
     send(hal::encode(last_enc_, cfg_.ids), NodeKind::encoder);
     ++stats_.tpdos_sent;
   }
-  if (nmt_[2].pdo_allowed()) {
+  if (nmt(NodeKind::displacement).pdo_allowed()) {
     if (!faults_.frozen[2]) last_disp_ = measure_displacement(s, now_ns);
     send(hal::encode(last_disp_, cfg_.ids), NodeKind::displacement);
     ++stats_.tpdos_sent;
@@ -235,17 +234,17 @@ void RigNodes::poll(int64_t now_ns) noexcept {
     drive_.raise_fault(cia402::kEmcyHeartbeat);
   }
   if (auto e = drive_.take_emcy()) {
-    if (nmt_[0].emcy_allowed()) send_emcy(NodeKind::drive, *e);
+    if (nmt(NodeKind::drive).emcy_allowed()) send_emcy(NodeKind::drive, *e);
   }
   if (cfg_.heartbeat_period_ns <= 0) return;
-  for (int i = 0; i < kNodeCount; ++i) {
-    if (now_ns < next_heartbeat_ns_[i]) continue;
-    if (!faults_.heartbeat_stopped[i] && nmt_[i].heartbeat_allowed()) {
-      send(hal::encode(hal::HeartbeatMessage{nmt_[i].id(), nmt_[i].state()}),
-           static_cast<NodeKind>(i));
+  for (const NodeKind k : kNodeKinds) {
+    int64_t& next_ns = next_heartbeat_ns_[index(k)];
+    if (now_ns < next_ns) continue;
+    if (!faults_.heartbeat_stopped[index(k)] && nmt(k).heartbeat_allowed()) {
+      send(hal::encode(hal::HeartbeatMessage{nmt(k).id(), nmt(k).state()}), k);
     }
-    next_heartbeat_ns_[i] += cfg_.heartbeat_period_ns;
-    if (next_heartbeat_ns_[i] <= now_ns) next_heartbeat_ns_[i] = now_ns + cfg_.heartbeat_period_ns;
+    next_ns += cfg_.heartbeat_period_ns;
+    if (next_ns <= now_ns) next_ns = now_ns + cfg_.heartbeat_period_ns;
   }
 }
 
@@ -266,7 +265,7 @@ int64_t RigNodes::next_poll_ns() const noexcept {
 }
 
 double RigNodes::applied_torque_nm() const noexcept {
-  if (!nmt_[0].pdo_allowed()) return 0.0;
+  if (!nmt(NodeKind::drive).pdo_allowed()) return 0.0;
   return scaling::permille_to_torque_nm(drive_.torque_permille());
 }
 

@@ -15,9 +15,12 @@
 #include <string_view>
 #include <vector>
 
+#include "rigdrive/common/state_index.hpp"
+
 namespace rigdrive::control {
 
-// [rho theta phi alpha rho_dot theta_dot phi_dot alpha_dot], SI units (m, rad, m/s, rad/s).
+// [rho theta phi alpha rho_dot theta_dot phi_dot alpha_dot], SI units (m, rad, m/s, rad/s); indexed
+// by state::Coord and state::Rate (rigdrive/common/state_index.hpp).
 // Angles are continuous (not wrapped): theta and alpha grow with the rotation.
 using StateVec = Eigen::Matrix<double, 8, 1>;
 using Vec4 = Eigen::Matrix<double, 4, 1>;

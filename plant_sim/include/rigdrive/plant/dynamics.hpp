@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 
+#include "rigdrive/common/state_index.hpp"
 #include "rigdrive/plant/params.hpp"
 
 namespace rigdrive::plant {
@@ -18,7 +19,15 @@ using State = Eigen::Matrix<double, 8, 1>;
 using Vec4 = Eigen::Vector4d;
 using Mat4 = Eigen::Matrix4d;
 
-enum Coord : int { kRho = 0, kTheta = 1, kPhi = 2, kAlpha = 3 };
+using state::Coord;
+using state::kAlpha;
+using state::kAlphaDot;
+using state::kPhi;
+using state::kPhiDot;
+using state::kRho;
+using state::kRhoDot;
+using state::kTheta;
+using state::kThetaDot;
 
 [[nodiscard]] inline Vec4 positions(const State& x) {
   return x.head<4>();

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <random>
 #include <string_view>
@@ -33,6 +34,12 @@ PlantSample sample_from_state(double rho_m, double theta_rad, double phi_rad, do
 
 enum class NodeKind : uint8_t { drive = 0, encoder = 1, displacement = 2 };
 inline constexpr int kNodeCount = 3;
+inline constexpr std::array<NodeKind, kNodeCount> kNodeKinds{NodeKind::drive, NodeKind::encoder,
+                                                             NodeKind::displacement};
+// The position of a node's entry in the per-node arrays.
+[[nodiscard]] constexpr std::size_t index(NodeKind k) noexcept {
+  return static_cast<std::size_t>(k);
+}
 std::string_view to_string(NodeKind k) noexcept;
 
 struct SensorConfig {
@@ -101,7 +108,7 @@ class RigNodes {
   double applied_torque_nm() const noexcept;
   const hal::cia402::Drive& drive() const noexcept { return drive_; }
   hal::cia402::Drive& drive() noexcept { return drive_; }
-  const hal::NmtNode& nmt(NodeKind k) const noexcept { return nmt_[static_cast<int>(k)]; }
+  const hal::NmtNode& nmt(NodeKind k) const noexcept { return nmt_[index(k)]; }
   FaultState& faults() noexcept { return faults_; }
   const FaultState& faults() const noexcept { return faults_; }
   const NodeStats& stats() const noexcept { return stats_; }
