@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Controller comparison of docs/control.md (issue 3).
+"""Controller comparison of docs/control.md.
 
 Runs `rigdrive-sim offline --controller NAME` for the paper's scenario and for a Monte Carlo of
 plant parameters perturbed +-20% (the controllers keep their nominal design), prints Markdown

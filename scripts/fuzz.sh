@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Fuzzing (issue 10, docs/reliability.md): builds the libFuzzer harnesses with clang
+# Fuzzing (docs/reliability.md): builds the libFuzzer harnesses with clang
 # (build-fuzz/, -DRIGDRIVE_FUZZ=ON, ASan + UBSan) if needed, runs each for SECONDS (default 60)
 # one after the other, prints execs and coverage per harness, and FAILS if any harness crashed
 # or violated a property. Every crashing input is kept: copied to

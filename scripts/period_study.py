@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Control across loop periods (docs/control.md, "Results across periods"; issue 9).
+"""Control across loop periods (docs/control.md, "Results across periods").
 
 Runs the paper scenario (20 s, rigdrive-sim offline) at T = 1, 2, 5, 10, 20, 50 ms for pid, the
 recommended adaptive controller (afhinf-nominal, sampled design) and its whirl variant, each

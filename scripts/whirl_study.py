@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Issue-6 whirl-damping study: runs tests/whirl/whirl_study (built in a build dir) and writes
+"""Whirl-damping study (docs/whirl-damping.md): runs tests/whirl/whirl_study (built in a build dir) and writes
 docs/figures/whirl-{tradeoff,energy}.png, docs/figures/whirl-results.json and markdown tables
 on stdout (pasted into docs/whirl-damping.md). About a minute of CPU in total.
 

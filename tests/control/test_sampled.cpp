@@ -169,7 +169,7 @@ TEST(LoopCheck, GainMarginAgreesWithTimeDomainSimulationOfTheContinuousPlant) {
 
 TEST(LoopCheck, PidUnstableAtTwentyMsFromKpPointTwo) {
   // The torsion mode sqrt(K_tor (1/I1 + 1/I2)) ~ 57 rad/s sits at wT ~ 1.1 at 20 ms: a speed loop
-  // that ignores it goes unstable from kp = 0.2 on (seen in the offline simulator, issue 9).
+  // that ignores it goes unstable from kp = 0.2 on (seen in the offline simulator).
   rc::ControllerSettings s = at_period(0.02);
   s.pid_kp = 0.2;
   const rc::LoopCheck bad = rc::check_loop("pid", s, true);

@@ -1,4 +1,4 @@
-// The config loader on hostile text (issue 10): every problem becomes one ConfigError naming the
+// The config loader on hostile text: every problem becomes one ConfigError naming the
 // key, never another exception; duplicate keys and numbers beyond a double are refused; every
 // check the daemon's start would make is made by validation.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// The estimator against the simulator's truth (issue 9, item 4): the 4-DOF plant runs the paper
+// The estimator against the simulator's truth: the 4-DOF plant runs the paper
 // scenario under a controller; every period the probes, encoder and drive readings (quantised as
 // the PDO codec carries them) go through the daemon's Estimator, and its rho_dot, phi_dot are
 // compared with the plant's own. Also: what the whirl-damping variant loses when it sees the

@@ -113,7 +113,7 @@ TEST_F(Persistence, UnwritableDirectoryIsAnErrorNotACrash) {
   EXPECT_NE(err->find("cannot create"), std::string::npos) << *err;
 }
 
-// Issue 10: the loader's checks on text (parse_theta is what load_theta runs on the file).
+// Hostile text: the loader's checks on text (parse_theta is what load_theta runs on the file).
 TEST_F(Persistence, HostileTextIsCorruptNeverAThrow) {
   const char* const texts[] = {
       "",

@@ -1,4 +1,4 @@
-// Θ persistence under injected faults (issue 10, docs/reliability.md): the process saving Θ is
+// Θ persistence under injected faults (docs/reliability.md): the process saving Θ is
 // SIGKILLed at random moments while saving at full rate, and the state directory's filesystem
 // is full or read-only (a small tmpfs in a private mount namespace). Each time the file on disk
 // is either the last complete Θ or absent; never a half-written file, never a crash.

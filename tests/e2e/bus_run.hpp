@@ -186,7 +186,7 @@ inline json run_offline(const std::string& sim, const ControllerChoice& c, int64
   return read_json_file(dir + "/offline.json");
 }
 
-// The agreement: within 10 %, or within an absolute floor where the figures are tiny.
+// The required agreement: within 10 %, or within an absolute floor where the figures are tiny.
 inline void expect_agree(const json& offline, const json& bus, const std::string& what) {
   ASSERT_TRUE(bus.contains("metrics_s")) << what;
   EXPECT_NEAR(bus["metrics_s"].get<double>(), kWindowS, 1e-9) << what << ": not the window";

@@ -1,4 +1,4 @@
-// Item 6 of issue 9, the two native ways: one scenario (the paper's initial state at the moment
+// Bus vs offline, the two native ways: one scenario (the paper's initial state at the moment
 // control starts, kWindowS of control, 2 s settle) run offline (`rigdrive-sim offline`) and by
 // rigdrived over the embedded simulator bus, for pid and the recommended adaptive controller
 // (controller.name/settings of config/rigdrive.json), at 20 ms and 1 ms. rms α̇ error, rms ρ and

@@ -1,4 +1,4 @@
-// Item 6 of issue 9, the vcan way (label vcan: natively or in the test VM): the scenario of
+// Bus vs offline, the vcan way (label vcan: natively or in the test VM): the scenario of
 // test_bus_vs_offline.cpp with rigdrived against `rigdrive-sim run --lockstep
 // --hold-until-enabled` over real SocketCAN, at 20 ms, for pid and the recommended controller,
 // compared with the offline run.

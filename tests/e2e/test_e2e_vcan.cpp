@@ -44,7 +44,7 @@ class E2e : public ::testing::Test {
         {"rt", {{"fifo_priority", 0}, {"lock_memory", false}}},
         {"controller", {{"name", "afhinf-nominal"}}},
         {"faults",
-         {{"pdo_missing_cycles", 8},  // the issue: FAULT within 10 cycles
+         {{"pdo_missing_cycles", 8},  // required: FAULT within 10 cycles
           {"heartbeat_timeout_ms", 1500},
           {"overrun_limit", 100000},
           {"enable_timeout_ms", 10000}}},

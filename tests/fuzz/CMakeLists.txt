@@ -1,4 +1,4 @@
-# Fuzzing (issue 10). Every harness fuzz_<name>.cpp defines LLVMFuzzerTestOneInput and states
+# Fuzzing (docs/reliability.md). Every harness fuzz_<name>.cpp defines LLVMFuzzerTestOneInput and states
 # its properties with FUZZ_CHECK. Two builds of each:
 #   - RIGDRIVE_FUZZ=ON (clang): fuzz_<name>, a libFuzzer executable with ASan + UBSan, run by
 #     scripts/fuzz.sh over tests/fuzz/<name>/corpus;

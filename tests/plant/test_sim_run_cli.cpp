@@ -64,7 +64,7 @@ TEST(SimRunCli, BadConfigFilesNameTheKey) {
       {R"({"plant": {"params": {"warp": 9}}})", "warp"},
       {R"({"faults": ["zz"]})", "expected T:COMMAND"},
       {R"({"period_us": 1.5})", "period_us: expected an integer"},
-      // Issue 10: no exception escapes the loader, duplicates are refused by name.
+      // No exception escapes the loader, duplicates are refused by name.
       {R"({"period_us": 1e400})", "period_us: number out of range"},
       {R"({"plant": {"x0": [0.02, 0, 0, 0, 0, 0, 0, 1e999]}})", "plant.x0[7]: number out of range"},
       {R"({"period_us": 18446744073709551615})", "period_us: 18446744073709551615 is outside"},

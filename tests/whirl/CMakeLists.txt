@@ -1,4 +1,4 @@
-# Whirl damping (issue 6): tests and the study tool behind docs/whirl-damping.md.
+# Whirl damping: tests and the study tool behind docs/whirl-damping.md.
 rigdrive_add_gtest(NAME test_whirl SOURCES test_whirl.cpp
   LIBS rigdrive::control rigdrive::plant rigdrive_test_support
   TIMEOUT 120)

@@ -1,4 +1,4 @@
-// Whirl damping (issue 6): the derivation of the power paths against the plant model, the sign
+// Whirl damping: the derivation of the power paths against the plant model, the sign
 // of the damping term's power, the wrappers, and the decay of the whirl energy in closed loop.
 
 #include <gtest/gtest.h>

@@ -1,5 +1,6 @@
-// whirl_study: closed-loop runs of the issue-6 study (docs/whirl-damping.md). One JSON object per
-// run on stdout: the issue-3/6 metrics and the whirl-energy bookkeeping by path.
+// whirl_study: closed-loop runs of the whirl-damping study (docs/whirl-damping.md). One JSON
+// object per run on stdout: the controller and whirl metrics and the whirl-energy bookkeeping by
+// path.
 //
 //   whirl_study [--controller NAME] [--cset NAME=VALUE]... [--pset NAME=VALUE]...
 //               [--duration S] [--csv FILE] [--mc N --seed S] [--label TEXT]

@@ -1,4 +1,4 @@
-// Active whirl damping (issue 6; derivation in docs/whirl-damping.md).
+// Active whirl damping (derivation in docs/whirl-damping.md).
 //
 // Whirl energy of the rotor centre (mass M_t = m + m_b at r_c = rho (cos psi, sin psi),
 // psi = theta + phi):

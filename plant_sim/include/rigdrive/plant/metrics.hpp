@@ -1,5 +1,5 @@
 #pragma once
-// Run metrics of issue 2, accumulated once per control period from a Plant. Reused by the
+// Run metrics of the plant (docs/model.md), accumulated once per control period from a Plant. Reused by the
 // offline runner and the bus simulator; other areas append their own Metric entries.
 
 #include <string>
@@ -34,7 +34,7 @@ class RunMetrics {
   [[nodiscard]] double wall_seconds() const { return wall_s_; }
   [[nodiscard]] long samples() const { return n_; }
 
-  // The issue-2 metrics in their documented order.
+  // The plant metrics in their documented order.
   [[nodiscard]] std::vector<Metric> summary() const;
 
  private:

@@ -40,7 +40,7 @@ struct RunResult {
 [[nodiscard]] RunResult run_offline(Plant& plant, const RunOptions& options,
                                     const TorqueSource& torque, const SampleSink& sink = {});
 
-// CSV with the exact issue-2 header, one row per control period, SI units; values in their
+// CSV with the documented header (docs/model.md), one row per control period, SI units; values in their
 // shortest exact (round-trip) decimal form.
 [[nodiscard]] std::string_view csv_header();
 void write_csv_row(std::ostream& out, const Sample& s);
