@@ -8,6 +8,7 @@
 #include "alloc_counter.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "scripted_rig.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -62,7 +63,7 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   ScriptedRig rig;
   auto ctl = make_afhinf();
   ASSERT_NE(ctl, nullptr);
-  rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
   int64_t deadline = rig.now_ns();
   auto state = [&] { return loop.snapshot().state; };
 
@@ -150,7 +151,7 @@ TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
   for (const auto& c : cases) {
     ScriptedRig rig;
     auto ctl = make_afhinf();
-    rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
     int64_t deadline = rig.now_ns();
     ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                            [&] { return loop.snapshot().state == rd::State::running; }),
@@ -171,7 +172,7 @@ TEST(RtLoop, OverrunsBeyondTheLimitFault) {
   auto cfg = test_config();
   cfg.faults.overrun_limit = 10;
   cfg.faults.overrun_window_cycles = 100;
-  rd::RtLoop loop(cfg, rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
   int64_t deadline = rig.now_ns();
   ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                          [&] { return loop.snapshot().state == rd::State::running; }),
@@ -192,7 +193,7 @@ TEST(RtLoop, ThreadedRunServesCommandsAndTheta) {
   cfg.loop.start_armed = false;
   cfg.rt.fifo_priority = 0;
   cfg.rt.lock_memory = false;
-  rd::RtLoop loop(cfg, rig, *ctl);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl);
   std::thread t([&] { loop.run(); });
   auto wait_for = [&](rd::State s) {
     for (int i = 0; i < 5000 && loop.snapshot().state != s; ++i)

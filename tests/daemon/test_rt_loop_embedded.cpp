@@ -13,6 +13,7 @@
 #include "embedded_bus.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -41,7 +42,7 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
 
   rp::EmbeddedRig rig(sc);
   rig.start();
-  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig.master_bus(), *ctl);
 
   rigdrive::test::g_marked_threads_only = true;
   long allocations = -1;
@@ -98,7 +99,7 @@ std::pair<rd::Snapshot, uint64_t> lockstep_run() {
   EXPECT_FALSE(rd::sim_config_from(cfg, sc).has_value());
   rp::EmbeddedRig rig(sc);
   rig.start();
-  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig.master_bus(), *ctl);
   std::thread rt([&] { loop.run(); });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   while (!loop.snapshot().metrics_complete && std::chrono::steady_clock::now() < until)

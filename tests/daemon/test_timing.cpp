@@ -3,6 +3,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/timing.hpp"
 
 namespace rd = rigdrive::daemon;

@@ -23,6 +23,7 @@
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
@@ -282,7 +283,7 @@ int run_daemon(std::span<const char* const> argv) {
   }
 
   // ---- RT settings (process part), loop, status socket ----
-  RtLoop loop(cfg, *bus, *controller);
+  RtLoop loop(rt_loop_params(cfg), *bus, *controller);
   apply_memory_settings(cfg.rt, loop.rt_report_mut());
 
   StatusServerOptions so;

@@ -28,14 +28,6 @@ void monotonic_sleep_until(void*, int64_t t_ns) {
   }
 }
 
-hal::NodeIds node_ids(const BusConfig& b) {
-  hal::NodeIds ids;
-  ids.drive = static_cast<uint8_t>(b.drive_node);
-  ids.encoder = static_cast<uint8_t>(b.encoder_node);
-  ids.displacement = static_cast<uint8_t>(b.displacement_node);
-  return ids;
-}
-
 bool finite8(const std::array<double, 8>& v) noexcept {
   return std::all_of(v.begin(), v.end(), [](double d) { return std::isfinite(d); });
 }
@@ -48,55 +40,31 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 }
 }  // namespace
 
-namespace {
-estimator::EstimatorSettings estimator_settings(const Config& cfg) {
-  using estimator::VelocityMethod;
-  estimator::EstimatorSettings e;
-  e.method = cfg.estimator.velocity_method == "derivative" ? VelocityMethod::derivative
-                                                           : VelocityMethod::observer;
-  e.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
-  e.velocity_cutoff_hz = cfg.estimator.velocity_cutoff_hz;
-  e.accel_noise_density = cfg.estimator.accel_noise_density;
-  e.position_noise_m = cfg.estimator.position_noise_m;
-  return e;
-}
-}  // namespace
-
-RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& controller,
                LoopClock clock)
-    : ids_(node_ids(cfg.bus)),
-      period_ns_(cfg.loop.period_ns),
-      collect_ns_(static_cast<int64_t>(cfg.loop.collect_fraction *
-                                       static_cast<double>(cfg.loop.period_ns))),
-      heartbeat_timeout_ns_(int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000),
-      master_hb_ns_(int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000),
-      pdo_missing_cycles_(static_cast<uint32_t>(cfg.faults.pdo_missing_cycles)),
-      overrun_limit_(static_cast<uint64_t>(cfg.faults.overrun_limit)),
-      torque_max_nm_(cfg.limits.torque_max_nm),
-      stop_ramp_nm_per_cycle_(cfg.limits.stop_ramp_nm_per_s * 1e-9 *
-                              static_cast<double>(cfg.loop.period_ns)),
-      rho_max_m_(cfg.limits.rho_max_m),
-      publish_every_(std::max<uint64_t>(
-          1, static_cast<uint64_t>(
-                 1e9 / (cfg.status.publish_hz * static_cast<double>(cfg.loop.period_ns))))),
-      rt_cfg_(cfg.rt),
-      period_s_(static_cast<double>(cfg.loop.period_ns) * 1e-9),
-      settle_cycles_(static_cast<uint64_t>(std::ceil(
-          cfg.metrics.settle_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
-      limit_from_cycles_(static_cast<uint64_t>(
-          std::ceil(1.0 / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
-      window_cycles_(static_cast<uint64_t>(
-          std::llround(cfg.metrics.window_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9)))),
+    : ids_(p.ids),
+      period_ns_(p.period_ns),
+      collect_ns_(p.collect_ns),
+      heartbeat_timeout_ns_(p.heartbeat_timeout_ns),
+      master_hb_ns_(p.master_heartbeat_ns),
+      pdo_missing_cycles_(p.pdo_missing_cycles),
+      overrun_limit_(p.overrun_limit),
+      torque_max_nm_(p.torque_max_nm),
+      stop_ramp_nm_per_cycle_(p.stop_ramp_nm_per_cycle),
+      rho_max_m_(p.rho_max_m),
+      publish_every_(p.publish_every),
+      rt_cfg_(p.rt),
+      period_s_(static_cast<double>(p.period_ns) * 1e-9),
+      settle_cycles_(p.settle_cycles),
+      limit_from_cycles_(p.limit_from_cycles),
+      window_cycles_(p.window_cycles),
       bus_(bus),
       ctl_(controller),
       clock_(clock),
       codec_(ids_),
-      est_(estimator_settings(cfg)),
-      safety_(SafetyMachine::Params{cfg.loop.start_armed,
-                                    int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
-                                    int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
-                                    std::max<int64_t>(200'000'000, 5 * cfg.loop.period_ns)}),
-      overrun_window_(static_cast<std::size_t>(cfg.faults.overrun_window_cycles), 0) {
+      est_(p.estimator),
+      safety_(p.safety),
+      overrun_window_(p.overrun_window_cycles, 0) {
   if (clock_.now_ns == nullptr) clock_.now_ns = &monotonic_now;
   if (clock_.sleep_until == nullptr) clock_.sleep_until = &monotonic_sleep_until;
   const auto n = static_cast<std::size_t>(controller.theta_shape().size());

@@ -6,7 +6,6 @@
 
 #include <cerrno>
 #include <cstring>
-#include <nlohmann/json.hpp>
 
 namespace rigdrive::daemon {
 
@@ -75,20 +74,6 @@ std::string describe_failures(const RtConfig& cfg, const RtReport& r) {
   add(r.affinity, "CPU affinity to cpu " + std::to_string(cfg.cpu), "");
   add(r.mlock, "mlockall", " (needs CAP_IPC_LOCK or a large RLIMIT_MEMLOCK)");
   return out;
-}
-
-nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& r) {
-  auto one = [](const RtSettingResult& s) {
-    nlohmann::json j{{"requested", s.requested}, {"applied", s.applied}};
-    if (s.requested && !s.applied) j["error"] = std::strerror(s.error);
-    return j;
-  };
-  return {{"fifo_priority", cfg.fifo_priority},
-          {"sched_fifo", one(r.fifo)},
-          {"cpu", cfg.cpu},
-          {"affinity", one(r.affinity)},
-          {"mlockall", one(r.mlock)},
-          {"all_applied", r.all_applied()}};
 }
 
 }  // namespace rigdrive::daemon

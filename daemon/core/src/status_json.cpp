@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "rigdrive/hal/cia402.hpp"
 #include "rigdrive/common/state_index.hpp"
@@ -53,6 +54,48 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
       {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
       {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
       {"max_rho_m", s.max_rho_m}};
+}
+
+nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
+  nlohmann::json j{{"count", h.count()},
+                   {"min_us", static_cast<double>(h.min_ns()) / 1000.0},
+                   {"mean_us", h.mean_ns() / 1000.0},
+                   {"max_us", static_cast<double>(h.max_ns()) / 1000.0},
+                   {"p50_us", h.quantile_us(0.5)},
+                   {"p99_us", h.quantile_us(0.99)},
+                   {"p999_us", h.quantile_us(0.999)}};
+  if (with_bins) {
+    // Sparse: [[low_us, count], ...] for the non-empty bins.
+    nlohmann::json bins = nlohmann::json::array();
+    for (int i = 0; i < DurationHistogram::kBins; ++i) {
+      if (const uint64_t c = h.bin(i)) bins.push_back({DurationHistogram::bin_low_us(i), c});
+    }
+    j["bins"] = std::move(bins);
+  }
+  return j;
+}
+
+nlohmann::json timing_to_json(const LoopTiming& t) {
+  return {{"cycles", t.cycles.load(std::memory_order_relaxed)},
+          {"overruns", t.overruns.load(std::memory_order_relaxed)},
+          {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
+          {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
+          {"compute", histogram_to_json(t.compute, false)},
+          {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)}};
+}
+
+nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& r) {
+  auto one = [](const RtSettingResult& s) {
+    nlohmann::json j{{"requested", s.requested}, {"applied", s.applied}};
+    if (s.requested && !s.applied) j["error"] = std::strerror(s.error);
+    return j;
+  };
+  return {{"fifo_priority", cfg.fifo_priority},
+          {"sched_fifo", one(r.fifo)},
+          {"cpu", cfg.cpu},
+          {"affinity", one(r.affinity)},
+          {"mlockall", one(r.mlock)},
+          {"all_applied", r.all_applied()}};
 }
 
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx) {

@@ -1,7 +1,5 @@
 #include "rigdrive/daemon/timing.hpp"
 
-#include <nlohmann/json.hpp>
-
 namespace rigdrive::daemon {
 
 void DurationHistogram::record(int64_t ns) noexcept {
@@ -54,34 +52,6 @@ void LoopTiming::clear() noexcept {
   cycles.store(0, std::memory_order_relaxed);
   overruns.store(0, std::memory_order_relaxed);
   missed_periods.store(0, std::memory_order_relaxed);
-}
-
-nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
-  nlohmann::json j{{"count", h.count()},
-                   {"min_us", static_cast<double>(h.min_ns()) / 1000.0},
-                   {"mean_us", h.mean_ns() / 1000.0},
-                   {"max_us", static_cast<double>(h.max_ns()) / 1000.0},
-                   {"p50_us", h.quantile_us(0.5)},
-                   {"p99_us", h.quantile_us(0.99)},
-                   {"p999_us", h.quantile_us(0.999)}};
-  if (with_bins) {
-    // Sparse: [[low_us, count], ...] for the non-empty bins.
-    nlohmann::json bins = nlohmann::json::array();
-    for (int i = 0; i < DurationHistogram::kBins; ++i) {
-      if (const uint64_t c = h.bin(i)) bins.push_back({DurationHistogram::bin_low_us(i), c});
-    }
-    j["bins"] = std::move(bins);
-  }
-  return j;
-}
-
-nlohmann::json timing_to_json(const LoopTiming& t) {
-  return {{"cycles", t.cycles.load(std::memory_order_relaxed)},
-          {"overruns", t.overruns.load(std::memory_order_relaxed)},
-          {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
-          {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
-          {"compute", histogram_to_json(t.compute, false)},
-          {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)}};
 }
 
 }  // namespace rigdrive::daemon

@@ -13,6 +13,8 @@
 #include <utility>
 #include <vector>
 
+#include "rigdrive/daemon/rt_settings.hpp"
+
 namespace rigdrive::daemon {
 
 // bus.sim: the embedded simulator bus (bus.interface = "sim"; rigdrived links the plant for it,
@@ -45,12 +47,6 @@ struct LoopConfig {
   // arrived by then counts as missing for this cycle.
   double collect_fraction = 0.5;
   bool start_armed = false;
-};
-
-struct RtConfig {
-  int fifo_priority = 80;   // SCHED_FIFO priority 1..99; 0 = stay SCHED_OTHER (not requested)
-  int cpu = -1;             // pin the RT thread to this CPU; -1 = no affinity
-  bool lock_memory = true;  // mlockall(MCL_CURRENT | MCL_FUTURE)
 };
 
 struct ControllerConfig {

@@ -15,8 +15,6 @@
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
-#include "rigdrive/daemon/config.hpp"
-#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/safety.hpp"
 #include "rigdrive/daemon/seqlock.hpp"
@@ -24,6 +22,7 @@
 #include "rigdrive/daemon/timing.hpp"
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 
 namespace rigdrive::daemon {
 
@@ -122,6 +121,29 @@ struct LoopEvent {
   uint32_t a = 0, b = 0, c = 0;
 };
 
+// What the loop runs with: plain values in the loop's own units (ns, cycles), copied by the
+// constructor. rt_loop_params() (rt_loop_config.hpp) builds them from rigdrived's Config.
+struct RtLoopParams {
+  hal::NodeIds ids;
+  int64_t period_ns = 1'000'000;
+  int64_t collect_ns = 500'000;  // sensor PDOs count for this cycle until SYNC + collect_ns
+  int64_t heartbeat_timeout_ns = 500'000'000;  // a node silent this long is a fault
+  int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat (0 = off)
+  uint32_t pdo_missing_cycles = 5;             // consecutive cycles without a sensor PDO
+  uint64_t overrun_limit = 50;                 // more missed periods than this ...
+  std::size_t overrun_window_cycles = 1000;    // ... within this many cycles is a fault
+  double torque_max_nm = 0.1;                  // last clamp before the RPDO
+  double stop_ramp_nm_per_cycle = 1e-3;        // STOPPING: torque ramp to 0
+  double rho_max_m = 0.05;                     // a displacement beyond this is a sensor fault
+  uint64_t publish_every = 20;                 // snapshot every this many cycles
+  RtConfig rt;
+  uint64_t settle_cycles = 2000;      // speed errors count from this many steps after start
+  uint64_t limit_from_cycles = 1000;  // torque_limit_fraction counts from 1 s, as offline
+  uint64_t window_cycles = 0;         // metrics window in steps (0 = unbounded)
+  estimator::EstimatorSettings estimator;
+  SafetyMachine::Params safety;
+};
+
 // Injectable clock (tests drive time by hand). Default: CLOCK_MONOTONIC.
 struct LoopClock {
   int64_t (*now_ns)(void* ctx) = nullptr;
@@ -133,7 +155,7 @@ struct LoopClock {
 class RtLoop {
  public:
   // The controller must outlive the loop; its Θ may be set before run() (restore).
-  RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+  RtLoop(const RtLoopParams& params, hal::CanBus& bus, control::Controller& controller,
          LoopClock clock = {});
   RtLoop(const RtLoop&) = delete;
   RtLoop& operator=(const RtLoop&) = delete;
@@ -189,7 +211,7 @@ class RtLoop {
   void serve_theta_request() noexcept;
   void publish(int64_t t_ns) noexcept;
 
-  // configuration (copied: no pointers into the caller's Config)
+  // configuration (copied from RtLoopParams)
   hal::NodeIds ids_;
   int64_t period_ns_;
   int64_t collect_ns_;

@@ -2,12 +2,16 @@
 // is reported (errno kept), never silently ignored: the log and status show it.
 #pragma once
 
-#include <nlohmann/json_fwd.hpp>
 #include <string>
 
-#include "rigdrive/daemon/config.hpp"
-
 namespace rigdrive::daemon {
+
+// The `rt` section of the configuration.
+struct RtConfig {
+  int fifo_priority = 80;   // SCHED_FIFO priority 1..99; 0 = stay SCHED_OTHER (not requested)
+  int cpu = -1;             // pin the RT thread to this CPU; -1 = no affinity
+  bool lock_memory = true;  // mlockall(MCL_CURRENT | MCL_FUTURE)
+};
 
 struct RtSettingResult {
   bool requested = false;
@@ -31,6 +35,5 @@ void apply_thread_settings(const RtConfig& cfg, RtReport& report) noexcept;
 
 // One line per setting that was requested and failed (empty when all fine).
 std::string describe_failures(const RtConfig& cfg, const RtReport& report);
-nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& report);
 
 }  // namespace rigdrive::daemon

@@ -17,6 +17,12 @@ struct StatusContext {
   nlohmann::json persistence;  // restore result, last save
 };
 
+// Summary of the loop timing: min/mean/max/p50/p99/p99.9 of each histogram, counters.
+nlohmann::json timing_to_json(const LoopTiming& t);
+nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins);
+// What was requested of the RT settings and what was applied.
+nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& report);
+
 // Metrics of the RUNNING cycles so far: rms of the tracking errors, |u| max/rms.
 nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns);
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx);

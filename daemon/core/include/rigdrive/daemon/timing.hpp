@@ -8,7 +8,6 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
-#include <nlohmann/json_fwd.hpp>
 
 namespace rigdrive::daemon {
 
@@ -84,8 +83,6 @@ struct LoopTiming {
   void clear() noexcept;
 };
 
-// Summary for status: min/mean/max/p50/p99/p99.9 of each histogram, counters.
-nlohmann::json timing_to_json(const LoopTiming& t);
-nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins);
+// Their JSON for status (timing_to_json, histogram_to_json): status_json.hpp.
 
 }  // namespace rigdrive::daemon
