@@ -128,7 +128,7 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   EXPECT_EQ(target_in_fault, 0.0) << "the RPDO of the fault cycle carries zero torque";
   EXPECT_EQ(cw_in_fault, cia::kCwQuickStop) << "and a quick stop";
 
-  EXPECT_EQ(reset_refused_state, static_cast<int>(rd::AckResult::rejected_cause_active));
+  EXPECT_EQ(reset_refused_state, static_cast<int>(rd::CommandReply::rejected_cause_active));
   EXPECT_GT(back_running, 0) << "reset after the nodes came back must recover";
   EXPECT_GT(to_disarmed, 0);
   EXPECT_GT(rearmed, 0);

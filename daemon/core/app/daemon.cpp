@@ -1,6 +1,5 @@
 #include "daemon.hpp"
 
-#include <grp.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
@@ -72,9 +71,8 @@ void log_event(const LoopEvent& e, const RtLoop& loop) {
       break;
     }
     case LoopEventKind::command:
-      spdlog::info("command handled: {}", e.b == 0 ? "accepted"
-                                                   : (e.b == 1 ? "reset refused (cause active)"
-                                                               : "reset refused (not in FAULT)"));
+      spdlog::info("command {} handled: {}", command_name(static_cast<CommandKind>(e.a)),
+                   reply_text(static_cast<CommandReply>(e.b)));
       break;
     case LoopEventKind::emcy:
       spdlog::warn("EMCY from {} node: code 0x{:04x}", e.a < 3 ? kNode[e.a] : "?", e.b);
@@ -288,11 +286,11 @@ int run_daemon(std::span<const char* const> argv) {
 
   StatusServerOptions so;
   so.socket_path = cfg.status.socket_path;
-  if (const group* gr = ::getgrnam(cfg.status.control_group.c_str())) {
-    so.control_gid = gr->gr_gid;
+  std::string group_error;
+  if (const auto gid = lookup_group_id(cfg.status.control_group, &group_error)) {
+    so.control_gid = *gid;
   } else {
-    spdlog::warn("control group '{}' does not exist: only root may arm/disarm/reset/save",
-                 cfg.status.control_group);
+    spdlog::warn("control {}: only root may arm/disarm/reset/save", group_error);
   }
   StatusServer server(so);
   const nlohmann::json config_json = to_json(cfg);
@@ -338,11 +336,11 @@ int run_daemon(std::span<const char* const> argv) {
       std::this_thread::sleep_for(std::chrono::microseconds(200));
     }
     const Snapshot s = loop.snapshot();
-    if (loop.ack_result() == AckResult::rejected_cause_active)
+    if (loop.ack_result() == CommandReply::rejected_cause_active)
       return CommandResult::fail(
           status_error::kCommandFailed,
           "reset refused: cause still active (" + fault_names(s.latched) + ")");
-    if (loop.ack_result() == AckResult::rejected_not_in_fault)
+    if (loop.ack_result() == CommandReply::rejected_not_in_fault)
       return CommandResult::fail(status_error::kCommandFailed,
                                  std::string("reset refused: not in FAULT (state ") +
                                      std::string(state_name(s.state)) + ")");

@@ -74,6 +74,20 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
   theta_g_out_.resize(n);
 }
 
+const char* command_name(CommandKind k) noexcept {
+  switch (k) {
+    case CommandKind::arm:
+      return "arm";
+    case CommandKind::disarm:
+      return "disarm";
+    case CommandKind::reset:
+      return "reset";
+    case CommandKind::stop:
+      return "stop";
+  }
+  return "?";
+}
+
 int64_t RtLoop::now() const noexcept {
   return clock_.now_ns(clock_.ctx);
 }
@@ -387,12 +401,14 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   // 1. Operator commands (edges for this cycle).
   cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
   uint64_t last_seq = 0;
+  CommandKind last_kind = CommandKind::arm;
   bool got_cmd = false;
   for (int i = 0; i < 4; ++i) {
     const auto c = commands_.try_pop();
     if (!c) break;
     got_cmd = true;
     last_seq = c->seq;
+    last_kind = c->kind;
     switch (c->kind) {
       case CommandKind::arm:
         cmd_arm_ = true;
@@ -491,9 +507,9 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
       first_step_failed = true;
     }
   }
-  AckResult ack = AckResult::accepted;
-  if (so.reset_reply == CommandReply::rejected_cause_active) ack = AckResult::rejected_cause_active;
-  if (so.reset_reply == CommandReply::rejected_not_in_fault) ack = AckResult::rejected_not_in_fault;
+  // Every command is accepted except a reset the state machine refused.
+  const CommandReply ack =
+      so.reset_reply == CommandReply::none ? CommandReply::accepted : so.reset_reply;
   // A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
   // enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
   // ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
@@ -549,7 +565,8 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
     // After the publish, so that whoever waits for the ack reads the resulting state.
     ack_result_.store(static_cast<uint8_t>(ack), std::memory_order_relaxed);
     ack_seq_.store(last_seq, std::memory_order_release);
-    push_event({LoopEventKind::command, deadline_ns, 0, static_cast<uint32_t>(ack), 0});
+    push_event({LoopEventKind::command, deadline_ns, static_cast<uint32_t>(last_kind),
+                static_cast<uint32_t>(ack), 0});
   }
 
   const int64_t t_end = now();

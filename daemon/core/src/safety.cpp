@@ -4,6 +4,20 @@
 
 namespace rigdrive::daemon {
 
+const char* reply_text(CommandReply r) noexcept {
+  switch (r) {
+    case CommandReply::none:
+      return "none";
+    case CommandReply::accepted:
+      return "accepted";
+    case CommandReply::rejected_cause_active:
+      return "reset refused (cause active)";
+    case CommandReply::rejected_not_in_fault:
+      return "reset refused (not in FAULT)";
+  }
+  return "?";
+}
+
 namespace cia = hal::cia402;
 
 std::string_view state_name(State s) noexcept {

@@ -101,15 +101,15 @@ struct Snapshot {
 };
 
 enum class CommandKind : uint8_t { arm, disarm, reset, stop };
+[[nodiscard]] const char* command_name(CommandKind k) noexcept;
 struct Command {
   CommandKind kind;
   uint64_t seq;
 };
-enum class AckResult : uint8_t { accepted, rejected_cause_active, rejected_not_in_fault };
 
 enum class LoopEventKind : uint8_t {
   state_changed,  // a = from, b = to, c = latched faults (when to == FAULT)
-  command,        // a = CommandKind, b = AckResult
+  command,        // a = CommandKind (the cycle's last), b = CommandReply
   emcy,           // a = node index, b = error code
   boot_up,        // a = node index
   send_failed,    // a = SendResult, b = cob id
@@ -176,8 +176,9 @@ class RtLoop {
   [[nodiscard]] uint64_t acked_seq() const noexcept {
     return ack_seq_.load(std::memory_order_acquire);
   }
-  [[nodiscard]] AckResult ack_result() const noexcept {
-    return static_cast<AckResult>(ack_result_.load(std::memory_order_acquire));
+  // accepted, or why a reset was refused (never none once a command was acknowledged).
+  [[nodiscard]] CommandReply ack_result() const noexcept {
+    return static_cast<CommandReply>(ack_result_.load(std::memory_order_acquire));
   }
   std::optional<LoopEvent> pop_event() noexcept { return events_.try_pop(); }
   [[nodiscard]] Snapshot snapshot() const noexcept { return snapshot_.load(); }

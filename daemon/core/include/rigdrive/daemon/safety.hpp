@@ -94,7 +94,10 @@ struct SafetyInputs {
   bool cmd_stop = false;
 };
 
+// The answer to an operator command: the state machine's to a reset, and the RT loop's
+// acknowledgement of every command (RtLoop::ack_result, the command event).
 enum class CommandReply : uint8_t { none, accepted, rejected_cause_active, rejected_not_in_fault };
+[[nodiscard]] const char* reply_text(CommandReply r) noexcept;
 
 struct SafetyOutputs {
   State state = State::init;
