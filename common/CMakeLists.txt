@@ -9,3 +9,10 @@ target_link_libraries(rigdrive_common INTERFACE nlohmann_json::nlohmann_json)
 add_library(rigdrive_state INTERFACE)
 add_library(rigdrive::state ALIAS rigdrive_state)
 target_include_directories(rigdrive_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+
+# rigdrive_unix_listener: the listening Unix socket of rigdrived's status socket and of
+# rigdrive-sim's control socket (one policy for a stale or live socket at the path).
+add_library(rigdrive_unix_listener STATIC src/unix_listener.cpp)
+add_library(rigdrive::unix_listener ALIAS rigdrive_unix_listener)
+target_include_directories(rigdrive_unix_listener PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_unix_listener PRIVATE rigdrive_flags)

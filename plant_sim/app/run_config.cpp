@@ -1,7 +1,6 @@
 #include "run_config.hpp"
 
 #include <sys/socket.h>
-#include <sys/un.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -204,7 +203,7 @@ const std::vector<Option>& options() {
        }},
       {"--control", "PATH", "Unix socket for run-time fault commands (one per line)",
        [](RunConfig& c, std::string_view v) -> Error {
-         if (v.size() >= sizeof(sockaddr_un::sun_path)) {
+         if (v.size() > common::max_unix_socket_path()) {
            return std::string("--control: socket path too long");
          }
          c.control_path = v;
@@ -368,34 +367,18 @@ void run_usage(std::ostream& os) {
 
 ControlSocket::~ControlSocket() {
   for (auto& c : clients_) ::close(c.fd);
-  if (listen_fd_ >= 0) {
-    ::close(listen_fd_);
-    ::unlink(path_.c_str());
-  }
 }
 
 std::optional<std::string> ControlSocket::open(const std::string& path) {
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  if (path.size() >= sizeof addr.sun_path) return "--control " + path + ": path too long";
-  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd < 0) return "--control " + path + ": socket: " + std::strerror(errno);
-  ::unlink(path.c_str());  // a stale socket from an earlier run
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) < 0 || ::listen(fd, 4) < 0) {
-    const int err = errno;
-    ::close(fd);
-    return "--control " + path + ": bind/listen: " + std::strerror(err);
-  }
-  listen_fd_ = fd;
-  path_ = path;
+  // A stale socket from an earlier run is replaced; a running simulator's is not taken over.
+  if (auto err = listener_.listen(path, 4)) return "--control " + path + ": " + *err;
   return std::nullopt;
 }
 
 void ControlSocket::service(const std::function<std::string(const std::string&)>& handle) {
-  if (listen_fd_ < 0) return;
+  if (!listener_.listening()) return;
   for (;;) {
-    const int c = ::accept4(listen_fd_, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
+    const int c = listener_.accept();
     if (c < 0) break;
     if (clients_.size() >= 8) {
       ::close(c);  // bounded: a flood of clients cannot grow us

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rigdrive/common/unix_listener.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 #include "rigdrive/plant/dynamics.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
@@ -45,8 +46,7 @@ class ControlSocket {
     int fd;
     std::string in;
   };
-  int listen_fd_ = -1;
-  std::string path_;
+  common::UnixListener listener_;
   std::vector<Client> clients_;
 };
 

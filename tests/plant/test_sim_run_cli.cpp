@@ -1,6 +1,12 @@
 // `rigdrive-sim run` bad input: every mistake gives exit code 2 and a message naming it.
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
 
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -101,6 +107,43 @@ TEST(SimRunCli, ConfigThenCommandLineOverrides) {
   EXPECT_DOUBLE_EQ(c.initial_disturbance_nm, 0.001);
   ASSERT_EQ(c.faults.size(), 1u);
   EXPECT_DOUBLE_EQ(c.faults[0].at_s, 0.5);
+}
+
+// The control socket shares the status socket's policy for its path (common::UnixListener): a
+// stale socket file is replaced, a live one is not taken over, a regular file is left alone.
+TEST(SimControlSocket, StaleReplacedLiveRefusedFileKept) {
+  const std::string path = testing::TempDir() + "sim-control.sock";
+  std::remove(path.c_str());
+  {
+    ControlSocket first;
+    ASSERT_FALSE(first.open(path).has_value());
+    ControlSocket second;
+    const auto err = second.open(path);
+    ASSERT_TRUE(err.has_value());
+    EXPECT_NE(err->find("another process is listening"), std::string::npos) << *err;
+    EXPECT_TRUE(std::filesystem::exists(path)) << "the live socket stays";
+  }
+  EXPECT_FALSE(std::filesystem::exists(path)) << "the socket file goes with its listener";
+
+  // A stale socket file: bound, then closed without removing it (as by a crashed process).
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ::close(fd);
+  {
+    ControlSocket after_crash;
+    EXPECT_FALSE(after_crash.open(path).has_value());
+  }
+
+  std::ofstream(path) << "precious";
+  ControlSocket on_file;
+  const auto err = on_file.open(path);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_NE(err->find(path), std::string::npos) << *err;
+  EXPECT_TRUE(std::filesystem::is_regular_file(path));
+  std::remove(path.c_str());
 }
 
 TEST(SimRunCli, HelpExitsZero) {

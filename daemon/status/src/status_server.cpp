@@ -5,7 +5,6 @@
 #include <sys/eventfd.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
-#include <sys/un.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -20,6 +19,8 @@
 #include <utility>
 #include <vector>
 
+#include "rigdrive/common/unix_listener.hpp"
+
 namespace rigdrive::daemon {
 namespace {
 
@@ -32,15 +33,6 @@ constexpr std::chrono::milliseconds kClosingGrace{1000};
 
 std::string errno_text(int err) {
   return std::strerror(err);
-}
-
-// Fills a sockaddr_un; false if the path does not fit (sun_path is ~108 bytes).
-bool make_address(const std::string& path, sockaddr_un* addr) {
-  std::memset(addr, 0, sizeof(*addr));
-  addr->sun_family = AF_UNIX;
-  if (path.empty() || path.size() >= sizeof(addr->sun_path)) return false;
-  std::memcpy(addr->sun_path, path.data(), path.size());
-  return true;
 }
 
 // Supplementary groups of the peer: SO_PEERGROUPS (captured at connect, race-free) first,
@@ -92,9 +84,8 @@ struct StatusServer::Impl {
   JsonProvider status_provider;
   JsonProvider config_provider;
   CommandHandler command_handler;
-  int listen_fd = -1;
+  common::UnixListener listener;  // removes the socket file when it goes
   int wake_fd = -1;
-  bool bound = false;  // we created the socket file, so we remove it
   std::atomic<bool> stop_requested{false};
   std::vector<Client> clients;
   std::vector<pollfd> pfds;
@@ -104,9 +95,7 @@ struct StatusServer::Impl {
 
   ~Impl() {
     for (Client& c : clients) ::close(c.fd);
-    if (listen_fd >= 0) ::close(listen_fd);
     if (wake_fd >= 0) ::close(wake_fd);
-    if (bound) ::unlink(opt.socket_path.c_str());
   }
 
   [[noreturn]] void fail(const std::string& what, int err) const {
@@ -114,63 +103,35 @@ struct StatusServer::Impl {
                              errno_text(err));
   }
 
-  void remove_stale_socket(const sockaddr_un& addr) {
-    struct stat st {};
-    if (::lstat(opt.socket_path.c_str(), &st) != 0) {
-      if (errno == ENOENT) return;
-      fail("cannot stat", errno);
-    }
-    if (!S_ISSOCK(st.st_mode)) {
-      throw std::runtime_error("status socket " + opt.socket_path +
-                               ": exists and is not a socket; refusing to remove it");
-    }
-    // A socket somebody still listens on belongs to a running daemon: do not steal it.
-    int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-    if (probe < 0) fail("socket()", errno);
-    int rc = ::connect(probe, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr));
-    const int err = errno;
-    ::close(probe);
-    if (rc == 0 || err == EAGAIN) {
-      throw std::runtime_error("status socket " + opt.socket_path +
-                               ": another process is listening on it");
-    }
-    // Only "refused" proves nobody listens; anything else (EACCES, ...) leaves it alone.
-    if (err != ECONNREFUSED && err != ENOENT) fail("cannot tell whether the socket is stale", err);
-    if (::unlink(opt.socket_path.c_str()) != 0 && errno != ENOENT) {
-      fail("cannot remove stale socket", errno);
-    }
-    spdlog::info("status socket {}: removed stale socket file", opt.socket_path);
-  }
-
   void start() {
-    if (listen_fd >= 0) throw std::logic_error("StatusServer::start() called twice");
+    if (listener.listening()) throw std::logic_error("StatusServer::start() called twice");
     if (opt.max_clients == 0 || opt.max_line_bytes == 0 || opt.max_queue_bytes == 0) {
       throw std::invalid_argument("status socket " + opt.socket_path +
                                   ": max_clients, max_line_bytes and max_queue_bytes must be > 0");
     }
-    sockaddr_un addr{};
-    if (!make_address(opt.socket_path, &addr)) {
+    if (opt.socket_path.empty() || opt.socket_path.size() > common::max_unix_socket_path()) {
       throw std::runtime_error("status socket path '" + opt.socket_path +
                                "' is empty or longer than " +
-                               std::to_string(sizeof(addr.sun_path) - 1) + " bytes");
+                               std::to_string(common::max_unix_socket_path()) + " bytes");
     }
-    remove_stale_socket(addr);
-    wake_fd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+    if (wake_fd < 0) wake_fd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
     if (wake_fd < 0) fail("eventfd()", errno);
-    listen_fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-    if (listen_fd < 0) fail("socket()", errno);
-    if (::bind(listen_fd, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr)) != 0) {
-      fail("bind()", errno);
-    }
-    bound = true;
-    if (::chmod(opt.socket_path.c_str(), opt.socket_mode) != 0) fail("chmod()", errno);
-    if (opt.control_gid &&
-        ::chown(opt.socket_path.c_str(), static_cast<uid_t>(-1), *opt.control_gid) != 0) {
-      // Not fatal: root and the owner can still connect; members of the group cannot.
-      spdlog::warn("status socket {}: cannot set group {}: {} (group members cannot connect)",
-                   opt.socket_path, *opt.control_gid, errno_text(errno));
-    }
-    if (::listen(listen_fd, 64) != 0) fail("listen()", errno);
+    // Mode and group are set before anyone can connect.
+    auto prepare = [this](const std::string& path) -> std::optional<std::string> {
+      if (::chmod(path.c_str(), opt.socket_mode) != 0) {
+        return std::string("chmod(): ") + errno_text(errno);
+      }
+      if (opt.control_gid && ::chown(path.c_str(), static_cast<uid_t>(-1), *opt.control_gid) != 0) {
+        // Not fatal: root and the owner can still connect; members of the group cannot.
+        spdlog::warn("status socket {}: cannot set group {}: {} (group members cannot connect)",
+                     path, *opt.control_gid, errno_text(errno));
+      }
+      return std::nullopt;
+    };
+    bool removed_stale = false;
+    const auto err = listener.listen(opt.socket_path, 64, prepare, &removed_stale);
+    if (removed_stale) spdlog::info("status socket {}: removed stale socket file", opt.socket_path);
+    if (err) throw std::runtime_error("status socket " + opt.socket_path + ": " + *err);
   }
 
   // --- output -------------------------------------------------------------------------
@@ -356,7 +317,7 @@ struct StatusServer::Impl {
 
   void accept_clients() {
     for (int i = 0; i < kMaxAcceptsPerPoll; ++i) {
-      int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
+      int fd = listener.accept();
       if (fd < 0) {
         if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
           spdlog::warn("status socket: accept: {}", errno_text(errno));
@@ -451,10 +412,10 @@ struct StatusServer::Impl {
   }
 
   void poll_once(int timeout_ms) {
-    if (listen_fd < 0) throw std::logic_error("StatusServer::poll_once() before start()");
+    if (!listener.listening()) throw std::logic_error("StatusServer::poll_once() before start()");
     pfds.clear();
     pfds.push_back({wake_fd, POLLIN, 0});
-    pfds.push_back({listen_fd, POLLIN, 0});
+    pfds.push_back({listener.fd(), POLLIN, 0});
     for (const Client& c : clients) {
       short ev = c.closing ? short{0} : short{POLLIN};
       if (c.pending() > 0) ev = static_cast<short>(ev | POLLOUT);
