@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
 
 namespace rigdrive::plant {
 namespace {
@@ -73,10 +74,10 @@ std::string fmt_error(const char* what, double t_s, double rho_m) {
 // steps per radian of the contact oscillation while in contact.
 double step_bound_s(const Params& p, const IntegratorOptions& o, const State& x, bool contact) {
   const double rho = x[kRho];
-  const double rhod = x[4 + kRho];
-  const double thd = x[4 + kTheta];
-  const double phd = x[4 + kPhi];
-  const double ald = x[4 + kAlpha];
+  const double rhod = x[kRhoDot];
+  const double thd = x[kThetaDot];
+  const double phd = x[kPhiDot];
+  const double ald = x[kAlphaDot];
   const double psid = thd + phd;
   const double rate =
       std::max({std::abs(thd), std::abs(phd), std::abs(ald), std::abs(psid), std::abs(ald - psid)});
@@ -138,14 +139,149 @@ void Plant::apply_stick_impulse(double max_impulse_ns) {
   work_.friction_j += kinetic_energy_j(params_, q, qd) - t_before;
 }
 
+struct Plant::Substep {
+  StageMode mode;   // mode.contact: the region of the whole sub-step
+  double g0 = 0.0;  // rho - delta at its start
+  Aug y;            // start: the state and zero work integrals
+  Aug y1;           // end
+  double h = 0.0;   // length [s]
+};
+
+// Region: in contact if penetrating, or at the boundary (located event) and moving out; in
+// contact, the friction rule decides stick or slip (after re-zeroing a numerically drifting
+// V_rel with a bounded impulse).
+void Plant::choose_mode(double motor_torque_nm, Substep& s) {
+  const Params& p = params_;
+  s.g0 = x_[kRho] - p.clearance_m();
+  const double g0 = s.g0;
+  const bool contact =
+      g0 > options_.event_tol_m || (std::abs(g0) <= options_.event_tol_m && x_[kRhoDot] > 0.0);
+  if (contact && mode_ == ContactMode::kFree) ++stats_.impacts;
+  s.mode.contact = contact;
+  if (contact) {
+    const Vec4 q = positions(x_);
+    double v_rel = relative_velocity_m_s(p, q, velocities(x_));
+    const double f_n = std::max(0.0, p.K_p_n_per_m * g0);
+    if (v_rel != 0.0 && std::abs(v_rel) <= options_.v_stick_m_s) {
+      apply_stick_impulse(p.mu * f_n * options_.max_substep_s);  // re-zero numerical drift
+      v_rel = relative_velocity_m_s(p, q, velocities(x_));
+    }
+    const Vec4 f = free_forces(p, q, velocities(x_), motor_torque_nm, disturbance_);
+    const auto dec = friction_rule(true, v_rel, stick_force_n(p, q, velocities(x_), f), f_n, p.mu,
+                                   options_.v_stick_m_s);
+    s.mode.friction = dec.mode;
+    s.mode.slip_sign = dec.tangential_force_n >= 0.0 ? 1.0 : -1.0;
+  }
+  mode_ = s.mode.friction;
+}
+
+// The step within the bounds at both of its ends (rejected and retried shorter otherwise);
+// an error when it would have to be shorter than the minimum.
+std::optional<std::string> Plant::integrate(double remaining_s, double motor_torque_nm,
+                                            Substep& s) {
+  const Params& p = params_;
+  const bool contact = s.mode.contact;
+  const double h_bound = step_bound_s(p, options_, x_, contact);
+  if (h_bound < options_.min_substep_s) {
+    return fmt_error(
+        "sub-step underflow (orbit through the axis: the polar model is singular at rho=0)", t_s_,
+        x_[kRho]);
+  }
+  // Split the rest of the period evenly rather than leave a sliver.
+  double h = remaining_s <= h_bound ? remaining_s
+                                    : (remaining_s < 2.0 * h_bound ? 0.5 * remaining_s : h_bound);
+  s.y.head<8>() = x_;
+  s.y.tail<4>().setZero();
+  int retries = 0;
+  for (;;) {
+    if (h < options_.min_substep_s) {
+      return fmt_error(
+          "step rejected down to the minimum (rho would reach 0: the polar model is singular "
+          "on the axis)",
+          t_s_, x_[kRho]);
+    }
+    s.y1 = rk4(p, s.y, h, motor_torque_nm, disturbance_, s.mode);
+    if (finite(s.y1) && s.y1[kRho] > 0.0) {
+      // The bounds hold at the end too (rates grow fast towards the axis), else retry.
+      const double h_end = step_bound_s(p, options_, s.y1.head<8>(), contact);
+      if (h <= 1.5 * h_end || ++retries > 4) break;
+      ++stats_.rejected;
+      h = h_end;
+      continue;
+    }
+    ++stats_.rejected;
+    h *= 0.25;
+  }
+  s.h = h;
+  return std::nullopt;
+}
+
+// Contact switch inside the step: shrink the step onto rho = delta (regula falsi, Illinois).
+void Plant::locate_contact_switch(double motor_torque_nm, Substep& s) {
+  const double delta = params_.clearance_m();
+  const double g1 = s.y1[kRho] - delta;
+  const bool crossed = s.mode.contact ? g1 < -options_.event_tol_m : g1 > options_.event_tol_m;
+  if (!crossed || !options_.locate_contact) return;
+  double ha = 0.0;
+  double ga = s.g0;
+  double hb = s.h;
+  double gb = g1;
+  int side = 0;
+  for (int it = 0; it < 30; ++it) {
+    const double hc = hb - gb * (hb - ha) / (gb - ga);
+    const Aug yc = rk4(params_, s.y, hc, motor_torque_nm, disturbance_, s.mode);
+    const double gc = yc[kRho] - delta;
+    s.h = hc;
+    s.y1 = yc;
+    if (std::abs(gc) <= options_.event_tol_m) break;
+    if ((gc > 0.0) == (gb > 0.0)) {
+      hb = hc;
+      gb = gc;
+      if (side == -1) ga *= 0.5;
+      side = -1;
+    } else {
+      ha = hc;
+      ga = gc;
+      if (side == 1) gb *= 0.5;
+      side = 1;
+    }
+  }
+  ++stats_.contact_events;
+}
+
+// The sub-step's end becomes the state; its work and time are booked.
+void Plant::accept(const Substep& s, double t_end_s, double& remaining_s) {
+  x_ = s.y1.head<8>();
+  work_.motor_j += s.y1[8];
+  work_.friction_j += s.y1[9];
+  work_.damping_j += s.y1[10];
+  work_.disturbance_j += s.y1[11];
+  if (s.mode.contact) stats_.contact_time_s += s.h;
+  ++stats_.substeps;
+  stats_.min_rho_m = std::min(stats_.min_rho_m, x_[kRho]);
+  remaining_s -= s.h;
+  t_s_ = remaining_s > 0.0 ? t_end_s - remaining_s : t_end_s;
+}
+
+// Sliding reversed within the step: Coulomb friction would have stuck at V_rel = 0, so remove
+// the overshoot with a bounded (dissipative) tangential impulse.
+void Plant::remove_slip_overshoot(const Substep& s) {
+  if (!s.mode.contact || s.mode.friction != ContactMode::kSlip) return;
+  const Params& p = params_;
+  const double v1 = relative_velocity_m_s(p, positions(x_), velocities(x_));
+  if (v1 * s.mode.slip_sign < 0.0) {
+    const double f_n = std::max(0.0, p.K_p_n_per_m * (x_[kRho] - p.clearance_m()));
+    apply_stick_impulse(p.mu * f_n * s.h);
+    ++stats_.stick_events;
+  }
+}
+
 Status Plant::advance(double dt_s, double motor_torque_nm) {
   if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
     return Status::error("advance: control period must be finite and > 0");
   }
   if (!std::isfinite(motor_torque_nm)) return Status::error("advance: motor torque is not finite");
   last_u_nm_ = motor_torque_nm;
-  const Params& p = params_;
-  const double delta = p.clearance_m();
   const double t_end = t_s_ + dt_s;
   double remaining = dt_s;
   while (remaining > 0.0) {
@@ -153,112 +289,13 @@ Status Plant::advance(double dt_s, double motor_torque_nm) {
       return Status::error(
           fmt_error("rho <= 0: the polar model is singular on the axis", t_s_, x_[kRho]));
     }
-    // Region: in contact if penetrating, or at the boundary (located event) and moving out.
-    const double g0 = x_[kRho] - delta;
-    const bool contact =
-        g0 > options_.event_tol_m || (std::abs(g0) <= options_.event_tol_m && x_[4 + kRho] > 0.0);
-    if (contact && mode_ == ContactMode::kFree) ++stats_.impacts;
-    StageMode mode;
-    mode.contact = contact;
-    if (contact) {
-      const Vec4 q = positions(x_);
-      double v_rel = relative_velocity_m_s(p, q, velocities(x_));
-      const double f_n = std::max(0.0, p.K_p_n_per_m * g0);
-      if (v_rel != 0.0 && std::abs(v_rel) <= options_.v_stick_m_s) {
-        apply_stick_impulse(p.mu * f_n * options_.max_substep_s);  // re-zero numerical drift
-        v_rel = relative_velocity_m_s(p, q, velocities(x_));
-      }
-      const Vec4 f = free_forces(p, q, velocities(x_), motor_torque_nm, disturbance_);
-      const auto dec = friction_rule(true, v_rel, stick_force_n(p, q, velocities(x_), f), f_n, p.mu,
-                                     options_.v_stick_m_s);
-      mode.friction = dec.mode;
-      mode.slip_sign = dec.tangential_force_n >= 0.0 ? 1.0 : -1.0;
-    }
-    mode_ = mode.friction;
-    const double h_bound = step_bound_s(p, options_, x_, contact);
-    if (h_bound < options_.min_substep_s) {
-      return Status::error(fmt_error(
-          "sub-step underflow (orbit through the axis: the polar model is singular at rho=0)", t_s_,
-          x_[kRho]));
-    }
-    // Split the rest of the period evenly rather than leave a sliver.
-    double h =
-        remaining <= h_bound ? remaining : (remaining < 2.0 * h_bound ? 0.5 * remaining : h_bound);
-    Aug y;
-    y.head<8>() = x_;
-    y.tail<4>().setZero();
-    Aug y1;
-    int retries = 0;
-    for (;;) {
-      if (h < options_.min_substep_s) {
-        return Status::error(fmt_error(
-            "step rejected down to the minimum (rho would reach 0: the polar model is singular "
-            "on the axis)",
-            t_s_, x_[kRho]));
-      }
-      y1 = rk4(p, y, h, motor_torque_nm, disturbance_, mode);
-      if (finite(y1) && y1[kRho] > 0.0) {
-        // The bounds hold at the end too (rates grow fast towards the axis), else retry.
-        const double h_end = step_bound_s(p, options_, y1.head<8>(), contact);
-        if (h <= 1.5 * h_end || ++retries > 4) break;
-        ++stats_.rejected;
-        h = h_end;
-        continue;
-      }
-      ++stats_.rejected;
-      h *= 0.25;
-    }
-    // Contact switch inside the step: shrink the step onto rho = delta (regula falsi, Illinois).
-    const double g1 = y1[kRho] - delta;
-    const bool crossed = contact ? g1 < -options_.event_tol_m : g1 > options_.event_tol_m;
-    if (crossed && options_.locate_contact) {
-      double ha = 0.0;
-      double ga = g0;
-      double hb = h;
-      double gb = g1;
-      int side = 0;
-      for (int it = 0; it < 30; ++it) {
-        const double hc = hb - gb * (hb - ha) / (gb - ga);
-        const Aug yc = rk4(p, y, hc, motor_torque_nm, disturbance_, mode);
-        const double gc = yc[kRho] - delta;
-        h = hc;
-        y1 = yc;
-        if (std::abs(gc) <= options_.event_tol_m) break;
-        if ((gc > 0.0) == (gb > 0.0)) {
-          hb = hc;
-          gb = gc;
-          if (side == -1) ga *= 0.5;
-          side = -1;
-        } else {
-          ha = hc;
-          ga = gc;
-          if (side == 1) gb *= 0.5;
-          side = 1;
-        }
-      }
-      ++stats_.contact_events;
-    }
-    x_ = y1.head<8>();
-    work_.motor_j += y1[8];
-    work_.friction_j += y1[9];
-    work_.damping_j += y1[10];
-    work_.disturbance_j += y1[11];
-    if (contact) stats_.contact_time_s += h;
-    ++stats_.substeps;
-    stats_.min_rho_m = std::min(stats_.min_rho_m, x_[kRho]);
-    remaining -= h;
-    t_s_ = remaining > 0.0 ? t_end - remaining : t_end;
-    // Sliding reversed within the step: Coulomb friction would have stuck at V_rel = 0, so
-    // remove the overshoot with a bounded (dissipative) tangential impulse.
-    if (contact && mode.friction == ContactMode::kSlip) {
-      const double v1 = relative_velocity_m_s(p, positions(x_), velocities(x_));
-      if (v1 * mode.slip_sign < 0.0) {
-        const double f_n = std::max(0.0, p.K_p_n_per_m * (x_[kRho] - delta));
-        apply_stick_impulse(p.mu * f_n * h);
-        ++stats_.stick_events;
-      }
-    }
-    if (!contact) mode_ = ContactMode::kFree;
+    Substep s;
+    choose_mode(motor_torque_nm, s);
+    if (auto err = integrate(remaining, motor_torque_nm, s)) return Status::error(std::move(*err));
+    locate_contact_switch(motor_torque_nm, s);
+    accept(s, t_end, remaining);
+    remove_slip_overshoot(s);
+    if (!s.mode.contact) mode_ = ContactMode::kFree;
   }
   return Status::good();
 }

@@ -4,6 +4,7 @@
 // locating contact switches, with the stick-slip friction of dynamics.hpp. docs/model.md has
 // the convergence study behind the default bounds.
 
+#include <optional>
 #include <string>
 
 #include "rigdrive/plant/dynamics.hpp"
@@ -84,6 +85,16 @@ class Plant {
   [[nodiscard]] const Vec4& disturbance() const { return disturbance_; }
 
  private:
+  // One RK4 sub-step of advance(): its contact region and friction mode, the start and end
+  // states with the work integrals, and its length (defined in plant.cpp).
+  struct Substep;
+  // The phases of one sub-step, in order.
+  void choose_mode(double motor_torque_nm, Substep& s);
+  [[nodiscard]] std::optional<std::string> integrate(double remaining_s, double motor_torque_nm,
+                                                     Substep& s);
+  void locate_contact_switch(double motor_torque_nm, Substep& s);
+  void accept(const Substep& s, double t_end_s, double& remaining_s);
+  void remove_slip_overshoot(const Substep& s);
   void apply_stick_impulse(double max_impulse_ns);
 
   Params params_;
