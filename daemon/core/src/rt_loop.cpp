@@ -392,24 +392,32 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   snapshot_.store(snap_);
 }
 
-int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
-  const int64_t t_wake = now();
-  timing_.wakeup_latency.record(t_wake - deadline_ns);
-  if (cycle_ == 0) snap_.start_ns = deadline_ns;
-  ++cycle_;
-
-  // 1. Operator commands (edges for this cycle).
-  cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
+// What one cycle carries from phase to phase (on the RT thread's stack).
+struct RtLoop::Cycle {
+  int64_t deadline_ns = 0;
+  bool got_cmd = false;  // commands taken this cycle, the last one's sequence number and kind
   uint64_t last_seq = 0;
   CommandKind last_kind = CommandKind::arm;
-  bool got_cmd = false;
+  Collected got;
+  std::array<double, 8> x{};  // the estimate
+  control::ControlOutput out{};
+  bool stepped = false;            // the controller stepped this cycle
+  bool first_step_failed = false;  // the step of the cycle entering RUNNING faulted
+  SafetyOutputs so;
+  CommandReply ack = CommandReply::accepted;
+  double torque_nm = 0.0;  // what goes out in the RPDO
+};
+
+// 1. Operator commands (edges for this cycle).
+void RtLoop::take_commands(Cycle& c) noexcept {
+  cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
   for (int i = 0; i < 4; ++i) {
-    const auto c = commands_.try_pop();
-    if (!c) break;
-    got_cmd = true;
-    last_seq = c->seq;
-    last_kind = c->kind;
-    switch (c->kind) {
+    const auto cmd = commands_.try_pop();
+    if (!cmd) break;
+    c.got_cmd = true;
+    c.last_seq = cmd->seq;
+    c.last_kind = cmd->kind;
+    switch (cmd->kind) {
       case CommandKind::arm:
         cmd_arm_ = true;
         break;
@@ -424,8 +432,10 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
         break;
     }
   }
+}
 
-  // 2. SYNC, then our heartbeat when due.
+// 2. SYNC, then our heartbeat when due.
+void RtLoop::send_sync(int64_t deadline_ns) noexcept {
   // The counter (1..240) is the period index on the deadline grid: it jumps when periods were
   // skipped, so a lock-step simulator knows how much rig time passed.
   const int64_t grid_index = (deadline_ns - snap_.start_ns) / period_ns_;
@@ -436,9 +446,12 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
     send(hal::encode(hal::HeartbeatMessage{ids_.master, hal::NmtState::operational}), deadline_ns);
     last_master_hb_ns_ = deadline_ns;
   }
+}
 
-  // 3. Collect until every sensor PDO is in or the collection deadline passes.
-  Collected got;
+// 3. Collect until every sensor PDO is in or the collection deadline passes.
+void RtLoop::collect(Cycle& c) noexcept {
+  const int64_t deadline_ns = c.deadline_ns;
+  Collected& got = c.got;
   const int64_t collect_until = deadline_ns + collect_ns_;
   hal::CanFrame frame;
   while (!got.all()) {
@@ -455,29 +468,34 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   // Frames that arrived after the set was complete (heartbeats, EMCY) without waiting.
   for (int i = 0; i < 16 && bus_.receive(frame, 0) == hal::ReceiveResult::frame; ++i)
     handle_frame(frame, now(), got);
+}
 
-  // 4. Estimate.
+// 4. Estimate.
+void RtLoop::estimate(Cycle& c) noexcept {
+  const Collected& got = c.got;
   estimator::SensorSample s;
   if (got.displacement) s.displacement_xy_m = disp_sample_;
   if (got.encoder) s.encoder_pos_vel = enc_sample_;
   if (got.drive1)
     s.drive_pos_vel = std::array<double, 2>{drive_pos_raw_rad_, drive_velocity_rad_s_};
-  const std::array<double, 8> x = est_.update(s, deadline_ns);
+  c.x = est_.update(s, c.deadline_ns);
   if (got.drive1 && got.encoder && got.displacement)
     last_complete_cycle_ = static_cast<int64_t>(cycle_);
+}
 
-  // 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
-  //    Θ out of bound) stop the drive in this same cycle.
+// 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
+//    Θ out of bound) stop the drive in this same cycle.
+// 6. Safety state machine.
+void RtLoop::supervise(Cycle& c) noexcept {
+  const int64_t deadline_ns = c.deadline_ns;
+  const Collected& got = c.got;
   FaultMask faults = detect_faults(deadline_ns, got) | carried_faults_;
   carried_faults_ = 0;
-  control::ControlOutput out{};
-  bool stepped = false;
   if (safety_.state() == State::running && est_.valid()) {
-    out = step_controller(x, deadline_ns, faults);
-    stepped = true;
+    c.out = step_controller(c.x, deadline_ns, faults);
+    c.stepped = true;
   }
 
-  // 6. Safety state machine.
   SafetyInputs si;
   si.now_ns = deadline_ns;
   si.all_heartbeats = std::all_of(nodes_.begin(), nodes_.end(), [&](const NodeHealth& n) {
@@ -492,40 +510,46 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   si.cmd_reset = cmd_reset_;
   si.cmd_stop = cmd_stop_;
   const State before = safety_.state();
-  const SafetyOutputs so = safety_.step(si);
+  c.so = safety_.step(si);
+  const SafetyOutputs& so = c.so;
   if (so.entered) on_enter(before, so.state, deadline_ns);
   // The cycle that enters RUNNING takes the first control step (controller time 0) on this
   // cycle's sample: control starts from the state the sensors saw at this SYNC. Its faults are
   // checked here (torque 0 this cycle) and reach the state machine in the next cycle.
-  bool first_step_failed = false;
   if (so.entered && so.state == State::running && so.apply_control && est_.valid()) {
     FaultMask f = 0;
-    out = step_controller(x, deadline_ns, f);
-    stepped = true;
+    c.out = step_controller(c.x, deadline_ns, f);
+    c.stepped = true;
     if (f != 0) {
       carried_faults_ = f;
-      first_step_failed = true;
+      c.first_step_failed = true;
     }
   }
   // Every command is accepted except a reset the state machine refused.
-  const CommandReply ack =
-      so.reset_reply == CommandReply::none ? CommandReply::accepted : so.reset_reply;
-  // A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
-  // enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
-  // ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+  c.ack = so.reset_reply == CommandReply::none ? CommandReply::accepted : so.reset_reply;
+}
+
+// A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
+// enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
+// ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+void RtLoop::start_nodes(const Cycle& c) noexcept {
   const bool node_not_started = std::any_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) {
     return n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational);
   });
-  const bool retry_nmt = so.state == State::enabling && node_not_started &&
+  const bool retry_nmt = c.so.state == State::enabling && node_not_started &&
                          cycle_ - last_nmt_start_cycle_ >= kNmtRetryCycles;
-  if (so.nmt_start_all || retry_nmt) {
-    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), deadline_ns);
+  if (c.so.nmt_start_all || retry_nmt) {
+    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), c.deadline_ns);
     last_nmt_start_cycle_ = cycle_;
   }
+}
 
-  // 7. Torque.
+// 7. Torque.
+void RtLoop::choose_torque(Cycle& c) noexcept {
+  const SafetyOutputs& so = c.so;
+  const control::ControlOutput& out = c.out;
   double torque = 0.0;
-  if (so.apply_control && stepped && !first_step_failed) {
+  if (so.apply_control && c.stepped && !c.first_step_failed) {
     torque = out.torque_nm;
     torque_raw_nm_ = out.torque_raw_nm;
     saturated_ = out.saturated;
@@ -544,30 +568,53 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   if (!std::isfinite(torque)) torque = 0.0;
   torque = std::clamp(torque, -torque_max_nm_, torque_max_nm_);
   torque_nm_ = torque;
-  if (so.apply_control && stepped) accumulate_metrics(out, torque, x);
+  c.torque_nm = torque;
+  if (so.apply_control && c.stepped) accumulate_metrics(out, torque, c.x);
+}
 
-  // 8. Drive RPDO.
-  if (so.send_rpdo) {
-    controlword_ = cia::next_controlword(statusword_, so.drive_goal, controlword_);
-    hal::DriveRpdo rp;
-    rp.controlword = controlword_;
-    rp.target_torque_permille = hal::scaling::torque_nm_to_permille(torque);
-    send(hal::encode(rp, ids_), deadline_ns);
-    timing_.cycle_to_rpdo.record(now() - deadline_ns);
-  }
+// 8. Drive RPDO.
+void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
+  if (!c.so.send_rpdo) return;
+  controlword_ = cia::next_controlword(statusword_, c.so.drive_goal, controlword_);
+  hal::DriveRpdo rp;
+  rp.controlword = controlword_;
+  rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm);
+  send(hal::encode(rp, ids_), c.deadline_ns);
+  timing_.cycle_to_rpdo.record(now() - c.deadline_ns);
+}
 
-  // 9. Hand-offs to the non-RT thread.
-  snap_.x = x;
+// 9. Hand-offs to the non-RT thread.
+void RtLoop::hand_off(const Cycle& c) noexcept {
+  snap_.x = c.x;
   serve_theta_request();
-  if (so.entered || got_cmd || cycle_ % publish_every_ == 0 || so.state == State::stopped)
-    publish(deadline_ns);
-  if (got_cmd) {
+  if (c.so.entered || c.got_cmd || cycle_ % publish_every_ == 0 || c.so.state == State::stopped)
+    publish(c.deadline_ns);
+  if (c.got_cmd) {
     // After the publish, so that whoever waits for the ack reads the resulting state.
-    ack_result_.store(static_cast<uint8_t>(ack), std::memory_order_relaxed);
-    ack_seq_.store(last_seq, std::memory_order_release);
-    push_event({LoopEventKind::command, deadline_ns, static_cast<uint32_t>(last_kind),
-                static_cast<uint32_t>(ack), 0});
+    ack_result_.store(static_cast<uint8_t>(c.ack), std::memory_order_relaxed);
+    ack_seq_.store(c.last_seq, std::memory_order_release);
+    push_event({LoopEventKind::command, c.deadline_ns, static_cast<uint32_t>(c.last_kind),
+                static_cast<uint32_t>(c.ack), 0});
   }
+}
+
+int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
+  const int64_t t_wake = now();
+  timing_.wakeup_latency.record(t_wake - deadline_ns);
+  if (cycle_ == 0) snap_.start_ns = deadline_ns;
+  ++cycle_;
+
+  Cycle c;
+  c.deadline_ns = deadline_ns;
+  take_commands(c);
+  send_sync(deadline_ns);
+  collect(c);
+  estimate(c);
+  supervise(c);
+  start_nodes(c);
+  choose_torque(c);
+  send_drive_rpdo(c);
+  hand_off(c);
 
   const int64_t t_end = now();
   timing_.compute.record(t_end - t_wake);

@@ -198,6 +198,18 @@ class RtLoop {
     bool drive1 = false, drive2 = false, encoder = false, displacement = false;
     [[nodiscard]] bool all() const noexcept { return drive1 && drive2 && encoder && displacement; }
   };
+  // One cycle's phases, in the order run_cycle() calls them (Cycle: rt_loop.cpp).
+  struct Cycle;
+  void take_commands(Cycle& c) noexcept;
+  void send_sync(int64_t deadline_ns) noexcept;
+  void collect(Cycle& c) noexcept;
+  void estimate(Cycle& c) noexcept;
+  void supervise(Cycle& c) noexcept;
+  void start_nodes(const Cycle& c) noexcept;
+  void choose_torque(Cycle& c) noexcept;
+  void send_drive_rpdo(const Cycle& c) noexcept;
+  void hand_off(const Cycle& c) noexcept;
+
   int64_t now() const noexcept;
   void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
   FaultMask detect_faults(int64_t t_ns, const Collected& got) noexcept;
