@@ -151,14 +151,25 @@ std::optional<std::string> validate_controller_config(const Config& cfg) {
   return std::nullopt;
 }
 
-int run_daemon(std::span<const char* const> argv) {
-  // ---- command line and configuration: exit 2 on any problem, before touching anything ----
+namespace {
+
+// What start-up settles before anything touches the bus: the command line and the configuration.
+struct Startup {
+  CliArgs args;
+  Config cfg;
+  plant::BusSimConfig sim;  // bus.sim, checked whatever the interface
+};
+
+// Command line and configuration: an exit code when rigdrived is done (help, version,
+// --check-config, or 2 on any problem), nullopt when it is to run.
+std::optional<int> read_startup(std::span<const char* const> argv, Startup& st) {
   const auto parsed = parse_cli(argv);
   if (const auto* err = std::get_if<CliError>(&parsed)) {
     std::cerr << "rigdrived: " << err->message << "\n" << usage_text();
     return 2;
   }
-  const CliArgs& args = std::get<CliArgs>(parsed);
+  st.args = std::get<CliArgs>(parsed);
+  const CliArgs& args = st.args;
   if (args.help) {
     std::cout << usage_text();
     return 0;
@@ -167,11 +178,10 @@ int run_daemon(std::span<const char* const> argv) {
     std::cout << "rigdrived 0.1.0\n";
     return 0;
   }
-  Config cfg;
   try {
-    cfg = load_config_file(args.config_path, validate_controller_config);
-    apply_overrides(args, cfg);
-    check_config(cfg, validate_controller_config);
+    st.cfg = load_config_file(args.config_path, validate_controller_config);
+    apply_overrides(args, st.cfg);
+    check_config(st.cfg, validate_controller_config);
   } catch (const ConfigError& e) {
     std::cerr << "rigdrived: config " << args.config_path << ": " << e.what() << "\n";
     return 2;
@@ -182,24 +192,252 @@ int run_daemon(std::span<const char* const> argv) {
     return 2;
   }
   // bus.sim is checked whatever the interface (a typo must not wait until someone uses it).
-  plant::BusSimConfig sim_cfg;
-  if (auto e = sim_config_from(cfg, sim_cfg)) {
+  if (auto e = sim_config_from(st.cfg, st.sim)) {
     std::cerr << "rigdrived: config " << args.config_path << ": " << *e << "\n";
     return 2;
   }
   if (args.check_only) {
     // Paths and names from the command line need not be UTF-8: replace, never throw.
-    std::cout << to_json(cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
+    std::cout << to_json(st.cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
               << "\n"
               << std::flush;
     control::ControllerSettings s;
-    (void)controller_settings_from(cfg, s);  // validated above
-    std::cerr << "loop check: " << control::check_loop(cfg.controller.name, s, true).message
+    (void)controller_settings_from(st.cfg, s);  // validated above
+    std::cerr << "loop check: " << control::check_loop(st.cfg.controller.name, s, true).message
               << "\n";
     return 0;
   }
+  return std::nullopt;
+}
 
-  setup_logging(args.foreground, cfg.log_level);
+// Θ restore: the saved values if they fit this controller, else its initial values (said in
+// the log and in status persistence.restore).
+Persist restore_theta(const Config& cfg, control::Controller& controller) {
+  Persist persist;
+  persist.dir = cfg.persistence.state_dir;
+  persist.controller = cfg.controller.name;
+  persist.shape = controller.theta_shape();
+  {
+    std::error_code ec;
+    std::filesystem::create_directories(persist.dir, ec);
+    if (ec) spdlog::error("state directory {}: {}", persist.dir, ec.message());
+  }
+  if (persist.shape.size() == 0) return persist;
+  const LoadResult lr =
+      load_theta(persist.dir, cfg.controller.name, persist.shape.rules, persist.shape.outputs);
+  const char* const kStatus[] = {"loaded", "missing", "incompatible", "corrupt"};
+  persist.restore = {{"status", kStatus[static_cast<int>(lr.status)]},
+                     {"message", lr.message},
+                     {"set_aside", lr.set_aside}};
+  if (lr.status == LoadStatus::loaded) {
+    const bool ok =
+        controller.set_theta_f(lr.record.theta_f) && controller.set_theta_g(lr.record.theta_g);
+    if (ok) {
+      spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir,
+                   kThetaFileName, controller.theta_f_norm(), controller.theta_g_norm());
+    } else {
+      controller.reset();
+      persist.restore["status"] = "incompatible";
+      persist.restore["message"] = "the controller refused the saved values";
+      spdlog::warn("saved Θ refused by the controller; starting from the initial values");
+    }
+  } else if (lr.status == LoadStatus::missing) {
+    spdlog::info("no saved Θ in {}: starting from the initial values", persist.dir);
+  } else {
+    spdlog::warn("saved Θ not used: {}{}; starting from the initial values", lr.message,
+                 lr.set_aside.empty() ? "" : " (moved to " + lr.set_aside + ")");
+  }
+  return persist;
+}
+
+// The bus the loop talks over: SocketCAN, or the embedded simulator (its thread started here,
+// before the loop).
+struct DaemonBus {
+  std::unique_ptr<hal::CanBus> socket_bus;
+  std::unique_ptr<plant::EmbeddedRig> rig;
+  hal::CanBus* bus = nullptr;
+};
+
+// nullopt on success, else the error (logged by the caller as critical).
+std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig& sim_cfg,
+                                    DaemonBus& out) {
+  if (cfg.bus.interface == kSimInterface) {
+    out.rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
+    // In lock-step the loop waits for the simulator: with an RT loop, the simulator thread runs
+    // just below it (best effort; it is still not an RT thread in what it may do).
+    out.rig->start(sim_cfg.lockstep && cfg.rt.fifo_priority > 1 ? cfg.rt.fifo_priority - 1 : 0);
+    out.bus = &out.rig->master_bus();
+    spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
+                 sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
+                 nlohmann::json(cfg.bus.sim.x0).dump(), sim_cfg.hold_until_enabled);
+    return std::nullopt;
+  }
+  hal::SocketCanOptions bo;
+  bo.interface = cfg.bus.interface;
+  hal::NodeIds ids;
+  ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+  ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+  ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  uint32_t accept[16];
+  const std::size_t n = hal::master_receive_ids(ids, accept);
+  bo.accept_ids.assign(accept, accept + n);
+  std::string err;
+  out.socket_bus = hal::SocketCanBus::open(bo, &err);
+  if (!out.socket_bus) return err;
+  out.bus = out.socket_bus.get();
+  return std::nullopt;
+}
+
+// The status socket's control methods: `save` on this thread, arm/disarm/reset posted to the
+// RT loop and answered with its acknowledgement.
+class CommandHandler {
+ public:
+  CommandHandler(RtLoop& loop, Persist& persist, int64_t period_ns)
+      : loop_(loop),
+        persist_(persist),
+        ack_timeout_ns_(std::max<int64_t>(1'000'000'000, 50 * period_ns)) {}
+
+  CommandResult operator()(std::string_view method, const nlohmann::json&,
+                           const PeerCredentials& peer) {
+    spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
+    if (method == "save") return save();
+    const std::optional<CommandKind> kind = command_kind(method);
+    if (!kind) return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
+    return post_and_wait(*kind);
+  }
+
+  // SIGTERM/SIGINT: the stop ramp. False when the command ring is full (try again).
+  bool post_stop() { return loop_.post(CommandKind::stop, next_seq_++); }
+
+ private:
+  static std::optional<CommandKind> command_kind(std::string_view method) {
+    if (method == "arm") return CommandKind::arm;
+    if (method == "disarm") return CommandKind::disarm;
+    if (method == "reset") return CommandKind::reset;
+    return std::nullopt;
+  }
+
+  CommandResult save() {
+    if (auto e = persist_.save(loop_)) return CommandResult::fail(status_error::kCommandFailed, *e);
+    return CommandResult::ok(
+        {{"file", persist_.dir + "/" + kThetaFileName}, {"saves", persist_.saves}});
+  }
+
+  CommandResult post_and_wait(CommandKind kind) {
+    const uint64_t seq = next_seq_++;
+    if (!loop_.post(kind, seq))
+      return CommandResult::fail(status_error::kCommandFailed, "command queue full");
+    const int64_t until = hal::monotonic_now_ns() + ack_timeout_ns_;
+    while (loop_.acked_seq() < seq) {
+      if (hal::monotonic_now_ns() > until || loop_.finished())
+        return CommandResult::fail(status_error::kCommandFailed, "the RT loop did not answer");
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    const Snapshot s = loop_.snapshot();
+    if (loop_.ack_result() == CommandReply::rejected_cause_active)
+      return CommandResult::fail(
+          status_error::kCommandFailed,
+          "reset refused: cause still active (" + fault_names(s.latched) + ")");
+    if (loop_.ack_result() == CommandReply::rejected_not_in_fault)
+      return CommandResult::fail(status_error::kCommandFailed,
+                                 std::string("reset refused: not in FAULT (state ") +
+                                     std::string(state_name(s.state)) + ")");
+    return CommandResult::ok({{"state", std::string(state_name(s.state))}, {"armed", s.armed}});
+  }
+
+  RtLoop& loop_;
+  Persist& persist_;
+  int64_t ack_timeout_ns_;
+  uint64_t next_seq_ = 1;
+};
+
+// Supervision on the non-RT thread until the loop finishes: the status socket, the loop's
+// events, the stop signal, the systemd watchdog and status line, periodic Θ saves.
+void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHandler& commands,
+               Persist& persist, const plant::EmbeddedRig* rig) {
+  uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  auto last_ping = std::chrono::steady_clock::now();
+  auto last_status = last_ping;
+  auto last_save = last_ping;
+  uint64_t cycles_at_ping = loop.timing().cycles.load();
+  uint64_t missed_at_ping = loop.timing().missed_periods.load();
+  bool stop_posted = false;
+  bool rig_failure_logged = false;
+
+  while (!loop.finished()) {
+    if (rig && rig->failed() && !rig_failure_logged) {
+      spdlog::error("embedded simulator stopped: {}", rig->error());
+      rig_failure_logged = true;
+    }
+    server.poll_once(10);
+    while (auto e = loop.pop_event()) log_event(*e, loop);
+    const auto now = std::chrono::steady_clock::now();
+    if (g_stop_signal != 0 && !stop_posted) {
+      spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
+      stop_posted = commands.post_stop();
+      sd_notify(0, "STOPPING=1");
+    }
+    // WATCHDOG=1 only while the loop cycles and meets its deadlines.
+    if (watchdog && now - last_ping >= std::chrono::microseconds(watchdog_usec / 3)) {
+      const uint64_t c = loop.timing().cycles.load();
+      const uint64_t m = loop.timing().missed_periods.load();
+      if (c > cycles_at_ping &&
+          m - missed_at_ping <= static_cast<uint64_t>(cfg.faults.overrun_limit))
+        sd_notify(0, "WATCHDOG=1");
+      cycles_at_ping = c;
+      missed_at_ping = m;
+      last_ping = now;
+    }
+    if (now - last_status >= std::chrono::seconds(1)) {
+      sd_notifyf(0, "STATUS=%s", status_line(loop.snapshot()).c_str());
+      last_status = now;
+    }
+    if (cfg.persistence.save_interval_s > 0 &&
+        now - last_save >= std::chrono::duration<double>(cfg.persistence.save_interval_s)) {
+      if (auto e = persist.save(loop)) spdlog::error("saving Θ: {}", *e);
+      last_save = now;
+    }
+  }
+}
+
+// After the loop stopped: the run metrics file, the last Θ save. The exit code.
+int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
+              const control::Controller& controller) {
+  while (auto e = loop.pop_event()) log_event(*e, loop);
+  const Snapshot last = loop.snapshot();
+  int rc = 0;
+  if (st.args.metrics_json) {
+    std::ofstream mf(*st.args.metrics_json);
+    mf << run_metrics(last, st.cfg.loop.period_ns).dump(2) << "\n";
+    mf.close();
+    if (!mf) {
+      spdlog::error("cannot write --metrics-json {}", *st.args.metrics_json);
+      rc = 1;
+    } else {
+      spdlog::info("run metrics written to {}", *st.args.metrics_json);
+    }
+  }
+  if (auto e = persist.save(loop)) {
+    spdlog::error("saving Θ at shutdown: {}", *e);
+    rc = 1;
+  } else if (persist.shape.size() > 0) {
+    spdlog::info("Θ saved to {}/{} (‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g})", persist.dir, kThetaFileName,
+                 controller.theta_f_norm(), controller.theta_g_norm());
+  }
+  spdlog::info("stopped: {}; metrics {}", status_line(last),
+               run_metrics(last, st.cfg.loop.period_ns).dump());
+  return rc;
+}
+
+}  // namespace
+
+int run_daemon(std::span<const char* const> argv) {
+  Startup st;
+  if (const auto rc = read_startup(argv, st)) return *rc;
+  const Config& cfg = st.cfg;
+
+  setup_logging(st.args.foreground, cfg.log_level);
   spdlog::info("rigdrived starting: bus {}, period {} us, controller {}, state dir {}",
                cfg.bus.interface, cfg.loop.period_ns / 1000, cfg.controller.name,
                cfg.persistence.state_dir);
@@ -213,75 +451,17 @@ int run_daemon(std::span<const char* const> argv) {
     spdlog::critical("controller: {}", err);
     return 2;
   }
-  Persist persist;
-  persist.dir = cfg.persistence.state_dir;
-  persist.controller = cfg.controller.name;
-  persist.shape = controller->theta_shape();
-  {
-    std::error_code ec;
-    std::filesystem::create_directories(persist.dir, ec);
-    if (ec) spdlog::error("state directory {}: {}", persist.dir, ec.message());
-  }
-  if (persist.shape.size() > 0) {
-    const LoadResult lr =
-        load_theta(persist.dir, cfg.controller.name, persist.shape.rules, persist.shape.outputs);
-    const char* const kStatus[] = {"loaded", "missing", "incompatible", "corrupt"};
-    persist.restore = {{"status", kStatus[static_cast<int>(lr.status)]},
-                       {"message", lr.message},
-                       {"set_aside", lr.set_aside}};
-    if (lr.status == LoadStatus::loaded) {
-      const bool ok =
-          controller->set_theta_f(lr.record.theta_f) && controller->set_theta_g(lr.record.theta_g);
-      if (ok) {
-        spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir,
-                     kThetaFileName, controller->theta_f_norm(), controller->theta_g_norm());
-      } else {
-        controller->reset();
-        persist.restore["status"] = "incompatible";
-        persist.restore["message"] = "the controller refused the saved values";
-        spdlog::warn("saved Θ refused by the controller; starting from the initial values");
-      }
-    } else if (lr.status == LoadStatus::missing) {
-      spdlog::info("no saved Θ in {}: starting from the initial values", persist.dir);
-    } else {
-      spdlog::warn("saved Θ not used: {}{}; starting from the initial values", lr.message,
-                   lr.set_aside.empty() ? "" : " (moved to " + lr.set_aside + ")");
-    }
-  }
+  Persist persist = restore_theta(cfg, *controller);
 
-  // ---- bus: SocketCAN, or the embedded simulator (its thread starts before the loop) ----
-  std::unique_ptr<hal::CanBus> socket_bus;
-  std::unique_ptr<plant::EmbeddedRig> rig;
-  hal::CanBus* bus = nullptr;
-  if (cfg.bus.interface == kSimInterface) {
-    rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
-    // In lock-step the loop waits for the simulator: with an RT loop, the simulator thread runs
-    // just below it (best effort; it is still not an RT thread in what it may do).
-    rig->start(sim_cfg.lockstep && cfg.rt.fifo_priority > 1 ? cfg.rt.fifo_priority - 1 : 0);
-    bus = &rig->master_bus();
-    spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
-                 sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
-                 nlohmann::json(cfg.bus.sim.x0).dump(), sim_cfg.hold_until_enabled);
-  } else {
-    hal::SocketCanOptions bo;
-    bo.interface = cfg.bus.interface;
-    hal::NodeIds ids;
-    ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
-    ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
-    ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
-    uint32_t accept[16];
-    const std::size_t n = hal::master_receive_ids(ids, accept);
-    bo.accept_ids.assign(accept, accept + n);
-    socket_bus = hal::SocketCanBus::open(bo, &err);
-    if (!socket_bus) {
-      spdlog::critical("CAN bus: {}", err);
-      return 1;
-    }
-    bus = socket_bus.get();
+  // ---- bus ----
+  DaemonBus bus;
+  if (auto e = open_bus(cfg, st.sim, bus)) {
+    spdlog::critical("CAN bus: {}", *e);
+    return 1;
   }
 
   // ---- RT settings (process part), loop, status socket ----
-  RtLoop loop(rt_loop_params(cfg), *bus, *controller);
+  RtLoop loop(rt_loop_params(cfg), *bus.bus, *controller);
   apply_memory_settings(cfg.rt, loop.rt_report_mut());
 
   StatusServerOptions so;
@@ -307,45 +487,10 @@ int run_daemon(std::span<const char* const> argv) {
   server.set_status_provider(
       [&] { return status_json(loop.snapshot(), loop.timing(), context()); });
   server.set_config_provider([&] { return config_json; });
-  uint64_t next_seq = 1;
-  const int64_t ack_timeout_ns = std::max<int64_t>(1'000'000'000, 50 * cfg.loop.period_ns);
-  server.set_command_handler([&](std::string_view method, const nlohmann::json&,
-                                 const PeerCredentials& peer) -> CommandResult {
-    spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
-    if (method == "save") {
-      if (auto e = persist.save(loop)) return CommandResult::fail(status_error::kCommandFailed, *e);
-      return CommandResult::ok(
-          {{"file", persist.dir + "/" + kThetaFileName}, {"saves", persist.saves}});
-    }
-    CommandKind kind;
-    if (method == "arm")
-      kind = CommandKind::arm;
-    else if (method == "disarm")
-      kind = CommandKind::disarm;
-    else if (method == "reset")
-      kind = CommandKind::reset;
-    else
-      return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
-    const uint64_t seq = next_seq++;
-    if (!loop.post(kind, seq))
-      return CommandResult::fail(status_error::kCommandFailed, "command queue full");
-    const int64_t until = hal::monotonic_now_ns() + ack_timeout_ns;
-    while (loop.acked_seq() < seq) {
-      if (hal::monotonic_now_ns() > until || loop.finished())
-        return CommandResult::fail(status_error::kCommandFailed, "the RT loop did not answer");
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
-    }
-    const Snapshot s = loop.snapshot();
-    if (loop.ack_result() == CommandReply::rejected_cause_active)
-      return CommandResult::fail(
-          status_error::kCommandFailed,
-          "reset refused: cause still active (" + fault_names(s.latched) + ")");
-    if (loop.ack_result() == CommandReply::rejected_not_in_fault)
-      return CommandResult::fail(status_error::kCommandFailed,
-                                 std::string("reset refused: not in FAULT (state ") +
-                                     std::string(state_name(s.state)) + ")");
-    return CommandResult::ok({{"state", std::string(state_name(s.state))}, {"armed", s.armed}});
-  });
+  CommandHandler commands(loop, persist, cfg.loop.period_ns);
+  server.set_command_handler(
+      [&commands](std::string_view method, const nlohmann::json& params,
+                  const PeerCredentials& peer) { return commands(method, params, peer); });
   try {
     server.start();
   } catch (const std::exception& e) {
@@ -370,76 +515,10 @@ int run_daemon(std::span<const char* const> argv) {
   sd_notify(0, "READY=1");
   spdlog::info("loop running");
 
-  uint64_t watchdog_usec = 0;
-  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
-  auto last_ping = std::chrono::steady_clock::now();
-  auto last_status = last_ping;
-  auto last_save = last_ping;
-  uint64_t cycles_at_ping = loop.timing().cycles.load();
-  uint64_t missed_at_ping = loop.timing().missed_periods.load();
-  bool stop_posted = false;
-  bool rig_failure_logged = false;
-
-  while (!loop.finished()) {
-    if (rig && rig->failed() && !rig_failure_logged) {
-      spdlog::error("embedded simulator stopped: {}", rig->error());
-      rig_failure_logged = true;
-    }
-    server.poll_once(10);
-    while (auto e = loop.pop_event()) log_event(*e, loop);
-    const auto now = std::chrono::steady_clock::now();
-    if (g_stop_signal != 0 && !stop_posted) {
-      spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
-      stop_posted = loop.post(CommandKind::stop, next_seq++);
-      sd_notify(0, "STOPPING=1");
-    }
-    // WATCHDOG=1 only while the loop cycles and meets its deadlines.
-    if (watchdog && now - last_ping >= std::chrono::microseconds(watchdog_usec / 3)) {
-      const uint64_t c = loop.timing().cycles.load();
-      const uint64_t m = loop.timing().missed_periods.load();
-      if (c > cycles_at_ping &&
-          m - missed_at_ping <= static_cast<uint64_t>(cfg.faults.overrun_limit))
-        sd_notify(0, "WATCHDOG=1");
-      cycles_at_ping = c;
-      missed_at_ping = m;
-      last_ping = now;
-    }
-    if (now - last_status >= std::chrono::seconds(1)) {
-      sd_notifyf(0, "STATUS=%s", status_line(loop.snapshot()).c_str());
-      last_status = now;
-    }
-    if (cfg.persistence.save_interval_s > 0 &&
-        now - last_save >= std::chrono::duration<double>(cfg.persistence.save_interval_s)) {
-      if (auto e = persist.save(loop)) spdlog::error("saving Θ: {}", *e);
-      last_save = now;
-    }
-  }
+  supervise(cfg, loop, server, commands, persist, bus.rig.get());
   rt.join();
-  if (rig) rig->stop();  // after the loop: nobody waits on the simulator any more
-  while (auto e = loop.pop_event()) log_event(*e, loop);
-  const Snapshot last = loop.snapshot();
-  int rc = 0;
-  if (args.metrics_json) {
-    std::ofstream mf(*args.metrics_json);
-    mf << run_metrics(last, cfg.loop.period_ns).dump(2) << "\n";
-    mf.close();
-    if (!mf) {
-      spdlog::error("cannot write --metrics-json {}", *args.metrics_json);
-      rc = 1;
-    } else {
-      spdlog::info("run metrics written to {}", *args.metrics_json);
-    }
-  }
-  if (auto e = persist.save(loop)) {
-    spdlog::error("saving Θ at shutdown: {}", *e);
-    rc = 1;
-  } else if (persist.shape.size() > 0) {
-    spdlog::info("Θ saved to {}/{} (‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g})", persist.dir, kThetaFileName,
-                 controller->theta_f_norm(), controller->theta_g_norm());
-  }
-  spdlog::info("stopped: {}; metrics {}", status_line(last),
-               run_metrics(last, cfg.loop.period_ns).dump());
-  return rc;
+  if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more
+  return shut_down(st, loop, persist, *controller);
 }
 
 }  // namespace rigdrive::daemon
