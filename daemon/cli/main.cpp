@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <optional>
+#include <rigdrive/common/cli_options.hpp>
 #include <rigdrive/daemon/status_client.hpp>
 #include <rigdrive/daemon/status_format.hpp>
 #include <rigdrive/daemon/status_server.hpp>
@@ -50,6 +51,7 @@ struct Args {
   double timeout_s = 5.0;
   double rate_hz = 2.0;
   long long count = 0;
+  bool help = false;
 };
 
 std::optional<double> to_double(std::string_view s) {
@@ -66,71 +68,80 @@ std::optional<long long> to_int(std::string_view s) {
   return v;
 }
 
-// Returns the parsed arguments or an error message naming what is wrong.
-std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::string* err) {
+using Option = rigdrive::common::CliOption<Args>;
+using rigdrive::common::CliError;
+
+const std::vector<Option>& options() {
+  static const std::vector<Option> kOptions{
+      {"--json", "", "", [](Args& a, std::string_view) -> CliError {
+         a.json = true;
+         return std::nullopt;
+       }},
+      {"--socket", "PATH", "", [](Args& a, std::string_view v) -> CliError {
+         if (v.empty()) return std::string("--socket needs a non-empty path");
+         a.socket = std::string(v);
+         return std::nullopt;
+       }},
+      {"--timeout", "SEC", "", [](Args& a, std::string_view v) -> CliError {
+         auto d = to_double(v);
+         if (!d || *d <= 0 || *d > 3600) {
+           return "--timeout must be a number of seconds in (0, 3600], got '" + std::string(v) +
+                  "'";
+         }
+         a.timeout_s = *d;
+         return std::nullopt;
+       }},
+      {"--rate", "HZ", "", [](Args& a, std::string_view v) -> CliError {
+         auto d = to_double(v);
+         if (!d || *d <= 0) {
+           return "--rate must be a positive number of Hz, got '" + std::string(v) + "'";
+         }
+         a.rate_hz = *d;  // the daemon enforces its own range and says so
+         return std::nullopt;
+       }},
+      {"--count", "N", "", [](Args& a, std::string_view v) -> CliError {
+         auto n = to_int(v);
+         if (!n || *n < 0) {
+           return "--count must be a non-negative integer, got '" + std::string(v) + "'";
+         }
+         a.count = *n;
+         return std::nullopt;
+       }},
+      {"--help", "", "", [](Args& a, std::string_view) -> CliError {
+         a.help = true;
+         return std::nullopt;
+       }, true},
+      {"-h", "", "", [](Args& a, std::string_view) -> CliError {
+         a.help = true;
+         return std::nullopt;
+       }, true},
+  };
+  return kOptions;
+}
+
+// The command: the first argument that is not an option.
+CliError command_argument(Args& a, std::string_view s) {
   static const std::vector<std::string_view> kCommands{"status", "watch", "config", "arm",
                                                        "disarm", "reset", "save"};
+  if (!a.command.empty()) return "unexpected argument '" + std::string(s) + "'";
+  if (std::find(kCommands.begin(), kCommands.end(), s) == kCommands.end()) {
+    return "unknown command '" + std::string(s) + "'";
+  }
+  a.command = std::string(s);
+  return std::nullopt;
+}
+
+// Returns the parsed arguments or an error message naming what is wrong ("" for --help).
+std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::string* err) {
   Args a;
   const char* env = std::getenv("RIGDRIVE_SOCKET");
   a.socket = (env && *env) ? env : rigdrive::daemon::kDefaultSocketPath;
-  for (std::size_t i = 0; i < argv.size(); ++i) {
-    std::string_view s = argv[i];
-    auto value = [&](std::string_view name) -> std::optional<std::string_view> {
-      if (i + 1 >= argv.size()) {
-        *err = std::string(name) + " needs a value";
-        return std::nullopt;
-      }
-      return argv[++i];
-    };
-    if (s == "--json") {
-      a.json = true;
-    } else if (s == "--socket") {
-      auto v = value(s);
-      if (!v) return std::nullopt;
-      if (v->empty()) return *err = "--socket needs a non-empty path", std::nullopt;
-      a.socket = std::string(*v);
-    } else if (s == "--timeout") {
-      auto v = value(s);
-      if (!v) return std::nullopt;
-      auto d = to_double(*v);
-      if (!d || *d <= 0 || *d > 3600) {
-        return *err = "--timeout must be a number of seconds in (0, 3600], got '" +
-                      std::string(*v) + "'",
-               std::nullopt;
-      }
-      a.timeout_s = *d;
-    } else if (s == "--rate") {
-      auto v = value(s);
-      if (!v) return std::nullopt;
-      auto d = to_double(*v);
-      if (!d || *d <= 0) {
-        return *err = "--rate must be a positive number of Hz, got '" + std::string(*v) + "'",
-               std::nullopt;
-      }
-      a.rate_hz = *d;  // the daemon enforces its own range and says so
-    } else if (s == "--count") {
-      auto v = value(s);
-      if (!v) return std::nullopt;
-      auto n = to_int(*v);
-      if (!n || *n < 0) {
-        return *err = "--count must be a non-negative integer, got '" + std::string(*v) + "'",
-               std::nullopt;
-      }
-      a.count = *n;
-    } else if (s == "-h" || s == "--help") {
-      *err = "";
-      return std::nullopt;
-    } else if (!s.empty() && s[0] == '-') {
-      return *err = "unknown option '" + std::string(s) + "'", std::nullopt;
-    } else if (a.command.empty()) {
-      if (std::find(kCommands.begin(), kCommands.end(), s) == kCommands.end()) {
-        return *err = "unknown command '" + std::string(s) + "'", std::nullopt;
-      }
-      a.command = std::string(s);
-    } else {
-      return *err = "unexpected argument '" + std::string(s) + "'", std::nullopt;
-    }
+  constexpr rigdrive::common::CliStyle kStyle{false, false, false, "unknown option"};
+  if (auto e = rigdrive::common::parse_options(std::span<const std::string_view>(argv),
+                                               options(), a, kStyle, command_argument)) {
+    return *err = *e, std::nullopt;
   }
+  if (a.help) return *err = "", std::nullopt;
   if (a.command.empty()) return *err = "missing command", std::nullopt;
   if (a.command != "watch" && a.count != 0) {
     return *err = "--count only applies to watch", std::nullopt;

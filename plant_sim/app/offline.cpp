@@ -1,5 +1,6 @@
-// rigdrive-sim offline: the model with no bus. Options are a table (name, metavar, help,
-// handler) so other options (e.g. a controller as torque source) are one entry each.
+// rigdrive-sim offline: the model with no bus. Options are a table (common::CliOption: name,
+// metavar, help, handler), so other options (e.g. a controller as torque source) are one entry
+// each.
 
 #include <charconv>
 #include <cmath>
@@ -15,6 +16,7 @@
 
 #include "commands.hpp"
 #include "offline_control.hpp"
+#include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "rigdrive/plant/runner.hpp"
@@ -34,14 +36,7 @@ struct OfflineConfig {
 
 using Error = std::optional<std::string>;
 
-Error parse_double(std::string_view text, std::string_view what, double& out) {
-  const auto* end = text.data() + text.size();
-  auto [ptr, ec] = std::from_chars(text.data(), end, out);
-  if (text.empty() || ec != std::errc() || ptr != end || !std::isfinite(out)) {
-    return std::string(what) + ": not a finite number: '" + std::string(text) + "'";
-  }
-  return std::nullopt;
-}
+using common::parse_finite;
 
 Error parse_x0(std::string_view text, State& x0) {
   State x;
@@ -51,7 +46,7 @@ Error parse_x0(std::string_view text, State& x0) {
     const auto item = text.substr(0, comma);
     if (n == 8) return std::string("--x0: expected 8 comma-separated values, got more");
     double v = 0.0;
-    if (auto err = parse_double(item, "--x0 value " + std::to_string(n + 1), v)) return err;
+    if (auto err = parse_finite(item, "--x0 value " + std::to_string(n + 1), v)) return err;
     x[n++] = v;
     if (comma == std::string_view::npos) break;
     text.remove_prefix(comma + 1);
@@ -62,24 +57,19 @@ Error parse_x0(std::string_view text, State& x0) {
   return std::nullopt;
 }
 
-struct Option {
-  std::string_view name;
-  std::string_view metavar;
-  std::string_view help;
-  std::function<Error(OfflineConfig&, std::string_view)> apply;
-};
+using Option = common::CliOption<OfflineConfig>;
 
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions{
       {"--duration", "S", "simulated time [s] (default 20)",
        [](OfflineConfig& c, std::string_view v) -> Error {
-         if (auto e = parse_double(v, "--duration", c.run.duration_s)) return e;
+         if (auto e = parse_finite(v, "--duration", c.run.duration_s)) return e;
          if (!(c.run.duration_s > 0.0)) return std::string("--duration: must be > 0");
          return std::nullopt;
        }},
       {"--torque", "NM", "constant motor torque [N*m] (default 1.02e-2, Table I)",
        [](OfflineConfig& c, std::string_view v) {
-         return parse_double(v, "--torque", c.torque_nm);
+         return parse_finite(v, "--torque", c.torque_nm);
        }},
       {"--set", "NAME=VALUE", "set a model parameter (repeatable; names: see below)",
        [](OfflineConfig& c, std::string_view v) -> Error {
@@ -92,7 +82,7 @@ const std::vector<Option>& options() {
        [](OfflineConfig& c, std::string_view v) { return parse_x0(v, c.x0); }},
       {"--dt-control", "S", "control period [s], torque held over it (default 0.001)",
        [](OfflineConfig& c, std::string_view v) -> Error {
-         if (auto e = parse_double(v, "--dt-control", c.run.dt_control_s)) return e;
+         if (auto e = parse_finite(v, "--dt-control", c.run.dt_control_s)) return e;
          if (!(c.run.dt_control_s > 0.0)) return std::string("--dt-control: must be > 0");
          return std::nullopt;
        }},
@@ -117,28 +107,7 @@ const std::vector<Option>& options() {
 
 // Accepts "--name value" and "--name=value".
 Error parse(Args args, OfflineConfig& cfg) {
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string_view a = args[i];
-    std::optional<std::string_view> inline_value;
-    if (const auto eq = a.find('='); a.starts_with("--") && eq != std::string_view::npos) {
-      inline_value = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    }
-    const Option* opt = nullptr;
-    for (const auto& o : options()) {
-      if (o.name == a) opt = &o;
-    }
-    if (opt == nullptr) return "unknown argument '" + std::string(args[i]) + "'";
-    std::string_view value;
-    if (inline_value) {
-      value = *inline_value;
-    } else if (i + 1 < args.size()) {
-      value = args[++i];
-    } else {
-      return "option " + std::string(a) + " needs a value (" + std::string(opt->metavar) + ")";
-    }
-    if (auto e = opt->apply(cfg, value)) return e;
-  }
+  if (auto e = common::parse_options(args, options(), cfg)) return e;
   if (cfg.run.dt_control_s > cfg.run.duration_s) {
     return std::string("--dt-control must not exceed --duration");
   }
@@ -150,10 +119,7 @@ Error parse(Args args, OfflineConfig& cfg) {
 void offline_usage(std::ostream& os) {
   os << "usage: rigdrive-sim offline [options]\n"
         "Runs the 4-DOF drill-string model with no bus and prints the run metrics.\n";
-  for (const auto& o : options()) {
-    os << "  " << std::left << std::setw(28) << (std::string(o.name) + " " + std::string(o.metavar))
-       << o.help << '\n';
-  }
+  common::print_options(os, options());
   os << "  --help                      this text\n  parameters for --set:";
   for (auto n : param_names()) os << ' ' << n;
   os << '\n';

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::plant::app {
@@ -21,14 +22,6 @@ namespace {
 
 constexpr std::size_t kMaxConfigBytes = 1 << 20;
 
-Error parse_number(std::string_view text, std::string_view what, double& out) {
-  const auto* end = text.data() + text.size();
-  auto [p, ec] = std::from_chars(text.data(), end, out);
-  if (text.empty() || ec != std::errc() || p != end || !std::isfinite(out)) {
-    return std::string(what) + ": not a finite number: '" + std::string(text) + "'";
-  }
-  return std::nullopt;
-}
 
 Error parse_int(std::string_view text, std::string_view what, int64_t lo, int64_t hi,
                 int64_t& out) {
@@ -156,12 +149,7 @@ Error apply_plant(const json& p, RunConfig& c) {
   return std::nullopt;
 }
 
-struct Option {
-  std::string_view name;
-  std::string_view metavar;  // empty: a flag
-  std::string_view help;
-  Error (*apply)(RunConfig&, std::string_view);
-};
+using Option = common::CliOption<RunConfig>;  // empty metavar: a flag
 
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions = {
@@ -192,7 +180,7 @@ const std::vector<Option>& options() {
        }},
       {"--duration", "S", "stop after S of simulated time (default: run until SIGINT/SIGTERM)",
        [](RunConfig& c, std::string_view v) -> Error {
-         if (auto e = parse_number(v, "--duration", c.duration_s)) return e;
+         if (auto e = common::parse_finite(v, "--duration", c.duration_s)) return e;
          if (c.duration_s <= 0) return std::string("--duration: must be > 0");
          return std::nullopt;
        }},
@@ -315,30 +303,7 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     if (auto e = common::read_text_file(path, kMaxConfigBytes, text)) return "--config: " + *e;
     if (auto e = apply_config_json(text, cfg)) return "--config " + path + ": " + *e;
   }
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string_view a = args[i];
-    std::optional<std::string_view> inline_value;
-    if (const auto eq = a.find('='); a.starts_with("--") && eq != std::string_view::npos) {
-      inline_value = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    }
-    const Option* opt = nullptr;
-    for (const auto& o : options()) {
-      if (o.name == a) opt = &o;
-    }
-    if (opt == nullptr) return "unknown argument '" + std::string(args[i]) + "'";
-    std::string_view value;
-    if (opt->metavar.empty()) {
-      if (inline_value) return "option " + std::string(a) + " takes no value";
-    } else if (inline_value) {
-      value = *inline_value;
-    } else if (i + 1 < args.size()) {
-      value = args[++i];
-    } else {
-      return "option " + std::string(a) + " needs a value (" + std::string(opt->metavar) + ")";
-    }
-    if (auto e = opt->apply(cfg, value)) return e;
-  }
+  if (auto e = common::parse_options(args, options(), cfg)) return e;
   if (cfg.interface.empty()) return std::string("no CAN interface: give --bus IFACE");
   if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
     return "bus interface '" + cfg.interface + "': longer than 15 characters";
@@ -353,10 +318,7 @@ void run_usage(std::ostream& os) {
         "Emulates the rig's CAN nodes (drive 0x10, stator encoder 0x20, displacement 0x30) over\n"
         "the 4-DOF model, in real time or lock-step on SYNC. Stops on SIGINT/SIGTERM or after\n"
         "--duration. Exit: 0 ok, 1 run failed (bus error, model error), 2 bad usage/config/bus.\n";
-  for (const auto& o : options()) {
-    os << "  " << std::left << std::setw(28) << (std::string(o.name) + " " + std::string(o.metavar))
-       << o.help << '\n';
-  }
+  common::print_options(os, options());
   os << "  --help                      this text\n"
         "fault COMMANDs (--fault T:COMMAND, or one per line on the --control socket):\n"
         "  heartbeat NODE off|on, freeze NODE, unfreeze NODE, noise NODE STD SECONDS,\n"

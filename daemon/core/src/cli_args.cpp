@@ -2,6 +2,9 @@
 
 #include <charconv>
 #include <string_view>
+#include <vector>
+
+#include "rigdrive/common/cli_options.hpp"
 
 namespace rigdrive::daemon {
 
@@ -14,59 +17,74 @@ std::string usage_text() {
          std::string(kDefaultConfigPath) + "\n";
 }
 
+namespace {
+
+using Option = common::CliOption<CliArgs>;
+
+Option flag(std::string_view name, bool CliArgs::*field) {
+  return {name, "", "", [field](CliArgs& a, std::string_view) -> common::CliError {
+            a.*field = true;
+            return std::nullopt;
+          }};
+}
+
+Option text(std::string_view name, std::optional<std::string> CliArgs::*field) {
+  return {name, "VALUE", "", [field](CliArgs& a, std::string_view v) -> common::CliError {
+            a.*field = std::string(v);
+            return std::nullopt;
+          }};
+}
+
+const std::vector<Option>& options() {
+  static const std::vector<Option> kOptions{
+      flag("--help", &CliArgs::help),
+      flag("-h", &CliArgs::help),
+      flag("--version", &CliArgs::version),
+      flag("--foreground", &CliArgs::foreground),
+      flag("--armed", &CliArgs::armed),
+      {"--config", "FILE", "",
+       [](CliArgs& a, std::string_view v) -> common::CliError {
+         a.config_path = v;
+         a.config_given = true;
+         return std::nullopt;
+       }},
+      {"--check-config", "FILE", "",
+       [](CliArgs& a, std::string_view v) -> common::CliError {
+         a.config_path = v;
+         a.config_given = true;
+         a.check_only = true;
+         return std::nullopt;
+       }},
+      text("--bus", &CliArgs::bus),
+      text("--socket", &CliArgs::socket),
+      text("--state-dir", &CliArgs::state_dir),
+      text("--metrics-json", &CliArgs::metrics_json),
+      {"--period-us", "N", "",
+       [](CliArgs& a, std::string_view v) -> common::CliError {
+         int64_t n = 0;
+         const auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), n);
+         if (ec != std::errc{} || p != v.data() + v.size() || n < 100 || n > 1'000'000)
+           return "--period-us: '" + std::string(v) + "' is not an integer in 100..1000000";
+         a.period_us = n;
+         return std::nullopt;
+       }},
+  };
+  return kOptions;
+}
+
+// rigdrived's words: "--bus needs a value" (also for an empty one), no "--name=value".
+constexpr common::CliStyle kStyle{false, false, true, "unknown argument"};
+
+}  // namespace
+
 std::variant<CliArgs, CliError> parse_cli(std::span<const char* const> argv) {
+  std::vector<std::string_view> args;
+  for (std::size_t i = 1; i < argv.size(); ++i)
+    args.emplace_back(argv[i] == nullptr ? std::string_view{} : std::string_view(argv[i]));
   CliArgs a;
-  for (std::size_t i = 1; i < argv.size(); ++i) {
-    const std::string_view arg = argv[i] == nullptr ? std::string_view{} : argv[i];
-    auto value = [&](std::string_view opt) -> std::optional<std::string> {
-      if (i + 1 >= argv.size() || argv[i + 1] == nullptr) return std::nullopt;
-      (void)opt;
-      return std::string(argv[++i]);
-    };
-    auto missing = [&](std::string_view opt) {
-      return CliError{std::string(opt) + " needs a value"};
-    };
-    if (arg == "--help" || arg == "-h") {
-      a.help = true;
-    } else if (arg == "--version") {
-      a.version = true;
-    } else if (arg == "--foreground") {
-      a.foreground = true;
-    } else if (arg == "--armed") {
-      a.armed = true;
-    } else if (arg == "--config" || arg == "--check-config") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      a.config_path = *v;
-      a.config_given = true;
-      if (arg == "--check-config") a.check_only = true;
-    } else if (arg == "--bus") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      a.bus = *v;
-    } else if (arg == "--socket") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      a.socket = *v;
-    } else if (arg == "--state-dir") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      a.state_dir = *v;
-    } else if (arg == "--metrics-json") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      a.metrics_json = *v;
-    } else if (arg == "--period-us") {
-      auto v = value(arg);
-      if (!v || v->empty()) return missing(arg);
-      int64_t n = 0;
-      const auto [p, ec] = std::from_chars(v->data(), v->data() + v->size(), n);
-      if (ec != std::errc{} || p != v->data() + v->size() || n < 100 || n > 1'000'000)
-        return CliError{"--period-us: '" + *v + "' is not an integer in 100..1000000"};
-      a.period_us = n;
-    } else {
-      return CliError{"unknown argument '" + std::string(arg) + "'"};
-    }
+  if (auto e = common::parse_options(std::span<const std::string_view>(args), options(), a,
+                                     kStyle)) {
+    return CliError{*e};
   }
   return a;
 }
