@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "rigdrive/common/cli_options.hpp"
+#include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::plant::app {
@@ -37,116 +38,72 @@ Error parse_int(std::string_view text, std::string_view what, int64_t lo, int64_
   return std::nullopt;
 }
 
-// --- JSON helpers: every key is checked for type and range, unknown keys are errors. ---
+// --- JSON config: rigdrived's strict section reader (every key checked for type and range,
+// unknown keys refused), with the simulator's own error type. ---
 using json = nlohmann::json;
 
-Error get_number(const json& j, const std::string& key, double lo, double hi, double& out) {
-  if (!j.is_number()) return key + ": expected a number";
-  const double v = j.get<double>();
-  if (!std::isfinite(v) || v < lo || v > hi) {
-    std::ostringstream s;
-    s << key << ": " << v << " is outside " << lo << ".." << hi;
-    return s.str();
-  }
-  out = v;
-  return std::nullopt;
+struct SimConfigError : std::runtime_error {
+  SimConfigError(const std::string& key, const std::string& problem)
+      : std::runtime_error(key.empty() ? problem : key + ": " + problem) {}
+};
+using Section = common::JsonSection<SimConfigError>;
+
+void read_bus(const json& b, RunConfig& c) {
+  Section s(b, "bus");
+  s.string("interface", c.interface, true);
+  s.integer("master_node", c.nodes.ids.master, 1, 127);
+  s.integer("drive_node", c.nodes.ids.drive, 1, 127);
+  s.integer("encoder_node", c.nodes.ids.encoder, 1, 127);
+  s.integer("displacement_node", c.nodes.ids.displacement, 1, 127);
+  s.finish();
 }
 
-Error get_int(const json& j, const std::string& key, int64_t lo, int64_t hi, int64_t& out) {
-  if (!j.is_number_integer()) return key + ": expected an integer";
-  if (j.is_number_unsigned() && j.get<uint64_t>() > static_cast<uint64_t>(hi))
-    return key + ": " + j.dump() + " is outside " + std::to_string(lo) + ".." + std::to_string(hi);
-  const auto v = j.get<int64_t>();
-  if (v < lo || v > hi) {
-    return key + ": " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
-           std::to_string(hi);
-  }
-  out = v;
-  return std::nullopt;
-}
-
-Error node_id(const json& j, const std::string& key, uint8_t& out) {
-  int64_t v = 0;
-  if (auto e = get_int(j, key, 1, 127, v)) return e;
-  out = static_cast<uint8_t>(v);
-  return std::nullopt;
-}
-
-Error apply_bus(const json& b, RunConfig& c) {
-  if (!b.is_object()) return std::string("bus: expected an object");
-  for (const auto& [k, v] : b.items()) {
-    const std::string key = "bus." + k;
-    if (k == "interface") {
-      if (!v.is_string()) return key + ": expected a string";
-      c.interface = v.get<std::string>();
-    } else if (k == "master_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.master)) return e;
-    } else if (k == "drive_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.drive)) return e;
-    } else if (k == "encoder_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.encoder)) return e;
-    } else if (k == "displacement_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.displacement)) return e;
-    } else {
-      return "unknown key '" + key +
-             "' (known: interface, master_node, drive_node, encoder_node, displacement_node)";
-    }
-  }
-  return std::nullopt;
-}
-
-Error apply_sensors(const json& s, RunConfig& c) {
-  if (!s.is_object()) return std::string("sensors: expected an object");
+void read_sensors(const json& j, RunConfig& c) {
+  Section s(j, "sensors");
   auto& sc = c.nodes.sensors;
-  for (const auto& [k, v] : s.items()) {
-    const std::string key = "sensors." + k;
-    int64_t i = 0;
-    if (k == "encoder_counts_per_rev") {
-      if (auto e = get_int(v, key, 1, 1 << 20, i)) return e;
-      sc.encoder_counts_per_rev = i;
-    } else if (k == "displacement_resolution_m") {
-      if (auto e = get_number(v, key, 1e-9, 1e-3, sc.displacement_resolution_m)) return e;
-    } else if (k == "angle_noise_rad") {
-      if (auto e = get_number(v, key, 0, 1, sc.angle_noise_rad)) return e;
-    } else if (k == "rate_noise_rad_s") {
-      if (auto e = get_number(v, key, 0, 10, sc.rate_noise_rad_s)) return e;
-    } else if (k == "displacement_noise_m") {
-      if (auto e = get_number(v, key, 0, 1e-2, sc.displacement_noise_m)) return e;
-    } else if (k == "delay_periods") {
-      if (auto e = get_int(v, key, 0, nodes::kMaxDelayPeriods, i)) return e;
-      sc.delay_periods = static_cast<int>(i);
-    } else {
-      return "unknown key '" + key +
-             "' (known: encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, "
-             "rate_noise_rad_s, displacement_noise_m, delay_periods)";
-    }
-  }
-  return std::nullopt;
+  s.integer("encoder_counts_per_rev", sc.encoder_counts_per_rev, 1, 1 << 20);
+  s.number("displacement_resolution_m", sc.displacement_resolution_m, 1e-9, 1e-3);
+  s.number("angle_noise_rad", sc.angle_noise_rad, 0, 1);
+  s.number("rate_noise_rad_s", sc.rate_noise_rad_s, 0, 10);
+  s.number("displacement_noise_m", sc.displacement_noise_m, 0, 1e-2);
+  s.integer("delay_periods", sc.delay_periods, 0, nodes::kMaxDelayPeriods);
+  s.finish();
 }
 
-Error apply_plant(const json& p, RunConfig& c) {
-  if (!p.is_object()) return std::string("plant: expected an object");
-  for (const auto& [k, v] : p.items()) {
-    if (k == "params") {
-      if (!v.is_object()) return std::string("plant.params: expected an object");
-      for (const auto& [name, value] : v.items()) {
-        if (!value.is_number()) return "plant.params." + name + ": expected a number";
-        if (auto e = set_param(c.params, name, value.get<double>())) return "plant.params: " + *e;
+void read_plant(const json& j, RunConfig& c) {
+  Section s(j, "plant");
+  if (const json* params = s.object("params")) {
+    for (const auto& [name, value] : params->items()) {
+      if (!value.is_number()) {
+        throw SimConfigError("plant.params." + name,
+                             "must be a number, got " + common::json_type_name(value));
       }
-    } else if (k == "x0") {
-      if (!v.is_array() || v.size() != 8) return std::string("plant.x0: expected 8 numbers");
-      for (int i = 0; i < 8; ++i) {
-        if (!v[i].is_number()) return "plant.x0[" + std::to_string(i) + "]: expected a number";
-        c.x0[i] = v[i].get<double>();
+      if (auto e = set_param(c.params, name, value.get<double>())) {
+        throw SimConfigError("plant.params", *e);
       }
-      if (!(c.x0[0] > 0)) return std::string("plant.x0[0] (rho) must be > 0");
-    } else if (k == "disturbance_nm") {
-      if (auto e = get_number(v, "plant.disturbance_nm", -1, 1, c.initial_disturbance_nm)) return e;
-    } else {
-      return "unknown key 'plant." + k + "' (known: params, x0, disturbance_nm)";
     }
   }
-  return std::nullopt;
+  if (const json* x0 = s.find_value("x0")) {
+    if (!x0->is_array() || x0->size() != 8) throw SimConfigError("plant.x0", "expected 8 numbers");
+    for (int i = 0; i < 8; ++i) {
+      const json& v = (*x0)[static_cast<std::size_t>(i)];
+      if (!v.is_number()) {
+        throw SimConfigError("plant.x0[" + std::to_string(i) + "]",
+                             "must be a number, got " + common::json_type_name(v));
+      }
+      c.x0[i] = v.get<double>();
+    }
+    if (!(c.x0[0] > 0)) throw SimConfigError("plant.x0[0] (rho)", "must be > 0");
+  }
+  s.number("disturbance_nm", c.initial_disturbance_nm, -1, 1);
+  s.finish();
+}
+
+// A whole number of `unit` ns read from an integer key in [lo, hi] (left alone when absent).
+void scaled_integer(Section& s, const char* key, int64_t lo, int64_t hi, int64_t unit_ns,
+                    int64_t& out_ns) {
+  int64_t v = 0;
+  if (s.integer(key, v, lo, hi)) out_ns = v * unit_ns;
 }
 
 using Option = common::CliOption<RunConfig>;  // empty metavar: a flag
@@ -240,48 +197,33 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
   json j;
   if (auto err = common::parse_json_strict(text, j)) return err->text();
   if (!j.is_object()) return std::string("top level must be an object");
-  for (const auto& [k, v] : j.items()) {
-    int64_t i = 0;
-    if (k == "bus") {
-      if (auto e = apply_bus(v, c)) return e;
-    } else if (k == "sensors") {
-      if (auto e = apply_sensors(v, c)) return e;
-    } else if (k == "plant") {
-      if (auto e = apply_plant(v, c)) return e;
-    } else if (k == "period_us") {
-      if (auto e = get_int(v, k, 50, 1'000'000, i)) return e;
-      c.period_ns = i * 1000;
-    } else if (k == "realtime_step_us") {
-      if (auto e = get_int(v, k, 100, 100'000, i)) return e;
-      c.realtime_step_ns = i * 1000;
-    } else if (k == "heartbeat_ms") {
-      if (auto e = get_int(v, k, 0, 65535, i)) return e;
-      c.nodes.heartbeat_period_ns = i * 1'000'000;
-    } else if (k == "rpdo_timeout_ms") {
-      if (auto e = get_int(v, k, 0, 60'000, i)) return e;
-      c.nodes.rpdo_timeout_ns = i * 1'000'000;
-    } else if (k == "master_heartbeat_timeout_ms") {
-      if (auto e = get_int(v, k, 0, 60'000, i)) return e;
-      c.nodes.master_heartbeat_timeout_ns = i * 1'000'000;
-    } else if (k == "seed") {
-      if (auto e = get_int(v, k, 0, INT64_MAX, i)) return e;
-      c.nodes.seed = static_cast<uint64_t>(i);
-    } else if (k == "hold_until_enabled") {
-      if (!v.is_boolean()) return k + ": expected true or false";
-      c.hold_until_enabled = v.get<bool>();
-    } else if (k == "faults") {
-      if (!v.is_array()) return std::string("faults: expected an array of \"T:COMMAND\" strings");
-      for (const auto& f : v) {
-        if (!f.is_string()) return std::string("faults: expected strings");
+  try {
+    Section top(j, "");
+    if (const json* v = top.object("bus")) read_bus(*v, c);
+    if (const json* v = top.object("sensors")) read_sensors(*v, c);
+    if (const json* v = top.object("plant")) read_plant(*v, c);
+    scaled_integer(top, "period_us", 50, 1'000'000, 1000, c.period_ns);
+    scaled_integer(top, "realtime_step_us", 100, 100'000, 1000, c.realtime_step_ns);
+    scaled_integer(top, "heartbeat_ms", 0, 65535, 1'000'000, c.nodes.heartbeat_period_ns);
+    scaled_integer(top, "rpdo_timeout_ms", 0, 60'000, 1'000'000, c.nodes.rpdo_timeout_ns);
+    scaled_integer(top, "master_heartbeat_timeout_ms", 0, 60'000, 1'000'000,
+                   c.nodes.master_heartbeat_timeout_ns);
+    top.integer("seed", c.nodes.seed, 0, INT64_MAX);
+    top.boolean("hold_until_enabled", c.hold_until_enabled);
+    if (const json* v = top.find_value("faults")) {
+      if (!v->is_array()) throw SimConfigError("faults", "expected an array of \"T:COMMAND\" strings");
+      for (const auto& f : *v) {
+        if (!f.is_string()) throw SimConfigError("faults", "expected strings");
         nodes::TimedFault tf;
-        if (auto e = nodes::parse_timed_fault(f.get<std::string>(), tf)) return "faults: " + *e;
+        if (auto e = nodes::parse_timed_fault(f.get<std::string>(), tf)) {
+          throw SimConfigError("faults", *e);
+        }
         c.faults.push_back(tf);
       }
-    } else {
-      return "unknown key '" + k +
-             "' (known: bus, sensors, plant, period_us, realtime_step_us, heartbeat_ms, "
-             "rpdo_timeout_ms, master_heartbeat_timeout_ms, seed, hold_until_enabled, faults)";
     }
+    top.finish();
+  } catch (const SimConfigError& e) {
+    return std::string(e.what());
   }
   return std::nullopt;
 }

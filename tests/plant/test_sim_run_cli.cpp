@@ -56,24 +56,28 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
   }
 }
 
+// The simulator's config is read by rigdrived's strict section reader (common::JsonSection):
+// the same words for the same mistakes.
 TEST(SimRunCli, BadConfigFilesNameTheKey) {
   const std::pair<std::string, std::string> cases[] = {
       {"{", "not valid JSON"},
       {"[]", "top level must be an object"},
-      {R"({"speed": 3})", "unknown key 'speed'"},
-      {R"({"bus": {"drive_node": 200}})", "bus.drive_node: 200 is outside 1..127"},
+      {R"({"speed": 3})", "speed: unknown key"},
+      {R"({"bus": {"drive_node": 200}})", "bus.drive_node: out of range: 200 (allowed 1..127)"},
+      {R"({"bus": {"drive_nod": 16}})", "bus.drive_nod: unknown key"},
+      {R"({"bus": 5})", "bus: must be an object"},
       {R"({"bus": {"drive_node": 32}})", "distinct"},
-      {R"({"bus": {"interface": 5}})", "bus.interface: expected a string"},
+      {R"({"bus": {"interface": 5}})", "bus.interface: must be a string"},
       {R"({"sensors": {"encoder_counts_per_rev": 1000}})", "power of two"},
       {R"({"sensors": {"displacement_noise_m": "lots"}})", "sensors.displacement_noise_m"},
       {R"({"plant": {"x0": [1, 2]}})", "plant.x0: expected 8 numbers"},
       {R"({"plant": {"params": {"warp": 9}}})", "warp"},
       {R"({"faults": ["zz"]})", "expected T:COMMAND"},
-      {R"({"period_us": 1.5})", "period_us: expected an integer"},
+      {R"({"period_us": 1.5})", "period_us: must be an integer"},
       // No exception escapes the loader, duplicates are refused by name.
       {R"({"period_us": 1e400})", "period_us: number out of range"},
       {R"({"plant": {"x0": [0.02, 0, 0, 0, 0, 0, 0, 1e999]}})", "plant.x0[7]: number out of range"},
-      {R"({"period_us": 18446744073709551615})", "period_us: 18446744073709551615 is outside"},
+      {R"({"period_us": 18446744073709551615})", "period_us: out of range: 18446744073709551615"},
       {R"({"seed": 1, "seed": 2})", "seed: duplicate key"},
       {R"({"bus": {"drive_node": 16, "drive_node": 17}})", "bus.drive_node: duplicate key"},
       {"\xff", "not valid JSON"},

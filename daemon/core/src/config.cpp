@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/hal/protocol.hpp"
 
@@ -16,98 +17,9 @@ namespace {
 
 using nlohmann::json;
 
-std::string type_name(const json& v) {
-  if (v.is_number_integer()) return "integer";
-  return v.type_name();
-}
-
-// Reads one JSON object section: every key read is remembered so that finish() can reject the
-// ones nobody asked for (typos must not be silently ignored).
-class Section {
- public:
-  Section(const json& doc, std::string path) : path_(std::move(path)) {
-    if (!doc.is_object()) throw ConfigError(path_, "must be an object, got " + type_name(doc));
-    obj_ = &doc;
-  }
-
-  template <typename Int>
-  void integer(const char* key, Int& out, int64_t lo, int64_t hi) {
-    const json* v = find(key);
-    if (v == nullptr) return;
-    if (!v->is_number_integer())
-      throw ConfigError(name(key), "must be an integer, got " + type_name(*v));
-    if (v->is_number_unsigned() && v->get<uint64_t>() > static_cast<uint64_t>(hi))
-      throw ConfigError(name(key), "out of range: " + v->dump() + " (allowed " +
-                                       std::to_string(lo) + ".." + std::to_string(hi) + ")");
-    const int64_t x = v->get<int64_t>();
-    if (x < lo || x > hi)
-      throw ConfigError(name(key), "out of range: " + std::to_string(x) + " (allowed " +
-                                       std::to_string(lo) + ".." + std::to_string(hi) + ")");
-    out = static_cast<Int>(x);
-  }
-
-  void number(const char* key, double& out, double lo, double hi) {
-    const json* v = find(key);
-    if (v == nullptr) return;
-    if (!v->is_number()) throw ConfigError(name(key), "must be a number, got " + type_name(*v));
-    const double x = v->get<double>();
-    if (!std::isfinite(x) || x < lo || x > hi) {
-      std::ostringstream s;
-      s << "out of range: " << x << " (allowed " << lo << ".." << hi << ")";
-      throw ConfigError(name(key), s.str());
-    }
-    out = x;
-  }
-
-  void boolean(const char* key, bool& out) {
-    const json* v = find(key);
-    if (v == nullptr) return;
-    if (!v->is_boolean())
-      throw ConfigError(name(key), "must be true or false, got " + type_name(*v));
-    out = v->get<bool>();
-  }
-
-  void string(const char* key, std::string& out, bool allow_empty = false) {
-    const json* v = find(key);
-    if (v == nullptr) return;
-    if (!v->is_string()) throw ConfigError(name(key), "must be a string, got " + type_name(*v));
-    std::string s = v->get<std::string>();
-    if (s.empty() && !allow_empty) throw ConfigError(name(key), "must not be empty");
-    out = std::move(s);
-  }
-
-  // Any value (caller checks it); nullptr when absent.
-  const json* find_value(const char* key) { return find(key); }
-
-  // Nested object; nullptr when absent.
-  const json* object(const char* key) {
-    const json* v = find(key);
-    if (v != nullptr && !v->is_object())
-      throw ConfigError(name(key), "must be an object, got " + type_name(*v));
-    return v;
-  }
-
-  void finish() const {
-    for (const auto& [k, v] : obj_->items()) {
-      if (seen_.count(k) == 0) throw ConfigError(name(k), "unknown key");
-    }
-  }
-
-  [[nodiscard]] std::string name(std::string_view key) const {
-    return path_.empty() ? std::string(key) : path_ + "." + std::string(key);
-  }
-
- private:
-  const json* find(const char* key) {
-    seen_.insert(key);
-    const auto it = obj_->find(key);
-    return it == obj_->end() ? nullptr : &*it;
-  }
-
-  const json* obj_ = nullptr;
-  std::string path_;
-  std::set<std::string> seen_;
-};
+using common::json_type_name;
+// Reads one JSON object section; unknown keys are refused (typos must not be silently ignored).
+using Section = common::JsonSection<ConfigError>;
 
 // Controller settings values become apply_setting text: numbers and booleans as JSON prints
 // them, strings verbatim, arrays of numbers comma-separated ("50.5,45.3,40.7,65.3").
@@ -125,7 +37,7 @@ std::string setting_text(const json& v, const std::string& key) {
     return out;
   }
   throw ConfigError(key,
-                    "must be a number, boolean, string or array of numbers, got " + type_name(v));
+                    "must be a number, boolean, string or array of numbers, got " + json_type_name(v));
 }
 
 json setting_json(const std::string& text) {
@@ -167,7 +79,7 @@ std::optional<std::string> interface_name_problem(const std::string& name) {
 std::vector<std::pair<std::string, double>> number_map(const json& obj, const std::string& path) {
   std::vector<std::pair<std::string, double>> out;
   for (const auto& [k, v] : obj.items()) {
-    if (!v.is_number()) throw ConfigError(path + "." + k, "must be a number, got " + type_name(v));
+    if (!v.is_number()) throw ConfigError(path + "." + k, "must be a number, got " + json_type_name(v));
     const double x = v.get<double>();
     if (!std::isfinite(x)) throw ConfigError(path + "." + k, "must be finite");
     out.emplace_back(k, x);
