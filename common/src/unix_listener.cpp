@@ -23,7 +23,8 @@ std::optional<std::string> clear_path(const sockaddr_un& addr, bool& removed) {
     if (errno == ENOENT) return std::nullopt;
     return errno_text("cannot stat", errno);
   }
-  if (!S_ISSOCK(st.st_mode)) return std::string("exists and is not a socket; refusing to remove it");
+  if (!S_ISSOCK(st.st_mode))
+    return std::string("exists and is not a socket; refusing to remove it");
   // A socket somebody still listens on belongs to a running process: do not steal it.
   const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
   if (probe < 0) return errno_text("socket()", errno);
@@ -35,7 +36,8 @@ std::optional<std::string> clear_path(const sockaddr_un& addr, bool& removed) {
   if (err != ECONNREFUSED && err != ENOENT) {
     return errno_text("cannot tell whether the socket is stale", err);
   }
-  if (::unlink(path) != 0 && errno != ENOENT) return errno_text("cannot remove stale socket", errno);
+  if (::unlink(path) != 0 && errno != ENOENT)
+    return errno_text("cannot remove stale socket", errno);
   removed = true;
   return std::nullopt;
 }

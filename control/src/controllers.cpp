@@ -80,7 +80,8 @@ ControlOutput Pid::step(const ControlInput& in) noexcept {
   const double deriv = (has_last_ && dt > 0.0) ? (speed - last_speed_) / dt : 0.0;
   last_speed_ = speed;
   has_last_ = true;
-  const double u_pd = s_.pid_kp * err - s_.pid_kd * deriv + s_.pid_inertia_ff * r.xdd_r(state::kAlpha);
+  const double u_pd =
+      s_.pid_kp * err - s_.pid_kd * deriv + s_.pid_inertia_ff * r.xdd_r(state::kAlpha);
   const double u_raw = u_pd + integral_nm_;
   out.torque_raw_nm = u_raw;
   out.torque_nm = act_.apply(u_raw, dt, in.t_s, out.saturated);

@@ -73,16 +73,19 @@ using rigdrive::common::CliError;
 
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions{
-      {"--json", "", "", [](Args& a, std::string_view) -> CliError {
+      {"--json", "", "",
+       [](Args& a, std::string_view) -> CliError {
          a.json = true;
          return std::nullopt;
        }},
-      {"--socket", "PATH", "", [](Args& a, std::string_view v) -> CliError {
+      {"--socket", "PATH", "",
+       [](Args& a, std::string_view v) -> CliError {
          if (v.empty()) return std::string("--socket needs a non-empty path");
          a.socket = std::string(v);
          return std::nullopt;
        }},
-      {"--timeout", "SEC", "", [](Args& a, std::string_view v) -> CliError {
+      {"--timeout", "SEC", "",
+       [](Args& a, std::string_view v) -> CliError {
          auto d = to_double(v);
          if (!d || *d <= 0 || *d > 3600) {
            return "--timeout must be a number of seconds in (0, 3600], got '" + std::string(v) +
@@ -91,7 +94,8 @@ const std::vector<Option>& options() {
          a.timeout_s = *d;
          return std::nullopt;
        }},
-      {"--rate", "HZ", "", [](Args& a, std::string_view v) -> CliError {
+      {"--rate", "HZ", "",
+       [](Args& a, std::string_view v) -> CliError {
          auto d = to_double(v);
          if (!d || *d <= 0) {
            return "--rate must be a positive number of Hz, got '" + std::string(v) + "'";
@@ -99,7 +103,8 @@ const std::vector<Option>& options() {
          a.rate_hz = *d;  // the daemon enforces its own range and says so
          return std::nullopt;
        }},
-      {"--count", "N", "", [](Args& a, std::string_view v) -> CliError {
+      {"--count", "N", "",
+       [](Args& a, std::string_view v) -> CliError {
          auto n = to_int(v);
          if (!n || *n < 0) {
            return "--count must be a non-negative integer, got '" + std::string(v) + "'";
@@ -107,14 +112,18 @@ const std::vector<Option>& options() {
          a.count = *n;
          return std::nullopt;
        }},
-      {"--help", "", "", [](Args& a, std::string_view) -> CliError {
+      {"--help", "", "",
+       [](Args& a, std::string_view) -> CliError {
          a.help = true;
          return std::nullopt;
-       }, true},
-      {"-h", "", "", [](Args& a, std::string_view) -> CliError {
+       },
+       true},
+      {"-h", "", "",
+       [](Args& a, std::string_view) -> CliError {
          a.help = true;
          return std::nullopt;
-       }, true},
+       },
+       true},
   };
   return kOptions;
 }
@@ -137,8 +146,8 @@ std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::s
   const char* env = std::getenv("RIGDRIVE_SOCKET");
   a.socket = (env && *env) ? env : rigdrive::daemon::kDefaultSocketPath;
   constexpr rigdrive::common::CliStyle kStyle{false, false, false, "unknown option"};
-  if (auto e = rigdrive::common::parse_options(std::span<const std::string_view>(argv),
-                                               options(), a, kStyle, command_argument)) {
+  if (auto e = rigdrive::common::parse_options(std::span<const std::string_view>(argv), options(),
+                                               a, kStyle, command_argument)) {
     return *err = *e, std::nullopt;
   }
   if (a.help) return *err = "", std::nullopt;

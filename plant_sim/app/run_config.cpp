@@ -23,7 +23,6 @@ namespace {
 
 constexpr std::size_t kMaxConfigBytes = 1 << 20;
 
-
 Error parse_int(std::string_view text, std::string_view what, int64_t lo, int64_t hi,
                 int64_t& out) {
   const auto* end = text.data() + text.size();
@@ -211,7 +210,8 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
     top.integer("seed", c.nodes.seed, 0, INT64_MAX);
     top.boolean("hold_until_enabled", c.hold_until_enabled);
     if (const json* v = top.find_value("faults")) {
-      if (!v->is_array()) throw SimConfigError("faults", "expected an array of \"T:COMMAND\" strings");
+      if (!v->is_array())
+        throw SimConfigError("faults", "expected an array of \"T:COMMAND\" strings");
       for (const auto& f : *v) {
         if (!f.is_string()) throw SimConfigError("faults", "expected strings");
         nodes::TimedFault tf;

@@ -121,8 +121,8 @@ TEST(RigdrivedCli, ControllerFailingThePeriodCheckIsExit2WithItsMargins) {
   EXPECT_NE(u.out.find("loop_check"), std::string::npos) << u.out;
 }
 
-// Hostile configs: the loader's exception paths, duplicate keys and the start-time checks, through the
-// real binary. Each must exit 2 (not 134 from an uncaught exception) naming the key or file.
+// Hostile configs: the loader's exception paths, duplicate keys and the start-time checks, through
+// the real binary. Each must exit 2 (not 134 from an uncaught exception) naming the key or file.
 TEST(RigdrivedCli, HostileConfigsExit2NamingTheProblem) {
   struct Case {
     std::string text, expect;

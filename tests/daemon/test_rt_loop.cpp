@@ -63,7 +63,8 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   ScriptedRig rig;
   auto ctl = make_afhinf();
   ASSERT_NE(ctl, nullptr);
-  rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl,
+                  rd::LoopClock{&rig_now, &rig, &rig_sleep});
   int64_t deadline = rig.now_ns();
   auto state = [&] { return loop.snapshot().state; };
 
@@ -151,7 +152,8 @@ TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
   for (const auto& c : cases) {
     ScriptedRig rig;
     auto ctl = make_afhinf();
-    rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl,
+                    rd::LoopClock{&rig_now, &rig, &rig_sleep});
     int64_t deadline = rig.now_ns();
     ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                            [&] { return loop.snapshot().state == rd::State::running; }),

@@ -233,8 +233,8 @@ Persist restore_theta(const Config& cfg, control::Controller& controller) {
     const bool ok =
         controller.set_theta_f(lr.record.theta_f) && controller.set_theta_g(lr.record.theta_g);
     if (ok) {
-      spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir,
-                   kThetaFileName, controller.theta_f_norm(), controller.theta_g_norm());
+      spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir, kThetaFileName,
+                   controller.theta_f_norm(), controller.theta_g_norm());
     } else {
       controller.reset();
       persist.restore["status"] = "incompatible";

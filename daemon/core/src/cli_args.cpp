@@ -82,8 +82,8 @@ std::variant<CliArgs, CliError> parse_cli(std::span<const char* const> argv) {
   for (std::size_t i = 1; i < argv.size(); ++i)
     args.emplace_back(argv[i] == nullptr ? std::string_view{} : std::string_view(argv[i]));
   CliArgs a;
-  if (auto e = common::parse_options(std::span<const std::string_view>(args), options(), a,
-                                     kStyle)) {
+  if (auto e =
+          common::parse_options(std::span<const std::string_view>(args), options(), a, kStyle)) {
     return CliError{*e};
   }
   return a;

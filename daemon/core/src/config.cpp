@@ -36,8 +36,8 @@ std::string setting_text(const json& v, const std::string& key) {
     }
     return out;
   }
-  throw ConfigError(key,
-                    "must be a number, boolean, string or array of numbers, got " + json_type_name(v));
+  throw ConfigError(
+      key, "must be a number, boolean, string or array of numbers, got " + json_type_name(v));
 }
 
 json setting_json(const std::string& text) {
@@ -79,7 +79,8 @@ std::optional<std::string> interface_name_problem(const std::string& name) {
 std::vector<std::pair<std::string, double>> number_map(const json& obj, const std::string& path) {
   std::vector<std::pair<std::string, double>> out;
   for (const auto& [k, v] : obj.items()) {
-    if (!v.is_number()) throw ConfigError(path + "." + k, "must be a number, got " + json_type_name(v));
+    if (!v.is_number())
+      throw ConfigError(path + "." + k, "must be a number, got " + json_type_name(v));
     const double x = v.get<double>();
     if (!std::isfinite(x)) throw ConfigError(path + "." + k, "must be finite");
     out.emplace_back(k, x);

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <variant>
 
-#include "rigdrive/hal/cia402.hpp"
 #include "rigdrive/common/state_index.hpp"
+#include "rigdrive/hal/cia402.hpp"
 
 namespace rigdrive::daemon {
 

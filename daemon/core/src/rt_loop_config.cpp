@@ -33,16 +33,14 @@ RtLoopParams rt_loop_params(const Config& cfg) {
   RtLoopParams p;
   p.ids = node_ids(cfg.bus);
   p.period_ns = period_ns;
-  p.collect_ns =
-      static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
+  p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
   p.heartbeat_timeout_ns = int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000;
   p.master_heartbeat_ns = int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000;
   p.pdo_missing_cycles = static_cast<uint32_t>(cfg.faults.pdo_missing_cycles);
   p.overrun_limit = static_cast<uint64_t>(cfg.faults.overrun_limit);
   p.overrun_window_cycles = static_cast<std::size_t>(cfg.faults.overrun_window_cycles);
   p.torque_max_nm = cfg.limits.torque_max_nm;
-  p.stop_ramp_nm_per_cycle =
-      cfg.limits.stop_ramp_nm_per_s * 1e-9 * static_cast<double>(period_ns);
+  p.stop_ramp_nm_per_cycle = cfg.limits.stop_ramp_nm_per_s * 1e-9 * static_cast<double>(period_ns);
   p.rho_max_m = cfg.limits.rho_max_m;
   p.publish_every = std::max<uint64_t>(
       1, static_cast<uint64_t>(1e9 / (cfg.status.publish_hz * static_cast<double>(period_ns))));
@@ -51,10 +49,10 @@ RtLoopParams rt_loop_params(const Config& cfg) {
   p.limit_from_cycles = static_cast<uint64_t>(std::ceil(1.0 / period_s - 1e-9));
   p.window_cycles = static_cast<uint64_t>(std::llround(cfg.metrics.window_s / period_s));
   p.estimator = estimator_settings(cfg);
-  p.safety = SafetyMachine::Params{cfg.loop.start_armed,
-                                   int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
-                                   int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
-                                   std::max<int64_t>(200'000'000, 5 * period_ns)};
+  p.safety =
+      SafetyMachine::Params{cfg.loop.start_armed, int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
+                            int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
+                            std::max<int64_t>(200'000'000, 5 * period_ns)};
   return p;
 }
 

@@ -4,8 +4,8 @@
 #include <cstdio>
 #include <cstring>
 
-#include "rigdrive/hal/cia402.hpp"
 #include "rigdrive/common/state_index.hpp"
+#include "rigdrive/hal/cia402.hpp"
 
 namespace rigdrive::daemon {
 

@@ -1,14 +1,15 @@
 #include "rigdrive/closed_loop/closed_loop.hpp"
-#include "rigdrive/common/state_index.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <utility>
 
+#include "rigdrive/common/state_index.hpp"
+
 namespace rigdrive::closed_loop {
 
-using control::ControlOutput;
 using control::Controller;
+using control::ControlOutput;
 using control::Fault;
 using control::StateVec;
 

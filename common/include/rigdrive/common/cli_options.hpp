@@ -30,7 +30,7 @@ struct CliOption {
 };
 
 struct CliStyle {
-  bool inline_values = true;      // "--name=value" is accepted
+  bool inline_values = true;       // "--name=value" is accepted
   bool metavar_in_missing = true;  // "option --x needs a value (S)" rather than "--x needs a value"
   bool empty_is_missing = false;   // an empty value counts as none
   std::string_view unknown = "unknown argument";  // "<unknown> '<argument>'"
@@ -90,8 +90,7 @@ CliError parse_options(std::span<const Arg> args, const std::vector<CliOption<Ta
 
 // One line per option: "  NAME METAVAR" padded to `width`, then the help.
 template <typename Target>
-void print_options(std::ostream& os, const std::vector<CliOption<Target>>& table,
-                   int width = 28) {
+void print_options(std::ostream& os, const std::vector<CliOption<Target>>& table, int width = 28) {
   for (const auto& o : table) {
     os << "  " << std::left << std::setw(width)
        << (std::string(o.name) + " " + std::string(o.metavar)) << o.help << '\n';

@@ -1,6 +1,6 @@
 #pragma once
-// Run metrics of the plant (docs/model.md), accumulated once per control period from a Plant. Reused by the
-// offline runner and the bus simulator; other areas append their own Metric entries.
+// Run metrics of the plant (docs/model.md), accumulated once per control period from a Plant.
+// Reused by the offline runner and the bus simulator; other areas append their own Metric entries.
 
 #include <string>
 #include <vector>

@@ -40,8 +40,8 @@ struct RunResult {
 [[nodiscard]] RunResult run_offline(Plant& plant, const RunOptions& options,
                                     const TorqueSource& torque, const SampleSink& sink = {});
 
-// CSV with the documented header (docs/model.md), one row per control period, SI units; values in their
-// shortest exact (round-trip) decimal form.
+// CSV with the documented header (docs/model.md), one row per control period, SI units; values in
+// their shortest exact (round-trip) decimal form.
 [[nodiscard]] std::string_view csv_header();
 void write_csv_row(std::ostream& out, const Sample& s);
 

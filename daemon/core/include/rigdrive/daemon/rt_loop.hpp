@@ -20,9 +20,9 @@
 #include "rigdrive/daemon/seqlock.hpp"
 #include "rigdrive/daemon/spsc_ring.hpp"
 #include "rigdrive/daemon/timing.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/estimator/estimator.hpp"
 
 namespace rigdrive::daemon {
 
