@@ -126,27 +126,14 @@ void offline_usage(std::ostream& os) {
 }
 
 int offline_command(Args args, std::ostream& out, std::ostream& err) {
-  for (const auto& a : args) {
-    if (a == "--help" || a == "-h") {
-      offline_usage(out);
-      return 0;
-    }
+  if (asks_for_help(args)) {
+    offline_usage(out);
+    return 0;
   }
   OfflineConfig cfg;
-  if (auto e = parse(args, cfg)) {
-    err << "rigdrive-sim offline: " << *e << '\n';
-    offline_usage(err);
-    return 2;
-  }
+  if (auto e = parse(args, cfg)) return usage_error("offline", *e, &offline_usage, err);
   std::ofstream csv;
-  if (!cfg.csv_path.empty()) {
-    csv.open(cfg.csv_path);
-    if (!csv) {
-      err << "rigdrive-sim offline: cannot open --csv file '" << cfg.csv_path << "'\n";
-      return 2;
-    }
-    csv << std::setprecision(12) << csv_header() << '\n';
-  }
+  if (!cfg.csv_path.empty() && !open_csv(csv, cfg.csv_path, 12, "offline", err)) return 2;
   Plant plant(cfg.params, cfg.x0);
   SampleSink sink;
   if (csv.is_open()) sink = [&csv](const Sample& s) { write_csv_row(csv, s); };

@@ -53,27 +53,14 @@ class StopSignals {
 }  // namespace
 
 int run_command(Args args, std::ostream& out, std::ostream& err) {
-  for (const auto& a : args) {
-    if (a == "--help" || a == "-h") {
-      run_usage(out);
-      return 0;
-    }
+  if (asks_for_help(args)) {
+    run_usage(out);
+    return 0;
   }
   RunConfig cfg;
-  if (auto e = parse_run_args(args, cfg)) {
-    err << "rigdrive-sim run: " << *e << '\n';
-    run_usage(err);
-    return 2;
-  }
+  if (auto e = parse_run_args(args, cfg)) return usage_error("run", *e, &run_usage, err);
   std::ofstream csv;
-  if (!cfg.csv_path.empty()) {
-    csv.open(cfg.csv_path);
-    if (!csv) {
-      err << "rigdrive-sim run: cannot open --csv file '" << cfg.csv_path << "'\n";
-      return 2;
-    }
-    csv << std::setprecision(15) << csv_header() << '\n';
-  }
+  if (!cfg.csv_path.empty() && !open_csv(csv, cfg.csv_path, 15, "run", err)) return 2;
   hal::SocketCanOptions o;
   o.interface = cfg.interface;
   uint32_t ids[16];
