@@ -35,6 +35,16 @@ Option text(std::string_view name, std::optional<std::string> CliArgs::*field) {
           }};
 }
 
+// --config FILE, or --check-config FILE (validate, print, exit).
+Option config_file(std::string_view name, bool check_only) {
+  return {name, "FILE", "", [check_only](CliArgs& a, std::string_view v) -> common::CliError {
+            a.config_path = v;
+            a.config_given = true;
+            if (check_only) a.check_only = true;
+            return std::nullopt;
+          }};
+}
+
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions{
       flag("--help", &CliArgs::help),
@@ -42,19 +52,8 @@ const std::vector<Option>& options() {
       flag("--version", &CliArgs::version),
       flag("--foreground", &CliArgs::foreground),
       flag("--armed", &CliArgs::armed),
-      {"--config", "FILE", "",
-       [](CliArgs& a, std::string_view v) -> common::CliError {
-         a.config_path = v;
-         a.config_given = true;
-         return std::nullopt;
-       }},
-      {"--check-config", "FILE", "",
-       [](CliArgs& a, std::string_view v) -> common::CliError {
-         a.config_path = v;
-         a.config_given = true;
-         a.check_only = true;
-         return std::nullopt;
-       }},
+      config_file("--config", false),
+      config_file("--check-config", true),
       text("--bus", &CliArgs::bus),
       text("--socket", &CliArgs::socket),
       text("--state-dir", &CliArgs::state_dir),
