@@ -8,8 +8,9 @@ Runs `rigdrive-sim offline` (paper scenario, 20 s) with no controller and with e
 the simulator lists, each at the control periods 1, 5 and 20 ms (--dt-control T and
 --controller-set period_s=T). A controller that the loop check refuses is recorded as refused
 (exit code and message) and run a second time with loop_check=false. For every run it keeps the
-exit code, stdout, stderr, the metrics JSON as written (doubles in round-trip precision) and a
-SHA-256 of the per-period CSV. `compare` exits 1 and names every run that differs in any of them.
+exit code, stdout, stderr, the metrics JSON with its numbers as written (doubles in round-trip
+precision) and a SHA-256 of the per-period CSV; only wall_seconds (the run's wall-clock time) is
+left out. `compare` exits 1 and names every run that differs in any of them.
 """
 import argparse
 import hashlib
@@ -45,7 +46,14 @@ def run(sim, args, tmp):
     p = subprocess.run(cmd, capture_output=True, text=True)
     rec = {"cmd": cmd[1:], "rc": p.returncode, "stdout": p.stdout,
            "stderr": p.stderr.replace(tmp, "TMP")}
-    rec["metrics_json"] = open(jpath).read() if os.path.exists(jpath) else None
+    # wall_seconds is the run's wall-clock time: the one value that is not the simulation's.
+    rec["stdout"] = "".join(l for l in p.stdout.splitlines(True) if not l.startswith("wall_seconds"))
+    if os.path.exists(jpath):
+        m = json.load(open(jpath), parse_float=lambda t: t, parse_int=lambda t: t)
+        m.pop("wall_seconds", None)
+        rec["metrics_json"] = json.dumps(m, sort_keys=True)  # numbers kept as their exact text
+    else:
+        rec["metrics_json"] = None
     rec["csv_sha256"] = (hashlib.sha256(open(cpath, "rb").read()).hexdigest()
                          if os.path.exists(cpath) else None)
     for k in ("cmd",):
