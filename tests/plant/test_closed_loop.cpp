@@ -26,16 +26,16 @@ struct Outcome {
 };
 
 Outcome run(const std::string& name, double duration_s) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings cs;
   // The research laws (afhinf, afhinf-literal) fail the loop check; they run here unchecked.
-  s.loop_check = !(name == "afhinf" || name == "afhinf-literal");
-  s.open_loop_torque_nm = 1.02e-2;
-  s.period_s = 1e-3;
+  cs.loop_check = !(name == "afhinf" || name == "afhinf-literal");
+  cs.open_loop_torque_nm = 1.02e-2;
+  cs.period_s = 1e-3;
   std::string err;
-  auto ctl = rc::make_controller(name, s, &err);
+  auto ctl = rc::make_controller(name, cs, &err);
   EXPECT_TRUE(ctl) << name << ": " << err;
   if (!ctl) return {};
-  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), s.torque_limit_nm, s.period_s);
+  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.torque_limit_nm, cs.period_s);
   rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished());
   Outcome o;
   double prev_u = 0.0;
