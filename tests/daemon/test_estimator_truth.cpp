@@ -20,7 +20,7 @@
 #include "rigdrive/plant/plant.hpp"
 
 namespace rc = rigdrive::control;
-namespace rd = rigdrive::daemon;
+namespace rd = rigdrive::estimator;
 namespace rp = rigdrive::plant;
 
 namespace {
