@@ -34,6 +34,13 @@ std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, dou
   if (!ctl) return "--controller " + name_ + ": " + err;
   loop_ = std::make_unique<closed_loop::ClosedLoop>(std::move(ctl), settings_.torque_limit_nm,
                                                     dt_control_s);
+  loop_->set_skips(skip_p_, skip_seed_);
+  return std::nullopt;
+}
+
+std::optional<std::string> OfflineControl::set_skip_probability(double p) {
+  if (!(p >= 0.0 && p < 1.0)) return std::string("--skip-probability: must be in [0, 1)");
+  skip_p_ = p;
   return std::nullopt;
 }
 

@@ -2,6 +2,7 @@
 // built for the control period and closing the loop (rigdrive::closed_loop).
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -23,6 +24,12 @@ class OfflineControl {
   // Builds the controller once all options are parsed. The open-loop controller "none" uses
   // open_loop_torque_nm (from --torque); period_s is set to the control period.
   [[nodiscard]] std::optional<std::string> build(double open_loop_torque_nm, double dt_control_s);
+  // Periods skipped with probability p (0 <= p < 1) from the sequence of `seed`
+  // (ClosedLoop::set_skips).
+  [[nodiscard]] std::optional<std::string> set_skip_probability(double p);
+  void set_skip_seed(uint64_t seed) { skip_seed_ = seed; }
+  [[nodiscard]] long skipped_periods() const { return loop_ ? loop_->skipped_periods() : 0; }
+  [[nodiscard]] double skip_probability() const { return skip_p_; }
   // Torque source for run_offline() (after a successful build()); refers to *this.
   [[nodiscard]] TorqueSource torque_source();
   // The controller metrics (call after the run); none without a controller.
@@ -33,6 +40,8 @@ class OfflineControl {
   std::string name_;
   control::ControllerSettings settings_;
   bool settings_touched_ = false;
+  double skip_p_ = 0.0;
+  uint64_t skip_seed_ = 1;
   std::unique_ptr<closed_loop::ClosedLoop> loop_;
 };
 

@@ -45,6 +45,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
     : ids_(p.ids),
       period_ns_(p.period_ns),
       collect_ns_(p.collect_ns),
+      late_start_ns_(p.late_start_ns),
       heartbeat_timeout_ns_(p.heartbeat_timeout_ns),
       master_hb_ns_(p.master_heartbeat_ns),
       pdo_missing_cycles_(p.pdo_missing_cycles),
@@ -200,6 +201,15 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (est_.valid() && est_.state()[state::kRho] > rho_max_m_) f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   return f;
+}
+
+// An overrun whose next deadline is still run, late: no period is missed (the overrun window
+// counts missed periods), but the cycle did end after the next deadline.
+void RtLoop::account_late_start() noexcept {
+  timing_.overruns.store(timing_.overruns.load(std::memory_order_relaxed) + 1,
+                         std::memory_order_relaxed);
+  timing_.late_starts.store(timing_.late_starts.load(std::memory_order_relaxed) + 1,
+                            std::memory_order_relaxed);
 }
 
 void RtLoop::account_missed(int64_t missed) noexcept {
@@ -452,7 +462,9 @@ void RtLoop::send_sync(int64_t deadline_ns) noexcept {
 void RtLoop::collect(Cycle& c) noexcept {
   const int64_t deadline_ns = c.deadline_ns;
   Collected& got = c.got;
-  const int64_t collect_until = deadline_ns + collect_ns_;
+  // The window opens with the SYNC actually sent, so a cycle that starts late (see
+  // next_deadline) still gives the nodes their time, but it closes by the next deadline.
+  const int64_t collect_until = std::min(sync_t_ns_ + collect_ns_, deadline_ns + period_ns_);
   hal::CanFrame frame;
   while (!got.all()) {
     const hal::ReceiveResult r = bus_.receive(frame, collect_until);
@@ -631,7 +643,8 @@ void RtLoop::run() noexcept {
     clock_.sleep_until(clock_.ctx, deadline);
     const int64_t end = run_cycle(deadline);
     if (safety_.state() == State::stopped) break;
-    const NextDeadline nd = next_deadline(deadline, end, period_ns_);
+    const NextDeadline nd = next_deadline(deadline, end, period_ns_, late_start_ns_);
+    if (nd.late) account_late_start();
     account_missed(nd.missed);
     deadline = nd.deadline_ns;
   }

@@ -34,6 +34,8 @@ RtLoopParams rt_loop_params(const Config& cfg) {
   p.ids = node_ids(cfg.bus);
   p.period_ns = period_ns;
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
+  p.late_start_ns =
+      static_cast<int64_t>(cfg.loop.late_start_fraction * static_cast<double>(period_ns));
   p.heartbeat_timeout_ns = int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000;
   p.master_heartbeat_ns = int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000;
   p.pdo_missing_cycles = static_cast<uint32_t>(cfg.faults.pdo_missing_cycles);

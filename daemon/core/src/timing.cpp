@@ -52,6 +52,7 @@ void LoopTiming::clear() noexcept {
   cycles.store(0, std::memory_order_relaxed);
   overruns.store(0, std::memory_order_relaxed);
   missed_periods.store(0, std::memory_order_relaxed);
+  late_starts.store(0, std::memory_order_relaxed);
 }
 
 }  // namespace rigdrive::daemon

@@ -127,6 +127,7 @@ struct RtLoopParams {
   hal::NodeIds ids;
   int64_t period_ns = 1'000'000;
   int64_t collect_ns = 500'000;  // sensor PDOs count for this cycle until SYNC + collect_ns
+  int64_t late_start_ns = 500'000;  // an overrun past the next deadline by less than this: late
   int64_t heartbeat_timeout_ns = 500'000'000;  // a node silent this long is a fault
   int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat (0 = off)
   uint32_t pdo_missing_cycles = 5;             // consecutive cycles without a sensor PDO
@@ -168,6 +169,7 @@ class RtLoop {
   void run() noexcept;
   // Overrun bookkeeping after a cycle (called by run(); public for tests).
   void account_missed(int64_t missed) noexcept;
+  void account_late_start() noexcept;
 
   // ---- any thread ----
   // Non-RT → RT. False when the ring is full.
@@ -228,6 +230,7 @@ class RtLoop {
   hal::NodeIds ids_;
   int64_t period_ns_;
   int64_t collect_ns_;
+  int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
   int64_t heartbeat_timeout_ns_;
   int64_t master_hb_ns_;
   uint32_t pdo_missing_cycles_;

@@ -3,6 +3,7 @@
 // the plant, so that neither knows the other.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -42,6 +43,11 @@ class ClosedLoop {
   // The metrics settle after settle_s; the torque limit is the controller's.
   ClosedLoop(std::unique_ptr<control::Controller> controller, double torque_limit_nm,
              double dt_control_s, double settle_s = 2.0);
+  // Emulates a loop that skips periods: each control period after the first is skipped with
+  // probability p (0 <= p < 1; the controller is not stepped and the torque is held), drawn from
+  // a fixed pseudo-random sequence of `seed`, so a run repeats exactly.
+  void set_skips(double probability, uint64_t seed);
+  [[nodiscard]] long skipped_periods() const { return skipped_; }
   // Torque source for plant::run_offline(); refers to *this, which must outlive the run.
   [[nodiscard]] plant::TorqueSource torque_source();
   // The controller metrics (call after the run).
@@ -52,6 +58,11 @@ class ClosedLoop {
   std::unique_ptr<control::Controller> ctl_;
   ClosedLoopMetrics metrics_;
   double dt_s_;
+  double skip_p_ = 0.0;
+  uint64_t skip_seed_ = 1;
+  uint64_t skip_state_ = 0;
+  long steps_ = 0, skipped_ = 0, held_periods_ = 0;
+  double last_torque_nm_ = 0.0;
 };
 
 }  // namespace rigdrive::closed_loop
