@@ -9,13 +9,13 @@ add_library(rigdrive_control
   src/whirl.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)
 set_target_properties(rigdrive_control PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# Offline closed loop (controller as the plant runner's torque source + issue-3 metrics). Kept
-# out of rigdrive_control, which must not depend on the plant.
-add_library(rigdrive_closed_loop STATIC sim/closed_loop.cpp)
-add_library(rigdrive::closed_loop ALIAS rigdrive_closed_loop)
-target_include_directories(rigdrive_closed_loop PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/sim/include)
-target_link_libraries(rigdrive_closed_loop PUBLIC rigdrive::control rigdrive::plant
-  PRIVATE rigdrive_flags)
+# estimator: the controller's state from what the rig's sensors send (probes, encoder, drive), as
+# rigdrived runs it and as the studies use it. Pure and allocation-free per update.
+add_library(rigdrive_estimator STATIC estimator/src/estimator.cpp)
+add_library(rigdrive::estimator ALIAS rigdrive_estimator)
+target_include_directories(rigdrive_estimator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/estimator/include)
+target_link_libraries(rigdrive_estimator PUBLIC rigdrive::state
+  PRIVATE rigdrive::control Eigen3::Eigen rigdrive_flags)

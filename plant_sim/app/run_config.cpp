@@ -1,7 +1,6 @@
 #include "run_config.hpp"
 
 #include <sys/socket.h>
-#include <sys/un.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -12,6 +11,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rigdrive/common/cli_options.hpp"
+#include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::plant::app {
@@ -21,15 +22,6 @@ using Error = std::optional<std::string>;
 namespace {
 
 constexpr std::size_t kMaxConfigBytes = 1 << 20;
-
-Error parse_number(std::string_view text, std::string_view what, double& out) {
-  const auto* end = text.data() + text.size();
-  auto [p, ec] = std::from_chars(text.data(), end, out);
-  if (text.empty() || ec != std::errc() || p != end || !std::isfinite(out)) {
-    return std::string(what) + ": not a finite number: '" + std::string(text) + "'";
-  }
-  return std::nullopt;
-}
 
 Error parse_int(std::string_view text, std::string_view what, int64_t lo, int64_t hi,
                 int64_t& out) {
@@ -45,124 +37,75 @@ Error parse_int(std::string_view text, std::string_view what, int64_t lo, int64_
   return std::nullopt;
 }
 
-// --- JSON helpers: every key is checked for type and range, unknown keys are errors. ---
+// --- JSON config: rigdrived's strict section reader (every key checked for type and range,
+// unknown keys refused), with the simulator's own error type. ---
 using json = nlohmann::json;
 
-Error get_number(const json& j, const std::string& key, double lo, double hi, double& out) {
-  if (!j.is_number()) return key + ": expected a number";
-  const double v = j.get<double>();
-  if (!std::isfinite(v) || v < lo || v > hi) {
-    std::ostringstream s;
-    s << key << ": " << v << " is outside " << lo << ".." << hi;
-    return s.str();
-  }
-  out = v;
-  return std::nullopt;
-}
-
-Error get_int(const json& j, const std::string& key, int64_t lo, int64_t hi, int64_t& out) {
-  if (!j.is_number_integer()) return key + ": expected an integer";
-  if (j.is_number_unsigned() && j.get<uint64_t>() > static_cast<uint64_t>(hi))
-    return key + ": " + j.dump() + " is outside " + std::to_string(lo) + ".." + std::to_string(hi);
-  const auto v = j.get<int64_t>();
-  if (v < lo || v > hi) {
-    return key + ": " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
-           std::to_string(hi);
-  }
-  out = v;
-  return std::nullopt;
-}
-
-Error node_id(const json& j, const std::string& key, uint8_t& out) {
-  int64_t v = 0;
-  if (auto e = get_int(j, key, 1, 127, v)) return e;
-  out = static_cast<uint8_t>(v);
-  return std::nullopt;
-}
-
-Error apply_bus(const json& b, RunConfig& c) {
-  if (!b.is_object()) return std::string("bus: expected an object");
-  for (const auto& [k, v] : b.items()) {
-    const std::string key = "bus." + k;
-    if (k == "interface") {
-      if (!v.is_string()) return key + ": expected a string";
-      c.interface = v.get<std::string>();
-    } else if (k == "master_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.master)) return e;
-    } else if (k == "drive_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.drive)) return e;
-    } else if (k == "encoder_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.encoder)) return e;
-    } else if (k == "displacement_node") {
-      if (auto e = node_id(v, key, c.nodes.ids.displacement)) return e;
-    } else {
-      return "unknown key '" + key +
-             "' (known: interface, master_node, drive_node, encoder_node, displacement_node)";
-    }
-  }
-  return std::nullopt;
-}
-
-Error apply_sensors(const json& s, RunConfig& c) {
-  if (!s.is_object()) return std::string("sensors: expected an object");
-  auto& sc = c.nodes.sensors;
-  for (const auto& [k, v] : s.items()) {
-    const std::string key = "sensors." + k;
-    int64_t i = 0;
-    if (k == "encoder_counts_per_rev") {
-      if (auto e = get_int(v, key, 1, 1 << 20, i)) return e;
-      sc.encoder_counts_per_rev = i;
-    } else if (k == "displacement_resolution_m") {
-      if (auto e = get_number(v, key, 1e-9, 1e-3, sc.displacement_resolution_m)) return e;
-    } else if (k == "angle_noise_rad") {
-      if (auto e = get_number(v, key, 0, 1, sc.angle_noise_rad)) return e;
-    } else if (k == "rate_noise_rad_s") {
-      if (auto e = get_number(v, key, 0, 10, sc.rate_noise_rad_s)) return e;
-    } else if (k == "displacement_noise_m") {
-      if (auto e = get_number(v, key, 0, 1e-2, sc.displacement_noise_m)) return e;
-    } else if (k == "delay_periods") {
-      if (auto e = get_int(v, key, 0, nodes::kMaxDelayPeriods, i)) return e;
-      sc.delay_periods = static_cast<int>(i);
-    } else {
-      return "unknown key '" + key +
-             "' (known: encoder_counts_per_rev, displacement_resolution_m, angle_noise_rad, "
-             "rate_noise_rad_s, displacement_noise_m, delay_periods)";
-    }
-  }
-  return std::nullopt;
-}
-
-Error apply_plant(const json& p, RunConfig& c) {
-  if (!p.is_object()) return std::string("plant: expected an object");
-  for (const auto& [k, v] : p.items()) {
-    if (k == "params") {
-      if (!v.is_object()) return std::string("plant.params: expected an object");
-      for (const auto& [name, value] : v.items()) {
-        if (!value.is_number()) return "plant.params." + name + ": expected a number";
-        if (auto e = set_param(c.params, name, value.get<double>())) return "plant.params: " + *e;
-      }
-    } else if (k == "x0") {
-      if (!v.is_array() || v.size() != 8) return std::string("plant.x0: expected 8 numbers");
-      for (int i = 0; i < 8; ++i) {
-        if (!v[i].is_number()) return "plant.x0[" + std::to_string(i) + "]: expected a number";
-        c.x0[i] = v[i].get<double>();
-      }
-      if (!(c.x0[0] > 0)) return std::string("plant.x0[0] (rho) must be > 0");
-    } else if (k == "disturbance_nm") {
-      if (auto e = get_number(v, "plant.disturbance_nm", -1, 1, c.initial_disturbance_nm)) return e;
-    } else {
-      return "unknown key 'plant." + k + "' (known: params, x0, disturbance_nm)";
-    }
-  }
-  return std::nullopt;
-}
-
-struct Option {
-  std::string_view name;
-  std::string_view metavar;  // empty: a flag
-  std::string_view help;
-  Error (*apply)(RunConfig&, std::string_view);
+struct SimConfigError : std::runtime_error {
+  SimConfigError(const std::string& key, const std::string& problem)
+      : std::runtime_error(key.empty() ? problem : key + ": " + problem) {}
 };
+using Section = common::JsonSection<SimConfigError>;
+
+void read_bus(const json& b, RunConfig& c) {
+  Section s(b, "bus");
+  s.string("interface", c.interface, true);
+  s.integer("master_node", c.nodes.ids.master, 1, 127);
+  s.integer("drive_node", c.nodes.ids.drive, 1, 127);
+  s.integer("encoder_node", c.nodes.ids.encoder, 1, 127);
+  s.integer("displacement_node", c.nodes.ids.displacement, 1, 127);
+  s.finish();
+}
+
+void read_sensors(const json& j, RunConfig& c) {
+  Section s(j, "sensors");
+  auto& sc = c.nodes.sensors;
+  s.integer("encoder_counts_per_rev", sc.encoder_counts_per_rev, 1, 1 << 20);
+  s.number("displacement_resolution_m", sc.displacement_resolution_m, 1e-9, 1e-3);
+  s.number("angle_noise_rad", sc.angle_noise_rad, 0, 1);
+  s.number("rate_noise_rad_s", sc.rate_noise_rad_s, 0, 10);
+  s.number("displacement_noise_m", sc.displacement_noise_m, 0, 1e-2);
+  s.integer("delay_periods", sc.delay_periods, 0, nodes::kMaxDelayPeriods);
+  s.finish();
+}
+
+void read_plant(const json& j, RunConfig& c) {
+  Section s(j, "plant");
+  if (const json* params = s.object("params")) {
+    for (const auto& [name, value] : params->items()) {
+      if (!value.is_number()) {
+        throw SimConfigError("plant.params." + name,
+                             "must be a number, got " + common::json_type_name(value));
+      }
+      if (auto e = set_param(c.params, name, value.get<double>())) {
+        throw SimConfigError("plant.params", *e);
+      }
+    }
+  }
+  if (const json* x0 = s.find_value("x0")) {
+    if (!x0->is_array() || x0->size() != 8) throw SimConfigError("plant.x0", "expected 8 numbers");
+    for (int i = 0; i < 8; ++i) {
+      const json& v = (*x0)[static_cast<std::size_t>(i)];
+      if (!v.is_number()) {
+        throw SimConfigError("plant.x0[" + std::to_string(i) + "]",
+                             "must be a number, got " + common::json_type_name(v));
+      }
+      c.x0[i] = v.get<double>();
+    }
+    if (!(c.x0[0] > 0)) throw SimConfigError("plant.x0[0] (rho)", "must be > 0");
+  }
+  s.number("disturbance_nm", c.initial_disturbance_nm, -1, 1);
+  s.finish();
+}
+
+// A whole number of `unit` ns read from an integer key in [lo, hi] (left alone when absent).
+void scaled_integer(Section& s, const char* key, int64_t lo, int64_t hi, int64_t unit_ns,
+                    int64_t& out_ns) {
+  int64_t v = 0;
+  if (s.integer(key, v, lo, hi)) out_ns = v * unit_ns;
+}
+
+using Option = common::CliOption<RunConfig>;  // empty metavar: a flag
 
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions = {
@@ -193,7 +136,7 @@ const std::vector<Option>& options() {
        }},
       {"--duration", "S", "stop after S of simulated time (default: run until SIGINT/SIGTERM)",
        [](RunConfig& c, std::string_view v) -> Error {
-         if (auto e = parse_number(v, "--duration", c.duration_s)) return e;
+         if (auto e = common::parse_finite(v, "--duration", c.duration_s)) return e;
          if (c.duration_s <= 0) return std::string("--duration: must be > 0");
          return std::nullopt;
        }},
@@ -204,7 +147,7 @@ const std::vector<Option>& options() {
        }},
       {"--control", "PATH", "Unix socket for run-time fault commands (one per line)",
        [](RunConfig& c, std::string_view v) -> Error {
-         if (v.size() >= sizeof(sockaddr_un::sun_path)) {
+         if (v.size() > common::max_unix_socket_path()) {
            return std::string("--control: socket path too long");
          }
          c.control_path = v;
@@ -253,48 +196,34 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
   json j;
   if (auto err = common::parse_json_strict(text, j)) return err->text();
   if (!j.is_object()) return std::string("top level must be an object");
-  for (const auto& [k, v] : j.items()) {
-    int64_t i = 0;
-    if (k == "bus") {
-      if (auto e = apply_bus(v, c)) return e;
-    } else if (k == "sensors") {
-      if (auto e = apply_sensors(v, c)) return e;
-    } else if (k == "plant") {
-      if (auto e = apply_plant(v, c)) return e;
-    } else if (k == "period_us") {
-      if (auto e = get_int(v, k, 50, 1'000'000, i)) return e;
-      c.period_ns = i * 1000;
-    } else if (k == "realtime_step_us") {
-      if (auto e = get_int(v, k, 100, 100'000, i)) return e;
-      c.realtime_step_ns = i * 1000;
-    } else if (k == "heartbeat_ms") {
-      if (auto e = get_int(v, k, 0, 65535, i)) return e;
-      c.nodes.heartbeat_period_ns = i * 1'000'000;
-    } else if (k == "rpdo_timeout_ms") {
-      if (auto e = get_int(v, k, 0, 60'000, i)) return e;
-      c.nodes.rpdo_timeout_ns = i * 1'000'000;
-    } else if (k == "master_heartbeat_timeout_ms") {
-      if (auto e = get_int(v, k, 0, 60'000, i)) return e;
-      c.nodes.master_heartbeat_timeout_ns = i * 1'000'000;
-    } else if (k == "seed") {
-      if (auto e = get_int(v, k, 0, INT64_MAX, i)) return e;
-      c.nodes.seed = static_cast<uint64_t>(i);
-    } else if (k == "hold_until_enabled") {
-      if (!v.is_boolean()) return k + ": expected true or false";
-      c.hold_until_enabled = v.get<bool>();
-    } else if (k == "faults") {
-      if (!v.is_array()) return std::string("faults: expected an array of \"T:COMMAND\" strings");
-      for (const auto& f : v) {
-        if (!f.is_string()) return std::string("faults: expected strings");
+  try {
+    Section top(j, "");
+    if (const json* v = top.object("bus")) read_bus(*v, c);
+    if (const json* v = top.object("sensors")) read_sensors(*v, c);
+    if (const json* v = top.object("plant")) read_plant(*v, c);
+    scaled_integer(top, "period_us", 50, 1'000'000, 1000, c.period_ns);
+    scaled_integer(top, "realtime_step_us", 100, 100'000, 1000, c.realtime_step_ns);
+    scaled_integer(top, "heartbeat_ms", 0, 65535, 1'000'000, c.nodes.heartbeat_period_ns);
+    scaled_integer(top, "rpdo_timeout_ms", 0, 60'000, 1'000'000, c.nodes.rpdo_timeout_ns);
+    scaled_integer(top, "master_heartbeat_timeout_ms", 0, 60'000, 1'000'000,
+                   c.nodes.master_heartbeat_timeout_ns);
+    top.integer("seed", c.nodes.seed, 0, INT64_MAX);
+    top.boolean("hold_until_enabled", c.hold_until_enabled);
+    if (const json* v = top.find_value("faults")) {
+      if (!v->is_array())
+        throw SimConfigError("faults", "expected an array of \"T:COMMAND\" strings");
+      for (const auto& f : *v) {
+        if (!f.is_string()) throw SimConfigError("faults", "expected strings");
         nodes::TimedFault tf;
-        if (auto e = nodes::parse_timed_fault(f.get<std::string>(), tf)) return "faults: " + *e;
+        if (auto e = nodes::parse_timed_fault(f.get<std::string>(), tf)) {
+          throw SimConfigError("faults", *e);
+        }
         c.faults.push_back(tf);
       }
-    } else {
-      return "unknown key '" + k +
-             "' (known: bus, sensors, plant, period_us, realtime_step_us, heartbeat_ms, "
-             "rpdo_timeout_ms, master_heartbeat_timeout_ms, seed, hold_until_enabled, faults)";
     }
+    top.finish();
+  } catch (const SimConfigError& e) {
+    return std::string(e.what());
   }
   return std::nullopt;
 }
@@ -316,30 +245,7 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     if (auto e = common::read_text_file(path, kMaxConfigBytes, text)) return "--config: " + *e;
     if (auto e = apply_config_json(text, cfg)) return "--config " + path + ": " + *e;
   }
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string_view a = args[i];
-    std::optional<std::string_view> inline_value;
-    if (const auto eq = a.find('='); a.starts_with("--") && eq != std::string_view::npos) {
-      inline_value = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    }
-    const Option* opt = nullptr;
-    for (const auto& o : options()) {
-      if (o.name == a) opt = &o;
-    }
-    if (opt == nullptr) return "unknown argument '" + std::string(args[i]) + "'";
-    std::string_view value;
-    if (opt->metavar.empty()) {
-      if (inline_value) return "option " + std::string(a) + " takes no value";
-    } else if (inline_value) {
-      value = *inline_value;
-    } else if (i + 1 < args.size()) {
-      value = args[++i];
-    } else {
-      return "option " + std::string(a) + " needs a value (" + std::string(opt->metavar) + ")";
-    }
-    if (auto e = opt->apply(cfg, value)) return e;
-  }
+  if (auto e = common::parse_options(args, options(), cfg)) return e;
   if (cfg.interface.empty()) return std::string("no CAN interface: give --bus IFACE");
   if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
     return "bus interface '" + cfg.interface + "': longer than 15 characters";
@@ -354,10 +260,7 @@ void run_usage(std::ostream& os) {
         "Emulates the rig's CAN nodes (drive 0x10, stator encoder 0x20, displacement 0x30) over\n"
         "the 4-DOF model, in real time or lock-step on SYNC. Stops on SIGINT/SIGTERM or after\n"
         "--duration. Exit: 0 ok, 1 run failed (bus error, model error), 2 bad usage/config/bus.\n";
-  for (const auto& o : options()) {
-    os << "  " << std::left << std::setw(28) << (std::string(o.name) + " " + std::string(o.metavar))
-       << o.help << '\n';
-  }
+  common::print_options(os, options());
   os << "  --help                      this text\n"
         "fault COMMANDs (--fault T:COMMAND, or one per line on the --control socket):\n"
         "  heartbeat NODE off|on, freeze NODE, unfreeze NODE, noise NODE STD SECONDS,\n"
@@ -368,34 +271,18 @@ void run_usage(std::ostream& os) {
 
 ControlSocket::~ControlSocket() {
   for (auto& c : clients_) ::close(c.fd);
-  if (listen_fd_ >= 0) {
-    ::close(listen_fd_);
-    ::unlink(path_.c_str());
-  }
 }
 
 std::optional<std::string> ControlSocket::open(const std::string& path) {
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  if (path.size() >= sizeof addr.sun_path) return "--control " + path + ": path too long";
-  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd < 0) return "--control " + path + ": socket: " + std::strerror(errno);
-  ::unlink(path.c_str());  // a stale socket from an earlier run
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) < 0 || ::listen(fd, 4) < 0) {
-    const int err = errno;
-    ::close(fd);
-    return "--control " + path + ": bind/listen: " + std::strerror(err);
-  }
-  listen_fd_ = fd;
-  path_ = path;
+  // A stale socket from an earlier run is replaced; a running simulator's is not taken over.
+  if (auto err = listener_.listen(path, 4)) return "--control " + path + ": " + *err;
   return std::nullopt;
 }
 
 void ControlSocket::service(const std::function<std::string(const std::string&)>& handle) {
-  if (listen_fd_ < 0) return;
+  if (!listener_.listening()) return;
   for (;;) {
-    const int c = ::accept4(listen_fd_, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
+    const int c = listener_.accept();
     if (c < 0) break;
     if (clients_.size() >= 8) {
       ::close(c);  // bounded: a flood of clients cannot grow us

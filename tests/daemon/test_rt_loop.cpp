@@ -8,6 +8,7 @@
 #include "alloc_counter.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "scripted_rig.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -62,7 +63,8 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   ScriptedRig rig;
   auto ctl = make_afhinf();
   ASSERT_NE(ctl, nullptr);
-  rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl,
+                  rd::LoopClock{&rig_now, &rig, &rig_sleep});
   int64_t deadline = rig.now_ns();
   auto state = [&] { return loop.snapshot().state; };
 
@@ -127,7 +129,7 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   EXPECT_EQ(target_in_fault, 0.0) << "the RPDO of the fault cycle carries zero torque";
   EXPECT_EQ(cw_in_fault, cia::kCwQuickStop) << "and a quick stop";
 
-  EXPECT_EQ(reset_refused_state, static_cast<int>(rd::AckResult::rejected_cause_active));
+  EXPECT_EQ(reset_refused_state, static_cast<int>(rd::CommandReply::rejected_cause_active));
   EXPECT_GT(back_running, 0) << "reset after the nodes came back must recover";
   EXPECT_GT(to_disarmed, 0);
   EXPECT_GT(rearmed, 0);
@@ -150,7 +152,8 @@ TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
   for (const auto& c : cases) {
     ScriptedRig rig;
     auto ctl = make_afhinf();
-    rd::RtLoop loop(test_config(), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    rd::RtLoop loop(rd::rt_loop_params(test_config()), rig, *ctl,
+                    rd::LoopClock{&rig_now, &rig, &rig_sleep});
     int64_t deadline = rig.now_ns();
     ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                            [&] { return loop.snapshot().state == rd::State::running; }),
@@ -175,7 +178,7 @@ TEST(RtLoop, AFrozenSensorFaultsAfterExactlyTheConfiguredSamples) {
     auto ctl = make_afhinf();
     auto cfg = test_config();
     cfg.faults.stuck_sensor_cycles = kStuck;
-    rd::RtLoop loop(cfg, rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+    rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
     int64_t deadline = rig.now_ns();
     ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                            [&] { return loop.snapshot().state == rd::State::running; }),
@@ -209,7 +212,7 @@ TEST(RtLoop, OverrunsBeyondTheLimitFault) {
   auto cfg = test_config();
   cfg.faults.overrun_limit = 10;
   cfg.faults.overrun_window_cycles = 100;
-  rd::RtLoop loop(cfg, rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
   int64_t deadline = rig.now_ns();
   ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
                          [&] { return loop.snapshot().state == rd::State::running; }),
@@ -230,7 +233,7 @@ TEST(RtLoop, ThreadedRunServesCommandsAndTheta) {
   cfg.loop.start_armed = false;
   cfg.rt.fifo_priority = 0;
   cfg.rt.lock_memory = false;
-  rd::RtLoop loop(cfg, rig, *ctl);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl);
   std::thread t([&] { loop.run(); });
   auto wait_for = [&](rd::State s) {
     for (int i = 0; i < 5000 && loop.snapshot().state != s; ++i)

@@ -16,6 +16,7 @@
 #include "embedded_bus.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -44,7 +45,7 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
 
   rp::EmbeddedRig rig(sc);
   rig.start();
-  rd::RtLoop loop(cfg, rig.master_bus(), *ctl);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig.master_bus(), *ctl);
 
   rigdrive::test::g_marked_threads_only = true;
   long allocations = -1;
@@ -130,7 +131,7 @@ LockstepRun lockstep_run(const std::string& controller = "pid", LateWakeClock* l
   rig.start();
   rd::LoopClock clock;
   if (late != nullptr) clock = {&LateWakeClock::now, late, &LateWakeClock::sleep};
-  rd::RtLoop loop(cfg, rig.master_bus(), *ctl, clock);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig.master_bus(), *ctl, clock);
   std::thread rt([&] { loop.run(); });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   while (!loop.snapshot().metrics_complete && std::chrono::steady_clock::now() < until)

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <nlohmann/json.hpp>
 
+#include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/timing.hpp"
 
 namespace rd = rigdrive::daemon;

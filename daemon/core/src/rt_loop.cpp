@@ -7,6 +7,7 @@
 #include <cmath>
 #include <variant>
 
+#include "rigdrive/common/state_index.hpp"
 #include "rigdrive/hal/cia402.hpp"
 
 namespace rigdrive::daemon {
@@ -27,14 +28,6 @@ void monotonic_sleep_until(void*, int64_t t_ns) {
   }
 }
 
-hal::NodeIds node_ids(const BusConfig& b) {
-  hal::NodeIds ids;
-  ids.drive = static_cast<uint8_t>(b.drive_node);
-  ids.encoder = static_cast<uint8_t>(b.encoder_node);
-  ids.displacement = static_cast<uint8_t>(b.displacement_node);
-  return ids;
-}
-
 bool finite8(const std::array<double, 8>& v) noexcept {
   return std::all_of(v.begin(), v.end(), [](double d) { return std::isfinite(d); });
 }
@@ -47,58 +40,33 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 }
 }  // namespace
 
-namespace {
-EstimatorSettings estimator_settings(const Config& cfg) {
-  EstimatorSettings e;
-  e.method = cfg.estimator.velocity_method == "derivative" ? VelocityMethod::derivative
-                                                           : VelocityMethod::observer;
-  e.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
-  e.velocity_cutoff_hz = cfg.estimator.velocity_cutoff_hz;
-  e.accel_noise_density = cfg.estimator.accel_noise_density;
-  e.position_noise_m = cfg.estimator.position_noise_m;
-  return e;
-}
-}  // namespace
-
-RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& controller,
                LoopClock clock)
-    : ids_(node_ids(cfg.bus)),
-      period_ns_(cfg.loop.period_ns),
-      collect_ns_(static_cast<int64_t>(cfg.loop.collect_fraction *
-                                       static_cast<double>(cfg.loop.period_ns))),
-      late_start_ns_(static_cast<int64_t>(cfg.loop.late_start_fraction *
-                                          static_cast<double>(cfg.loop.period_ns))),
-      heartbeat_timeout_ns_(int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000),
-      master_hb_ns_(int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000),
-      pdo_missing_cycles_(static_cast<uint32_t>(cfg.faults.pdo_missing_cycles)),
-      overrun_limit_(static_cast<uint64_t>(cfg.faults.overrun_limit)),
-      torque_max_nm_(cfg.limits.torque_max_nm),
-      stop_ramp_nm_per_cycle_(cfg.limits.stop_ramp_nm_per_s * 1e-9 *
-                              static_cast<double>(cfg.loop.period_ns)),
-      rho_max_m_(cfg.limits.rho_max_m),
-      publish_every_(std::max<uint64_t>(
-          1, static_cast<uint64_t>(
-                 1e9 / (cfg.status.publish_hz * static_cast<double>(cfg.loop.period_ns))))),
-      rt_cfg_(cfg.rt),
-      period_s_(static_cast<double>(cfg.loop.period_ns) * 1e-9),
-      settle_cycles_(static_cast<uint64_t>(std::ceil(
-          cfg.metrics.settle_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
-      limit_from_cycles_(static_cast<uint64_t>(
-          std::ceil(1.0 / (static_cast<double>(cfg.loop.period_ns) * 1e-9) - 1e-9))),
-      window_cycles_(static_cast<uint64_t>(
-          std::llround(cfg.metrics.window_s / (static_cast<double>(cfg.loop.period_ns) * 1e-9)))),
+    : ids_(p.ids),
+      period_ns_(p.period_ns),
+      collect_ns_(p.collect_ns),
+      late_start_ns_(p.late_start_ns),
+      heartbeat_timeout_ns_(p.heartbeat_timeout_ns),
+      master_hb_ns_(p.master_heartbeat_ns),
+      pdo_missing_cycles_(p.pdo_missing_cycles),
+      overrun_limit_(p.overrun_limit),
+      torque_max_nm_(p.torque_max_nm),
+      stop_ramp_nm_per_cycle_(p.stop_ramp_nm_per_cycle),
+      rho_max_m_(p.rho_max_m),
+      publish_every_(p.publish_every),
+      rt_cfg_(p.rt),
+      period_s_(static_cast<double>(p.period_ns) * 1e-9),
+      settle_cycles_(p.settle_cycles),
+      limit_from_cycles_(p.limit_from_cycles),
+      window_cycles_(p.window_cycles),
       bus_(bus),
       ctl_(controller),
       clock_(clock),
       codec_(ids_),
-      est_(estimator_settings(cfg)),
-      plausibility_(
-          PlausibilitySettings{cfg.faults.stuck_sensor_cycles, cfg.faults.stuck_min_speed_rad_s}),
-      safety_(SafetyMachine::Params{cfg.loop.start_armed,
-                                    int64_t{cfg.faults.enable_timeout_ms} * 1'000'000,
-                                    int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
-                                    std::max<int64_t>(200'000'000, 5 * cfg.loop.period_ns)}),
-      overrun_window_(static_cast<std::size_t>(cfg.faults.overrun_window_cycles), 0) {
+      est_(p.estimator),
+      plausibility_(p.plausibility),
+      safety_(p.safety),
+      overrun_window_(p.overrun_window_cycles, 0) {
   if (clock_.now_ns == nullptr) clock_.now_ns = &monotonic_now;
   if (clock_.sleep_until == nullptr) clock_.sleep_until = &monotonic_sleep_until;
   const auto n = static_cast<std::size_t>(controller.theta_shape().size());
@@ -106,6 +74,20 @@ RtLoop::RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& control
   keep_g_.resize(n);
   theta_f_out_.resize(n);
   theta_g_out_.resize(n);
+}
+
+const char* command_name(CommandKind k) noexcept {
+  switch (k) {
+    case CommandKind::arm:
+      return "arm";
+    case CommandKind::disarm:
+      return "disarm";
+    case CommandKind::reset:
+      return "reset";
+    case CommandKind::stop:
+      return "stop";
+  }
+  return "?";
 }
 
 int64_t RtLoop::now() const noexcept {
@@ -220,7 +202,7 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (emcy_active_) f |= kFaultEmcy;
   if (bus_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
   if (!finite8(est_.state())) f |= kFaultNonFinite;
-  if (est_.valid() && est_.state()[0] > rho_max_m_) f |= kFaultSensorRange;
+  if (est_.valid() && est_.state()[state::kRho] > rho_max_m_) f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   if (plausibility_.stuck_mask() != 0) f |= kFaultSensorStuck;
   return f;
@@ -268,7 +250,7 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
     (void)ctl_.set_theta_g(keep_g_);
   }
   run_t0_ns_ = t_ns;
-  angle_offset_ = est_.state()[1];
+  angle_offset_ = est_.state()[state::kTheta];
   // Fresh run metrics.
   snap_.running_cycles = 0;
   snap_.metrics_complete = false;
@@ -286,8 +268,8 @@ control::ControlOutput RtLoop::step_controller(const std::array<double, 8>& x, i
   control::ControlInput in;
   in.t_s = static_cast<double>(deadline_ns - run_t0_ns_) * 1e-9;
   for (int i = 0; i < 8; ++i) in.x(i) = x[static_cast<std::size_t>(i)];
-  in.x(1) -= angle_offset_;  // θ and α relative to where the run started
-  in.x(3) -= angle_offset_;
+  in.x(state::kTheta) -= angle_offset_;  // θ and α relative to where the run started
+  in.x(state::kAlpha) -= angle_offset_;
   const control::ControlOutput out = ctl_.step(in);
   if (out.fault != control::Fault::none || !std::isfinite(out.torque_nm)) faults |= kFaultNonFinite;
   if (!ctl_.theta_in_bound()) faults |= kFaultThetaBound;
@@ -300,7 +282,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
   const uint64_t k = snap_.running_cycles++;
   const bool in_window = window_cycles_ == 0 || k < window_cycles_;
   auto sample_rho = [&] {
-    const double rho = x[0], dev = rho - 0.019;
+    const double rho = x[state::kRho], dev = rho - 0.019;
     ++snap_.n_rho;
     snap_.sum_rho_sq += rho * rho;
     snap_.sum_rho_dev_sq += dev * dev;
@@ -318,7 +300,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
     }
     prev_u_nm_ = u;
     if (k >= settle_cycles_) {
-      const double et = out.e(5), ea = out.e(7);
+      const double et = out.e(state::kThetaDot), ea = out.e(state::kAlphaDot);
       ++snap_.n_speed;
       snap_.sum_e_theta_dot_sq += et * et;
       snap_.sum_e_alpha_dot_sq += ea * ea;
@@ -430,22 +412,32 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   snapshot_.store(snap_);
 }
 
-int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
-  const int64_t t_wake = now();
-  timing_.wakeup_latency.record(t_wake - deadline_ns);
-  if (cycle_ == 0) snap_.start_ns = deadline_ns;
-  ++cycle_;
-
-  // 1. Operator commands (edges for this cycle).
-  cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
+// What one cycle carries from phase to phase (on the RT thread's stack).
+struct RtLoop::Cycle {
+  int64_t deadline_ns = 0;
+  bool got_cmd = false;  // commands taken this cycle, the last one's sequence number and kind
   uint64_t last_seq = 0;
-  bool got_cmd = false;
+  CommandKind last_kind = CommandKind::arm;
+  Collected got;
+  std::array<double, 8> x{};  // the estimate
+  control::ControlOutput out{};
+  bool stepped = false;            // the controller stepped this cycle
+  bool first_step_failed = false;  // the step of the cycle entering RUNNING faulted
+  SafetyOutputs so;
+  CommandReply ack = CommandReply::accepted;
+  double torque_nm = 0.0;  // what goes out in the RPDO
+};
+
+// 1. Operator commands (edges for this cycle).
+void RtLoop::take_commands(Cycle& c) noexcept {
+  cmd_arm_ = cmd_disarm_ = cmd_reset_ = cmd_stop_ = false;
   for (int i = 0; i < 4; ++i) {
-    const auto c = commands_.try_pop();
-    if (!c) break;
-    got_cmd = true;
-    last_seq = c->seq;
-    switch (c->kind) {
+    const auto cmd = commands_.try_pop();
+    if (!cmd) break;
+    c.got_cmd = true;
+    c.last_seq = cmd->seq;
+    c.last_kind = cmd->kind;
+    switch (cmd->kind) {
       case CommandKind::arm:
         cmd_arm_ = true;
         break;
@@ -460,8 +452,10 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
         break;
     }
   }
+}
 
-  // 2. SYNC, then our heartbeat when due.
+// 2. SYNC, then our heartbeat when due.
+void RtLoop::send_sync(int64_t deadline_ns) noexcept {
   // The counter (1..240) is the period index on the deadline grid: it jumps when periods were
   // skipped, so a lock-step simulator knows how much rig time passed.
   const int64_t grid_index = (deadline_ns - snap_.start_ns) / period_ns_;
@@ -472,9 +466,12 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
     send(hal::encode(hal::HeartbeatMessage{ids_.master, hal::NmtState::operational}), deadline_ns);
     last_master_hb_ns_ = deadline_ns;
   }
+}
 
-  // 3. Collect until every sensor PDO is in or the collection deadline passes.
-  Collected got;
+// 3. Collect until every sensor PDO is in or the collection deadline passes.
+void RtLoop::collect(Cycle& c) noexcept {
+  const int64_t deadline_ns = c.deadline_ns;
+  Collected& got = c.got;
   // The window opens with the SYNC actually sent, so a cycle that starts late (see
   // next_deadline) still gives the nodes their time, but it closes by the next deadline.
   const int64_t collect_until = std::min(sync_t_ns_ + collect_ns_, deadline_ns + period_ns_);
@@ -493,32 +490,37 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   // Frames that arrived after the set was complete (heartbeats, EMCY) without waiting.
   for (int i = 0; i < 16 && bus_.receive(frame, 0) == hal::ReceiveResult::frame; ++i)
     handle_frame(frame, now(), got);
+}
 
-  // 4. Estimate.
-  SensorSample s;
+// 4. Estimate.
+void RtLoop::estimate(Cycle& c) noexcept {
+  const Collected& got = c.got;
+  estimator::SensorSample s;
   if (got.displacement) s.displacement_xy_m = disp_sample_;
   if (got.encoder) s.encoder_pos_vel = enc_sample_;
   if (got.drive1)
     s.drive_pos_vel = std::array<double, 2>{drive_pos_raw_rad_, drive_velocity_rad_s_};
-  const std::array<double, 8> x = est_.update(s, deadline_ns);
+  c.x = est_.update(s, c.deadline_ns);
   (void)plausibility_.update(s.drive_pos_vel ? &*s.drive_pos_vel : nullptr,
                              s.encoder_pos_vel ? &*s.encoder_pos_vel : nullptr,
                              s.displacement_xy_m ? &*s.displacement_xy_m : nullptr);
   if (got.drive1 && got.encoder && got.displacement)
     last_complete_cycle_ = static_cast<int64_t>(cycle_);
+}
 
-  // 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
-  //    Θ out of bound) stop the drive in this same cycle.
+// 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
+//    Θ out of bound) stop the drive in this same cycle.
+// 6. Safety state machine.
+void RtLoop::supervise(Cycle& c) noexcept {
+  const int64_t deadline_ns = c.deadline_ns;
+  const Collected& got = c.got;
   FaultMask faults = detect_faults(deadline_ns, got) | carried_faults_;
   carried_faults_ = 0;
-  control::ControlOutput out{};
-  bool stepped = false;
   if (safety_.state() == State::running && est_.valid()) {
-    out = step_controller(x, deadline_ns, faults);
-    stepped = true;
+    c.out = step_controller(c.x, deadline_ns, faults);
+    c.stepped = true;
   }
 
-  // 6. Safety state machine.
   SafetyInputs si;
   si.now_ns = deadline_ns;
   si.all_heartbeats = std::all_of(nodes_.begin(), nodes_.end(), [&](const NodeHealth& n) {
@@ -533,40 +535,46 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   si.cmd_reset = cmd_reset_;
   si.cmd_stop = cmd_stop_;
   const State before = safety_.state();
-  const SafetyOutputs so = safety_.step(si);
+  c.so = safety_.step(si);
+  const SafetyOutputs& so = c.so;
   if (so.entered) on_enter(before, so.state, deadline_ns);
   // The cycle that enters RUNNING takes the first control step (controller time 0) on this
   // cycle's sample: control starts from the state the sensors saw at this SYNC. Its faults are
   // checked here (torque 0 this cycle) and reach the state machine in the next cycle.
-  bool first_step_failed = false;
   if (so.entered && so.state == State::running && so.apply_control && est_.valid()) {
     FaultMask f = 0;
-    out = step_controller(x, deadline_ns, f);
-    stepped = true;
+    c.out = step_controller(c.x, deadline_ns, f);
+    c.stepped = true;
     if (f != 0) {
       carried_faults_ = f;
-      first_step_failed = true;
+      c.first_step_failed = true;
     }
   }
-  AckResult ack = AckResult::accepted;
-  if (so.reset_reply == CommandReply::rejected_cause_active) ack = AckResult::rejected_cause_active;
-  if (so.reset_reply == CommandReply::rejected_not_in_fault) ack = AckResult::rejected_not_in_fault;
-  // A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
-  // enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
-  // ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+  // Every command is accepted except a reset the state machine refused.
+  c.ack = so.reset_reply == CommandReply::none ? CommandReply::accepted : so.reset_reply;
+}
+
+// A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
+// enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
+// ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+void RtLoop::start_nodes(const Cycle& c) noexcept {
   const bool node_not_started = std::any_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) {
     return n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational);
   });
-  const bool retry_nmt = so.state == State::enabling && node_not_started &&
+  const bool retry_nmt = c.so.state == State::enabling && node_not_started &&
                          cycle_ - last_nmt_start_cycle_ >= kNmtRetryCycles;
-  if (so.nmt_start_all || retry_nmt) {
-    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), deadline_ns);
+  if (c.so.nmt_start_all || retry_nmt) {
+    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), c.deadline_ns);
     last_nmt_start_cycle_ = cycle_;
   }
+}
 
-  // 7. Torque.
+// 7. Torque.
+void RtLoop::choose_torque(Cycle& c) noexcept {
+  const SafetyOutputs& so = c.so;
+  const control::ControlOutput& out = c.out;
   double torque = 0.0;
-  if (so.apply_control && stepped && !first_step_failed) {
+  if (so.apply_control && c.stepped && !c.first_step_failed) {
     torque = out.torque_nm;
     torque_raw_nm_ = out.torque_raw_nm;
     saturated_ = out.saturated;
@@ -585,29 +593,53 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   if (!std::isfinite(torque)) torque = 0.0;
   torque = std::clamp(torque, -torque_max_nm_, torque_max_nm_);
   torque_nm_ = torque;
-  if (so.apply_control && stepped) accumulate_metrics(out, torque, x);
+  c.torque_nm = torque;
+  if (so.apply_control && c.stepped) accumulate_metrics(out, torque, c.x);
+}
 
-  // 8. Drive RPDO.
-  if (so.send_rpdo) {
-    controlword_ = cia::next_controlword(statusword_, so.drive_goal, controlword_);
-    hal::DriveRpdo rp;
-    rp.controlword = controlword_;
-    rp.target_torque_permille = hal::scaling::torque_nm_to_permille(torque);
-    send(hal::encode(rp, ids_), deadline_ns);
-    timing_.cycle_to_rpdo.record(now() - deadline_ns);
-  }
+// 8. Drive RPDO.
+void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
+  if (!c.so.send_rpdo) return;
+  controlword_ = cia::next_controlword(statusword_, c.so.drive_goal, controlword_);
+  hal::DriveRpdo rp;
+  rp.controlword = controlword_;
+  rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm);
+  send(hal::encode(rp, ids_), c.deadline_ns);
+  timing_.cycle_to_rpdo.record(now() - c.deadline_ns);
+}
 
-  // 9. Hand-offs to the non-RT thread.
-  snap_.x = x;
+// 9. Hand-offs to the non-RT thread.
+void RtLoop::hand_off(const Cycle& c) noexcept {
+  snap_.x = c.x;
   serve_theta_request();
-  if (so.entered || got_cmd || cycle_ % publish_every_ == 0 || so.state == State::stopped)
-    publish(deadline_ns);
-  if (got_cmd) {
+  if (c.so.entered || c.got_cmd || cycle_ % publish_every_ == 0 || c.so.state == State::stopped)
+    publish(c.deadline_ns);
+  if (c.got_cmd) {
     // After the publish, so that whoever waits for the ack reads the resulting state.
-    ack_result_.store(static_cast<uint8_t>(ack), std::memory_order_relaxed);
-    ack_seq_.store(last_seq, std::memory_order_release);
-    push_event({LoopEventKind::command, deadline_ns, 0, static_cast<uint32_t>(ack), 0});
+    ack_result_.store(static_cast<uint8_t>(c.ack), std::memory_order_relaxed);
+    ack_seq_.store(c.last_seq, std::memory_order_release);
+    push_event({LoopEventKind::command, c.deadline_ns, static_cast<uint32_t>(c.last_kind),
+                static_cast<uint32_t>(c.ack), 0});
   }
+}
+
+int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
+  const int64_t t_wake = now();
+  timing_.wakeup_latency.record(t_wake - deadline_ns);
+  if (cycle_ == 0) snap_.start_ns = deadline_ns;
+  ++cycle_;
+
+  Cycle c;
+  c.deadline_ns = deadline_ns;
+  take_commands(c);
+  send_sync(deadline_ns);
+  collect(c);
+  estimate(c);
+  supervise(c);
+  start_nodes(c);
+  choose_torque(c);
+  send_drive_rpdo(c);
+  hand_off(c);
 
   const int64_t t_end = now();
   timing_.compute.record(t_end - t_wake);

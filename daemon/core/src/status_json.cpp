@@ -2,7 +2,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
+#include "rigdrive/common/state_index.hpp"
 #include "rigdrive/hal/cia402.hpp"
 
 namespace rigdrive::daemon {
@@ -31,7 +33,7 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
   auto rms = [](double sum, uint64_t n) {
     return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
   };
-  // Names and definitions of `rigdrive-sim offline --metrics-json` (control/sim/closed_loop.cpp,
+  // Names and definitions of `rigdrive-sim offline --metrics-json` (plant_sim/closed_loop,
   // plant RunMetrics), measured by the daemon on its estimate; see docs/daemon.md.
   return {
       {"running_s", static_cast<double>(s.running_cycles) * static_cast<double>(period_ns) * 1e-9},
@@ -52,6 +54,51 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
       {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
       {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
       {"max_rho_m", s.max_rho_m}};
+}
+
+nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {
+  nlohmann::json j{{"count", h.count()},
+                   {"min_us", static_cast<double>(h.min_ns()) / 1000.0},
+                   {"mean_us", h.mean_ns() / 1000.0},
+                   {"max_us", static_cast<double>(h.max_ns()) / 1000.0},
+                   {"p50_us", h.quantile_us(0.5)},
+                   {"p99_us", h.quantile_us(0.99)},
+                   {"p999_us", h.quantile_us(0.999)},
+                   {"bucket_counts", coarse_buckets(h)}};
+  if (with_bins) {
+    // Sparse: [[low_us, count], ...] for the non-empty bins.
+    nlohmann::json bins = nlohmann::json::array();
+    for (int i = 0; i < DurationHistogram::kBins; ++i) {
+      if (const uint64_t c = h.bin(i)) bins.push_back({DurationHistogram::bin_low_us(i), c});
+    }
+    j["bins"] = std::move(bins);
+  }
+  return j;
+}
+
+nlohmann::json timing_to_json(const LoopTiming& t) {
+  return {{"cycles", t.cycles.load(std::memory_order_relaxed)},
+          {"bucket_upper_us", kTimingBucketUpperUs},
+          {"overruns", t.overruns.load(std::memory_order_relaxed)},
+          {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
+          {"late_starts", t.late_starts.load(std::memory_order_relaxed)},
+          {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
+          {"compute", histogram_to_json(t.compute, false)},
+          {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)}};
+}
+
+nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& r) {
+  auto one = [](const RtSettingResult& s) {
+    nlohmann::json j{{"requested", s.requested}, {"applied", s.applied}};
+    if (s.requested && !s.applied) j["error"] = std::strerror(s.error);
+    return j;
+  };
+  return {{"fifo_priority", cfg.fifo_priority},
+          {"sched_fifo", one(r.fifo)},
+          {"cpu", cfg.cpu},
+          {"affinity", one(r.affinity)},
+          {"mlockall", one(r.mlock)},
+          {"all_applied", r.all_applied()}};
 }
 
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx) {
@@ -153,8 +200,8 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
 std::string status_line(const Snapshot& s) {
   char buf[192];
   std::snprintf(buf, sizeof buf, "%s%s rho=%.5f m theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
-                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[0], s.x[5],
-                s.x[7], s.torque_nm);
+                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[state::kRho],
+                s.x[state::kThetaDot], s.x[state::kAlphaDot], s.torque_nm);
   std::string out = buf;
   if (s.state == State::fault) out += " fault=" + fault_names(s.latched);
   return out;

@@ -13,6 +13,8 @@
 #include <utility>
 #include <vector>
 
+#include "rigdrive/daemon/rt_settings.hpp"
+
 namespace rigdrive::daemon {
 
 // bus.sim: the embedded simulator bus (bus.interface = "sim"; rigdrived links the plant for it,
@@ -48,12 +50,6 @@ struct LoopConfig {
   // cycle at once, late; by more, the passed deadlines are skipped. 0 = always skip.
   double late_start_fraction = 0.5;
   bool start_armed = false;
-};
-
-struct RtConfig {
-  int fifo_priority = 80;   // SCHED_FIFO priority 1..99; 0 = stay SCHED_OTHER (not requested)
-  int cpu = -1;             // pin the RT thread to this CPU; -1 = no affinity
-  bool lock_memory = true;  // mlockall(MCL_CURRENT | MCL_FUTURE)
 };
 
 struct ControllerConfig {

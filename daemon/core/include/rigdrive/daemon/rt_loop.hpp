@@ -15,14 +15,13 @@
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
-#include "rigdrive/daemon/config.hpp"
-#include "rigdrive/daemon/estimator.hpp"
 #include "rigdrive/daemon/plausibility.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/safety.hpp"
 #include "rigdrive/daemon/seqlock.hpp"
 #include "rigdrive/daemon/spsc_ring.hpp"
 #include "rigdrive/daemon/timing.hpp"
+#include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
 
@@ -73,7 +72,7 @@ struct Snapshot {
   uint8_t drive_state = 0xFF;  // hal::cia402::State, 0xFF = unknown
   double drive_torque_actual_nm = 0.0;
   std::array<NodeHealth, kNodeCount> nodes{};
-  EstimatorCounters estimator{};
+  estimator::EstimatorCounters estimator{};
   hal::BusCounters bus{};
   hal::BusState bus_state = hal::BusState::error_active;
   hal::DecodeCounters decode{};
@@ -84,7 +83,7 @@ struct Snapshot {
   uint64_t overrun_window_missed = 0;
   // Run metrics of the current control run, from its first control step (the cycle that
   // enters RUNNING, controller time 0) over metrics.window_s (0 = the whole run); the offline
-  // closed loop's definitions (control/sim/closed_loop.cpp, plant RunMetrics) on the estimate.
+  // closed loop's definitions (plant_sim/closed_loop, plant RunMetrics) on the estimate.
   uint64_t running_cycles = 0;    // control steps in this run
   bool metrics_complete = false;  // the window is over (metrics frozen)
   uint64_t n_speed = 0;           // steps at or after metrics.settle_s
@@ -107,15 +106,15 @@ struct Snapshot {
 };
 
 enum class CommandKind : uint8_t { arm, disarm, reset, stop };
+[[nodiscard]] const char* command_name(CommandKind k) noexcept;
 struct Command {
   CommandKind kind;
   uint64_t seq;
 };
-enum class AckResult : uint8_t { accepted, rejected_cause_active, rejected_not_in_fault };
 
 enum class LoopEventKind : uint8_t {
   state_changed,  // a = from, b = to, c = latched faults (when to == FAULT)
-  command,        // a = CommandKind, b = AckResult
+  command,        // a = CommandKind (the cycle's last), b = CommandReply
   emcy,           // a = node index, b = error code
   boot_up,        // a = node index
   send_failed,    // a = SendResult, b = cob id
@@ -125,6 +124,31 @@ struct LoopEvent {
   LoopEventKind kind;
   int64_t t_ns;
   uint32_t a = 0, b = 0, c = 0;
+};
+
+// What the loop runs with: plain values in the loop's own units (ns, cycles), copied by the
+// constructor. rt_loop_params() (rt_loop_config.hpp) builds them from rigdrived's Config.
+struct RtLoopParams {
+  hal::NodeIds ids;
+  int64_t period_ns = 1'000'000;
+  int64_t collect_ns = 500'000;     // sensor PDOs count for this cycle until SYNC + collect_ns
+  int64_t late_start_ns = 500'000;  // an overrun past the next deadline by less than this: late
+  int64_t heartbeat_timeout_ns = 500'000'000;  // a node silent this long is a fault
+  int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat (0 = off)
+  uint32_t pdo_missing_cycles = 5;             // consecutive cycles without a sensor PDO
+  uint64_t overrun_limit = 50;                 // more missed periods than this ...
+  std::size_t overrun_window_cycles = 1000;    // ... within this many cycles is a fault
+  double torque_max_nm = 0.1;                  // last clamp before the RPDO
+  double stop_ramp_nm_per_cycle = 1e-3;        // STOPPING: torque ramp to 0
+  double rho_max_m = 0.05;                     // a displacement beyond this is a sensor fault
+  uint64_t publish_every = 20;                 // snapshot every this many cycles
+  RtConfig rt;
+  uint64_t settle_cycles = 2000;      // speed errors count from this many steps after start
+  uint64_t limit_from_cycles = 1000;  // torque_limit_fraction counts from 1 s, as offline
+  uint64_t window_cycles = 0;         // metrics window in steps (0 = unbounded)
+  estimator::EstimatorSettings estimator;
+  PlausibilitySettings plausibility;  // stuck-sensor check
+  SafetyMachine::Params safety;
 };
 
 // Injectable clock (tests drive time by hand). Default: CLOCK_MONOTONIC.
@@ -138,7 +162,7 @@ struct LoopClock {
 class RtLoop {
  public:
   // The controller must outlive the loop; its Θ may be set before run() (restore).
-  RtLoop(const Config& cfg, hal::CanBus& bus, control::Controller& controller,
+  RtLoop(const RtLoopParams& params, hal::CanBus& bus, control::Controller& controller,
          LoopClock clock = {});
   RtLoop(const RtLoop&) = delete;
   RtLoop& operator=(const RtLoop&) = delete;
@@ -160,8 +184,9 @@ class RtLoop {
   [[nodiscard]] uint64_t acked_seq() const noexcept {
     return ack_seq_.load(std::memory_order_acquire);
   }
-  [[nodiscard]] AckResult ack_result() const noexcept {
-    return static_cast<AckResult>(ack_result_.load(std::memory_order_acquire));
+  // accepted, or why a reset was refused (never none once a command was acknowledged).
+  [[nodiscard]] CommandReply ack_result() const noexcept {
+    return static_cast<CommandReply>(ack_result_.load(std::memory_order_acquire));
   }
   std::optional<LoopEvent> pop_event() noexcept { return events_.try_pop(); }
   [[nodiscard]] Snapshot snapshot() const noexcept { return snapshot_.load(); }
@@ -181,6 +206,18 @@ class RtLoop {
     bool drive1 = false, drive2 = false, encoder = false, displacement = false;
     [[nodiscard]] bool all() const noexcept { return drive1 && drive2 && encoder && displacement; }
   };
+  // One cycle's phases, in the order run_cycle() calls them (Cycle: rt_loop.cpp).
+  struct Cycle;
+  void take_commands(Cycle& c) noexcept;
+  void send_sync(int64_t deadline_ns) noexcept;
+  void collect(Cycle& c) noexcept;
+  void estimate(Cycle& c) noexcept;
+  void supervise(Cycle& c) noexcept;
+  void start_nodes(const Cycle& c) noexcept;
+  void choose_torque(Cycle& c) noexcept;
+  void send_drive_rpdo(const Cycle& c) noexcept;
+  void hand_off(const Cycle& c) noexcept;
+
   int64_t now() const noexcept;
   void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
   FaultMask detect_faults(int64_t t_ns, const Collected& got) noexcept;
@@ -195,7 +232,7 @@ class RtLoop {
   void serve_theta_request() noexcept;
   void publish(int64_t t_ns) noexcept;
 
-  // configuration (copied: no pointers into the caller's Config)
+  // configuration (copied from RtLoopParams)
   hal::NodeIds ids_;
   int64_t period_ns_;
   int64_t collect_ns_;
@@ -218,7 +255,7 @@ class RtLoop {
   control::Controller& ctl_;
   LoopClock clock_;
   hal::Codec codec_;
-  Estimator est_;
+  estimator::Estimator est_;
   StuckSensorMonitor plausibility_;
   SafetyMachine safety_;
 

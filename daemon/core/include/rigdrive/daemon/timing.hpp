@@ -8,7 +8,6 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
-#include <nlohmann/json_fwd.hpp>
 
 namespace rigdrive::daemon {
 
@@ -90,7 +89,6 @@ struct LoopTiming {
   void clear() noexcept;
 };
 
-// Summary for status: min/mean/max/p50/p99/p99.9 of each histogram, counters.
 // Coarse buckets of a histogram for status: counts below each upper edge (µs) in turn, the last
 // bucket >= 20 ms. Cumulative since start like the histograms, so the difference of two status
 // replies is the histogram of the cycles between them (docs/daemon.md "Timing statistics").
@@ -98,7 +96,6 @@ inline constexpr std::array<int64_t, 9> kTimingBucketUpperUs{50,   100,  200,   
                                                              2000, 5000, 10000, 20000};
 inline constexpr std::size_t kTimingBucketCount = kTimingBucketUpperUs.size() + 1;
 std::array<uint64_t, kTimingBucketCount> coarse_buckets(const DurationHistogram& h) noexcept;
-nlohmann::json timing_to_json(const LoopTiming& t);
-nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins);
+// Their JSON for status (timing_to_json, histogram_to_json): status_json.hpp.
 
 }  // namespace rigdrive::daemon

@@ -29,7 +29,7 @@
 #include <optional>
 #include <utility>
 
-namespace rigdrive::daemon {
+namespace rigdrive::estimator {
 
 struct SensorSample {
   // Each group is present when its PDO arrived this cycle.
@@ -115,4 +115,4 @@ class Estimator {
   int64_t disp_age_ = 0, enc_age_ = 0, drive_age_ = 0;
 };
 
-}  // namespace rigdrive::daemon
+}  // namespace rigdrive::estimator

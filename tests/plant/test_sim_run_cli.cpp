@@ -1,6 +1,12 @@
 // `rigdrive-sim run` bad input: every mistake gives exit code 2 and a message naming it.
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
 
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -50,24 +56,28 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
   }
 }
 
+// The simulator's config is read by rigdrived's strict section reader (common::JsonSection):
+// the same words for the same mistakes.
 TEST(SimRunCli, BadConfigFilesNameTheKey) {
   const std::pair<std::string, std::string> cases[] = {
       {"{", "not valid JSON"},
       {"[]", "top level must be an object"},
-      {R"({"speed": 3})", "unknown key 'speed'"},
-      {R"({"bus": {"drive_node": 200}})", "bus.drive_node: 200 is outside 1..127"},
+      {R"({"speed": 3})", "speed: unknown key"},
+      {R"({"bus": {"drive_node": 200}})", "bus.drive_node: out of range: 200 (allowed 1..127)"},
+      {R"({"bus": {"drive_nod": 16}})", "bus.drive_nod: unknown key"},
+      {R"({"bus": 5})", "bus: must be an object"},
       {R"({"bus": {"drive_node": 32}})", "distinct"},
-      {R"({"bus": {"interface": 5}})", "bus.interface: expected a string"},
+      {R"({"bus": {"interface": 5}})", "bus.interface: must be a string"},
       {R"({"sensors": {"encoder_counts_per_rev": 1000}})", "power of two"},
       {R"({"sensors": {"displacement_noise_m": "lots"}})", "sensors.displacement_noise_m"},
       {R"({"plant": {"x0": [1, 2]}})", "plant.x0: expected 8 numbers"},
       {R"({"plant": {"params": {"warp": 9}}})", "warp"},
       {R"({"faults": ["zz"]})", "expected T:COMMAND"},
-      {R"({"period_us": 1.5})", "period_us: expected an integer"},
-      // Issue 10: no exception escapes the loader, duplicates are refused by name.
+      {R"({"period_us": 1.5})", "period_us: must be an integer"},
+      // No exception escapes the loader, duplicates are refused by name.
       {R"({"period_us": 1e400})", "period_us: number out of range"},
       {R"({"plant": {"x0": [0.02, 0, 0, 0, 0, 0, 0, 1e999]}})", "plant.x0[7]: number out of range"},
-      {R"({"period_us": 18446744073709551615})", "period_us: 18446744073709551615 is outside"},
+      {R"({"period_us": 18446744073709551615})", "period_us: out of range: 18446744073709551615"},
       {R"({"seed": 1, "seed": 2})", "seed: duplicate key"},
       {R"({"bus": {"drive_node": 16, "drive_node": 17}})", "bus.drive_node: duplicate key"},
       {"\xff", "not valid JSON"},
@@ -101,6 +111,43 @@ TEST(SimRunCli, ConfigThenCommandLineOverrides) {
   EXPECT_DOUBLE_EQ(c.initial_disturbance_nm, 0.001);
   ASSERT_EQ(c.faults.size(), 1u);
   EXPECT_DOUBLE_EQ(c.faults[0].at_s, 0.5);
+}
+
+// The control socket shares the status socket's policy for its path (common::UnixListener): a
+// stale socket file is replaced, a live one is not taken over, a regular file is left alone.
+TEST(SimControlSocket, StaleReplacedLiveRefusedFileKept) {
+  const std::string path = testing::TempDir() + "sim-control.sock";
+  std::remove(path.c_str());
+  {
+    ControlSocket first;
+    ASSERT_FALSE(first.open(path).has_value());
+    ControlSocket second;
+    const auto err = second.open(path);
+    ASSERT_TRUE(err.has_value());
+    EXPECT_NE(err->find("another process is listening"), std::string::npos) << *err;
+    EXPECT_TRUE(std::filesystem::exists(path)) << "the live socket stays";
+  }
+  EXPECT_FALSE(std::filesystem::exists(path)) << "the socket file goes with its listener";
+
+  // A stale socket file: bound, then closed without removing it (as by a crashed process).
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ::close(fd);
+  {
+    ControlSocket after_crash;
+    EXPECT_FALSE(after_crash.open(path).has_value());
+  }
+
+  std::ofstream(path) << "precious";
+  ControlSocket on_file;
+  const auto err = on_file.open(path);
+  ASSERT_TRUE(err.has_value());
+  EXPECT_NE(err->find(path), std::string::npos) << *err;
+  EXPECT_TRUE(std::filesystem::is_regular_file(path));
+  std::remove(path.c_str());
 }
 
 TEST(SimRunCli, HelpExitsZero) {
