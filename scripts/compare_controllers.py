@@ -19,6 +19,9 @@ import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from progress import Progress  # noqa: E402
+
 CONTROLLERS = ["none", "pid", "afhinf-literal", "afhinf", "afhinf-nominal"]
 # The paper's Theta_g(0) fails the loop check at every period (docs/control.md); these research
 # laws are run unchecked so that the comparison can show what they do.
@@ -219,13 +222,14 @@ def main():
     rng = random.Random(a.seed)
     mc = {c: [] for c in CONTROLLERS}
     draws = []
+    bar = Progress("monte carlo", a.runs * len(CONTROLLERS))
     for i in range(a.runs):
         params = {k: v * rng.uniform(1 - a.spread, 1 + a.spread) for k, v in NOMINAL.items()}
         draws.append(params)
         for c in CONTROLLERS:
             mc[c].append(run_sim(a.sim, c, params))
-        print(f"  monte carlo {i + 1}/{a.runs}", file=sys.stderr, end="\r")
-    print(file=sys.stderr)
+            bar.step()
+    bar.finish()
     with open(os.path.join(a.out, "control-comparison.json"), "w") as f:
         json.dump({"paper_scenario": single, "monte_carlo": mc, "draws": draws,
                    "seed": a.seed, "spread": a.spread}, f, indent=1)

@@ -2,7 +2,7 @@
 # The hardware-in-the-loop demo: rigdrive-sim emulates the rig's CAN nodes, rigdrived controls it
 # over real SocketCAN vcan, exactly as on a rig. One command:
 #   scripts/demo.sh [--seconds S] [--controller NAME] [--period-us N] [--metrics-json FILE]
-#                   [--embedded]
+#                   [--embedded] [--plot DIR]
 # Runs the default controller (controller.name and .settings of config/rigdrive.json, or NAME)
 # and then pid on the same bus, each from the paper's initial state (the rig is held there until
 # the drive is enabled): arms, shows live status for S seconds of control (default 20), prints
@@ -11,7 +11,9 @@
 # writes {"NAME": {metric: value, ...}, ...} to FILE (on this machine, also when the demo runs
 # in the test VM). Uses vcan0 natively when the kernel has vcan (or it can be created), else runs
 # itself inside the test VM (scripts/vcan-vm, period 20 ms). --embedded: no CAN at all,
-# rigdrived's embedded simulator bus (--bus sim), natively, period 1 ms.
+# rigdrived's embedded simulator bus (--bus sim), natively, period 1 ms. --plot DIR: both runs
+# are recorded (rigdrived --record) and drawn side by side by scripts/plot into DIR (orbit.png,
+# states.png, velocities.png, torque.png; the CSVs are kept there too).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
@@ -20,6 +22,8 @@ controller=""
 period_us=""
 metrics_json=""
 embedded=0
+plot_dir=""
+record_dir=""  # where each run's CSV goes (inner use: the VM's shared build tree)
 iface=${RIGDRIVE_VCAN:-vcan0}
 usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
@@ -29,8 +33,10 @@ while [ $# -gt 0 ]; do
     --period-us) period_us=${2:?--period-us needs a value}; shift 2 ;;
     --metrics-json) metrics_json=${2:?--metrics-json needs a file}; shift 2 ;;
     --embedded) embedded=1; shift ;;
+    --plot) plot_dir=${2:?--plot needs a directory}; shift 2 ;;
+    --record-dir) record_dir=${2:?--record-dir needs a directory}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded)" >&2; exit 2 ;;
+    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded, --plot DIR)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in ''|*[!0-9.]*|.*|*.*.*) echo "demo.sh: --seconds must be a positive number, got '$seconds'" >&2; exit 2 ;; esac
@@ -44,10 +50,33 @@ if [ -n "$metrics_json" ]; then
   metrics_json="$mdir/$(basename "$metrics_json")"
   [ -w "$mdir" ] || { echo "demo.sh: --metrics-json: cannot write in $mdir" >&2; exit 2; }
 fi
+if [ -n "$plot_dir" ]; then
+  mkdir -p "$plot_dir" 2>/dev/null && [ -w "$plot_dir" ] ||
+    { echo "demo.sh: --plot: cannot write in '$plot_dir'" >&2; exit 2; }
+  plot_dir=$(cd "$plot_dir" && pwd -P)
+  [ -n "$record_dir" ] || record_dir=$plot_dir
+fi
+if [ -n "$record_dir" ] && [ ! -w "$record_dir" ]; then
+  echo "demo.sh: --record-dir: cannot write in '$record_dir'" >&2; exit 2
+fi
 PATH="$PATH:/usr/sbin:/sbin"
 # Debian's python3 (a pyenv shim on PATH is slow to start, and painfully so in the TCG guest).
 py=/usr/bin/python3
 [ -x "$py" ] || py=python3
+
+# plot_runs DIR: draws DIR/<controller>.csv (the default controller, then pid) side by side.
+plot_runs() {
+  local dir=$1 csvs=() labels=()
+  for n in "$controller" pid; do
+    [ -s "$dir/$n.csv" ] || continue
+    case " ${labels[*]} " in *" --label $n "*) continue ;; esac
+    csvs+=("$dir/$n.csv")
+    labels+=(--label "$n")
+  done
+  [ ${#csvs[@]} -gt 0 ] || { echo "demo.sh: --plot: no run was recorded in $dir" >&2; return 1; }
+  echo "demo.sh: figures of the runs in $dir:"
+  "$py" "$here/scripts/plot" "${csvs[@]}" "${labels[@]}" --out "$dir"
+}
 
 sim="$build/plant_sim/rigdrive-sim"
 daemon="$build/daemon/core/rigdrived"
@@ -98,10 +127,11 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
       # the host afterwards. Sharing FILE's own directory could hide the guest's tmpfs (/tmp),
       # where the demo's sockets live (a socket cannot be bound on 9p: ENXIO).
       out_dir=""
-      if [ -n "$metrics_json" ]; then
+      if [ -n "$metrics_json" ] || [ -n "$plot_dir" ]; then
         out_dir=$(mktemp -d "$build/demo-out.XXXXXX")
-        inner_args+=(--metrics-json "$out_dir/metrics.json")
       fi
+      [ -z "$metrics_json" ] || inner_args+=(--metrics-json "$out_dir/metrics.json")
+      [ -z "$plot_dir" ] || inner_args+=(--record-dir "$out_dir")
       # The guest is an emulated computer on a shared host: the host's other work (a build, say)
       # takes its CPU and the guest then misses whole periods. Where allowed, QEMU runs at a
       # higher CPU weight (nice -10; never real-time: its I/O thread must keep running).
@@ -112,8 +142,11 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
         --env RIGDRIVE_DEMO_INNER=1 --env RIGDRIVE_DEMO_PERIOD_US="${period_us:-20000}" \
         --env RIGDRIVE_VCAN="$iface" -- bash "$here/scripts/demo.sh" "${inner_args[@]}" || vm_rc=$?
       if [ -n "$out_dir" ]; then
-        if [ -s "$out_dir/metrics.json" ]; then
+        if [ -n "$metrics_json" ] && [ -s "$out_dir/metrics.json" ]; then
           mv "$out_dir/metrics.json" "$metrics_json" && echo "demo.sh: metrics moved to $metrics_json"
+        fi
+        if [ -n "$plot_dir" ] && [ "$vm_rc" = 0 ]; then
+          mv "$out_dir"/*.csv "$plot_dir"/ && plot_runs "$plot_dir" || vm_rc=1
         fi
         rm -rf "$out_dir"
       fi
@@ -181,8 +214,10 @@ JSON
     sim_pid=$!
     pids+=("$sim_pid")
   fi
+  record_args=()
+  [ -z "$record_dir" ] || record_args=(--record "$record_dir/$name.csv")
   "$daemon" --config "$run/rigdrive.json" --foreground --metrics-json "$run/metrics.json" \
-    >"$run/rigdrived.log" 2>&1 &
+    "${record_args[@]}" >"$run/rigdrived.log" 2>&1 &
   daemon_pid=$!
   pids+=("$daemon_pid")
 
@@ -246,3 +281,6 @@ if out:
     os.replace(out + ".tmp", out)
     print("demo.sh: metrics written to", out)
 PY
+if [ -n "$plot_dir" ] && [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
+  plot_runs "$plot_dir"
+fi

@@ -19,6 +19,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from compare_controllers import NOMINAL, LOST_SPEED_RAD_S, fmt, run_sim  # noqa: E402
+from progress import Progress  # noqa: E402
 
 PERIODS_MS = [1, 2, 5, 10, 20, 50]
 FROZEN = ["--controller-set", "gamma_f=0", "--controller-set", "gamma_g=0"]
@@ -90,8 +91,12 @@ def main():
     plants = [{k: v * rng.uniform(1 - a.spread, 1 + a.spread) for k, v in NOMINAL.items()}
               for _ in range(a.runs)]
     mc = {}
+    bar = Progress("monte carlo 20 ms", len(MONTE_CARLO) * len(plants))
     for label, ctl, extra in (VARIANTS[i] for i in MONTE_CARLO):
-        runs = [run(a.sim, ctl, extra, 0.02, p) for p in plants]
+        runs = []
+        for p in plants:
+            runs.append(run(a.sim, ctl, extra, 0.02, p))
+            bar.step()
         ok = [r for r in runs if r["ok"]]
         mc[label] = {
             "failed": len(runs) - len(ok),
@@ -102,6 +107,7 @@ def main():
             vals = [r[k] for r in ok if math.isfinite(r.get(k, float("nan")))]
             mc[label][k] = {"mean": sum(vals) / len(vals) if vals else float("nan"),
                             "worst": max(vals) if vals else float("nan")}
+    bar.finish()
     print(f"\n#### Monte Carlo at 20 ms: {a.runs} plants x U({1 - a.spread:g}, "
           f"{1 + a.spread:g}), seed {a.seed}\n")
     print("| metric | " + " | ".join(mc) + " |")

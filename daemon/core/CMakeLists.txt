@@ -6,6 +6,7 @@ add_library(rigdrive_daemon_core STATIC
   src/config.cpp
   src/persistence.cpp
   src/plausibility.cpp
+  src/record.cpp
   src/rt_loop.cpp
   src/rt_loop_config.cpp
   src/rt_settings.cpp

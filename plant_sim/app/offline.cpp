@@ -4,6 +4,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <functional>
 #include <iomanip>
@@ -17,6 +18,7 @@
 #include "commands.hpp"
 #include "offline_control.hpp"
 #include "rigdrive/common/cli_options.hpp"
+#include "rigdrive/common/progress.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "rigdrive/plant/runner.hpp"
@@ -154,11 +156,17 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   std::ofstream csv;
   if (!cfg.csv_path.empty() && !open_csv(csv, cfg.csv_path, 12, "offline", err)) return 2;
   Plant plant(cfg.params, cfg.x0);
-  SampleSink sink;
-  if (csv.is_open()) sink = [&csv](const Sample& s) { write_csv_row(csv, s); };
+  // A progress bar on a terminal (long runs); nothing in pipes and CI logs.
+  common::ProgressBar progress("rigdrive-sim offline");
+  uint64_t n_samples = 0;
+  SampleSink sink = [&](const Sample& s) {
+    if (csv.is_open()) write_csv_row(csv, s);
+    if ((++n_samples & 255U) == 0) progress.update(s.t_s / cfg.run.duration_s);
+  };
   const RunResult r = run_offline(
       plant, cfg.run,
       cfg.control.active() ? cfg.control.torque_source() : constant_torque(cfg.torque_nm), sink);
+  progress.finish();
 
   auto summary = r.metrics.summary();
   for (auto& m : cfg.control.metrics()) summary.push_back(std::move(m));

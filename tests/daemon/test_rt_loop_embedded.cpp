@@ -46,6 +46,11 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
   rp::EmbeddedRig rig(sc);
   rig.start();
   rd::RtLoop loop(rd::rt_loop_params(cfg), rig.master_bus(), *ctl);
+  // With --record's ring on: the push is part of the RT path that must not allocate.
+  auto ring = std::make_unique<rd::RecordRing>();
+  loop.set_record_ring(ring.get());
+  std::vector<rd::RecordSample> recorded;
+  recorded.reserve(8000);
 
   rigdrive::test::g_marked_threads_only = true;
   long allocations = -1;
@@ -58,12 +63,18 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
       rigdrive::test::t_counted = false;
     });
     const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-    while (loop.snapshot().running_cycles < 2200 && std::chrono::steady_clock::now() < until)
+    const auto drain = [&] {
+      while (auto r = ring->try_pop()) recorded.push_back(*r);
+    };
+    while (loop.snapshot().running_cycles < 2200 && std::chrono::steady_clock::now() < until) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      drain();
+    }
     (void)loop.post(rd::CommandKind::stop, 1);
     rt.join();
     allocations = count.stop();
     end = loop.snapshot();
+    drain();
   }
   rigdrive::test::g_marked_threads_only = false;
   rig.stop();
@@ -77,6 +88,26 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
   const double rms_alpha = std::sqrt(end.sum_e_alpha_dot_sq / static_cast<double>(end.n_speed));
   EXPECT_LT(rms_alpha, 0.1 * 0.5235987755982988) << "pid does not track over the embedded bus";
   EXPECT_EQ(end.latched, 0u);
+
+  // Every cycle with an estimate recorded (all but the first few, before the first complete
+  // sample set), in order, on the period grid (a loaded host may skip a period).
+  EXPECT_EQ(loop.record_dropped(), 0u);
+  const uint64_t cycles = loop.timing().cycles.load();
+  ASSERT_LE(recorded.size(), cycles);
+  ASSERT_GE(2 * recorded.size(), cycles);
+  // No cycle missing between the first and the last row: the grid slots they span are the rows
+  // plus the periods the loop skipped.
+  const auto slots =
+      static_cast<uint64_t>((recorded.back().t_ns - recorded.front().t_ns) / 1'000'000) + 1;
+  EXPECT_GE(slots, recorded.size());
+  EXPECT_LE(slots, recorded.size() + loop.timing().missed_periods.load());
+  for (const auto& r : recorded) ASSERT_GT(r.x[0], 0.0) << "a row without a measured rho";
+  for (std::size_t k = 1; k < recorded.size(); ++k) {
+    ASSERT_GT(recorded[k].t_ns, recorded[k - 1].t_ns) << "cycle " << k;
+    ASSERT_EQ(recorded[k].t_ns % 1'000'000, 0) << "cycle " << k << " off the grid";
+  }
+  EXPECT_EQ(recorded.back().state, rd::State::stopped);
+  EXPECT_EQ(recorded.back().x, end.x);
 }
 
 namespace {

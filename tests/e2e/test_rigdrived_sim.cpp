@@ -4,6 +4,12 @@
 // exit 2 with a message naming the key, before anything starts.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
 #include "bus_run.hpp"
 
 namespace fs = std::filesystem;
@@ -35,6 +41,47 @@ json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
 bool in_state(const json& s, const char* name) {
   return s.is_object() && s.value("state", "") == name;
 }
+
+std::vector<std::string> split(const std::string& line, char sep) {
+  std::vector<std::string> out;
+  std::string field;
+  std::istringstream in(line);
+  while (std::getline(in, field, sep)) out.push_back(field);
+  return out;
+}
+
+// --record FILE: offline's first ten columns plus the state, one row per cycle on the period
+// grid, the torque inside the limit, and the RUNNING rows tracking as the metrics say.
+void check_record(const std::string& path, double period_s, const std::string& log) {
+  std::ifstream in(path);
+  ASSERT_TRUE(in.good()) << path << " not written" << log;
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,state");
+  std::size_t rows = 0, running = 0, off_grid = 0;
+  double t_prev = -1.0;
+  bool ordered = true;
+  while (std::getline(in, line)) {
+    const auto f = split(line, ',');
+    ASSERT_EQ(f.size(), 11u) << "row " << rows + 1 << ": " << line;
+    const double t = std::stod(f[0]);
+    const double u = std::stod(f[9]);
+    ordered = ordered && t > t_prev;
+    const double k = t / period_s;
+    if (std::abs(k - std::round(k)) > 1e-6) ++off_grid;
+    EXPECT_LE(std::abs(u), 0.1 + 1e-12) << line;
+    if (f[10] == "RUNNING") ++running;
+    t_prev = t;
+    ++rows;
+  }
+  EXPECT_TRUE(ordered) << "time not increasing";
+  EXPECT_EQ(off_grid, 0u) << "rows off the period grid";
+  EXPECT_GT(running, 3000u) << "fewer RUNNING rows than the 3 s metrics window";
+  EXPECT_GT(rows, running);  // DISARMED before, STOPPING after
+  // The log's row count is the file's.
+  EXPECT_NE(log.find("--record: " + std::to_string(rows) + " rows written"), std::string::npos)
+      << log;
+}
 }  // namespace
 
 TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
@@ -46,7 +93,7 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   const std::string sock = dir + "/rigdrive.sock";
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground", "--metrics-json",
-           dir + "/metrics.json"},
+           dir + "/metrics.json", "--record", dir + "/run.csv"},
           dir + "/rigdrived.log");
 
   json s = wait_status(
@@ -83,6 +130,8 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   ASSERT_TRUE(file.is_object()) << d.log_tail();
   for (const char* k : {"rms_speed_err_alpha", "rms_rho_m", "rms_u", "max_abs_u", "rms_du_dt"})
     EXPECT_DOUBLE_EQ(file[k].get<double>(), m[k].get<double>()) << k << " changed after the window";
+
+  check_record(dir + "/run.csv", 1e-3, d.log_tail(20000));
 
   // The same metric names as `rigdrive-sim offline --metrics-json`.
   const json off = run_offline(RIGDRIVE_SIM_BIN, {"pid"}, 1000, kPaperX0, dir);

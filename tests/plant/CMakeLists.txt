@@ -4,7 +4,7 @@ rigdrive_add_gtest(NAME test_plant_dynamics SOURCES test_plant_dynamics.cpp LIBS
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_plant_integrator SOURCES test_plant_integrator.cpp
   LIBS rigdrive::plant TIMEOUT 120)
-rigdrive_add_gtest(NAME test_plant_cli SOURCES test_plant_cli.cpp LIBS rigdrive_sim_cli
+rigdrive_add_gtest(NAME test_plant_cli SOURCES test_plant_cli.cpp LIBS rigdrive_sim_cli rigdrive_common
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_closed_loop SOURCES test_closed_loop.cpp LIBS rigdrive::closed_loop
   TIMEOUT 120)

@@ -2,7 +2,9 @@
 // a good run prints every metric and writes the CSV with the exact header; parameters by name.
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -10,6 +12,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "rigdrive/common/progress.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/runner.hpp"
 
@@ -165,4 +168,31 @@ TEST(PlantCli, SingularRunFailsWithExitOne) {
   const Outcome o = offline({"--duration", "1", "--torque", "0"});
   EXPECT_EQ(o.code, 1);
   EXPECT_NE(o.err.find("singular"), std::string::npos) << o.err;
+}
+
+// The progress bar of long offline runs: its text, and nothing at all when not on a terminal.
+TEST(OfflineProgress, TextShowsFractionElapsedAndWhatIsLeft) {
+  using rigdrive::common::progress_text;
+  EXPECT_EQ(progress_text("run", 0.5, 2.0, 10), "run [#####-----]  50%  2.0 s, ~2.0 s left");
+  EXPECT_EQ(progress_text("run", 0.25, 1.0, 4), "run [#---]  25%  1.0 s, ~3.0 s left");
+  EXPECT_EQ(progress_text("run", 1.7, 3.0, 4), "run [####] 100%  3.0 s");
+  EXPECT_EQ(progress_text("run", -1.0, 0.0, 4), "run [----]   0%  0.0 s");
+  EXPECT_EQ(progress_text("run", std::nan(""), 0.0, 4), "run [----]   0%  0.0 s");
+}
+
+TEST(OfflineProgress, NoBarWhenStderrIsNotATerminal) {
+  // ctest's stderr is a pipe or file: a whole run writes nothing but the metrics to stdout.
+  std::FILE* tmp = std::tmpfile();
+  ASSERT_NE(tmp, nullptr);
+  const int saved = ::dup(STDERR_FILENO);
+  ::dup2(::fileno(tmp), STDERR_FILENO);
+  std::ostringstream out, err;
+  const std::vector<std::string> args{"--duration", "2"};
+  const int rc = rp::app::offline_command(args, out, err);
+  std::fflush(stderr);
+  ::dup2(saved, STDERR_FILENO);
+  ::close(saved);
+  EXPECT_EQ(rc, 0) << err.str();
+  EXPECT_EQ(std::ftell(tmp), 0L) << "something was drawn on a non-terminal stderr";
+  std::fclose(tmp);
 }

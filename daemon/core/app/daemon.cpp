@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <thread>
 #include <variant>
 
@@ -21,6 +22,7 @@
 #include "rigdrive/control/sampled.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
+#include "rigdrive/daemon/record.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
@@ -376,10 +378,26 @@ class CommandHandler {
   uint64_t next_seq_ = 1;
 };
 
+// --record: the ring the RT thread fills and the file the non-RT thread writes.
+struct Recording {
+  std::unique_ptr<RecordRing> ring;
+  RecordWriter writer;
+  bool error_logged = false;
+
+  void drain() {
+    if (!ring) return;
+    (void)writer.drain(*ring);
+    if (writer.failed() && !error_logged) {
+      spdlog::error("--record: {} (recording stopped, the loop goes on)", writer.error());
+      error_logged = true;
+    }
+  }
+};
+
 // Supervision on the non-RT thread until the loop finishes: the status socket, the loop's
 // events, the stop signal, the systemd watchdog and status line, periodic Θ saves.
 void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHandler& commands,
-               Persist& persist, const plant::EmbeddedRig* rig) {
+               Persist& persist, const plant::EmbeddedRig* rig, Recording& recording) {
   uint64_t watchdog_usec = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
   auto last_ping = std::chrono::steady_clock::now();
@@ -397,6 +415,7 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
     }
     server.poll_once(10);
     while (auto e = loop.pop_event()) log_event(*e, loop);
+    recording.drain();
     const auto now = std::chrono::steady_clock::now();
     if (g_stop_signal != 0 && !stop_posted) {
       spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
@@ -428,10 +447,24 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
 
 // After the loop stopped: the run metrics file, the last Θ save. The exit code.
 int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
-              const control::Controller& controller) {
+              const control::Controller& controller, Recording& recording) {
   while (auto e = loop.pop_event()) log_event(*e, loop);
   const Snapshot last = loop.snapshot();
   int rc = 0;
+  if (recording.ring) {
+    recording.drain();
+    const bool closed = recording.writer.close();
+    if (!closed || recording.writer.failed()) {
+      spdlog::error("--record: {}", recording.writer.error());
+      rc = 1;
+    }
+    if (loop.record_dropped() > 0) {
+      spdlog::error("--record: {} cycle(s) dropped (the writer fell behind)",
+                    loop.record_dropped());
+      rc = 1;
+    }
+    spdlog::info("--record: {} rows written to {}", recording.writer.rows(), *st.args.record);
+  }
   if (st.args.metrics_json) {
     std::ofstream mf(*st.args.metrics_json);
     mf << run_metrics(last, st.cfg.loop.period_ns).dump(2) << "\n";
@@ -487,6 +520,15 @@ int run_daemon(std::span<const char* const> argv) {
 
   // ---- RT settings (process part), loop, status socket ----
   RtLoop loop(rt_loop_params(cfg), *bus.bus, *controller);
+  Recording recording;
+  if (st.args.record) {
+    recording.ring = std::make_unique<RecordRing>();
+    if (!recording.writer.open(*st.args.record)) {
+      spdlog::critical("--record: {}", recording.writer.error());
+      return 2;
+    }
+    loop.set_record_ring(recording.ring.get());
+  }
   apply_memory_settings(cfg.rt, loop.rt_report_mut());
 
   StatusServerOptions so;
@@ -540,10 +582,10 @@ int run_daemon(std::span<const char* const> argv) {
   sd_notify(0, "READY=1");
   spdlog::info("loop running");
 
-  supervise(cfg, loop, server, commands, persist, bus.rig.get());
+  supervise(cfg, loop, server, commands, persist, bus.rig.get(), recording);
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more
-  return shut_down(st, loop, persist, *controller);
+  return shut_down(st, loop, persist, *controller, recording);
 }
 
 }  // namespace rigdrive::daemon

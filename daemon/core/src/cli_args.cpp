@@ -11,6 +11,7 @@ namespace rigdrive::daemon {
 std::string usage_text() {
   return "usage: rigdrived [--config FILE] [--bus IFACE|sim] [--socket PATH] [--state-dir DIR]\n"
          "                 [--period-us N] [--armed] [--foreground] [--metrics-json FILE]\n"
+         "                 [--record FILE]\n"
          "       rigdrived --check-config FILE [overrides...]   validate, print effective config\n"
          "       rigdrived --help | --version\n"
          "Default config file: " +
@@ -58,6 +59,7 @@ const std::vector<Option>& options() {
       text("--socket", &CliArgs::socket),
       text("--state-dir", &CliArgs::state_dir),
       text("--metrics-json", &CliArgs::metrics_json),
+      text("--record", &CliArgs::record),
       {"--period-us", "N", "",
        [](CliArgs& a, std::string_view v) -> common::CliError {
          int64_t n = 0;

@@ -611,6 +611,10 @@ void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
 // 9. Hand-offs to the non-RT thread.
 void RtLoop::hand_off(const Cycle& c) noexcept {
   snap_.x = c.x;
+  // Cycles before the first complete sample set have no estimate: not recorded.
+  if (record_ring_ != nullptr && est_.valid() &&
+      !record_ring_->try_push({c.deadline_ns - snap_.start_ns, c.x, c.torque_nm, c.so.state}))
+    record_dropped_.fetch_add(1, std::memory_order_relaxed);
   serve_theta_request();
   if (c.so.entered || c.got_cmd || cycle_ % publish_every_ == 0 || c.so.state == State::stopped)
     publish(c.deadline_ns);

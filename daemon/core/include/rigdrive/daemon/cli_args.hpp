@@ -27,6 +27,7 @@ struct CliArgs {
   std::optional<int64_t> period_us;
   bool armed = false;
   std::optional<std::string> metrics_json;  // --metrics-json FILE: run metrics written at exit
+  std::optional<std::string> record;        // --record FILE: CSV of every cycle (record.hpp)
 };
 
 struct CliError {

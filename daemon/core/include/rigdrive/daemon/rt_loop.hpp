@@ -16,6 +16,7 @@
 
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/plausibility.hpp"
+#include "rigdrive/daemon/record.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/safety.hpp"
 #include "rigdrive/daemon/seqlock.hpp"
@@ -194,6 +195,12 @@ class RtLoop {
   [[nodiscard]] bool finished() const noexcept { return finished_.load(std::memory_order_acquire); }
   [[nodiscard]] const RtReport& rt_report() const noexcept { return rt_report_; }
   RtReport& rt_report_mut() noexcept { return rt_report_; }
+  // --record: every cycle's estimate and torque go into ring (set before run(); nullptr: off).
+  // A full ring drops the sample and counts it.
+  void set_record_ring(RecordRing* ring) noexcept { record_ring_ = ring; }
+  [[nodiscard]] uint64_t record_dropped() const noexcept {
+    return record_dropped_.load(std::memory_order_relaxed);
+  }
 
   // Θ hand-off (non-RT side): asks the RT thread for a copy and waits for it (up to
   // timeout_ns of CLOCK_MONOTONIC). When the loop is not running (before run() or after it
@@ -309,6 +316,8 @@ class RtLoop {
   static constexpr uint64_t kNmtRetryCycles = 10;  // NMT start repeated while a node is not started
   uint64_t last_nmt_start_cycle_ = 0;
   uint64_t events_dropped_ = 0;
+  RecordRing* record_ring_ = nullptr;
+  std::atomic<uint64_t> record_dropped_{0};
   uint64_t stale_pdos_ = 0;
   int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
   uint64_t send_failures_ = 0;

@@ -1,0 +1,4 @@
+# The Python tools people run (scripts/plot, scripts/progress.py) on real simulator output.
+add_test(NAME scripts_plot COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_plot.py)
+set_tests_properties(scripts_plot PROPERTIES TIMEOUT 300
+  ENVIRONMENT "RIGDRIVE_SIM_BIN=$<TARGET_FILE:rigdrive-sim>;RIGDRIVE_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
