@@ -33,9 +33,18 @@ if(RIGDRIVE_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "RIGDRIVE_FUZZ=ON needs clang for libFuzzer: CC=clang CXX=clang++ cmake ...")
   endif()
-  target_compile_options(rigdrive_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+  # RIGDRIVE_FUZZ_SANITIZERS: "address,undefined" (the default, every CI and regression run);
+  # "undefined" for long runs at several times the speed, whose corpus is then replayed under
+  # the default build (scripts/fuzz.sh --long, docs/reliability.md).
+  set(RIGDRIVE_FUZZ_SANITIZERS "address,undefined" CACHE STRING
+    "Sanitizers of the fuzz build (address,undefined or undefined)")
+  if(NOT RIGDRIVE_FUZZ_SANITIZERS MATCHES "^(address,undefined|undefined)$")
+    message(FATAL_ERROR "RIGDRIVE_FUZZ_SANITIZERS must be address,undefined or undefined, got '${RIGDRIVE_FUZZ_SANITIZERS}'")
+  endif()
+  target_compile_options(rigdrive_flags INTERFACE
+    -fsanitize=fuzzer-no-link,${RIGDRIVE_FUZZ_SANITIZERS}
     -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
-  target_link_options(rigdrive_flags INTERFACE -fsanitize=address,undefined)
+  target_link_options(rigdrive_flags INTERFACE -fsanitize=${RIGDRIVE_FUZZ_SANITIZERS})
 endif()
 
 # rigdrive_add_gtest(NAME <name> SOURCES <src...> LIBS <targets...> [LABELS <labels...>])
