@@ -6,6 +6,7 @@ add_library(rigdrive_hal STATIC
   src/fake_bus.cpp
   src/inproc_bus.cpp
   src/protocol.cpp
+  src/sdo.cpp
   src/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)
 target_include_directories(rigdrive_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
