@@ -3,9 +3,11 @@ add_library(rigdrive_hal STATIC
   src/can_bus.cpp
   src/canopen.cpp
   src/cia402.cpp
+  src/eds.cpp
   src/fake_bus.cpp
   src/inproc_bus.cpp
   src/protocol.cpp
+  src/rig_layout.cpp
   src/sdo.cpp
   src/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)

@@ -22,3 +22,9 @@ rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp
 configure_file(${RIGDRIVE_DBC_FILE} ${CMAKE_CURRENT_BINARY_DIR}/rig.dbc COPYONLY)
 target_compile_definitions(test_hal_vcan PRIVATE
   RIGDRIVE_DBC_FILE="${CMAKE_CURRENT_BINARY_DIR}/rig.dbc")
+
+# CANopen master pieces: EDS reader, and EDS <-> DBC <-> codec agreement of the shipped EDS files.
+rigdrive_add_gtest(NAME test_hal_eds SOURCES test_eds.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_eds_dbc SOURCES test_eds_dbc.cpp LIBS rigdrive_hal TIMEOUT 60)
+target_compile_definitions(test_hal_eds_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}"
+  RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
