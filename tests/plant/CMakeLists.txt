@@ -21,3 +21,7 @@ rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_sim_vcan.cpp LIBS rigdrive_ha
   rigdrive_test_support LABELS vcan TIMEOUT 240)
 target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
 add_dependencies(test_sim_vcan rigdrive-sim)
+# The nodes as CANopen slaves built from the shipped EDS files (config/eds/).
+rigdrive_add_gtest(NAME test_sim_slaves SOURCES test_sim_slaves.cpp LIBS rigdrive_plant_nodes
+  TIMEOUT 60)
+target_compile_definitions(test_sim_slaves PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")

@@ -19,18 +19,6 @@ PlantSample sample_from_state(double rho_m, double theta_rad, double phi_rad, do
                      alpha_dot_rad_s, rho_m * std::cos(whirl), rho_m * std::sin(whirl)};
 }
 
-std::string_view to_string(NodeKind k) noexcept {
-  switch (k) {
-    case NodeKind::drive:
-      return "drive";
-    case NodeKind::encoder:
-      return "encoder";
-    case NodeKind::displacement:
-      return "displacement";
-  }
-  return "unknown";
-}
-
 int32_t quantise_angle_counts(double rad, int64_t counts_per_rev) noexcept {
   const double step_rad = 2.0 * std::numbers::pi / static_cast<double>(counts_per_rev);
   return scaling::rad_to_counts(std::nearbyint(rad / step_rad) * step_rad);
@@ -79,7 +67,27 @@ RigNodes::RigNodes(const RigNodesConfig& config, hal::CanBus& bus)
       nmt_{hal::NmtNode(config.ids.drive), hal::NmtNode(config.ids.encoder),
            hal::NmtNode(config.ids.displacement)},
       drive_(cia402::Drive::Config{config.rpdo_timeout_ns, scaling::kMaxTorquePermille}),
-      rng_(config.seed) {}
+      rng_(config.seed) {
+  if (cfg_.eds) {
+    for (const NodeKind k : kNodeKinds) {
+      hal::Eds e = (*cfg_.eds)[index(k)];
+      e.node_id = hal::node_id(cfg_.ids, k);
+      // $NODEID was expanded with the id the EDS was parsed for; the dictionary serves this id.
+      od_[index(k)].emplace(e);
+      sdo_[index(k)].emplace(hal::node_id(cfg_.ids, k), *od_[index(k)]);
+    }
+  }
+}
+
+int64_t RigNodes::heartbeat_period_ns(NodeKind k) const noexcept {
+  if (!od_[index(k)]) return cfg_.heartbeat_period_ns;
+  return static_cast<int64_t>(od_[index(k)]->get_unsigned(0x1017, 0).value_or(0)) * 1'000'000;
+}
+
+bool RigNodes::drive_in_cst() const noexcept {
+  const auto& od = od_[index(NodeKind::drive)];
+  return !od || od->get_signed(hal::obj::kModesOfOperation, 0).value_or(0) == hal::obj::kModeCst;
+}
 
 void RigNodes::send(const hal::CanFrame& f, NodeKind from) noexcept {
   (void)from;
@@ -106,12 +114,43 @@ void RigNodes::power_on(int64_t now_ns) noexcept {
   for (const NodeKind k : kNodeKinds) {
     nmt_[index(k)].boot();
     send(hal::encode(hal::HeartbeatMessage{nmt(k).id(), hal::NmtState::boot_up}), k);
-    next_heartbeat_ns_[index(k)] = now_ns + cfg_.heartbeat_period_ns;
+    next_heartbeat_ns_[index(k)] = now_ns + heartbeat_period_ns(k);
   }
   drive_.power_on();
 }
 
 RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) noexcept {
+  if (canopen()) {
+    for (const NodeKind k : kNodeKinds) {
+      if (frame.id != hal::cob_sdo_rx(nmt(k).id())) continue;
+      // SDO is served in pre-operational and operational (CiA 301 table 81), not in stopped.
+      if (!nmt(k).booted() || nmt(k).state() == hal::NmtState::stopped) return Event::none;
+      ++stats_.sdo_requests;
+      if (auto r = sdo_[index(k)]->on_frame(frame)) send(*r, k);
+      if (k == NodeKind::drive) {
+        auto& od = *od_[index(k)];
+        od.set(hal::obj::kModesOfOperationDisplay, 0,
+               od.get_unsigned(hal::obj::kModesOfOperation, 0).value_or(0));
+      }
+      return Event::sdo;
+    }
+    const auto& od = *od_[index(NodeKind::drive)];
+    const hal::PdoConfig rp = od.rpdo(1);
+    if (rp.present && rp.valid && frame.id == rp.cob_id && frame.flags == 0) {
+      if (!nmt(NodeKind::drive).pdo_allowed()) return Event::none;
+      if (!od_[index(NodeKind::drive)]->unpack(rp, frame)) {
+        ++stats_.rejected_frames;
+        return Event::rejected;
+      }
+      const auto cw = static_cast<uint16_t>(od.get_unsigned(hal::obj::kControlword, 0).value_or(0));
+      const auto tq = static_cast<int16_t>(od.get_signed(hal::obj::kTargetTorque, 0).value_or(0));
+      drive_.on_rpdo(cw, drive_in_cst() ? tq : int16_t{0}, now_ns);
+      last_rpdo_ns_ = now_ns;
+      ++stats_.rpdos;
+      return Event::rpdo;
+    }
+    if (frame.id == hal::cob_rpdo1(cfg_.ids.drive)) return Event::none;  // not mapped: ignored
+  }
   hal::Message msg;
   if (codec_.decode(frame, msg) != hal::DecodeError::ok) {
     ++stats_.rejected_frames;
@@ -123,6 +162,15 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
       const auto e = nmt_[index(k)].on_command(nmt->command, nmt->target);
       any = any || e.applies;
       if (e.send_boot_up) {
+        if (od_[index(k)]) {
+          if (nmt->command == hal::NmtCommand::reset_node) {
+            od_[index(k)]->reset_all();
+          } else {
+            od_[index(k)]->reset_communication();
+          }
+          sdo_[index(k)]->reset();
+          next_heartbeat_ns_[index(k)] = now_ns + heartbeat_period_ns(k);
+        }
         if (k == NodeKind::drive) {
           drive_ = cia402::Drive(
               cia402::Drive::Config{cfg_.rpdo_timeout_ns, scaling::kMaxTorquePermille});
@@ -200,6 +248,10 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
   const int age = std::min(cfg_.sensors.delay_periods, history_count_ - 1);
   const PlantSample& s = history_[(history_head_ - age + cap) % cap];
 
+  if (canopen()) {
+    answer_sync_canopen(s, now_ns);
+    return;
+  }
   if (nmt(NodeKind::drive).pdo_allowed()) {
     if (!faults_.frozen[0]) measure_drive(s, now_ns);
     last_tpdo1_.statusword = drive_.statusword();
@@ -220,6 +272,48 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
   }
 }
 
+void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcept {
+  namespace obj = hal::obj;
+  auto to_u = [](int32_t v) { return static_cast<uint64_t>(static_cast<uint32_t>(v)); };
+  if (nmt(NodeKind::drive).pdo_allowed()) {
+    if (!faults_.frozen[0]) measure_drive(s, now_ns);
+    auto& od = *od_[index(NodeKind::drive)];
+    od.set(obj::kStatusword, 0, drive_.statusword());
+    od.set(obj::kPositionActual, 0, to_u(last_tpdo1_.position_counts));
+    od.set(obj::kVelocityActual, 0, to_u(last_tpdo2_.velocity_counts_per_s));
+    od.set(obj::kTorqueActual, 0,
+           static_cast<uint16_t>(drive_in_cst() ? drive_.torque_permille() : int16_t{0}));
+  }
+  if (nmt(NodeKind::encoder).pdo_allowed()) {
+    if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
+    auto& od = *od_[index(NodeKind::encoder)];
+    od.set(obj::kEncoderAngle, 0, to_u(last_enc_.position_counts));
+    od.set(obj::kEncoderRate, 0, to_u(last_enc_.velocity_counts_per_s));
+  }
+  if (nmt(NodeKind::displacement).pdo_allowed()) {
+    if (!faults_.frozen[2]) last_disp_ = measure_displacement(s, now_ns);
+    auto& od = *od_[index(NodeKind::displacement)];
+    od.set(obj::kRotorX, 0, to_u(last_disp_.x_nm));
+    od.set(obj::kRotorY, 0, to_u(last_disp_.y_nm));
+  }
+  for (const NodeKind k : kNodeKinds) {
+    if (!nmt(k).pdo_allowed()) continue;
+    const auto& od = *od_[index(k)];
+    for (uint8_t n = 1; n <= 4; ++n) {
+      const hal::PdoConfig p = od.tpdo(n);
+      if (!p.present) break;
+      // Synchronous cyclic types 1..240: every n-th SYNC (CiA 301 §7.2.2.2).
+      if (!p.valid || p.transmission_type < 1 || p.transmission_type > 240) continue;
+      if (stats_.syncs % p.transmission_type != 0) continue;
+      hal::CanFrame f;
+      if (od.pack(p, f)) {
+        send(f, k);
+        ++stats_.tpdos_sent;
+      }
+    }
+  }
+}
+
 void RigNodes::fault_drive(uint16_t emcy_code) noexcept {
   drive_.raise_fault(emcy_code);
 }
@@ -236,22 +330,23 @@ void RigNodes::poll(int64_t now_ns) noexcept {
   if (auto e = drive_.take_emcy()) {
     if (nmt(NodeKind::drive).emcy_allowed()) send_emcy(NodeKind::drive, *e);
   }
-  if (cfg_.heartbeat_period_ns <= 0) return;
   for (const NodeKind k : kNodeKinds) {
+    const int64_t period = heartbeat_period_ns(k);
+    if (period <= 0) continue;
     int64_t& next_ns = next_heartbeat_ns_[index(k)];
     if (now_ns < next_ns) continue;
     if (!faults_.heartbeat_stopped[index(k)] && nmt(k).heartbeat_allowed()) {
       send(hal::encode(hal::HeartbeatMessage{nmt(k).id(), nmt(k).state()}), k);
     }
-    next_ns += cfg_.heartbeat_period_ns;
-    if (next_ns <= now_ns) next_ns = now_ns + cfg_.heartbeat_period_ns;
+    next_ns += period;
+    if (next_ns <= now_ns) next_ns = now_ns + period;
   }
 }
 
 int64_t RigNodes::next_poll_ns() const noexcept {
   int64_t t = INT64_MAX;
-  if (cfg_.heartbeat_period_ns > 0) {
-    for (int64_t h : next_heartbeat_ns_) t = std::min(t, h);
+  for (const NodeKind k : kNodeKinds) {
+    if (heartbeat_period_ns(k) > 0) t = std::min(t, next_heartbeat_ns_[index(k)]);
   }
   if (cfg_.rpdo_timeout_ns > 0 && drive_.state() == cia402::State::operation_enabled) {
     t = std::min(t, last_rpdo_ns_ + cfg_.rpdo_timeout_ns + 1);
@@ -266,6 +361,13 @@ int64_t RigNodes::next_poll_ns() const noexcept {
 
 double RigNodes::applied_torque_nm() const noexcept {
   if (!nmt(NodeKind::drive).pdo_allowed()) return 0.0;
+  if (const auto& od = od_[index(NodeKind::drive)]) {
+    if (!drive_in_cst()) return 0.0;
+    // Per-mille of the rated torque 0x6076 (mN*m).
+    const double rated_nm =
+        static_cast<double>(od->get_unsigned(hal::obj::kRatedTorque, 0).value_or(0)) * 1e-3;
+    return static_cast<double>(drive_.torque_permille()) * rated_nm / 1000.0;
+  }
   return scaling::permille_to_torque_nm(drive_.torque_permille());
 }
 

@@ -4,18 +4,31 @@
 // (PlantSample) and reads back the torque the drive applies. Sensor quantisation, noise,
 // measurement delay and fault injection (heartbeat stop, frozen sensor, noise burst, frame
 // drop, drive fault) live here; docs/can-protocol.md describes them.
+//
+// With RigNodesConfig::eds set, the nodes are CANopen slaves (CiA 301/402): each has an object
+// dictionary built from its EDS, an SDO server with the standard abort codes, heartbeat from
+// 0x1017, and PDOs that follow the mapping and transmission type in its dictionary (synchronous
+// types 1..240 are sent; asynchronous 0xFE/0xFF ones are not, as no event drives them). The EDS
+// defaults are vendor-like, so a master must remap before the loop's frames appear; NMT reset
+// communication restores them. The drive applies torque only in mode 0x6060 = 10 (CST), scaled by
+// its rated torque 0x6076. Without eds, the fixed layout of protocol.hpp is sent as before.
 #pragma once
 
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <random>
 #include <string_view>
 
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/canopen.hpp"
 #include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/eds.hpp"
+#include "rigdrive/hal/object_dictionary.hpp"
 #include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/sdo.hpp"
 
 namespace rigdrive::plant::nodes {
 
@@ -32,15 +45,12 @@ struct PlantSample {
 PlantSample sample_from_state(double rho_m, double theta_rad, double phi_rad, double alpha_rad,
                               double theta_dot_rad_s, double alpha_dot_rad_s) noexcept;
 
-enum class NodeKind : uint8_t { drive = 0, encoder = 1, displacement = 2 };
-inline constexpr int kNodeCount = 3;
-inline constexpr std::array<NodeKind, kNodeCount> kNodeKinds{NodeKind::drive, NodeKind::encoder,
-                                                             NodeKind::displacement};
-// The position of a node's entry in the per-node arrays.
-[[nodiscard]] constexpr std::size_t index(NodeKind k) noexcept {
-  return static_cast<std::size_t>(k);
-}
-std::string_view to_string(NodeKind k) noexcept;
+// The project's one node-role type (hal/rig_layout.hpp); index() and to_string() come with it.
+using NodeKind = hal::NodeRole;
+using hal::index;
+using hal::to_string;
+inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
+inline constexpr const std::array<NodeKind, hal::kNodeRoleCount>& kNodeKinds = hal::kNodeRoles;
 
 struct SensorConfig {
   // Physical resolution, on top of the protocol's fixed scaling (2^20 counts/rev, 1 nm).
@@ -63,6 +73,8 @@ struct RigNodesConfig {
   // Drive stops if the master's heartbeat (0x700 + master) is absent this long (0 = off).
   int64_t master_heartbeat_timeout_ns = 0;
   uint64_t seed = 1;
+  // CANopen slaves from these EDS files (by NodeKind index); the fixed layout when empty.
+  std::optional<std::array<hal::Eds, hal::kNodeRoleCount>> eds;
 };
 
 // Everything the fault injection can change at run time.
@@ -83,17 +95,20 @@ struct NodeStats {
   uint64_t nmt_commands = 0;
   uint64_t rejected_frames = 0;  // malformed / foreign frames (decode errors)
   uint64_t emcy_sent = 0;
+  uint64_t sdo_requests = 0;  // CANopen mode: SDO frames served
 };
 
 class RigNodes {
  public:
   RigNodes(const RigNodesConfig& config, hal::CanBus& bus);
+  RigNodes(const RigNodes&) = delete;  // the SDO servers point at the dictionaries
+  RigNodes& operator=(const RigNodes&) = delete;
 
   // Power on: every node sends its boot-up message and enters pre-operational; the drive
   // finishes its self-test (switch on disabled).
   void power_on(int64_t now_ns) noexcept;
 
-  enum class Event : uint8_t { none, sync, rpdo, nmt, rejected };
+  enum class Event : uint8_t { none, sync, rpdo, nmt, rejected, sdo };
   // One received frame. A SYNC only records that one came (counter, time): the caller then
   // calls answer_sync() with the sample for that instant.
   Event on_frame(const hal::CanFrame& frame, int64_t now_ns) noexcept;
@@ -118,6 +133,11 @@ class RigNodes {
   const hal::DisplacementTpdo& last_displacement() const noexcept { return last_disp_; }
   // Counter of the last SYNC (1..240), 0 when the SYNC carried none.
   uint8_t last_sync_counter() const noexcept { return last_sync_counter_; }
+  // CANopen mode: the node's object dictionary (nullptr in fixed-layout mode).
+  [[nodiscard]] const hal::ObjectDictionary* dictionary(NodeKind k) const noexcept {
+    return od_[index(k)] ? &*od_[index(k)] : nullptr;
+  }
+  [[nodiscard]] bool canopen() const noexcept { return cfg_.eds.has_value(); }
   // Injects a drive fault (EMCY generic, fault reaction, zero torque).
   void fault_drive(uint16_t emcy_code = hal::cia402::kEmcyGeneric) noexcept;
 
@@ -128,6 +148,9 @@ class RigNodes {
   hal::EncoderTpdo measure_encoder(const PlantSample& s, int64_t now_ns) noexcept;
   hal::DisplacementTpdo measure_displacement(const PlantSample& s, int64_t now_ns) noexcept;
   void measure_drive(const PlantSample& s, int64_t now_ns) noexcept;
+  int64_t heartbeat_period_ns(NodeKind k) const noexcept;
+  void answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcept;
+  bool drive_in_cst() const noexcept;
 
   RigNodesConfig cfg_;
   hal::CanBus& bus_;
@@ -151,6 +174,8 @@ class RigNodes {
   std::mt19937_64 rng_;
   std::normal_distribution<double> normal_{0.0, 1.0};
   std::uniform_real_distribution<double> uniform_{0.0, 1.0};
+  std::array<std::optional<hal::ObjectDictionary>, hal::kNodeRoleCount> od_;
+  std::array<std::optional<hal::SdoServer>, hal::kNodeRoleCount> sdo_;
 };
 
 // Quantises an angle to a sensor of counts_per_rev, expressed in protocol counts (2^20/rev).
