@@ -6,6 +6,7 @@ add_library(rigdrive_hal STATIC
   src/eds.cpp
   src/fake_bus.cpp
   src/inproc_bus.cpp
+  src/master.cpp
   src/object_dictionary.cpp
   src/protocol.cpp
   src/rig_layout.cpp

@@ -1,0 +1,262 @@
+// The master's boot of a node (hal/master.hpp, CiA 302 order) against the simulator's nodes as
+// CANopen slaves on the fake bus: the whole sequence on the wire, the loop's frames afterwards,
+// and every failure (identity, device type, missing object, abort while remapping, no boot-up,
+// no CST) named by node, object and abort code.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "rigdrive/hal/fake_bus.hpp"
+#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/plant/nodes/rig_nodes.hpp"
+
+namespace rigdrive::plant::nodes {
+namespace {
+
+namespace hal = rigdrive::hal;
+namespace obj = rigdrive::hal::obj;
+constexpr int64_t kMs = 1'000'000;
+
+std::array<hal::Eds, 3> shipped_eds(const hal::NodeIds& ids) {
+  std::array<hal::Eds, 3> out;
+  for (const NodeKind k : kNodeKinds) {
+    const std::string path =
+        std::string(RIGDRIVE_EDS_DIR) + "/rig_" + std::string(to_string(k)) + ".eds";
+    hal::EdsResult r = hal::load_eds(path, hal::node_id(ids, k));
+    EXPECT_TRUE(std::holds_alternative<hal::Eds>(r)) << std::get<hal::EdsError>(r).describe();
+    if (auto* e = std::get_if<hal::Eds>(&r)) out[index(k)] = *e;
+  }
+  return out;
+}
+
+struct Bench {
+  explicit Bench(std::array<hal::Eds, 3> eds = shipped_eds({}))
+      : sim(bus.add_endpoint()),
+        master(bus.add_endpoint()),
+        sniffer(bus.add_endpoint()),
+        nodes(config(std::move(eds)), sim) {
+    nodes.power_on(bus.now_ns());
+    sniffer.set_queue_capacity(100000);
+    drain(master);
+    drain(sniffer);
+  }
+  static RigNodesConfig config(std::array<hal::Eds, 3> eds) {
+    RigNodesConfig c;
+    c.eds = std::move(eds);
+    return c;
+  }
+  static std::vector<hal::CanFrame> drain(hal::FakeEndpoint& ep) {
+    std::vector<hal::CanFrame> out;
+    hal::CanFrame f;
+    while (ep.receive(f, INT64_MIN) == hal::ReceiveResult::frame) out.push_back(f);
+    return out;
+  }
+  void serve(int64_t now) {
+    if (silent) return;
+    hal::CanFrame f;
+    while (sim.receive(f, now) == hal::ReceiveResult::frame) {
+      if (nodes.on_frame(f, now) == RigNodes::Event::sync) nodes.answer_sync({}, now);
+    }
+    nodes.poll(now);
+  }
+  hal::NodeBootConfig boot_config(NodeKind k) {
+    hal::NodeBootConfig c;
+    c.role = k;
+    c.node_id = hal::node_id(nodes.config().ids, k);
+    c.device_type = k == NodeKind::drive ? 0x00020192u : 0u;
+    c.vendor_id = 0x0E5D;
+    c.product_code = k == NodeKind::drive ? 0x402u : k == NodeKind::encoder ? 0x406u : 0x404u;
+    c.revision = 0x00010000;
+    c.heartbeat_producer_ms = 100;
+    c.heartbeat_consumer_ms = 500;
+    c.loop_period_ns = 2'500'000;
+    c.boot_up_timeout_ns = 100 * kMs;
+    c.sdo = {10 * kMs, 1, 4096};
+    return c;
+  }
+  hal::BootResult boot(const hal::NodeBootConfig& c) {
+    hal::BootHooks h;
+    h.now = [this] { return bus.now_ns(); };
+    h.pump = [this](int64_t now) { serve(now); };
+    return hal::boot_node(master, c, h);
+  }
+  std::vector<hal::CanFrame> sync() {
+    master.send(hal::encode(hal::SyncMessage{0}));
+    serve(bus.now_ns());
+    return drain(master);
+  }
+
+  hal::FakeBus bus;
+  hal::FakeEndpoint& sim;
+  hal::FakeEndpoint& master;
+  hal::FakeEndpoint& sniffer;
+  RigNodes nodes;
+  bool silent = false;
+};
+
+TEST(CanopenBoot, InterpolationPeriodEncoding) {
+  const auto a = hal::interpolation_period(1'000'000);
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->value, 1);
+  EXPECT_EQ(a->index, -3);
+  const auto b = hal::interpolation_period(2'500'000);
+  ASSERT_TRUE(b);
+  EXPECT_EQ(b->value, 25);
+  EXPECT_EQ(b->index, -4);
+  const auto c = hal::interpolation_period(300'000'000);
+  ASSERT_TRUE(c);
+  EXPECT_EQ(c->value, 3);
+  EXPECT_EQ(c->index, -1);
+  EXPECT_FALSE(hal::interpolation_period(0));
+  EXPECT_FALSE(hal::interpolation_period(1'000'000'001));  // 1000000001 ns: no exact form
+}
+
+TEST(CanopenBoot, AllThreeNodesBootAndSendTheLoopsLayout) {
+  Bench b;
+  for (const NodeKind k : kNodeKinds) {
+    const hal::BootResult r = b.boot(b.boot_config(k));
+    ASSERT_TRUE(r.ok) << r.message;
+    EXPECT_EQ(r.sdo_retries, 0);
+    b.serve(b.bus.now_ns());  // deliver the NMT start
+    EXPECT_EQ(b.nodes.nmt(k).state(), hal::NmtState::operational);
+  }
+  const hal::BootResult again = b.boot(b.boot_config(NodeKind::drive));
+  ASSERT_TRUE(again.ok) << again.message;
+  b.serve(b.bus.now_ns());
+  EXPECT_EQ(again.rated_torque_mnm, 10u);
+  EXPECT_EQ(again.max_torque_permille, 10000u);
+  const auto* od = b.nodes.dictionary(NodeKind::drive);
+  EXPECT_EQ(od->get_signed(obj::kModesOfOperation, 0), 10);
+  EXPECT_EQ(od->get_unsigned(obj::kInterpolationPeriod, 1), 25u);
+  EXPECT_EQ(od->get_signed(obj::kInterpolationPeriod, 2), -4);
+  EXPECT_EQ(od->get_unsigned(0x1017, 0), 100u);
+  EXPECT_EQ(od->get_unsigned(0x1016, 1), (0x01u << 16) | 500u);
+  int tpdos = 0;
+  for (const auto& f : b.sync()) {
+    hal::Message m;
+    if (hal::decode(f, b.nodes.config().ids, m) == hal::DecodeError::ok &&
+        (std::holds_alternative<hal::DriveTpdo1>(m) || std::holds_alternative<hal::DriveTpdo2>(m) ||
+         std::holds_alternative<hal::EncoderTpdo>(m) ||
+         std::holds_alternative<hal::DisplacementTpdo>(m))) {
+      ++tpdos;
+    }
+  }
+  EXPECT_EQ(tpdos, 4);
+}
+
+TEST(CanopenBoot, TheWireFollowsTheStandardOrder) {
+  Bench b;
+  ASSERT_TRUE(b.boot(b.boot_config(NodeKind::encoder)).ok);
+  std::vector<hal::CanFrame> w = Bench::drain(b.sniffer);
+  ASSERT_FALSE(w.empty());
+  // First the NMT reset communication of node 0x20, then its boot-up.
+  EXPECT_EQ(w[0].id, 0u);
+  EXPECT_EQ(w[0].data[0], 0x82);
+  EXPECT_EQ(w[0].data[1], 0x20);
+  EXPECT_EQ(w[1].id, 0x720u);
+  EXPECT_EQ(w[1].data[0], 0x00);
+  // The SDO requests (0x620), as (command, index, sub).
+  std::vector<std::array<uint32_t, 3>> req;
+  for (const auto& f : w) {
+    if (f.id == 0x620) {
+      req.push_back({f.data[0], static_cast<uint32_t>(f.data[1] | f.data[2] << 8), f.data[3]});
+    }
+  }
+  const std::vector<std::array<uint32_t, 3>> want = {
+      {0x40, 0x1000, 0}, {0x40, 0x1018, 1}, {0x40, 0x1018, 2}, {0x40, 0x1018, 3}, {0x2B, 0x1017, 0},
+      {0x23, 0x1016, 1}, {0x23, 0x1800, 1}, {0x2F, 0x1A00, 0}, {0x23, 0x1A00, 1}, {0x23, 0x1A00, 2},
+      {0x2F, 0x1A00, 0}, {0x2F, 0x1800, 2}, {0x23, 0x1800, 1}};
+  EXPECT_EQ(req, want);
+  // Last: NMT start of 0x20.
+  EXPECT_EQ(w.back().id, 0u);
+  EXPECT_EQ(w.back().data[0], 0x01);
+  EXPECT_EQ(w.back().data[1], 0x20);
+}
+
+TEST(CanopenBoot, WrongIdentityNamesNodeObjectAndValues) {
+  Bench b;
+  hal::NodeBootConfig c = b.boot_config(NodeKind::drive);
+  c.product_code = 0x403;
+  const hal::BootResult r = b.boot(c);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.index, 0x1018);
+  EXPECT_EQ(r.sub, 2);
+  EXPECT_EQ(r.message,
+            "drive (node 0x10): 0x1018sub2 (product code): expected 0x00000403, device has "
+            "0x00000402");
+  EXPECT_NE(b.nodes.nmt(NodeKind::drive).state(), hal::NmtState::operational);
+  c = b.boot_config(NodeKind::drive);
+  c.device_type = 0x00020191;
+  const hal::BootResult d = b.boot(c);
+  EXPECT_FALSE(d.ok);
+  EXPECT_EQ(d.index, 0x1000);
+}
+
+TEST(CanopenBoot, MissingObjectIsAnAbortNamedInTheMessage) {
+  auto eds = shipped_eds({});
+  eds[0].entries.erase({obj::kSupportedDriveModes, 0});
+  eds[0].objects.erase(obj::kSupportedDriveModes);
+  Bench b(eds);
+  const hal::BootResult r = b.boot(b.boot_config(NodeKind::drive));
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.index, obj::kSupportedDriveModes);
+  EXPECT_EQ(r.abort_code, hal::sdo_abort::kNoObject);
+  EXPECT_EQ(r.message,
+            "drive (node 0x10): read 0x6502sub0 (supported drive modes): aborted by server: "
+            "0x06020000 (object does not exist in the object dictionary)");
+}
+
+TEST(CanopenBoot, AbortWhileRemappingStopsTheBoot) {
+  auto eds = shipped_eds({});
+  eds[0].entries.at({obj::kPositionActual, 0}).pdo_mapping = false;
+  Bench b(eds);
+  const hal::BootResult r = b.boot(b.boot_config(NodeKind::drive));
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.index, 0x1A00);
+  EXPECT_EQ(r.sub, 2);
+  EXPECT_EQ(r.abort_code, hal::sdo_abort::kNotMappable);
+  EXPECT_NE(r.message.find("write 0x1A00sub2 (TPDO1 mapping entry)"), std::string::npos)
+      << r.message;
+  EXPECT_NE(b.nodes.nmt(NodeKind::drive).state(), hal::NmtState::operational);
+}
+
+TEST(CanopenBoot, DriveWithoutCstIsRefused) {
+  auto eds = shipped_eds({});
+  eds[0].entries.at({obj::kSupportedDriveModes, 0}).value = {0xA5, 0x01, 0, 0};  // no bit 9
+  Bench b(eds);
+  const hal::BootResult r = b.boot(b.boot_config(NodeKind::drive));
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.index, obj::kSupportedDriveModes);
+  EXPECT_NE(r.message.find("not supported"), std::string::npos) << r.message;
+}
+
+TEST(CanopenBoot, SilentNodeTimesOutWithoutBootUp) {
+  Bench b;
+  b.silent = true;
+  const int64_t t0 = b.bus.now_ns();
+  const hal::BootResult r = b.boot(b.boot_config(NodeKind::displacement));
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.message,
+            "displacement (node 0x30): no boot-up after NMT reset communication within 100 ms");
+  EXPECT_EQ(b.bus.now_ns() - t0, 100 * kMs);
+}
+
+TEST(CanopenBoot, NodeThatStopsAnsweringSdoTimesOutAfterOneRetry) {
+  Bench b;
+  hal::NodeBootConfig c = b.boot_config(NodeKind::encoder);
+  c.reset_communication = false;  // a heartbeat is enough to start; then silence
+  ASSERT_TRUE(b.boot(b.boot_config(NodeKind::encoder)).ok);
+  b.silent = true;
+  hal::CanFrame hb = hal::encode(hal::HeartbeatMessage{0x20, hal::NmtState::operational});
+  b.sim.send(hb);
+  const hal::BootResult r = b.boot(c);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.index, 0x1000);
+  EXPECT_EQ(r.abort_code, hal::sdo_abort::kTimeout);
+  EXPECT_EQ(r.sdo_retries, 1);
+  EXPECT_NE(r.message.find("SDO protocol timed out"), std::string::npos) << r.message;
+}
+
+}  // namespace
+}  // namespace rigdrive::plant::nodes
