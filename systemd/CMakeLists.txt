@@ -48,5 +48,8 @@ if(EXISTS ${RIGDRIVE_EXAMPLE_CONFIG})
     else()
       message(STATUS \"Keeping existing: \${dir}/rigdrive.json\")
     endif()
+    # The EDS files the example config names (bus.canopen.nodes.*.eds, relative to its dir).
+    message(STATUS \"Installing: \${dir}/eds\")
+    file(COPY \"${PROJECT_SOURCE_DIR}/config/eds\" DESTINATION \"\${dir}\")
   ")
 endif()

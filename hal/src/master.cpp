@@ -217,4 +217,87 @@ BootResult boot_node(CanBus& bus, const NodeBootConfig& config, const BootHooks&
   return Boot(bus, config, hooks).run();
 }
 
+std::optional<EdsError> check_eds_for_role(const Eds& eds, NodeRole role) {
+  enum class Need : uint8_t { read, write, map_tx, map_rx };
+  auto check = [&](uint16_t index, uint8_t sub, std::optional<DataType> type, Need need,
+                   const char* why) -> std::optional<EdsError> {
+    const std::string name = object_text(index, sub);
+    const EdsEntry* e = eds.entry(index, sub);
+    if (!e) {
+      const EdsObject* o = eds.object(index);
+      return EdsError{eds.file, o ? o->line : 0, name, std::string("missing; needed for ") + why};
+    }
+    auto bad = [&](const std::string& m) { return EdsError{eds.file, e->line, name, m}; };
+    if (type && e->data_type != *type) {
+      return bad("DataType " + std::string(to_string(e->data_type)) + ", needed " +
+                 std::string(to_string(*type)) + " for " + why);
+    }
+    if ((need == Need::read || need == Need::map_tx) && !readable(e->access)) {
+      return bad(std::string("not readable (AccessType ") + std::string(to_string(e->access)) +
+                 "); needed for " + why);
+    }
+    if ((need == Need::write || need == Need::map_rx) && !writable(e->access)) {
+      return bad(std::string("not writable (AccessType ") + std::string(to_string(e->access)) +
+                 "); needed for " + why);
+    }
+    if ((need == Need::map_tx || need == Need::map_rx) && !e->pdo_mapping) {
+      return bad(std::string("PDOMapping=0; needed mapped for ") + why);
+    }
+    return std::nullopt;
+  };
+  using DT = DataType;
+  struct Req {
+    uint16_t index;
+    uint8_t sub;
+    std::optional<DT> type;
+    Need need;
+    const char* why;
+  };
+  std::vector<Req> reqs = {
+      {0x1000, 0, DT::unsigned32, Need::read, "the device type check"},
+      {0x1018, 1, DT::unsigned32, Need::read, "the identity check (vendor-ID)"},
+      {0x1018, 2, DT::unsigned32, Need::read, "the identity check (product code)"},
+      {0x1018, 3, DT::unsigned32, Need::read, "the identity check (revision)"},
+      {0x1017, 0, DT::unsigned16, Need::write, "the heartbeat producer"},
+  };
+  if (role == NodeRole::drive) {
+    reqs.push_back({obj::kSupportedDriveModes, 0, DT::unsigned32, Need::read, "the CST check"});
+    reqs.push_back(
+        {obj::kModesOfOperation, 0, DT::integer8, Need::write, "CST mode (0x6060 = 10)"});
+    reqs.push_back({obj::kInterpolationPeriod, 1, DT::unsigned8, Need::write, "the loop period"});
+    reqs.push_back({obj::kInterpolationPeriod, 2, DT::integer8, Need::write, "the loop period"});
+    reqs.push_back({obj::kRatedTorque, 0, DT::unsigned32, Need::read, "the torque scaling"});
+    reqs.push_back({obj::kMaxTorque, 0, DT::unsigned16, Need::read, "the torque limit"});
+  }
+  for (const Req& r : reqs) {
+    if (auto e = check(r.index, r.sub, r.type, r.need, r.why)) return e;
+  }
+  for (const PdoLayout& p : kRigPdos) {
+    if (p.role != role) continue;
+    const char* what = p.transmit ? "a TPDO the loop receives" : "the RPDO the loop sends";
+    if (auto e = check(p.comm_index(), 1, DT::unsigned32, Need::write, what)) return e;
+    if (auto e = check(p.comm_index(), 2, DT::unsigned8, Need::write, what)) return e;
+    if (auto e = check(p.mapping_index(), 0, DT::unsigned8, Need::write, what)) return e;
+    for (uint8_t i = 0; i < p.count; ++i) {
+      const PdoEntry& pe = p.entries[i];
+      if (auto e = check(p.mapping_index(), static_cast<uint8_t>(i + 1), DT::unsigned32,
+                         Need::write, what)) {
+        return e;
+      }
+      if (auto e = check(pe.index, pe.sub, std::nullopt, p.transmit ? Need::map_tx : Need::map_rx,
+                         what)) {
+        return e;
+      }
+      const EdsEntry* obj = eds.entry(pe.index, pe.sub);
+      const auto size = size_of(obj->data_type);
+      if (!size || *size * 8 != pe.bits) {
+        return EdsError{eds.file, obj->line, object_text(pe.index, pe.sub),
+                        std::string(to_string(obj->data_type)) + " does not fit the " +
+                            std::to_string(pe.bits) + "-bit signal of " + what};
+      }
+    }
+  }
+  return std::nullopt;
+}
+
 }  // namespace rigdrive::hal

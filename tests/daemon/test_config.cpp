@@ -147,3 +147,50 @@ TEST(Cli, RejectsBadArguments) {
     EXPECT_FALSE(std::get<rd::CliError>(r).message.empty());
   }
 }
+
+TEST(Config, CanopenSectionParsesAndRoundTrips) {
+  const json doc = {
+      {"bus",
+       {{"canopen",
+         {{"boot", true},
+          {"sdo_timeout_ms", 250},
+          {"nodes",
+           {{"drive", {{"eds", "eds/d.eds"}, {"device_type", 131474}, {"product_code", 1026}}},
+            {"encoder", {{"eds", "/abs/e.eds"}}},
+            {"displacement", {{"eds", "p.eds"}, {"vendor_id", 4294967295LL}}}}}}}}}};
+  rd::Config c = rd::parse_config(doc);
+  EXPECT_TRUE(c.bus.canopen.boot);
+  EXPECT_EQ(c.bus.canopen.sdo_timeout_ms, 250);
+  EXPECT_EQ(c.bus.canopen.nodes[0].device_type, 131474);
+  EXPECT_FALSE(c.bus.canopen.nodes[0].vendor_id);
+  EXPECT_EQ(c.bus.canopen.nodes[2].vendor_id, 4294967295LL);
+  const rd::Config again = rd::parse_config(rd::to_json(c));
+  EXPECT_EQ(rd::to_json(again), rd::to_json(c));
+  // EDS paths: relative to the config file's directory, absolute as given.
+  c.bus.canopen.base_dir = "/etc/rigdrive";
+  EXPECT_EQ(rd::eds_path(c.bus.canopen, 0), "/etc/rigdrive/eds/d.eds");
+  EXPECT_EQ(rd::eds_path(c.bus.canopen, 1), "/abs/e.eds");
+}
+
+TEST(Config, CanopenBadInputNamesTheKey) {
+  EXPECT_EQ(error_key({{"bus", {{"canopen", {{"boot", true}}}}}}), "bus.canopen.nodes.drive.eds");
+  EXPECT_EQ(error_key({{"bus", {{"canopen", {{"nodes", {{"drive", {{"colour", 1}}}}}}}}}}),
+            "bus.canopen.nodes.drive.colour");
+  EXPECT_EQ(error_key({{"bus", {{"canopen", {{"nodes", {{"pump", json::object()}}}}}}}}),
+            "bus.canopen.nodes.pump");
+  EXPECT_EQ(error_key({{"bus", {{"canopen", {{"nodes", {{"drive", {{"revision", -1}}}}}}}}}}),
+            "bus.canopen.nodes.drive.revision");
+  EXPECT_EQ(error_key({{"bus", {{"canopen", {{"sdo_timeout_ms", 0}}}}}}),
+            "bus.canopen.sdo_timeout_ms");
+}
+
+TEST(Config, ExampleConfigDescribesTheSimulatorsCanopenNodes) {
+  const rd::Config c = rd::load_config_file(RIGDRIVE_EXAMPLE_CONFIG);
+  EXPECT_FALSE(c.bus.canopen.boot);  // the fixed-layout start stays the default
+  for (std::size_t r = 0; r < 3; ++r) {
+    EXPECT_FALSE(c.bus.canopen.nodes[r].eds.empty()) << r;
+    std::ifstream f(rd::eds_path(c.bus.canopen, r));
+    EXPECT_TRUE(f.good()) << rd::eds_path(c.bus.canopen, r);
+  }
+  EXPECT_EQ(c.bus.canopen.nodes[0].device_type, 0x00020192);
+}

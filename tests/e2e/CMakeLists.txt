@@ -6,7 +6,7 @@ target_compile_definitions(e2e_daemon_vcan_test PRIVATE
 add_dependencies(e2e_daemon_vcan_test rigdrived rigdrive-sim)
 
 # rigdrived over the embedded simulator bus (--bus sim): native, no vcan needed.
-foreach(t rigdrived_sim bus_vs_offline)
+foreach(t rigdrived_sim bus_vs_offline canopen_sim)
   rigdrive_add_gtest(NAME e2e_${t}_test SOURCES test_${t}.cpp LIBS rigdrive_status TIMEOUT 180)
   add_dependencies(e2e_${t}_test rigdrived rigdrive-sim)
 endforeach()
@@ -14,10 +14,12 @@ endforeach()
 rigdrive_add_gtest(NAME e2e_bus_vs_offline_vcan_test SOURCES test_bus_vs_offline_vcan.cpp
   LIBS rigdrive_status LABELS vcan TIMEOUT 600)
 add_dependencies(e2e_bus_vs_offline_vcan_test rigdrived rigdrive-sim)
-foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan_test)
+foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan_test
+    e2e_canopen_sim_test)
   target_compile_definitions(${t} PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
     RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>"
-    RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
+    RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json"
+    RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
 endforeach()
 
 # Fault injection on real vcan (issue 10, docs/reliability.md §4): one ctest entry per case.

@@ -8,6 +8,7 @@
 
 #include "dbc_parser.hpp"
 #include "rigdrive/hal/eds.hpp"
+#include "rigdrive/hal/master.hpp"
 #include "rigdrive/hal/protocol.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
 
@@ -132,6 +133,48 @@ TEST(EdsDbc, DriveIsACiA402DeviceThatSupportsCstAndMatchesTheTorqueScaling) {
   ASSERT_TRUE(d.entry(obj::kInterpolationPeriod, 1));
   ASSERT_TRUE(d.entry(obj::kInterpolationPeriod, 2));
   EXPECT_TRUE(is_signed(d.entry(obj::kInterpolationPeriod, 2)->data_type));
+}
+
+TEST(EdsForBoot, ShippedFilesHaveEverythingTheBootAndLoopNeed) {
+  for (NodeRole r : kNodeRoles) {
+    const auto err = check_eds_for_role(eds(r), r);
+    EXPECT_FALSE(err) << err->describe();
+  }
+}
+
+TEST(EdsForBoot, MissingOrUnfitObjectsAreNamedWithFileLineAndObject) {
+  Eds d = eds(NodeRole::drive);
+  d.entries.erase({obj::kSupportedDriveModes, 0});
+  d.objects.erase(obj::kSupportedDriveModes);
+  auto err = check_eds_for_role(d, NodeRole::drive);
+  ASSERT_TRUE(err);
+  EXPECT_EQ(err->object, "0x6502sub0");
+  EXPECT_EQ(err->line, 0);
+  EXPECT_NE(err->describe().find("rig_drive.eds: object 0x6502sub0: missing"), std::string::npos)
+      << err->describe();
+
+  d = eds(NodeRole::drive);
+  d.entries.at({obj::kPositionActual, 0}).pdo_mapping = false;
+  err = check_eds_for_role(d, NodeRole::drive);
+  ASSERT_TRUE(err);
+  EXPECT_EQ(err->object, "0x6064sub0");
+  EXPECT_EQ(err->line, d.entries.at({obj::kPositionActual, 0}).line);
+  EXPECT_GT(err->line, 0);
+  EXPECT_NE(err->message.find("PDOMapping=0"), std::string::npos);
+
+  Eds e = eds(NodeRole::encoder);
+  e.entries.at({obj::kEncoderRate, 0}).data_type = DataType::integer16;
+  err = check_eds_for_role(e, NodeRole::encoder);
+  ASSERT_TRUE(err);
+  EXPECT_EQ(err->object, "0x2001sub0");
+  EXPECT_NE(err->message.find("32-bit"), std::string::npos) << err->message;
+
+  e = eds(NodeRole::encoder);
+  e.entries.at({0x1017, 0}).access = Access::ro;
+  err = check_eds_for_role(e, NodeRole::encoder);
+  ASSERT_TRUE(err);
+  EXPECT_EQ(err->object, "0x1017sub0");
+  EXPECT_NE(err->message.find("not writable"), std::string::npos);
 }
 
 }  // namespace

@@ -26,6 +26,9 @@
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
+#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/sdo.hpp"
 #include "rigdrive/hal/socketcan_bus.hpp"
 
 namespace rigdrive::daemon {
@@ -306,10 +309,56 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   uint32_t accept[16];
   const std::size_t n = hal::master_receive_ids(ids, accept);
   bo.accept_ids.assign(accept, accept + n);
+  if (cfg.bus.canopen.boot) {  // the SDO answers of the boot
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
+    }
+  }
   std::string err;
   out.socket_bus = hal::SocketCanBus::open(bo, &err);
   if (!out.socket_bus) return err;
   out.bus = out.socket_bus.get();
+  return std::nullopt;
+}
+
+// bus.canopen.boot: every node booted by SDO (hal/master.hpp) on this (non-RT) thread before
+// the RT loop exists. nullopt when all booted, else the message naming node, object and abort
+// code; the daemon then does not start the loop (it never reaches RUNNING).
+std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus) {
+  const CanopenConfig& co = cfg.bus.canopen;
+  const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const CanopenNodeConfig& n = co.nodes[hal::index(r)];
+    hal::NodeBootConfig b;
+    b.role = r;
+    b.node_id = static_cast<uint8_t>(ids[hal::index(r)]);
+    auto u32 = [](const std::optional<int64_t>& v) {
+      return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
+    };
+    b.device_type = u32(n.device_type);
+    b.vendor_id = u32(n.vendor_id);
+    b.product_code = u32(n.product_code);
+    b.revision = u32(n.revision);
+    b.heartbeat_producer_ms = static_cast<uint16_t>(co.heartbeat_producer_ms);
+    b.heartbeat_consumer_ms = static_cast<uint16_t>(co.heartbeat_consumer_ms);
+    b.loop_period_ns = cfg.loop.period_ns;
+    b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
+    b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
+    const hal::BootResult res = hal::boot_node(bus, b);
+    if (!res.ok) return res.message;
+    spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
+                 res.sdo_retries);
+    if (r == hal::NodeRole::drive) {
+      // The loop's RPDO scaling is still the codec's fixed one (per-mille of 10 mN m): a drive
+      // with another rated torque is refused rather than driven with a wrong torque.
+      const auto fixed_mnm = static_cast<uint32_t>(hal::scaling::kRatedTorqueNm * 1000.0 + 0.5);
+      if (res.rated_torque_mnm != fixed_mnm) {
+        return "drive: 0x6076 rated torque " + std::to_string(res.rated_torque_mnm) +
+               " mN m; the loop's torque scaling is fixed at " + std::to_string(fixed_mnm) +
+               " mN m in this version";
+      }
+    }
+  }
   return std::nullopt;
 }
 
@@ -483,6 +532,12 @@ int run_daemon(std::span<const char* const> argv) {
   if (auto e = open_bus(cfg, st.sim, bus)) {
     spdlog::critical("CAN bus: {}", *e);
     return 1;
+  }
+  if (cfg.bus.canopen.boot) {
+    if (auto e = boot_canopen_nodes(cfg, *bus.bus)) {
+      spdlog::critical("CANopen boot failed: {}", *e);
+      return 1;
+    }
   }
 
   // ---- RT settings (process part), loop, status socket ----

@@ -1,6 +1,11 @@
 #include "embedded_bus.hpp"
 
 #include <algorithm>
+#include <array>
+#include <variant>
+
+#include "rigdrive/hal/eds.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
@@ -28,6 +33,20 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   // the vcan tests give `rigdrive-sim run --rpdo-timeout-ms`).
   b.nodes.rpdo_timeout_ns =
       std::max<int64_t>(s.lockstep ? 1'000'000'000 : 50'000'000, 3 * cfg.loop.period_ns);
+  // bus.canopen.boot: the simulated nodes are CANopen slaves built from the configured EDS files
+  // (checked by load_config_file), so the boot has vendor defaults to change.
+  if (cfg.bus.canopen.boot) {
+    std::array<hal::Eds, hal::kNodeRoleCount> eds;
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      hal::EdsResult res =
+          hal::load_eds(eds_path(cfg.bus.canopen, hal::index(r)), hal::node_id(b.nodes.ids, r));
+      if (const auto* err = std::get_if<hal::EdsError>(&res)) {
+        return "bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds: " + err->describe();
+      }
+      eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
+    }
+    b.nodes.eds = std::move(eds);
+  }
   if (auto e = plant::validate(b)) return "bus.sim: " + *e;
   return std::nullopt;
 }

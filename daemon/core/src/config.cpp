@@ -4,13 +4,17 @@
 #include <sys/un.h>
 
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <set>
 #include <sstream>
 
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
+#include "rigdrive/hal/eds.hpp"
+#include "rigdrive/hal/master.hpp"
 #include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 namespace {
@@ -167,6 +171,67 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   }
 }
 
+namespace {
+void parse_canopen(const json& j, CanopenConfig& c) {
+  Section s(j, "bus.canopen");
+  s.boolean("boot", c.boot);
+  s.integer("sdo_timeout_ms", c.sdo_timeout_ms, 1, 60000);
+  s.integer("boot_timeout_ms", c.boot_timeout_ms, 1, 600000);
+  s.integer("heartbeat_producer_ms", c.heartbeat_producer_ms, 0, 65535);
+  s.integer("heartbeat_consumer_ms", c.heartbeat_consumer_ms, 0, 65535);
+  if (const json* nj = s.object("nodes")) {
+    Section ns(*nj, "bus.canopen.nodes");
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      const std::string role(hal::to_string(r));
+      const json* one = ns.object(role.c_str());
+      if (!one) continue;
+      Section n(*one, "bus.canopen.nodes." + role);
+      CanopenNodeConfig& nc = c.nodes[hal::index(r)];
+      n.string("eds", nc.eds);
+      for (auto [key, field] :
+           {std::pair{"device_type", &nc.device_type}, std::pair{"vendor_id", &nc.vendor_id},
+            std::pair{"product_code", &nc.product_code}, std::pair{"revision", &nc.revision}}) {
+        int64_t v = 0;
+        if (n.integer(key, v, 0, 0xFFFFFFFFLL)) *field = v;
+      }
+      n.finish();
+    }
+    ns.finish();
+  }
+  s.finish();
+  if (c.boot) {
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      if (c.nodes[hal::index(r)].eds.empty()) {
+        throw ConfigError("bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds",
+                          "required when bus.canopen.boot is true");
+      }
+    }
+  }
+}
+}  // namespace
+
+std::string eds_path(const CanopenConfig& c, std::size_t role) {
+  const std::string& p = c.nodes.at(role).eds;
+  if (p.empty() || p.front() == '/' || c.base_dir.empty()) return p;
+  return (std::filesystem::path(c.base_dir) / p).string();
+}
+
+void check_canopen_eds(const Config& cfg) {
+  const hal::NodeIds ids{1, static_cast<uint8_t>(cfg.bus.drive_node),
+                         static_cast<uint8_t>(cfg.bus.encoder_node),
+                         static_cast<uint8_t>(cfg.bus.displacement_node)};
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const std::string key = "bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds";
+    const std::string path = eds_path(cfg.bus.canopen, hal::index(r));
+    if (path.empty()) continue;
+    const hal::EdsResult res = hal::load_eds(path, hal::node_id(ids, r));
+    if (const auto* e = std::get_if<hal::EdsError>(&res)) throw ConfigError(key, e->describe());
+    if (auto e = hal::check_eds_for_role(std::get<hal::Eds>(res), r)) {
+      throw ConfigError(key, e->describe());
+    }
+  }
+}
+
 Config parse_config(const json& doc, const ControllerValidator& validate_controller) {
   Config c;
   Section top(doc, "");
@@ -178,6 +243,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("displacement_node", c.bus.displacement_node, 1, 127);
     s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
     if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim);
+    if (const json* cj = s.object("canopen")) parse_canopen(*cj, c.bus.canopen);
     s.finish();
   }
   if (const json* j = top.object("loop")) {
@@ -288,7 +354,12 @@ Config load_config_file(const std::string& path, const ControllerValidator& vali
   std::string text;
   if (auto err = common::read_text_file(path, kMaxConfigBytes, text))
     throw ConfigError("", "config file: " + *err);
-  return parse_config_text(text, path, validate_controller);
+  Config c = parse_config_text(text, path, validate_controller);
+  // EDS paths are relative to the config file's directory.
+  c.bus.canopen.base_dir = std::filesystem::path(path).parent_path().string();
+  if (c.bus.canopen.base_dir.empty()) c.bus.canopen.base_dir = ".";
+  check_canopen_eds(c);
+  return c;
 }
 
 namespace {
@@ -305,6 +376,25 @@ json sim_json(const SimConfig& sim) {
           {"params", params},
           {"sensors", sensors}};
 }
+json canopen_json(const CanopenConfig& c) {
+  json nodes = json::object();
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const CanopenNodeConfig& n = c.nodes[hal::index(r)];
+    json one = json::object();
+    if (!n.eds.empty()) one["eds"] = n.eds;
+    if (n.device_type) one["device_type"] = *n.device_type;
+    if (n.vendor_id) one["vendor_id"] = *n.vendor_id;
+    if (n.product_code) one["product_code"] = *n.product_code;
+    if (n.revision) one["revision"] = *n.revision;
+    if (!one.empty()) nodes[std::string(hal::to_string(r))] = one;
+  }
+  return {{"boot", c.boot},
+          {"sdo_timeout_ms", c.sdo_timeout_ms},
+          {"boot_timeout_ms", c.boot_timeout_ms},
+          {"heartbeat_producer_ms", c.heartbeat_producer_ms},
+          {"heartbeat_consumer_ms", c.heartbeat_consumer_ms},
+          {"nodes", nodes}};
+}
 }  // namespace
 
 json to_json(const Config& c) {
@@ -317,7 +407,8 @@ json to_json(const Config& c) {
         {"encoder_node", c.bus.encoder_node},
         {"displacement_node", c.bus.displacement_node},
         {"master_heartbeat_ms", c.bus.master_heartbeat_ms},
-        {"sim", sim_json(c.bus.sim)}}},
+        {"sim", sim_json(c.bus.sim)},
+        {"canopen", canopen_json(c.bus.canopen)}}},
       {"loop",
        {{"period_us", c.loop.period_ns / 1000},
         {"collect_fraction", c.loop.collect_fraction},

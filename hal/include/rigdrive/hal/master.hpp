@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/eds.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
 #include "rigdrive/hal/sdo.hpp"
 
@@ -74,5 +75,10 @@ struct BootHooks {
   std::function<void(const CanFrame&)> other;  // frames not consumed by the boot
 };
 BootResult boot_node(CanBus& bus, const NodeBootConfig& config, const BootHooks& hooks = {});
+
+// Checks that an EDS has every object the boot of that role writes or reads and every object the
+// loop's PDOs map (kRigPdos), with a fitting type, access and PDO mapping. The error names the
+// file, the line of the object's section (0 when the object is absent) and the object.
+std::optional<EdsError> check_eds_for_role(const Eds& eds, NodeRole role);
 
 }  // namespace rigdrive::hal

@@ -30,6 +30,23 @@ struct SimConfig {
   std::vector<std::pair<std::string, double>> sensors;  // sensor setting NAME -> value
 };
 
+// bus.canopen: the nodes as CANopen devices booted by SDO from their EDS (hal/master.hpp).
+// boot = false keeps the fixed-PDO-layout start (the nodes must already send the rig layout).
+struct CanopenNodeConfig {
+  std::string eds;  // path, relative to the config file's directory ("" = none)
+  // Expected identity (0x1000, 0x1018 sub 1..3); nullopt = not checked.
+  std::optional<int64_t> device_type, vendor_id, product_code, revision;
+};
+struct CanopenConfig {
+  bool boot = false;
+  int sdo_timeout_ms = 100;
+  int boot_timeout_ms = 2000;
+  int heartbeat_producer_ms = 100;         // written to each node's 0x1017
+  int heartbeat_consumer_ms = 0;           // each node's 0x1016 entry for our heartbeat (0 = none)
+  std::array<CanopenNodeConfig, 3> nodes;  // by hal::NodeRole index: drive, encoder, displacement
+  std::string base_dir;                    // the config file's directory (not in the JSON)
+};
+
 struct BusConfig {
   std::string interface = "can0";
   int drive_node = 0x10;
@@ -37,6 +54,7 @@ struct BusConfig {
   int displacement_node = 0x30;
   int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
   SimConfig sim;
+  CanopenConfig canopen;
 };
 
 inline constexpr const char* kSimInterface = "sim";
@@ -168,6 +186,14 @@ Config load_config_file(const std::string& path,
                         const ControllerValidator& validate_controller = {});
 // Structural checks across sections (called by parse_config, and again after CLI overrides).
 void check_config(const Config& cfg, const ControllerValidator& validate_controller = {});
+
+// The EDS path of a node, resolved against the config file's directory.
+std::string eds_path(const CanopenConfig& c, std::size_t role);
+// Loads and checks the EDS files named in bus.canopen.nodes (every object the boot and the loop
+// need present, of the right type and access, PDO-mappable where mapped). Throws ConfigError
+// with key bus.canopen.nodes.ROLE.eds and a message naming the file, the line and the object.
+// load_config_file calls it when any EDS is named.
+void check_canopen_eds(const Config& cfg);
 
 // The effective configuration as JSON, in the file's own schema (parse_config(to_json(c)) == c).
 nlohmann::json to_json(const Config& cfg);

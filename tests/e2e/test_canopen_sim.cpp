@@ -1,0 +1,129 @@
+// rigdrived --bus sim with bus.canopen.boot: the embedded simulator's nodes are CANopen slaves
+// with vendor defaults (config/eds/), the daemon boots them by SDO before its loop starts and
+// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity stops the boot:
+// exit 1, the message names the node and the object, the loop never starts. A bad EDS is refused
+// by --check-config with exit 2, naming file, line and object.
+#include <gtest/gtest.h>
+
+#include "bus_run.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace rigdrive::test;
+
+namespace {
+
+json canopen_config(const std::string& dir) {
+  json cfg = daemon_config({"pid"}, 2000, "sim", dir, kPaperX0);
+  cfg["loop"]["start_armed"] = false;
+  const std::string eds = RIGDRIVE_EDS_DIR;
+  cfg["bus"]["canopen"] = {
+      {"boot", true},
+      {"sdo_timeout_ms", 500},
+      {"nodes",
+       {{"drive",
+         {{"eds", eds + "/rig_drive.eds"},
+          {"device_type", 0x00020192},
+          {"vendor_id", 0x0E5D},
+          {"product_code", 0x402},
+          {"revision", 0x00010000}}},
+        {"encoder", {{"eds", eds + "/rig_encoder.eds"}, {"product_code", 0x406}}},
+        {"displacement", {{"eds", eds + "/rig_displacement.eds"}, {"product_code", 0x404}}}}}};
+  return cfg;
+}
+
+template <typename Pred>
+json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
+  json s;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < until) {
+    s = status_of(sock);
+    if (s.is_object() && pred(s)) return s;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-e2e");
+  ASSERT_FALSE(dir.empty());
+  std::ofstream(dir + "/rigdrive.json") << canopen_config(dir).dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  json s = wait_status(
+      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
+  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
+  try {
+    rigdrive::daemon::StatusClient c(sock);
+    const json r = c.call("arm", json::object(), 5000);
+    ASSERT_TRUE(r.contains("result")) << r.dump();
+  } catch (const std::exception& e) {
+    FAIL() << e.what();
+  }
+  s = wait_status(
+      sock, [](const json& j) { return j.value("state", "") == "RUNNING"; }, 15000);
+  ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  // The boot was logged node by node.
+  const std::string log = d.log_tail();
+  EXPECT_NE(log.find("CANopen drive (node 0x10): booted"), std::string::npos) << log;
+  fs::remove_all(dir);
+}
+
+TEST(CanopenSim, WrongIdentityStopsBeforeTheLoop) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-id");
+  ASSERT_FALSE(dir.empty());
+  json cfg = canopen_config(dir);
+  cfg["bus"]["canopen"]["nodes"]["encoder"]["product_code"] = 0x999;
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const auto rc = d.wait_for(30000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 1);
+  const std::string log = d.log_tail();
+  EXPECT_NE(log.find("encoder (node 0x20): 0x1018sub2 (product code): expected 0x00000999"),
+            std::string::npos)
+      << log;
+  EXPECT_EQ(log.find("RUNNING"), std::string::npos) << log;
+  fs::remove_all(dir);
+}
+
+TEST(CanopenSim, CheckConfigNamesFileLineAndObjectOfABadEds) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-eds");
+  ASSERT_FALSE(dir.empty());
+  // A copy of the drive's EDS with a broken DataType, next to the config (relative path).
+  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const std::string from =
+      "[6076]\nParameterName=Motor rated torque\nObjectType=0x7\nDataType=0x0007";
+  const auto at = text.find(from);
+  ASSERT_NE(at, std::string::npos);
+  const int line =
+      1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(at), '\n')) +
+      3;
+  text.replace(at, from.size(),
+               "[6076]\nParameterName=Motor rated torque\nObjectType=0x7\nDataType=oops");
+  fs::create_directories(dir + "/eds");
+  std::ofstream(dir + "/eds/drive.eds") << text;
+  json cfg = canopen_config(dir);
+  cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "eds/drive.eds";
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  Child d({RIGDRIVED_BIN, "--check-config", dir + "/rigdrive.json"}, dir + "/check.log");
+  const auto rc = d.wait_for(30000);
+  ASSERT_TRUE(rc.has_value());
+  EXPECT_EQ(*rc, 2);
+  const std::string log = d.log_tail();
+  const std::string want = "bus.canopen.nodes.drive.eds: " + dir +
+                           "/eds/drive.eds:" + std::to_string(line) + ": object 0x6076: DataType";
+  EXPECT_NE(log.find(want), std::string::npos) << want << "\n" << log;
+  fs::remove_all(dir);
+}
