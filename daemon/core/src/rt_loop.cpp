@@ -110,9 +110,9 @@ void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got
   hal::Message m;
   if (codec_.decode(f, m) != hal::DecodeError::ok) return;  // counted by the codec
   auto node_of = [&](uint8_t id) -> int {
-    if (id == ids_.drive) return 0;
-    if (id == ids_.encoder) return 1;
-    if (id == ids_.displacement) return 2;
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      if (id == hal::node_id(ids_, r)) return static_cast<int>(hal::index(r));
+    }
     return -1;
   };
   // A PDO proves its node is operational even before its next heartbeat says so.

@@ -24,11 +24,13 @@
 #include "rigdrive/estimator/estimator.hpp"
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
-enum class NodeIndex : uint8_t { drive = 0, encoder = 1, displacement = 2 };
-inline constexpr int kNodeCount = 3;
+// The project's one node-role type (hal/rig_layout.hpp): drive 0, encoder 1, displacement 2.
+using NodeIndex = hal::NodeRole;
+inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
 
 struct NodeHealth {
   int64_t last_heartbeat_ns = 0;  // 0 = never
