@@ -59,12 +59,18 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
   }
   RunConfig cfg;
   if (auto e = parse_run_args(args, cfg)) return usage_error("run", *e, &run_usage, err);
+  if (auto e = load_canopen_eds(cfg)) return usage_error("run", *e, &run_usage, err);
   std::ofstream csv;
   if (!cfg.csv_path.empty() && !open_csv(csv, cfg.csv_path, 15, "run", err)) return 2;
   hal::SocketCanOptions o;
   o.interface = cfg.interface;
   uint32_t ids[16];
   o.accept_ids.assign(ids, ids + hal::nodes_receive_ids(cfg.nodes.ids, ids));
+  if (cfg.nodes.eds) {  // CANopen slaves: their SDO requests too
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      o.accept_ids.push_back(hal::cob_sdo_rx(hal::node_id(cfg.nodes.ids, r)));
+    }
+  }
   std::string bus_error;
   auto bus = hal::SocketCanBus::open(o, &bus_error);
   if (!bus) {

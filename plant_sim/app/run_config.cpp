@@ -3,6 +3,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <array>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <variant>
 
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/json_section.hpp"
@@ -179,6 +181,13 @@ const std::vector<Option>& options() {
          if (auto e = set_param_assignment(c.params, v)) return "--set: " + *e;
          return std::nullopt;
        }},
+      {"--canopen-eds", "DIR",
+       "nodes as CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds (SDO, remappable "
+       "PDOs, vendor defaults: a master must boot them)",
+       [](RunConfig& c, std::string_view v) -> Error {
+         c.canopen_eds_dir = v;
+         return std::nullopt;
+       }},
       {"--seed", "N", "noise / frame-drop random seed (default 1)",
        [](RunConfig& c, std::string_view v) -> Error {
          int64_t s = 0;
@@ -191,6 +200,20 @@ const std::vector<Option>& options() {
 }
 
 }  // namespace
+
+Error load_canopen_eds(RunConfig& cfg) {
+  if (cfg.canopen_eds_dir.empty()) return std::nullopt;
+  std::array<hal::Eds, hal::kNodeRoleCount> eds;
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const std::string path =
+        cfg.canopen_eds_dir + "/rig_" + std::string(hal::to_string(r)) + ".eds";
+    hal::EdsResult res = hal::load_eds(path, hal::node_id(cfg.nodes.ids, r));
+    if (const auto* e = std::get_if<hal::EdsError>(&res)) return "--canopen-eds: " + e->describe();
+    eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
+  }
+  cfg.nodes.eds = std::move(eds);
+  return std::nullopt;
+}
 
 Error apply_config_json(const std::string& text, RunConfig& c) {
   json j;

@@ -21,7 +21,14 @@ struct RunConfig : BusSimConfig {
   std::string interface;  // --bus or bus.interface
   std::string csv_path;
   std::string control_path;  // run-time fault socket (empty = none)
+  // --canopen-eds DIR: the nodes are CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds
+  // (loaded by load_canopen_eds once the node ids are known).
+  std::string canopen_eds_dir;
 };
+
+// Loads the three EDS files of --canopen-eds into cfg.nodes.eds; the error names the file, line
+// and object.
+std::optional<std::string> load_canopen_eds(RunConfig& cfg);
 
 // Parses the arguments after "run" (the config file first, then the options over it).
 // Returns an error naming the option / key and what is wrong.

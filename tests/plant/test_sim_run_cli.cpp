@@ -48,6 +48,8 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "vcan0", "--config", "/nonexistent/sim.json"},
        "cannot read '/nonexistent/sim.json'"},
       {{"--bus", "nosuchcan3"}, "nosuchcan3"},
+      {{"--bus", "vcan0", "--canopen-eds", "/nonexistent"},
+       "--canopen-eds: /nonexistent/rig_drive.eds: cannot read"},
   };
   for (const auto& [args, expect] : cases) {
     const Result r = run(args);
@@ -148,6 +150,27 @@ TEST(SimControlSocket, StaleReplacedLiveRefusedFileKept) {
   EXPECT_NE(err->find(path), std::string::npos) << *err;
   EXPECT_TRUE(std::filesystem::is_regular_file(path));
   std::remove(path.c_str());
+}
+
+TEST(SimRunCli, BadEdsNamesFileLineAndObject) {
+  const std::string dir = testing::TempDir() + "canopen-eds-bad";
+  std::filesystem::create_directories(dir);
+  for (const char* n : {"drive", "encoder", "displacement"}) {
+    std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_" + n + ".eds");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    std::string text = ss.str();
+    if (std::string(n) == "encoder") {
+      const auto at = text.find("AccessType=ro\nDefaultValue=0\nPDOMapping=1");
+      ASSERT_NE(at, std::string::npos);
+      text.replace(at, 13, "AccessType=maybe");
+    }
+    std::ofstream(dir + "/rig_" + n + ".eds") << text;
+  }
+  const Result r = run({"--bus", "vcan0", "--canopen-eds", dir});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.err.find(dir + "/rig_encoder.eds:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(": object 0x2000: AccessType"), std::string::npos) << r.err;
 }
 
 TEST(SimRunCli, HelpExitsZero) {
