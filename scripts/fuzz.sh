@@ -17,7 +17,7 @@ seconds=${1:-60}
 shift || true
 case "$seconds" in ''|*[!0-9]*) echo "fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2 ;; esac
 [ "$seconds" -gt 0 ] || { echo "fuzz.sh: SECONDS must be > 0" >&2; exit 2; }
-all=(can_frame cia402 status_request daemon_config sim_config theta fault_command)
+all=(can_frame cia402 status_request daemon_config sim_config theta fault_command eds sdo)
 harnesses=("$@")
 [ ${#harnesses[@]} -gt 0 ] || harnesses=("${all[@]}")
 for h in "${harnesses[@]}"; do

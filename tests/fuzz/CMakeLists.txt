@@ -5,7 +5,7 @@
 #   - every normal build (GCC too): replay_<name> + a ctest `fuzz_regress.<name>` that replays
 #     the committed seed corpus and every input that ever crashed (tests/fuzz/<name>/regressions).
 set(RIGDRIVE_FUZZ_HARNESSES
-  can_frame cia402 status_request daemon_config sim_config theta fault_command)
+  can_frame cia402 status_request daemon_config sim_config theta fault_command eds sdo)
 set(fuzz_libs_can_frame rigdrive_hal)
 set(fuzz_libs_cia402 rigdrive_hal)
 set(fuzz_libs_status_request rigdrive_status)
@@ -13,6 +13,8 @@ set(fuzz_libs_daemon_config rigdrive_daemon_core rigdrive_control)
 set(fuzz_libs_sim_config rigdrive_sim_cli)
 set(fuzz_libs_theta rigdrive_daemon_core)
 set(fuzz_libs_fault_command rigdrive_plant_nodes)
+set(fuzz_libs_eds rigdrive_hal)
+set(fuzz_libs_sdo rigdrive_hal)
 
 if(RIGDRIVE_BUILD_TESTS)
   add_library(rigdrive_fuzz_replay OBJECT replay_main.cpp)
