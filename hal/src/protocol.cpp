@@ -51,11 +51,17 @@ double counts_per_s_to_radps(int32_t counts_per_s) noexcept {
 }
 
 int16_t torque_nm_to_permille(double torque_nm) noexcept {
-  return saturate_round<int16_t>(torque_nm / kRatedTorqueNm * 1000.0, -kMaxTorquePermille,
-                                 kMaxTorquePermille);
+  return torque_nm_to_permille(torque_nm, TorqueScale{});
 }
 double permille_to_torque_nm(int32_t permille) noexcept {
-  return static_cast<double>(permille) * kRatedTorqueNm / 1000.0;
+  return permille_to_torque_nm(permille, TorqueScale{});
+}
+int16_t torque_nm_to_permille(double torque_nm, const TorqueScale& scale) noexcept {
+  return saturate_round<int16_t>(torque_nm / scale.rated_nm * 1000.0, -scale.max_permille,
+                                 scale.max_permille);
+}
+double permille_to_torque_nm(int32_t permille, const TorqueScale& scale) noexcept {
+  return static_cast<double>(permille) * scale.rated_nm / 1000.0;
 }
 
 int32_t metres_to_nm(double m) noexcept {

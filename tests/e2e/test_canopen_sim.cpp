@@ -76,6 +76,38 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   fs::remove_all(dir);
 }
 
+TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
+  // A drive whose rated torque 0x6076 is 20 mN m: the boot reads it and the loop runs with it.
+  const std::string dir = make_temp_dir("rigdrive-canopen-torque");
+  ASSERT_FALSE(dir.empty());
+  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const std::string from = "AccessType=ro\nDefaultValue=10\n";
+  const auto at = text.find(from, text.find("[6076]"));
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, from.size(), "AccessType=ro\nDefaultValue=20\n");
+  std::ofstream(dir + "/drive.eds") << text;
+  json cfg = canopen_config(dir);
+  cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const json s = wait_status(
+      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
+  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
+  EXPECT_NE(d.log_tail().find("drive torque unit: 0x6076 = 20 mN m, 0x6072 = 10000 per mille"),
+            std::string::npos)
+      << d.log_tail();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  fs::remove_all(dir);
+}
+
 TEST(CanopenSim, WrongIdentityStopsBeforeTheLoop) {
   const std::string dir = make_temp_dir("rigdrive-canopen-id");
   ASSERT_FALSE(dir.empty());

@@ -322,3 +322,22 @@ TEST(Codec, ReceiveIdListsCoverWhatEachSideDecodes) {
 
 }  // namespace
 }  // namespace rigdrive::hal
+
+namespace rigdrive::hal {
+namespace {
+// The drive's own torque unit (0x6076 rated torque, 0x6072 max): per-mille of the rated torque.
+TEST(TorqueScaleOfTheDrive, DefaultIsTheFixedScalingAndOthersScale) {
+  const scaling::TorqueScale fixed{};
+  for (double t = -0.12; t <= 0.12; t += 0.0007) {
+    EXPECT_EQ(scaling::torque_nm_to_permille(t, fixed), scaling::torque_nm_to_permille(t)) << t;
+  }
+  const scaling::TorqueScale twice{0.02, 10000};                // rated 20 mN m
+  EXPECT_EQ(scaling::torque_nm_to_permille(0.01, twice), 500);  // half of the rated torque
+  EXPECT_EQ(scaling::torque_nm_to_permille(-0.005, twice), -250);
+  EXPECT_DOUBLE_EQ(scaling::permille_to_torque_nm(1000, twice), 0.02);
+  const scaling::TorqueScale limited{0.01, 3000};  // 0x6072 = 300 %
+  EXPECT_EQ(scaling::torque_nm_to_permille(0.05, limited), 3000);
+  EXPECT_EQ(scaling::torque_nm_to_permille(-0.05, limited), -3000);
+}
+}  // namespace
+}  // namespace rigdrive::hal

@@ -324,7 +324,9 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
 // bus.canopen.boot: every node booted by SDO (hal/master.hpp) on this (non-RT) thread before
 // the RT loop exists. nullopt when all booted, else the message naming node, object and abort
 // code; the daemon then does not start the loop (it never reaches RUNNING).
-std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus) {
+// The drive's torque unit read by the boot goes to scale.
+std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
+                                              hal::scaling::TorqueScale& scale) {
   const CanopenConfig& co = cfg.bus.canopen;
   const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
   for (const hal::NodeRole r : hal::kNodeRoles) {
@@ -349,14 +351,19 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
     spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
                  res.sdo_retries);
     if (r == hal::NodeRole::drive) {
-      // The loop's RPDO scaling is still the codec's fixed one (per-mille of 10 mN m): a drive
-      // with another rated torque is refused rather than driven with a wrong torque.
-      const auto fixed_mnm = static_cast<uint32_t>(hal::scaling::kRatedTorqueNm * 1000.0 + 0.5);
-      if (res.rated_torque_mnm != fixed_mnm) {
-        return "drive: 0x6076 rated torque " + std::to_string(res.rated_torque_mnm) +
-               " mN m; the loop's torque scaling is fixed at " + std::to_string(fixed_mnm) +
-               " mN m in this version";
+      // The loop's torque follows the drive: per-mille of its 0x6076, clamped at its 0x6072.
+      if (res.max_torque_permille == 0) return "drive: 0x6072 max torque is 0";
+      scale.rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
+      scale.max_permille = static_cast<int16_t>(std::min<int>(res.max_torque_permille, 32767));
+      const double drive_max_nm = scale.rated_nm * scale.max_permille / 1000.0;
+      if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
+        return "drive: limits.torque_max_nm " + std::to_string(cfg.limits.torque_max_nm) +
+               " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
+               " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
+               " per mille = " + std::to_string(drive_max_nm) + " N m)";
       }
+      spdlog::info("drive torque unit: 0x6076 = {} mN m, 0x6072 = {} per mille",
+                   res.rated_torque_mnm, res.max_torque_permille);
     }
   }
   return std::nullopt;
@@ -533,15 +540,16 @@ int run_daemon(std::span<const char* const> argv) {
     spdlog::critical("CAN bus: {}", *e);
     return 1;
   }
+  RtLoopParams loop_params = rt_loop_params(cfg);
   if (cfg.bus.canopen.boot) {
-    if (auto e = boot_canopen_nodes(cfg, *bus.bus)) {
+    if (auto e = boot_canopen_nodes(cfg, *bus.bus, loop_params.torque_scale)) {
       spdlog::critical("CANopen boot failed: {}", *e);
       return 1;
     }
   }
 
   // ---- RT settings (process part), loop, status socket ----
-  RtLoop loop(rt_loop_params(cfg), *bus.bus, *controller);
+  RtLoop loop(loop_params, *bus.bus, *controller);
   apply_memory_settings(cfg.rt, loop.rt_report_mut());
 
   StatusServerOptions so;

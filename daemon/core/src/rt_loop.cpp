@@ -43,6 +43,7 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& controller,
                LoopClock clock)
     : ids_(p.ids),
+      torque_scale_(p.torque_scale),
       period_ns_(p.period_ns),
       collect_ns_(p.collect_ns),
       late_start_ns_(p.late_start_ns),
@@ -160,7 +161,8 @@ void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got
     drive_pos_raw_rad_ = hal::scaling::counts_to_rad(d1->position_counts);  // wrapped
   } else if (const auto* d2 = std::get_if<hal::DriveTpdo2>(&m)) {
     drive_velocity_rad_s_ = hal::scaling::counts_per_s_to_radps(d2->velocity_counts_per_s);
-    drive_torque_actual_nm_ = hal::scaling::permille_to_torque_nm(d2->torque_permille);
+    drive_torque_actual_nm_ =
+        hal::scaling::permille_to_torque_nm(d2->torque_permille, torque_scale_);
     got.drive2 = true;
     operational(0);
   } else if (const auto* en = std::get_if<hal::EncoderTpdo>(&m)) {
@@ -603,7 +605,7 @@ void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
   controlword_ = cia::next_controlword(statusword_, c.so.drive_goal, controlword_);
   hal::DriveRpdo rp;
   rp.controlword = controlword_;
-  rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm);
+  rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm, torque_scale_);
   send(hal::encode(rp, ids_), c.deadline_ns);
   timing_.cycle_to_rpdo.record(now() - c.deadline_ns);
 }

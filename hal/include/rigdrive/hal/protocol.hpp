@@ -46,6 +46,15 @@ int16_t torque_nm_to_permille(double torque_nm) noexcept;
 double permille_to_torque_nm(int32_t permille) noexcept;
 int32_t metres_to_nm(double m) noexcept;
 double nm_to_metres(int32_t nm) noexcept;
+// A drive's own torque unit (CiA 402): per-mille of its rated torque 0x6076, at most
+// +-max_permille (0x6072). The defaults are the fixed scaling above; a CANopen boot reads the
+// drive's values (hal/master.hpp) and the loop converts with them.
+struct TorqueScale {
+  double rated_nm = kRatedTorqueNm;
+  int16_t max_permille = kMaxTorquePermille;
+};
+int16_t torque_nm_to_permille(double torque_nm, const TorqueScale& scale) noexcept;
+double permille_to_torque_nm(int32_t permille, const TorqueScale& scale) noexcept;
 // Unwraps a wrapping position: the int64 count nearest to previous that is congruent to raw.
 int64_t unwrap_counts(int64_t previous, int32_t raw) noexcept;
 }  // namespace scaling
@@ -59,7 +68,7 @@ struct SyncMessage {    // COB 0x080, DLC 0 (no counter) or 1 (counter 1..240)
   uint8_t counter = 0;  // 0 = no counter byte
 };
 inline constexpr int kSyncCounterMax = 240;  // CiA 301 synchronous counter overflow value
-struct HeartbeatMessage {  // COB 0x700+id, DLC 1: NMT state (0 = boot-up)
+struct HeartbeatMessage {                    // COB 0x700+id, DLC 1: NMT state (0 = boot-up)
   uint8_t node = 0;
   NmtState state = NmtState::boot_up;
 };

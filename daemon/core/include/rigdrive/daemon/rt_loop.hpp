@@ -141,6 +141,7 @@ struct RtLoopParams {
   uint64_t overrun_limit = 50;                 // more missed periods than this ...
   std::size_t overrun_window_cycles = 1000;    // ... within this many cycles is a fault
   double torque_max_nm = 0.1;                  // last clamp before the RPDO
+  hal::scaling::TorqueScale torque_scale{};    // the drive's torque unit (CANopen boot: its own)
   double stop_ramp_nm_per_cycle = 1e-3;        // STOPPING: torque ramp to 0
   double rho_max_m = 0.05;                     // a displacement beyond this is a sensor fault
   uint64_t publish_every = 20;                 // snapshot every this many cycles
@@ -236,6 +237,7 @@ class RtLoop {
 
   // configuration (copied from RtLoopParams)
   hal::NodeIds ids_;
+  hal::scaling::TorqueScale torque_scale_;
   int64_t period_ns_;
   int64_t collect_ns_;
   int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
