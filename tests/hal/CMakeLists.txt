@@ -7,6 +7,7 @@ rigdrive_add_gtest(NAME test_hal_dbc SOURCES test_protocol_dbc.cpp LIBS rigdrive
 target_compile_definitions(test_hal_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
 rigdrive_add_gtest(NAME test_hal_cia402 SOURCES test_cia402.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_sdo SOURCES test_sdo.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketcan_open.cpp test_rx_stamps.cpp
   LIBS rigdrive_hal TIMEOUT 60)
 
@@ -21,3 +22,9 @@ rigdrive_add_gtest(NAME test_hal_vcan SOURCES test_vcan_socketcan.cpp
 configure_file(${RIGDRIVE_DBC_FILE} ${CMAKE_CURRENT_BINARY_DIR}/rig.dbc COPYONLY)
 target_compile_definitions(test_hal_vcan PRIVATE
   RIGDRIVE_DBC_FILE="${CMAKE_CURRENT_BINARY_DIR}/rig.dbc")
+
+# CANopen master pieces: EDS reader, and EDS <-> DBC <-> codec agreement of the shipped EDS files.
+rigdrive_add_gtest(NAME test_hal_eds SOURCES test_eds.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_eds_dbc SOURCES test_eds_dbc.cpp LIBS rigdrive_hal TIMEOUT 60)
+target_compile_definitions(test_hal_eds_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}"
+  RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")

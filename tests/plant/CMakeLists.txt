@@ -17,7 +17,17 @@ rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
   TIMEOUT 60)
+target_compile_definitions(test_sim_run_cli PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
 rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_sim_vcan.cpp LIBS rigdrive_hal
   rigdrive_test_support LABELS vcan TIMEOUT 240)
 target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
 add_dependencies(test_sim_vcan rigdrive-sim)
+# The nodes as CANopen slaves built from the shipped EDS files (config/eds/).
+rigdrive_add_gtest(NAME test_sim_slaves SOURCES test_sim_slaves.cpp LIBS rigdrive_plant_nodes
+  TIMEOUT 60)
+target_compile_definitions(test_sim_slaves PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
+# The master's boot of each node (hal/master.hpp) against those slaves.
+rigdrive_add_gtest(NAME test_canopen_boot SOURCES test_canopen_boot.cpp LIBS rigdrive_plant_nodes
+  TIMEOUT 60)
+target_compile_definitions(test_canopen_boot PRIVATE
+  RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")

@@ -28,6 +28,9 @@
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
+#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/sdo.hpp"
 #include "rigdrive/hal/socketcan_bus.hpp"
 
 namespace rigdrive::daemon {
@@ -308,10 +311,63 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   uint32_t accept[16];
   const std::size_t n = hal::master_receive_ids(ids, accept);
   bo.accept_ids.assign(accept, accept + n);
+  if (cfg.bus.canopen.boot) {  // the SDO answers of the boot
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
+    }
+  }
   std::string err;
   out.socket_bus = hal::SocketCanBus::open(bo, &err);
   if (!out.socket_bus) return err;
   out.bus = out.socket_bus.get();
+  return std::nullopt;
+}
+
+// bus.canopen.boot: every node booted by SDO (hal/master.hpp) on this (non-RT) thread before
+// the RT loop exists. nullopt when all booted, else the message naming node, object and abort
+// code; the daemon then does not start the loop (it never reaches RUNNING).
+// The drive's torque unit read by the boot goes to scale.
+std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
+                                              hal::scaling::TorqueScale& scale) {
+  const CanopenConfig& co = cfg.bus.canopen;
+  const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const CanopenNodeConfig& n = co.nodes[hal::index(r)];
+    hal::NodeBootConfig b;
+    b.role = r;
+    b.node_id = static_cast<uint8_t>(ids[hal::index(r)]);
+    auto u32 = [](const std::optional<int64_t>& v) {
+      return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
+    };
+    b.device_type = u32(n.device_type);
+    b.vendor_id = u32(n.vendor_id);
+    b.product_code = u32(n.product_code);
+    b.revision = u32(n.revision);
+    b.heartbeat_producer_ms = static_cast<uint16_t>(co.heartbeat_producer_ms);
+    b.heartbeat_consumer_ms = static_cast<uint16_t>(co.heartbeat_consumer_ms);
+    b.loop_period_ns = cfg.loop.period_ns;
+    b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
+    b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
+    const hal::BootResult res = hal::boot_node(bus, b);
+    if (!res.ok) return res.message;
+    spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
+                 res.sdo_retries);
+    if (r == hal::NodeRole::drive) {
+      // The loop's torque follows the drive: per-mille of its 0x6076, clamped at its 0x6072.
+      if (res.max_torque_permille == 0) return "drive: 0x6072 max torque is 0";
+      scale.rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
+      scale.max_permille = static_cast<int16_t>(std::min<int>(res.max_torque_permille, 32767));
+      const double drive_max_nm = scale.rated_nm * scale.max_permille / 1000.0;
+      if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
+        return "drive: limits.torque_max_nm " + std::to_string(cfg.limits.torque_max_nm) +
+               " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
+               " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
+               " per mille = " + std::to_string(drive_max_nm) + " N m)";
+      }
+      spdlog::info("drive torque unit: 0x6076 = {} mN m, 0x6072 = {} per mille",
+                   res.rated_torque_mnm, res.max_torque_permille);
+    }
+  }
   return std::nullopt;
 }
 
@@ -517,9 +573,16 @@ int run_daemon(std::span<const char* const> argv) {
     spdlog::critical("CAN bus: {}", *e);
     return 1;
   }
+  RtLoopParams loop_params = rt_loop_params(cfg);
+  if (cfg.bus.canopen.boot) {
+    if (auto e = boot_canopen_nodes(cfg, *bus.bus, loop_params.torque_scale)) {
+      spdlog::critical("CANopen boot failed: {}", *e);
+      return 1;
+    }
+  }
 
   // ---- RT settings (process part), loop, status socket ----
-  RtLoop loop(rt_loop_params(cfg), *bus.bus, *controller);
+  RtLoop loop(loop_params, *bus.bus, *controller);
   Recording recording;
   if (st.args.record) {
     recording.ring = std::make_unique<RecordRing>();
