@@ -4,6 +4,8 @@ add_library(rigdrive_control
   src/design.cpp
   src/factory.cpp
   src/fuzzy.cpp
+  src/kernels.cpp
+  src/vexp.cpp
   src/sampled.cpp
   src/settings.cpp
   src/whirl.cpp)

@@ -1,5 +1,8 @@
-// ns per controller step (basis + law + adaptation), and the same rule base evaluated with
-// Debian's fuzzylite as the reference implementation. Compare medians from one run:
+// ns per controller step (basis + law + adaptation), with the implementation before issue 13
+// (kernel=reference), a naive dense-Eigen implementation of the whole law (dense_law.hpp) and
+// the same rule base evaluated with Debian's fuzzylite as peers; and the machine's peak
+// multiply-add rate (scalar, the build's SSE2, AVX2+FMA) to set them against. Compare medians
+// from one run (docs/performance.md):
 //   bench_control --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <fl/Headers.h>
@@ -9,8 +12,10 @@
 #include <string>
 #include <vector>
 
+#include "dense_law.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/fuzzy.hpp"
+#include "rigdrive/control/kernels.hpp"
 
 namespace rc = rigdrive::control;
 
@@ -25,8 +30,10 @@ rc::StateVec moving_state(long k) {
   return x;
 }
 
-void step_controller(benchmark::State& state, const char* name) {
+void step_controller(benchmark::State& state, const char* name,
+                     rc::Kernel kernel = rc::Kernel::fast) {
   rc::ControllerSettings settings;
+  settings.kernel = kernel;
   settings.loop_check = false;  // afhinf (paper's Theta_g(0)) fails the loop check; timed anyway
   auto c = rc::make_controller(name, settings);
   long k = 0;
@@ -48,9 +55,42 @@ void BM_StepAfhinfNominal(benchmark::State& s) {
 void BM_StepPid(benchmark::State& s) {
   step_controller(s, "pid");
 }
+void BM_StepAfhinfReference(benchmark::State& s) {
+  step_controller(s, "afhinf", rc::Kernel::reference);
+}
+void BM_StepAfhinfNominalReference(benchmark::State& s) {
+  step_controller(s, "afhinf-nominal", rc::Kernel::reference);
+}
 BENCHMARK(BM_StepAfhinf);
+BENCHMARK(BM_StepAfhinfReference);
 BENCHMARK(BM_StepAfhinfNominal);
+BENCHMARK(BM_StepAfhinfNominalReference);
 BENCHMARK(BM_StepPid);
+
+// The whole afhinf-nominal step, naive dense Eigen (MatrixXd, no structure). Its torque is
+// compared with the library's over the same states (counter max_abs_diff_torque_nm).
+void BM_StepAfhinfNominalDenseEigen(benchmark::State& state) {
+  rc::ControllerSettings settings;
+  auto c = rc::make_controller("afhinf-nominal", settings);
+  rigdrive::bench::DenseLaw dense(settings);
+  double max_diff = 0.0;
+  for (long k = 0; k < 2000; ++k) {
+    const double t = static_cast<double>(k) * 1e-3;
+    const double u = c->step({t, moving_state(k)}).torque_nm;
+    max_diff = std::max(max_diff, std::abs(u - dense.step(t, moving_state(k))));
+  }
+  rigdrive::bench::DenseLaw timed(settings);
+  long k = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(timed.step(static_cast<double>(k) * 1e-3, moving_state(k)));
+    if (++k == 20000) {
+      k = 0;
+      timed = rigdrive::bench::DenseLaw(settings);
+    }
+  }
+  state.counters["max_abs_diff_torque_nm"] = max_diff;
+}
+BENCHMARK(BM_StepAfhinfNominalDenseEigen);
 
 // Non-periodic ranges for the comparison: fuzzylite has no circular membership distance.
 rc::ControllerSettings plain_ranges() {
@@ -60,7 +100,8 @@ rc::ControllerSettings plain_ranges() {
 }
 
 // The rule base only (basis + 8 outputs F^, G^), our implementation.
-void BM_RuleBaseRigdrive(benchmark::State& state) {
+template <bool kReference>
+void rule_base_rigdrive(benchmark::State& state) {
   const auto s = plain_ranges();
   const rc::FuzzyBasis b(s.ranges, s.fuzzy_sets, s.fuzzy_width);
   std::vector<double> xi(static_cast<std::size_t>(b.size()));
@@ -71,15 +112,31 @@ void BM_RuleBaseRigdrive(benchmark::State& state) {
     rc::StateVec x = moving_state(k++ % 20000);
     x(1) = std::fmod(x(1), 6.283185307179586);
     x(3) = std::fmod(x(3), 6.283185307179586);
-    b.evaluate(x, xi);
-    double out[8] = {};
-    for (std::size_t j = 0; j < 8; ++j) {
-      for (std::size_t r = 0; r < xi.size(); ++r) out[j] += xi[r] * theta[j * xi.size() + r];
+    std::array<double, 4> f{}, g{};
+    if (kReference) {
+      b.evaluate_reference(x, xi);
+      for (std::size_t j = 0; j < 4; ++j) {
+        for (std::size_t r = 0; r < xi.size(); ++r) {
+          f[j] += xi[r] * theta[j * xi.size() + r];
+          g[j] += xi[r] * theta[(4 + j) * xi.size() + r];
+        }
+      }
+    } else {
+      b.evaluate(x, xi);
+      rc::dot_columns(xi, theta.data(), theta.data() + 4 * xi.size(), f, g);
     }
-    benchmark::DoNotOptimize(out);
+    benchmark::DoNotOptimize(f);
+    benchmark::DoNotOptimize(g);
   }
 }
+void BM_RuleBaseRigdrive(benchmark::State& s) {
+  rule_base_rigdrive<false>(s);
+}
+void BM_RuleBaseRigdriveReference(benchmark::State& s) {
+  rule_base_rigdrive<true>(s);
+}
 BENCHMARK(BM_RuleBaseRigdrive);
+BENCHMARK(BM_RuleBaseRigdriveReference);
 
 // The same 100 rules, Gaussian memberships, product inference and centre-average
 // (Takagi-Sugeno constant consequents, weighted average) for the same 8 outputs, in fuzzylite.
@@ -173,6 +230,77 @@ void BM_RuleBaseFuzzylite(benchmark::State& state) {
   state.counters["max_abs_diff_vs_rigdrive"] = max_diff;
 }
 BENCHMARK(BM_RuleBaseFuzzylite);
+
+// Peak multiply-add rate of one core: eight independent chains x = x * b + a (no chain waits
+// on another), items = flops. Scalar, two lanes (the build's SSE2 baseline), and four lanes with
+// FMA (what this CPU could do with -mavx2 -mfma; the build does not assume it).
+using V2d = double __attribute__((vector_size(16)));
+template <typename V>
+V madd_chains(long n, V a, V b) {
+  V x0 = a, x1 = a + b, x2 = a - b, x3 = a * b, x4 = a + a, x5 = b, x6 = b + b, x7 = a * a;
+  for (long i = 0; i < n; ++i) {
+    x0 = x0 * b + a;
+    x1 = x1 * b + a;
+    x2 = x2 * b + a;
+    x3 = x3 * b + a;
+    x4 = x4 * b + a;
+    x5 = x5 * b + a;
+    x6 = x6 * b + a;
+    x7 = x7 * b + a;
+  }
+  return x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7;
+}
+constexpr long kPeakIters = 1 << 16;
+void BM_PeakScalar(benchmark::State& state) {
+  double a = 0.5, b = 0.999999;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(a);
+    benchmark::DoNotOptimize(b);
+    benchmark::DoNotOptimize(madd_chains(kPeakIters, a, b));
+  }
+  state.SetItemsProcessed(state.iterations() * kPeakIters * 16);
+}
+void BM_PeakSse2(benchmark::State& state) {
+  double a = 0.5, b = 0.999999;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(a);
+    benchmark::DoNotOptimize(b);
+    benchmark::DoNotOptimize(madd_chains(kPeakIters, V2d{a, a}, V2d{b, b})[0]);
+  }
+  state.SetItemsProcessed(state.iterations() * kPeakIters * 16 * 2);
+}
+[[gnu::target("avx2,fma")]] double peak_avx2_fma(long n, double sa, double sb) {
+  using V4d = double __attribute__((vector_size(32)));
+  const V4d a{sa, sa, sa, sa}, b{sb, sb, sb, sb};
+  V4d x0 = a, x1 = a + b, x2 = a - b, x3 = a * b, x4 = a + a, x5 = b, x6 = b + b, x7 = a * a;
+  for (long i = 0; i < n; ++i) {
+    x0 = x0 * b + a;
+    x1 = x1 * b + a;
+    x2 = x2 * b + a;
+    x3 = x3 * b + a;
+    x4 = x4 * b + a;
+    x5 = x5 * b + a;
+    x6 = x6 * b + a;
+    x7 = x7 * b + a;
+  }
+  return (x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7)[0];
+}
+void BM_PeakAvx2Fma(benchmark::State& state) {
+  if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("fma")) {
+    state.SkipWithError("no AVX2+FMA on this CPU");
+    return;
+  }
+  double a = 0.5, b = 0.999999;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(a);
+    benchmark::DoNotOptimize(b);
+    benchmark::DoNotOptimize(peak_avx2_fma(kPeakIters, a, b));
+  }
+  state.SetItemsProcessed(state.iterations() * kPeakIters * 16 * 4);
+}
+BENCHMARK(BM_PeakScalar);
+BENCHMARK(BM_PeakSse2);
+BENCHMARK(BM_PeakAvx2Fma);
 
 }  // namespace
 

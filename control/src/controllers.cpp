@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "rigdrive/control/kernels.hpp"
+
 namespace rigdrive::control::detail {
 
 double Actuator::dt(double t_s) const noexcept {
@@ -129,6 +131,17 @@ void AfHinf::init_theta() noexcept {
   update_norms();
 }
 
+namespace {
+// Squared norms of the four columns of a rules x 4 column-major Theta.
+std::array<double, 4> column_squares(const std::vector<double>& theta, int rules) noexcept {
+  std::array<double, 4> out{};
+  for (std::size_t j = 0; j < 4; ++j)
+    out[j] = Eigen::Map<const Eigen::VectorXd>(&theta[j * static_cast<std::size_t>(rules)], rules)
+                 .squaredNorm();
+  return out;
+}
+}  // namespace
+
 void AfHinf::update_norms() noexcept {
   double sf = 0.0, sg = 0.0;
   for (std::size_t i = 0; i < theta_f_.size(); ++i) {
@@ -137,6 +150,8 @@ void AfHinf::update_norms() noexcept {
   }
   norm_f_ = std::sqrt(sf);
   norm_g_ = std::sqrt(sg);
+  col_sq_f_ = column_squares(theta_f_, rules_);
+  col_sq_g_ = column_squares(theta_g_, rules_);
 }
 
 void AfHinf::reset() noexcept {
@@ -237,20 +252,14 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
   const StateVec e = in.x - r.x_r;
   out.e = e;
 
-  basis_.evaluate(in.x, xi_);
-  Vec4 f_hat = Vec4::Zero();
-  Vec4 g_hat = Vec4::Zero();
-  const std::size_t nr = static_cast<std::size_t>(rules_);
-  for (std::size_t j = 0; j < 4; ++j) {
-    const double* tf = &theta_f_[j * nr];
-    const double* tg = &theta_g_[j * nr];
-    double af = 0.0, ag = 0.0;
-    for (std::size_t k = 0; k < nr; ++k) {
-      af += xi_[k] * tf[k];
-      ag += xi_[k] * tg[k];
-    }
-    f_hat(static_cast<Eigen::Index>(j)) = af;
-    g_hat(static_cast<Eigen::Index>(j)) = ag;
+  const bool reference = s_.kernel == Kernel::reference;
+  Vec4 f_hat, g_hat;
+  if (reference) {
+    basis_.evaluate_reference(in.x, xi_);
+    rule_outputs_reference(f_hat, g_hat);
+  } else {
+    basis_.evaluate(in.x, xi_);
+    rule_outputs(f_hat, g_hat);
   }
   // Damped pseudo-inverse of the 4x1 G^: G^T / (G^T G + reg^2).
   const Vec4 g_star = g_hat / (g_hat.squaredNorm() + s_.g_reg * s_.g_reg);
@@ -266,14 +275,79 @@ ControlOutput AfHinf::step(const ControlInput& in) noexcept {
 
   // The sampled law is a discrete law: one update per sample, whatever the jitter (a late
   // cycle neither integrates a longer step nor breaks the design's sample period).
-  adapt(sampled ? s_.period_s : dt, u);
+  if (reference)
+    adapt_reference(sampled ? s_.period_s : dt, u);
+  else
+    adapt(sampled ? s_.period_s : dt, u);
   if (!std::isfinite(norm_f_) || !std::isfinite(norm_g_)) return fault_output(out, in.t_s);
   return out;
 }
 
+void AfHinf::rule_outputs(Vec4& f_hat, Vec4& g_hat) const noexcept {
+  std::array<double, 4> f{}, g{};
+  dot_columns(xi_, theta_f_.data(), theta_g_.data(), f, g);
+  f_hat = Vec4(f[0], f[1], f[2], f[3]);
+  g_hat = Vec4(g[0], g[1], g[2], g[3]);
+}
+
+void AfHinf::rule_outputs_reference(Vec4& f_hat, Vec4& g_hat) const noexcept {
+  f_hat = Vec4::Zero();
+  g_hat = Vec4::Zero();
+  const std::size_t nr = static_cast<std::size_t>(rules_);
+  for (std::size_t j = 0; j < 4; ++j) {
+    const double* tf = &theta_f_[j * nr];
+    const double* tg = &theta_g_[j * nr];
+    double af = 0.0, ag = 0.0;
+    for (std::size_t k = 0; k < nr; ++k) {
+      af += xi_[k] * tf[k];
+      ag += xi_[k] * tg[k];
+    }
+    f_hat(static_cast<Eigen::Index>(j)) = af;
+    g_hat(static_cast<Eigen::Index>(j)) = ag;
+  }
+}
+
+// Scales Theta back onto the ball of radius norm_max when outside it.
+void AfHinf::project(double norm_max, std::vector<double>& theta, double& norm,
+                     std::array<double, 4>& col_sq) noexcept {
+  if (!(norm > norm_max)) return;
+  const double c = norm_max / norm;
+  for (double& d : theta) d *= c;
+  norm = norm_max;
+  col_sq = column_squares(theta, rules_);
+}
+
 // Adaptive laws (39)-(40), explicit Euler, with the applied torque; bound by projection or
-// sigma-modification.
+// sigma-modification. Column j changes by keep * theta_j + c_j xi; with keep = 1 and c_j = 0
+// (the sampled design has a sliding variable only in the alpha channel) that is theta_j exactly,
+// so the column and its squared norm are left as they are.
 void AfHinf::adapt(double dt, double u) noexcept {
+  const double sig_f = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_f : 0.0;
+  const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;
+  const double keep_f = 1.0 - dt * sig_f;
+  const double keep_g = 1.0 - dt * sig_g;
+  const auto update = [&](std::vector<double>& theta, std::size_t j, double keep, double c,
+                          std::array<double, 4>& col_sq) {
+    if (keep == 1.0 && c == 0.0) return;
+    const std::size_t nr = static_cast<std::size_t>(rules_);
+    col_sq[j] = update_column(std::span<double>(&theta[j * nr], nr), xi_, keep, c);
+  };
+  for (std::size_t j = 0; j < 4; ++j) {
+    const double sj = sliding_(static_cast<Eigen::Index>(j));
+    update(theta_f_, j, keep_f, dt * s_.gamma_f * sj, col_sq_f_);
+    update(theta_g_, j, keep_g, dt * s_.gamma_g * sj * u, col_sq_g_);
+  }
+  norm_f_ = std::sqrt(col_sq_f_[0] + col_sq_f_[1] + col_sq_f_[2] + col_sq_f_[3]);
+  norm_g_ = std::sqrt(col_sq_g_[0] + col_sq_g_[1] + col_sq_g_[2] + col_sq_g_[3]);
+  if (s_.theta_bound == ThetaBound::projection) {
+    project(s_.theta_f_max, theta_f_, norm_f_, col_sq_f_);
+    project(s_.theta_g_max, theta_g_, norm_g_, col_sq_g_);
+  }
+}
+
+// The implementation before issue 13 (Kernel::reference): every column every step, the norms
+// accumulated in the same pass.
+void AfHinf::adapt_reference(double dt, double u) noexcept {
   const std::size_t nr = static_cast<std::size_t>(rules_);
   const double sig_f = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_f : 0.0;
   const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;

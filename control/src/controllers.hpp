@@ -93,7 +93,17 @@ class AfHinf final : public Controller {
                        const Vec4& g_star) noexcept;
   double sampled_command(const StateVec& e, const Reference& r, const Vec4& f_hat,
                          const Vec4& g_star) noexcept;
+  // F^ = Xi Theta_f, G^ = Xi Theta_g from xi_ (fast: two 4-column products; reference: the
+  // rules one by one).
+  void rule_outputs(Vec4& f_hat, Vec4& g_hat) const noexcept;
+  void rule_outputs_reference(Vec4& f_hat, Vec4& g_hat) const noexcept;
+  // Adaptive laws (39)-(40) and the bound. fast: a column whose update is exactly zero (no
+  // sliding variable in that channel, no sigma term) is left alone and keeps its cached squared
+  // norm; reference: every column every step, norms in one pass.
   void adapt(double dt, double u) noexcept;
+  void adapt_reference(double dt, double u) noexcept;
+  void project(double norm_max, std::vector<double>& theta, double& norm,
+               std::array<double, 4>& col_sq) noexcept;
   ControlOutput fault_output(ControlOutput out, double t_s) noexcept;
 
   ControllerSettings s_;
@@ -114,6 +124,7 @@ class AfHinf final : public Controller {
   std::vector<double> theta_f_;      // rules x 4, column-major
   std::vector<double> theta_g_;
   double norm_f_ = 0.0, norm_g_ = 0.0;
+  std::array<double, 4> col_sq_f_{}, col_sq_g_{};  // squared norms of the Theta columns (fast)
 };
 
 }  // namespace rigdrive::control::detail

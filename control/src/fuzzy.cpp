@@ -5,6 +5,8 @@
 #include <limits>
 #include <numbers>
 
+#include "rigdrive/control/vexp.hpp"
+
 namespace rigdrive::control {
 
 FuzzyBasis::FuzzyBasis(const std::array<InputRange, 8>& ranges, int sets_per_input,
@@ -20,10 +22,17 @@ FuzzyBasis::FuzzyBasis(const std::array<InputRange, 8>& ranges, int sets_per_inp
       centres_[static_cast<std::size_t>(i * n_ + a)] = r.min + spacing * a;
     }
     sigma_[static_cast<std::size_t>(i)] = std::max(width_fraction * spacing, 1e-12);
+    spacing_[static_cast<std::size_t>(i)] = spacing;
+  }
+  ladder_.assign(static_cast<std::size_t>(8 * n_), 0.0);
+  for (int i = 0; i < 8; ++i) {
+    const double hs = spacing_[static_cast<std::size_t>(i)] / sigma_[static_cast<std::size_t>(i)];
+    for (int k = 1; k < n_; ++k)
+      ladder_[static_cast<std::size_t>(i * n_ + k)] = std::exp(-(2.0 * k - 1.0) * hs * hs / 2.0);
   }
 }
 
-bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexcept {
+bool FuzzyBasis::evaluate_reference(const StateVec& x, std::span<double> out) const noexcept {
   const int n = n_;
   const int nrules = size();
   if (!x.allFinite() || static_cast<int>(out.size()) < nrules) {
@@ -82,6 +91,130 @@ bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexce
   // sum >= 1: the best rule of the best group has weight exactly 1.
   const double inv = 1.0 / sum;
   for (int j = 0; j < nrules; ++j) out[static_cast<std::size_t>(j)] *= inv;
+  return true;
+}
+
+namespace {
+constexpr int kMaxSets = 64;
+
+// remainder(x, span) (the IEEE remainder, in [-span/2, span/2]) without the libm call: the
+// quotient rounded with the 1.5 * 2^52 trick; the product's rounding (an ulp of x) is of the
+// order of the rounding of x - centre that the distance has anyway.
+// x rounded to an integer (half to even) for |x| < 2^51, inline (std::round is a libm call on
+// the x86-64 baseline).
+double round_small(double x) noexcept {
+  constexpr double kRound = 0x1.8p52;
+  return (x + kRound) - kRound;
+}
+
+double circular(double x, double span) noexcept {
+  const double q = x / span;
+  if (!(std::abs(q) < 0x1p51)) return std::remainder(x, span);
+  return x - round_small(q) * span;
+}
+
+// The nearest centre of one input and the distance to it (x - centre, circular when periodic).
+struct Nearest {
+  int set;
+  double d;
+};
+Nearest nearest(double x, const InputRange& r, const double* centres, int n,
+                double spacing) noexcept {
+  if (r.periodic) {
+    const double span = r.max - r.min;
+    const double d0 = circular(x - centres[0], span);  // in [-span/2, span/2]
+    double m = round_small(d0 / spacing);              // |d0 / spacing| <= n / 2
+    const double d = d0 - m * spacing;
+    if (m < 0) m += n;
+    const int set = std::clamp(static_cast<int>(m), 0, n - 1) % n;
+    return {set, d};
+  }
+  const double q = (x - centres[0]) / spacing;
+  const int set = q <= 0.0 ? 0 : (q >= n - 1 ? n - 1 : static_cast<int>(round_small(q)));
+  return {set, x - centres[set]};
+}
+}  // namespace
+
+bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexcept {
+  const int n = std::min(n_, kMaxSets);
+  const int nrules = size();
+  if (!x.allFinite() || static_cast<int>(out.size()) < nrules || n != n_) {
+    const int m = std::min(nrules, static_cast<int>(out.size()));
+    for (int k = 0; k < m; ++k) out[static_cast<std::size_t>(k)] = 1.0 / nrules;
+    return false;
+  }
+  // Per input: the nearest centre (membership 1 after the per-input shift), its log membership,
+  // and Q = exp(d h / sigma^2), 1/Q = exp(-d h / sigma^2) for the ladder; the four group log
+  // scales. One vectorised exp over these 20 values.
+  std::array<Nearest, 8> near{};
+  std::array<double, 8> log_max{};
+  std::array<double, 20> ex{};
+  for (std::size_t i = 0; i < 8; ++i) {
+    const double* c = &centres_[i * static_cast<std::size_t>(n)];
+    near[i] = nearest(x(static_cast<Eigen::Index>(i)), ranges_[i], c, n, spacing_[i]);
+    const double z = near[i].d / sigma_[i];
+    log_max[i] = -0.5 * z * z;
+    const double up = near[i].d * spacing_[i] / (sigma_[i] * sigma_[i]);
+    ex[i] = up;
+    ex[8 + i] = -up;
+  }
+  double glmax = -std::numeric_limits<double>::infinity();
+  for (std::size_t g = 0; g < 4; ++g) {
+    ex[16 + g] = log_max[static_cast<std::size_t>(kPairs[g][0])] +
+                 log_max[static_cast<std::size_t>(kPairs[g][1])];
+    glmax = std::max(glmax, ex[16 + g]);
+  }
+  for (std::size_t g = 0; g < 4; ++g) ex[16 + g] -= glmax;
+  exp_inplace(ex);
+  // Memberships relative to the nearest centre's, walked up and down the ladder (periodic
+  // inputs: around the circle, floor((n-1)/2) steps one way and the rest the other).
+  std::array<double, 8 * kMaxSets> mu;
+  std::array<double, 8> msum{};
+  for (std::size_t i = 0; i < 8; ++i) {
+    double* m = &mu[i * static_cast<std::size_t>(n)];
+    const double* lad = &ladder_[i * static_cast<std::size_t>(n)];
+    const int c = near[i].set;
+    int ups = n - 1 - c, downs = c;
+    if (ranges_[i].periodic) {
+      ups = near[i].d >= 0.0 ? n / 2 : (n - 1) / 2;
+      downs = n - 1 - ups;
+    }
+    m[c] = 1.0;
+    double acc = 1.0, v = 1.0;
+    for (int k = 1, a = c; k <= ups; ++k) {
+      a = a + 1 == n ? 0 : a + 1;
+      v *= ex[i] * lad[k];
+      m[a] = v;
+      acc += v;
+    }
+    v = 1.0;
+    for (int k = 1, a = c; k <= downs; ++k) {
+      a = a == 0 ? n - 1 : a - 1;
+      v *= ex[8 + i] * lad[k];
+      m[a] = v;
+      acc += v;
+    }
+    msum[i] = acc;
+  }
+  const double* scale = &ex[16];
+  // Normaliser: sum over the pairs of scale * (sum of the first input's memberships) * (sum of
+  // the second's); >= 1 (the best rule of the best group has weight exactly 1).
+  double sum = 0.0;
+  for (std::size_t g = 0; g < 4; ++g)
+    sum += scale[g] * msum[static_cast<std::size_t>(kPairs[g][0])] *
+           msum[static_cast<std::size_t>(kPairs[g][1])];
+  const double inv = 1.0 / sum;
+  // Rule (a, b) of pair g at g n^2 + a n + b: the outer product of (scale mi) and mj.
+  double* w = out.data();
+  for (std::size_t g = 0; g < 4; ++g) {
+    const double* mi = &mu[static_cast<std::size_t>(kPairs[g][0] * n)];
+    const double* mj = &mu[static_cast<std::size_t>(kPairs[g][1] * n)];
+    const double sg = scale[g] * inv;
+    for (int a = 0; a < n; ++a) {
+      const double wa = sg * mi[a];
+      for (int b = 0; b < n; ++b) *w++ = wa * mj[b];
+    }
+  }
   return true;
 }
 

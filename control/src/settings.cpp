@@ -112,6 +112,17 @@ const std::vector<Entry>& table() {
                    return std::nullopt;
                  },
                  std::nullopt});
+    e.push_back({"kernel",
+                 [](S& s, std::string_view v) -> std::optional<std::string> {
+                   if (v == "fast")
+                     s.kernel = Kernel::fast;
+                   else if (v == "reference")
+                     s.kernel = Kernel::reference;
+                   else
+                     return "expected 'fast' or 'reference', got '" + std::string(v) + "'";
+                   return std::nullopt;
+                 },
+                 std::nullopt});
     e.push_back({"loop_check",
                  [](S& s, std::string_view v) -> std::optional<std::string> {
                    auto b = parse_bool(v);

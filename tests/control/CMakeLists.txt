@@ -8,3 +8,5 @@ rigdrive_add_gtest(NAME test_control_no_alloc SOURCES test_no_alloc.cpp
   LIBS rigdrive::control rigdrive_test_support)
 rigdrive_add_gtest(NAME test_estimator SOURCES test_estimator.cpp LIBS rigdrive::estimator)
 rigdrive_add_gtest(NAME test_control_sampled SOURCES test_sampled.cpp LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_fast_kernel SOURCES test_fast_kernel.cpp
+  LIBS rigdrive::control)

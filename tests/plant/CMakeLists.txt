@@ -21,3 +21,5 @@ rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_sim_vcan.cpp LIBS rigdrive_ha
   rigdrive_test_support LABELS vcan TIMEOUT 240)
 target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
 add_dependencies(test_sim_vcan rigdrive-sim)
+rigdrive_add_gtest(NAME test_kernel_closed_loop SOURCES test_kernel_closed_loop.cpp
+  LIBS rigdrive::closed_loop TIMEOUT 120)

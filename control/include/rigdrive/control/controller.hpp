@@ -68,6 +68,13 @@ enum class Design : std::uint8_t {
   paper,    // the paper's continuous-time K, P and u_h, held over the period
 };
 
+// How the fuzzy H-infinity step is computed; both give the same result (within 1e-12 relative,
+// tested). `reference` is the implementation before issue 13, kept for the test and the benchmark.
+enum class Kernel : std::uint8_t {
+  fast,       // vectorised memberships, pair outer products, column-wise adaptation
+  reference,  // scalar exp per membership, rules one by one, every column every step
+};
+
 struct InputRange {
   double min = 0.0;
   double max = 1.0;
@@ -89,6 +96,7 @@ struct ControllerSettings {
   double lq_q_speed = 1.0;     // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
   double lq_r_torque = 25.0;   // on u^2 [1/(N m)^2]; doubled until the margins hold
   bool loop_check = true;      // make_controller refuses a design whose sampled loop fails
+  Kernel kernel = Kernel::fast;
   std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
   std::array<double, 4> k2{10.1, 9.0, 8.1, 13.1};
   bool solve_p = false;  // false: use p1..p4 below (paper); true: solve the Riccati equation

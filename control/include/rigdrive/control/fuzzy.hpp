@@ -31,13 +31,25 @@ class FuzzyBasis {
 
   // Writes size() values into out (out.size() must be >= size()). Non-allocating. Returns false
   // if x is not finite (out then holds a uniform basis).
+  // The 8 n memberships go through one vectorised exp (Eigen arrays, with the four group
+  // scales), the normaliser is the sum over the pairs of products of per-input sums, and each
+  // pair's n x n rules are one outer product (docs/performance.md).
   bool evaluate(const StateVec& x, std::span<double> out) const noexcept;
+  // The implementation before the above (scalar exp per membership, the rules one by one, the
+  // normaliser summed over all rules): kept as the reference the fast path is tested against
+  // (equal within 1e-12 relative) and benchmarked beside.
+  bool evaluate_reference(const StateVec& x, std::span<double> out) const noexcept;
 
  private:
   int n_;
   std::array<InputRange, 8> ranges_;
   std::vector<double> centres_;  // 8 x n
   std::array<double, 8> sigma_{};
+  std::array<double, 8> spacing_{};
+  // ladder_[i n + k] = exp(-(2k - 1) h^2 / (2 sigma^2)), k = 1..n-1: with Q = exp(d h / sigma^2)
+  // (d the distance to the nearest centre), the membership of the set k steps up is the one of
+  // the set k-1 steps up times Q ladder_[k] (down: 1/Q ladder_[k]).
+  std::vector<double> ladder_;
 };
 
 }  // namespace rigdrive::control

@@ -1,0 +1,89 @@
+#include "rigdrive/control/vexp.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+namespace rigdrive::control {
+
+namespace {
+
+using V2d = double __attribute__((vector_size(16)));
+using V2l = int64_t __attribute__((vector_size(16)));
+
+constexpr double kLog2e = 1.4426950408889634073599;
+constexpr double kLn2Hi = 6.93145751953125e-1;  // few mantissa bits: k * kLn2Hi is exact
+constexpr double kLn2Lo = 1.42860682030941723212e-6;
+constexpr double kRound = 6755399441055744.0;  // 1.5 * 2^52: x + kRound rounds x to an integer
+constexpr double kMin = -708.3964185322641;    // exp(kMin) = 2^-1022, the smallest normal
+constexpr double kMax = 709.43;                // beyond, k = 1024 would overflow the exponent field
+
+// Cephes exp: exp(r) = 1 + 2 r P(r^2) / (Q(r^2) - r P(r^2)) for |r| <= ln(2) / 2.
+constexpr double kP0 = 1.26177193074810590878e-4;
+constexpr double kP1 = 3.02994407707441961300e-2;
+constexpr double kP2 = 9.99999999999999999910e-1;
+constexpr double kQ0 = 3.00198505138664455042e-6;
+constexpr double kQ1 = 2.52448340349684104192e-3;
+constexpr double kQ2 = 2.27265548208155028766e-1;
+constexpr double kQ3 = 2.00000000000000000009e0;
+
+V2d splat(double d) noexcept {
+  return V2d{d, d};
+}
+
+int64_t bits_of(double d) noexcept {
+  int64_t b = 0;
+  std::memcpy(&b, &d, sizeof d);
+  return b;
+}
+
+[[gnu::always_inline]] inline V2d exp2(V2d x) noexcept {
+  const V2l below = x < splat(kMin);  // exp(x) flushed to 0
+  const V2l above = x > splat(kMax);  // exp(x) taken as +inf
+  x = below ? splat(kMin) : x;
+  x = above ? splat(0.0) : x;
+  const V2d t = x * splat(kLog2e) + splat(kRound);
+  const V2d k = t - splat(kRound);  // round(x / ln 2)
+  const V2d r = (x - k * splat(kLn2Hi)) - k * splat(kLn2Lo);
+  const V2d rr = r * r;
+  const V2d px = r * ((splat(kP0) * rr + splat(kP1)) * rr + splat(kP2));
+  const V2d qx = ((splat(kQ0) * rr + splat(kQ1)) * rr + splat(kQ2)) * rr + splat(kQ3);
+  const V2d e = splat(1.0) + splat(2.0) * px / (qx - px);
+  // 2^k: the integer k sits in the low mantissa bits of t; shift it into the exponent field.
+  V2l t_bits;
+  std::memcpy(&t_bits, &t, sizeof t);
+  const int64_t round_bits = bits_of(kRound);
+  const V2l scale_bits = ((t_bits - V2l{round_bits, round_bits}) + 1023) << 52;
+  V2d scale;
+  std::memcpy(&scale, &scale_bits, sizeof scale);
+  const V2d out = e * scale;
+  const V2d zero_or_inf = above ? splat(HUGE_VAL) : splat(0.0);
+  return (below | above) ? zero_or_inf : out;
+}
+
+}  // namespace
+
+void exp_inplace(std::span<double> v) noexcept {
+  std::size_t i = 0;
+  // Four independent pairs per iteration: the approximation is a chain of dependent operations
+  // (and a division), so interleaving them keeps the vector units busy.
+  for (; i + 8 <= v.size(); i += 8) {
+    V2d x[4];
+    std::memcpy(x, &v[i], sizeof x);
+    for (V2d& xx : x) xx = exp2(xx);
+    std::memcpy(&v[i], x, sizeof x);
+  }
+  for (; i + 2 <= v.size(); i += 2) {
+    V2d x;
+    std::memcpy(&x, &v[i], sizeof x);
+    x = exp2(x);
+    std::memcpy(&v[i], &x, sizeof x);
+  }
+  if (i < v.size()) {
+    V2d x{v[i], 0.0};
+    x = exp2(x);
+    v[i] = x[0];
+  }
+}
+
+}  // namespace rigdrive::control
