@@ -1,5 +1,5 @@
 # One folder per area; each owns its CMakeLists.txt.
-foreach(area plant control hal daemon)
+foreach(area plant control hal daemon tools)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt)
     add_subdirectory(${area})
   endif()

@@ -17,6 +17,7 @@ pkgs=(build-essential cmake ninja-build pkg-config
       libeigen3-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
       libgtest-dev libgmock-dev libbenchmark-dev libfuzzylite-dev libsystemd-dev
       can-utils iproute2 socat systemd kmod python3 python3-matplotlib
+      rt-tests  # cyclictest: scripts/latency_bench.py
       clang libclang-rt-14-dev)  # clang + libFuzzer/ASan runtimes: scripts/fuzz.sh
 if [ "$vm" = 1 ]; then
   pkgs+=(qemu-system-x86 busybox-static cpio xz-utils)

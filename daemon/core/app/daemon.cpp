@@ -378,8 +378,10 @@ class CommandHandler {
 
 // Supervision on the non-RT thread until the loop finishes: the status socket, the loop's
 // events, the stop signal, the systemd watchdog and status line, periodic Θ saves.
+// stop_after_cycles > 0 (--latency-test): the stop ramp is started once the loop has run that
+// many cycles, as SIGTERM would.
 void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHandler& commands,
-               Persist& persist, const plant::EmbeddedRig* rig) {
+               Persist& persist, const plant::EmbeddedRig* rig, uint64_t stop_after_cycles) {
   uint64_t watchdog_usec = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
   auto last_ping = std::chrono::steady_clock::now();
@@ -398,6 +400,11 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
     server.poll_once(10);
     while (auto e = loop.pop_event()) log_event(*e, loop);
     const auto now = std::chrono::steady_clock::now();
+    if (stop_after_cycles > 0 && !stop_posted &&
+        loop.timing().cycles.load(std::memory_order_relaxed) >= stop_after_cycles) {
+      spdlog::info("--latency-test: {} cycles done, stopping", stop_after_cycles);
+      stop_posted = commands.post_stop();
+    }
     if (g_stop_signal != 0 && !stop_posted) {
       spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
       stop_posted = commands.post_stop();
@@ -426,12 +433,27 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
   }
 }
 
+// --latency-test: the loop's timing with every histogram bin, the period and the RT settings.
+nlohmann::json latency_json(const Config& cfg, const RtLoop& loop) {
+  const LoopTiming& t = loop.timing();
+  return {{"period_us", cfg.loop.period_ns / 1000},
+          {"rt", rt_report_to_json(cfg.rt, loop.rt_report())},
+          {"cycles", t.cycles.load(std::memory_order_relaxed)},
+          {"overruns", t.overruns.load(std::memory_order_relaxed)},
+          {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
+          {"wakeup_latency", histogram_to_json(t.wakeup_latency, true)},
+          {"compute", histogram_to_json(t.compute, true)},
+          {"sync_to_rpdo", histogram_to_json(t.sync_to_rpdo, true)},
+          {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, true)}};
+}
+
 // After the loop stopped: the run metrics file, the last Θ save. The exit code.
 int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
               const control::Controller& controller) {
   while (auto e = loop.pop_event()) log_event(*e, loop);
   const Snapshot last = loop.snapshot();
   int rc = 0;
+  if (st.args.latency_test_cycles) std::cout << latency_json(st.cfg, loop).dump() << std::endl;
   if (st.args.metrics_json) {
     std::ofstream mf(*st.args.metrics_json);
     mf << run_metrics(last, st.cfg.loop.period_ns).dump(2) << "\n";
@@ -491,6 +513,7 @@ int run_daemon(std::span<const char* const> argv) {
 
   StatusServerOptions so;
   so.socket_path = cfg.status.socket_path;
+  so.max_clients = static_cast<std::size_t>(cfg.status.max_clients);
   std::string group_error;
   if (const auto gid = lookup_group_id(cfg.status.control_group, &group_error)) {
     so.control_gid = *gid;
@@ -540,7 +563,8 @@ int run_daemon(std::span<const char* const> argv) {
   sd_notify(0, "READY=1");
   spdlog::info("loop running");
 
-  supervise(cfg, loop, server, commands, persist, bus.rig.get());
+  supervise(cfg, loop, server, commands, persist, bus.rig.get(),
+            static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more
   return shut_down(st, loop, persist, *controller);

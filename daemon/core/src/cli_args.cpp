@@ -11,6 +11,7 @@ namespace rigdrive::daemon {
 std::string usage_text() {
   return "usage: rigdrived [--config FILE] [--bus IFACE|sim] [--socket PATH] [--state-dir DIR]\n"
          "                 [--period-us N] [--armed] [--foreground] [--metrics-json FILE]\n"
+         "                 [--latency-test N]   stop after N cycles, timing JSON on stdout\n"
          "       rigdrived --check-config FILE [overrides...]   validate, print effective config\n"
          "       rigdrived --help | --version\n"
          "Default config file: " +
@@ -45,6 +46,16 @@ Option config_file(std::string_view name, bool check_only) {
           }};
 }
 
+// --latency-test N: a whole number of cycles, 1..10^9.
+common::CliError parse_latency_cycles(CliArgs& a, std::string_view v) {
+  int64_t n = 0;
+  const auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), n);
+  if (ec != std::errc{} || p != v.data() + v.size() || n < 1 || n > 1'000'000'000)
+    return "--latency-test: '" + std::string(v) + "' is not a number of cycles in 1..1000000000";
+  a.latency_test_cycles = n;
+  return std::nullopt;
+}
+
 const std::vector<Option>& options() {
   static const std::vector<Option> kOptions{
       flag("--help", &CliArgs::help),
@@ -67,6 +78,7 @@ const std::vector<Option>& options() {
          a.period_us = n;
          return std::nullopt;
        }},
+      {"--latency-test", "N", "", &parse_latency_cycles},
   };
   return kOptions;
 }

@@ -256,6 +256,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.string("socket", c.status.socket_path);
     s.string("control_group", c.status.control_group);
     s.number("publish_hz", c.status.publish_hz, 0.1, 1000.0);
+    s.integer("max_clients", c.status.max_clients, 1, 1024);
     s.finish();
   }
   {
@@ -352,7 +353,8 @@ json to_json(const Config& c) {
       {"status",
        {{"socket", c.status.socket_path},
         {"control_group", c.status.control_group},
-        {"publish_hz", c.status.publish_hz}}},
+        {"publish_hz", c.status.publish_hz},
+        {"max_clients", c.status.max_clients}}},
       {"metrics", {{"settle_s", c.metrics.settle_s}, {"window_s", c.metrics.window_s}}},
       {"log_level", c.log_level},
   };

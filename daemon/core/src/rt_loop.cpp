@@ -605,7 +605,9 @@ void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
   rp.controlword = controlword_;
   rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm);
   send(hal::encode(rp, ids_), c.deadline_ns);
-  timing_.cycle_to_rpdo.record(now() - c.deadline_ns);
+  const int64_t t_sent = now();
+  timing_.cycle_to_rpdo.record(t_sent - c.deadline_ns);
+  timing_.sync_to_rpdo.record(t_sent - sync_t_ns_);
 }
 
 // 9. Hand-offs to the non-RT thread.

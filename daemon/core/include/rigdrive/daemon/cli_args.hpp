@@ -27,6 +27,9 @@ struct CliArgs {
   std::optional<int64_t> period_us;
   bool armed = false;
   std::optional<std::string> metrics_json;  // --metrics-json FILE: run metrics written at exit
+  // --latency-test N: stop after N cycles and print the loop's timing histograms (all bins) as
+  // one JSON line on stdout (scripts/latency_bench.py, docs/performance.md).
+  std::optional<int64_t> latency_test_cycles;
 };
 
 struct CliError {

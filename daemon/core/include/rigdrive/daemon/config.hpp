@@ -94,6 +94,7 @@ struct StatusConfig {
   std::string socket_path = "/run/rigdrive/rigdrive.sock";
   std::string control_group = "rigdrive";
   double publish_hz = 50.0;  // snapshot rate from the RT thread to the status thread
+  int max_clients = 32;      // status socket clients at once; more are refused
 };
 
 // Run metrics (the offline closed loop's names), measured from the moment control starts.

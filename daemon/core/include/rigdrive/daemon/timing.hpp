@@ -81,6 +81,7 @@ struct LoopTiming {
   DurationHistogram wakeup_latency;  // clock_nanosleep return - deadline
   DurationHistogram compute;         // wake-up to end of the cycle's work
   DurationHistogram cycle_to_rpdo;   // deadline (SYNC) to torque RPDO sent
+  DurationHistogram sync_to_rpdo;    // SYNC sent to torque RPDO sent (collect, estimate, control)
   std::atomic<uint64_t> cycles{0};
   std::atomic<uint64_t> overruns{0};        // cycles that ended after the next deadline
   std::atomic<uint64_t> missed_periods{0};  // periods skipped because of overruns

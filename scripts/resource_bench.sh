@@ -1,0 +1,69 @@
+#!/bin/bash
+# Memory, CPU and heap allocations of a 60 s run (issue 13, docs/performance.md):
+#   rigdrived --bus sim at 1 kHz, armed, afhinf-nominal, SCHED_FIFO, for SECONDS s: peak RSS,
+#   CPU share of one core (user + sys over wall time; the process includes the embedded
+#   simulator thread), heap allocations in the whole process (LD_PRELOAD counter
+#   build/bench/tools/librigdrive_malloc_count.so) in total and after the first second;
+#   the same with rt.lock_memory off; rigdrive-sim offline over SECONDS s of rig time: peak RSS.
+# usage: bash scripts/resource_bench.sh [--build DIR] [--seconds S] [--json FILE]
+set -euo pipefail
+build=build
+seconds=60
+json=docs/figures/resources.json
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --build) build="$2"; shift 2 ;;
+    --seconds) seconds="$2"; shift 2 ;;
+    --json) json="$2"; shift 2 ;;
+    *) echo "resource_bench.sh: unknown argument '$1' (expected --build DIR, --seconds S, --json FILE)" >&2; exit 2 ;;
+  esac
+done
+case "$seconds" in ''|*[!0-9]*) echo "resource_bench.sh: --seconds '$seconds' is not a whole number" >&2; exit 2 ;; esac
+shim="$build/bench/tools/librigdrive_malloc_count.so"
+for f in "$build/daemon/core/rigdrived" "$build/plant_sim/rigdrive-sim" "$shim"; do
+  [ -e "$f" ] || { echo "resource_bench.sh: $f missing (build it first)" >&2; exit 1; }
+done
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+shim=$(realpath "$shim")
+
+daemon_run() {  # $1 = lock_memory true|false; prints "rss_kb user_s sys_s wall_s" and the count
+  cat > "$tmp/cfg.json" <<CFG
+{"bus": {"interface": "sim"}, "loop": {"period_us": 1000},
+ "rt": {"fifo_priority": 80, "cpu": 1, "lock_memory": $1},
+ "controller": {"name": "afhinf-nominal", "settings": {"design": "sampled", "delay_periods": 0.5}},
+ "persistence": {"state_dir": "$tmp/state", "save_interval_s": 0},
+ "status": {"socket": "$tmp/rigdrive.sock"}, "log_level": "warn"}
+CFG
+  rm -f "$tmp/count"
+  /usr/bin/time -f "%M %U %S %e" -o "$tmp/time" env LD_PRELOAD="$shim" \
+    RIGDRIVE_MALLOC_COUNT_FILE="$tmp/count" "$build/daemon/core/rigdrived" --config "$tmp/cfg.json" \
+    --foreground --armed --latency-test $((seconds * 1000)) > /dev/null 2> "$tmp/log"
+  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count")"
+}
+
+read -r rss user sys wall total late <<< "$(daemon_run true)"
+read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl <<< "$(daemon_run false)"
+/usr/bin/time -f "%M %U %S %e" -o "$tmp/time_sim" "$build/plant_sim/rigdrive-sim" offline \
+  --duration "$seconds" --controller afhinf-nominal > /dev/null
+read -r sim_rss sim_user sim_sys sim_wall < "$tmp/time_sim"
+
+mkdir -p "$(dirname "$json")"
+/usr/bin/python3 - "$json" <<PY
+import json, sys
+cpu = ($user + $sys) / $wall
+cpu_nl = ($user_nl + $sys_nl) / $wall_nl
+r = {
+  "seconds": $seconds,
+  "rigdrived": {"lock_memory": True, "peak_rss_kb": $rss, "user_s": $user, "sys_s": $sys,
+                "wall_s": $wall, "cpu_share_of_one_core": cpu,
+                "allocations_total": $total, "allocations_after_1s": $late},
+  "rigdrived_no_mlock": {"lock_memory": False, "peak_rss_kb": $rss_nolock, "user_s": $user_nl,
+                         "sys_s": $sys_nl, "wall_s": $wall_nl, "cpu_share_of_one_core": cpu_nl,
+                         "allocations_total": $total_nl, "allocations_after_1s": $late_nl},
+  "rigdrive_sim_offline": {"rig_s": $seconds, "peak_rss_kb": $sim_rss, "user_s": $sim_user,
+                           "wall_s": $sim_wall},
+}
+json.dump(r, open(sys.argv[1], "w"), indent=1)
+print(json.dumps(r, indent=1))
+PY
