@@ -134,6 +134,26 @@ TEST(Cli, ParsesOverrides) {
   EXPECT_TRUE(a.foreground);
 }
 
+TEST(Cli, LatencyTestCycles) {
+  const char* ok[] = {"rigdrived", "--latency-test", "60000"};
+  auto r = rd::parse_cli(ok);
+  ASSERT_TRUE(std::holds_alternative<rd::CliArgs>(r));
+  EXPECT_EQ(std::get<rd::CliArgs>(r).latency_test_cycles, 60000);
+  for (const char* bad : {"0", "-5", "12x", "", "2000000000"}) {
+    const char* argv[] = {"rigdrived", "--latency-test", bad};
+    auto e = rd::parse_cli(argv);
+    ASSERT_TRUE(std::holds_alternative<rd::CliError>(e)) << bad;
+    EXPECT_NE(std::get<rd::CliError>(e).message.find("--latency-test"), std::string::npos) << bad;
+  }
+}
+
+TEST(Config, StatusMaxClients) {
+  EXPECT_EQ(rd::parse_config(json::object()).status.max_clients, 32);
+  EXPECT_EQ(rd::parse_config({{"status", {{"max_clients", 64}}}}).status.max_clients, 64);
+  EXPECT_EQ(error_key({{"status", {{"max_clients", 0}}}}), "status.max_clients");
+  EXPECT_EQ(error_key({{"status", {{"max_clients", 2.5}}}}), "status.max_clients");
+}
+
 TEST(Cli, RejectsBadArguments) {
   const char* unknown[] = {"rigdrived", "--frobnicate"};
   const char* missing[] = {"rigdrived", "--bus"};
