@@ -30,15 +30,18 @@ void BM_SimSpeed(benchmark::State& state) {
   io.max_rho_fraction /= div;
   long substeps = 0;
   for (auto _ : state) {
+    state.PauseTiming();  // the controller's design (Riccati, loop check) is not simulation
     rc::ControllerSettings cs;
     cs.period_s = 1e-3;
     auto ctl = rc::make_controller(name, cs);
     if (!ctl) {
+      state.ResumeTiming();
       state.SkipWithError("controller refused");
       return;
     }
     rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.torque_limit_nm, cs.period_s);
     rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished(), io);
+    state.ResumeTiming();
     const rp::RunResult r = rp::run_offline(plant, {kRigSeconds, 1e-3}, loop.torque_source());
     if (!r.status.ok) {
       state.SkipWithError("plant error");
@@ -47,15 +50,12 @@ void BM_SimSpeed(benchmark::State& state) {
     substeps += plant.stats().substeps;
   }
   state.SetLabel(name + " step/" + std::to_string(state.range(1)));
-  state.counters["rig_s_per_cpu_s"] =
-      benchmark::Counter(kRigSeconds * static_cast<double>(state.iterations()),
-                         benchmark::Counter::kIsRate);
+  state.counters["rig_s_per_cpu_s"] = benchmark::Counter(
+      kRigSeconds * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["substeps_per_rig_s"] =
       static_cast<double>(substeps) / (kRigSeconds * static_cast<double>(state.iterations()));
 }
-BENCHMARK(BM_SimSpeed)
-    ->ArgsProduct({{0, 1, 2, 3}, {1, 2, 4}})
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SimSpeed)->ArgsProduct({{0, 1, 2, 3}, {1, 2, 4}})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -3,6 +3,7 @@
 // At exit it appends one line to $RIGDRIVE_MALLOC_COUNT_FILE (or stderr):
 //   malloc_count: total N, after 1 s M, threads seen after 1 s T
 // The real allocator is glibc's (__libc_malloc & co.), so no dlsym recursion.
+#include <fcntl.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -10,7 +11,6 @@
 #include <cstddef>
 #include <cstdio>
 #include <cstdlib>
-#include <fcntl.h>
 
 extern "C" {
 void* __libc_malloc(size_t);
