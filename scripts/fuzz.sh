@@ -17,12 +17,11 @@ seconds=${1:-60}
 shift || true
 case "$seconds" in ''|*[!0-9]*) echo "fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2 ;; esac
 [ "$seconds" -gt 0 ] || { echo "fuzz.sh: SECONDS must be > 0" >&2; exit 2; }
-all=(can_frame cia402 status_request daemon_config sim_config theta fault_command eds sdo)
+# shellcheck source=scripts/fuzz_common.sh
+. "$here/scripts/fuzz_common.sh"
 harnesses=("$@")
-[ ${#harnesses[@]} -gt 0 ] || harnesses=("${all[@]}")
-for h in "${harnesses[@]}"; do
-  [[ " ${all[*]} " == *" $h "* ]] || { echo "fuzz.sh: unknown harness '$h' (known: ${all[*]})" >&2; exit 2; }
-done
+[ ${#harnesses[@]} -gt 0 ] || harnesses=("${FUZZ_ALL[@]}")
+fuzz_check_names fuzz.sh "${harnesses[@]}"
 build="${RIGDRIVE_FUZZ_BUILD_DIR:-$here/build-fuzz}"
 export CC=${CC:-clang} CXX=${CXX:-clang++}
 command -v "$CXX" >/dev/null || { echo "fuzz.sh: $CXX not found (apt-get install clang)" >&2; exit 2; }
@@ -47,9 +46,7 @@ failed=()
 for h in "${harnesses[@]}"; do
   corpus="$build/corpus/$h"
   crashes="$build/crashes/$h"
-  mkdir -p "$corpus" "$crashes"
-  # Crashes of earlier runs were copied to regressions/ then; count this run's only.
-  find "$crashes" -type f -delete
+  fuzz_prepare_dirs "$corpus" "$crashes"
   log="$build/fuzz-$h.log"
   echo "fuzz.sh: [$h] ${seconds} s"
   rc=0
@@ -64,16 +61,14 @@ for h in "${harnesses[@]}"; do
   cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
   ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
   units=$(find "$corpus" -type f | wc -l)
-  ncrash=$(find "$crashes" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \) | wc -l)
+  ncrash=$(fuzz_count_crashes "$crashes")
   line=$(printf '%-15s execs %-10s cov %-6s ft %-6s corpus %-5s rc %s crashes %s' \
     "$h" "${execs:-?}" "${cov:-?}" "${ft:-?}" "$units" "$rc" "$ncrash")
   echo "fuzz.sh:   $line"
   echo "$line" >>"$summary"
   if [ "$rc" != 0 ] || [ "$ncrash" != 0 ]; then
     failed+=("$h")
-    mkdir -p "$here/tests/fuzz/$h/regressions"
-    find "$crashes" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \) \
-      -exec cp -n {} "$here/tests/fuzz/$h/regressions/" \;
+    fuzz_keep_crashes "$here" "$h" "$crashes"
     echo "fuzz.sh:   FAILED: see $log; inputs copied to tests/fuzz/$h/regressions/" >&2
     grep -E 'ERROR|property violated|SUMMARY' "$log" | head -5 >&2 || true
   fi

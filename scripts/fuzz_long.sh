@@ -28,11 +28,10 @@ done
 for v in "$runs" "$max_seconds"; do
   case "$v" in ''|*[!0-9]*|0) echo "fuzz_long.sh: --runs and --max-seconds must be positive integers, got '$v'" >&2; exit 2 ;; esac
 done
-all=(can_frame cia402 status_request daemon_config sim_config theta fault_command)
-[ ${#harnesses[@]} -gt 0 ] || harnesses=("${all[@]}")
-for h in "${harnesses[@]}"; do
-  [[ " ${all[*]} " == *" $h "* ]] || { echo "fuzz_long.sh: unknown harness '$h' (known: ${all[*]})" >&2; exit 2; }
-done
+# shellcheck source=scripts/fuzz_common.sh
+. "$here/scripts/fuzz_common.sh"
+[ ${#harnesses[@]} -gt 0 ] || harnesses=("${FUZZ_ALL[@]}")
+fuzz_check_names fuzz_long.sh "${harnesses[@]}"
 export CC=${CC:-clang} CXX=${CXX:-clang++}
 fast="$here/build-fuzz-fast"
 asan="${RIGDRIVE_FUZZ_BUILD_DIR:-$here/build-fuzz}"
@@ -50,16 +49,10 @@ export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 summary="$fast/fuzz-long-summary-$(IFS=-; echo "${harnesses[*]}").txt"
 : >"$summary"
 failed=()
-keep() {  # keep HARNESS DIR: copy crashing inputs to the regressions
-  mkdir -p "$here/tests/fuzz/$1/regressions"
-  find "$2" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \) \
-    -exec cp -n {} "$here/tests/fuzz/$1/regressions/" \;
-}
 for h in "${harnesses[@]}"; do
   corpus="$asan/corpus/$h"
   crashes="$fast/crashes/$h"
-  mkdir -p "$corpus" "$crashes"
-  find "$crashes" -type f -delete
+  fuzz_prepare_dirs "$corpus" "$crashes"
   log="$fast/fuzz-long-$h.log"
   t0=$(date +%s)
   rc=0
@@ -86,7 +79,7 @@ for h in "${harnesses[@]}"; do
   echo "$line" >>"$summary"
   if [ "$rc" != 0 ] || [ "$ncrash" != 0 ] || [ "$rrc" != 0 ]; then
     failed+=("$h")
-    keep "$h" "$crashes"
+    fuzz_keep_crashes "$here" "$h" "$crashes"
     echo "fuzz_long.sh: FAILED: see $log and $rlog; inputs copied to tests/fuzz/$h/regressions/" >&2
   fi
 done

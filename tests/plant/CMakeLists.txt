@@ -31,3 +31,5 @@ rigdrive_add_gtest(NAME test_canopen_boot SOURCES test_canopen_boot.cpp LIBS rig
   TIMEOUT 60)
 target_compile_definitions(test_canopen_boot PRIVATE
   RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
+rigdrive_add_gtest(NAME test_kernel_closed_loop SOURCES test_kernel_closed_loop.cpp
+  LIBS rigdrive::closed_loop TIMEOUT 120)

@@ -28,6 +28,9 @@ struct CliArgs {
   bool armed = false;
   std::optional<std::string> metrics_json;  // --metrics-json FILE: run metrics written at exit
   std::optional<std::string> record;        // --record FILE: CSV of every cycle (record.hpp)
+  // --latency-test N: stop after N cycles and print the loop's timing histograms (all bins) as
+  // one JSON line on stdout (scripts/latency_bench.py, docs/performance.md).
+  std::optional<int64_t> latency_test_cycles;
 };
 
 struct CliError {
