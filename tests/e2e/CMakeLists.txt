@@ -14,8 +14,12 @@ endforeach()
 rigdrive_add_gtest(NAME e2e_bus_vs_offline_vcan_test SOURCES test_bus_vs_offline_vcan.cpp
   LIBS rigdrive_status LABELS vcan TIMEOUT 600)
 add_dependencies(e2e_bus_vs_offline_vcan_test rigdrived rigdrive-sim)
+# The CANopen boot of the simulator's slaves over real vcan (issue 12).
+rigdrive_add_gtest(NAME e2e_canopen_vcan_test SOURCES test_canopen_vcan.cpp
+  LIBS rigdrive_status LABELS vcan TIMEOUT 600)
+add_dependencies(e2e_canopen_vcan_test rigdrived rigdrive-sim)
 foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan_test
-    e2e_canopen_sim_test)
+    e2e_canopen_sim_test e2e_canopen_vcan_test)
   target_compile_definitions(${t} PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
     RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>"
     RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json"

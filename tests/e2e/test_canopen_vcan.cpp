@@ -1,0 +1,100 @@
+// The CANopen boot over real SocketCAN (label vcan: natively or in the test VM): rigdrive-sim run
+// --canopen-eds makes the simulator's nodes CANopen slaves with vendor defaults on vcan, rigdrived
+// with bus.canopen.boot boots them by SDO (identity, heartbeats, PDO remapping, CST, torque
+// scaling) before its loop starts, then controls the rig on the PDOs it mapped itself: DISARMED,
+// arm, RUNNING with the sensors flowing and the speed tracked, SIGTERM, exit 0.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "bus_run.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace rigdrive::test;
+
+namespace {
+constexpr int64_t kPeriodUs = 20000;
+
+template <typename Pred>
+json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
+  json s;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < until) {
+    s = status_of(sock);
+    if (s.is_object() && pred(s)) return s;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return s;
+}
+}  // namespace
+
+TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
+  const std::string iface = env_or("RIGDRIVE_VCAN", "vcan0");
+  const std::string dir = make_temp_dir("rigdrive-canopen-vcan");
+  ASSERT_FALSE(dir.empty());
+  const std::string eds = RIGDRIVE_EDS_DIR;
+  json cfg = daemon_config({"pid"}, kPeriodUs, iface, dir, kPaperX0);
+  cfg["loop"]["start_armed"] = false;
+  cfg["metrics"]["window_s"] = 4.0;
+  cfg["bus"].erase("sim");
+  cfg["bus"]["canopen"] = {
+      {"boot", true},
+      {"sdo_timeout_ms", 1000},
+      {"nodes",
+       {{"drive",
+         {{"eds", eds + "/rig_drive.eds"},
+          {"device_type", 0x00020192},
+          {"vendor_id", 0x0E5D},
+          {"product_code", 0x402},
+          {"revision", 0x00010000}}},
+        {"encoder", {{"eds", eds + "/rig_encoder.eds"}, {"product_code", 0x406}}},
+        {"displacement", {{"eds", eds + "/rig_displacement.eds"}, {"product_code", 0x404}}}}}};
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
+  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
+
+  Child sim({RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
+             std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config", dir + "/sim.json",
+             "--canopen-eds", eds},
+            dir + "/sim.log");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the slaves are listening
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const auto logs = [&] {
+    return "\n--- rigdrived ---\n" + d.log_tail(6000) + "\n--- sim ---\n" + sim.log_tail(3000);
+  };
+
+  json s = wait_status(
+      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 60000);
+  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
+  const std::string boot_log = d.log_tail(20000);
+  for (const char* node : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
+                           "displacement (node 0x30): booted"})
+    EXPECT_NE(boot_log.find(node), std::string::npos) << node << logs();
+  try {
+    rigdrive::daemon::StatusClient c(sock);
+    const json r = c.call("arm", json::object(), 5000);
+    ASSERT_TRUE(r.contains("result")) << r.dump();
+  } catch (const std::exception& e) {
+    FAIL() << e.what() << logs();
+  }
+  s = wait_status(
+      sock, [](const json& j) { return j["metrics"].value("complete", false); }, 120000);
+  ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << logs();
+  EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
+  const json& m = s["metrics"];
+  // The remapped PDOs carry the sensors: pid tracks the 5 rpm reference as over the fixed layout.
+  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
+  EXPECT_GT(m["rms_rho_m"].get<double>(), 1e-3) << m.dump();
+  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(30000);
+  ASSERT_TRUE(rc.has_value()) << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+  sim.signal(SIGTERM);
+  (void)sim.wait_for(10000);
+  if (!HasFailure()) fs::remove_all(dir);
+}
