@@ -15,6 +15,8 @@ target_compile_definitions(test_daemon_config PRIVATE
   RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json")
 rigdrive_add_gtest(NAME test_daemon_rt_loop SOURCES test_rt_loop.cpp
   LIBS rigdrive_daemon_core rigdrive_test_support)
+rigdrive_add_gtest(NAME test_daemon_rt_settings SOURCES test_rt_settings.cpp
+  LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_record SOURCES test_record.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_rt_header SOURCES test_rt_header.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_rigdrived_cli SOURCES test_rigdrived_cli.cpp LIBS nlohmann_json::nlohmann_json)

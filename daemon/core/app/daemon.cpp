@@ -11,6 +11,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -570,6 +571,9 @@ int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
 }  // namespace
 
 int run_daemon(std::span<const char* const> argv) {
+  // Before any thread exists (docs/performance.md: most of the locked RSS was 8 MiB stacks).
+  if (const int rc = set_default_thread_stack(kThreadStackBytes); rc != 0)
+    std::cerr << "rigdrived: cannot set the threads' stack size: " << std::strerror(rc) << "\n";
   Startup st;
   if (const auto rc = read_startup(argv, st)) return *rc;
   const Config& cfg = st.cfg;

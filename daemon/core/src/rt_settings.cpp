@@ -26,6 +26,15 @@ __attribute__((noinline)) void prefault_stack() noexcept {
 }
 }  // namespace
 
+int set_default_thread_stack(std::size_t bytes) noexcept {
+  pthread_attr_t attr;
+  if (int rc = ::pthread_getattr_default_np(&attr); rc != 0) return rc;
+  int rc = ::pthread_attr_setstacksize(&attr, bytes);
+  if (rc == 0) rc = ::pthread_setattr_default_np(&attr);
+  ::pthread_attr_destroy(&attr);
+  return rc;
+}
+
 void apply_memory_settings(const RtConfig& cfg, RtReport& report) noexcept {
   report.mlock.requested = cfg.lock_memory;
   if (cfg.lock_memory) {

@@ -2,6 +2,7 @@
 // is reported (errno kept), never silently ignored: the log and status show it.
 #pragma once
 
+#include <cstddef>
 #include <string>
 
 namespace rigdrive::daemon {
@@ -26,6 +27,15 @@ struct RtReport {
   RtSettingResult prefault;  // stack pre-fault (always requested with mlock)
   [[nodiscard]] bool all_applied() const noexcept;
 };
+
+// Stack of every thread rigdrived starts (RT loop, status server, embedded simulator). glibc's
+// default is RLIMIT_STACK (8 MiB): under mlockall each thread's whole stack is resident, which
+// made most of rigdrived's RSS. 1 MiB holds the RT thread's 256 KiB pre-fault with room to
+// spare (no recursion, no large locals on any of these threads).
+inline constexpr std::size_t kThreadStackBytes = 1024 * 1024;
+// Sets the default stack size of threads created afterwards (pthread_setattr_default_np).
+// Call first thing in main, before any thread exists. Returns the errno on failure, 0 when set.
+int set_default_thread_stack(std::size_t bytes) noexcept;
 
 // Process-wide part (mlockall): call before starting threads. Never throws.
 void apply_memory_settings(const RtConfig& cfg, RtReport& report) noexcept;
