@@ -250,8 +250,12 @@ class Parser {
     const auto v = parse_eds_integer(text, node_);
     if (!v) return fail(k.line, obj, "DefaultValue: not a number: \"" + std::string(text) + "\"");
     const int bits = static_cast<int>(size * 8);
-    // Signed types take a negative value or its two's complement bit pattern.
-    const int64_t lo = is_signed(t) ? -(int64_t{1} << (bits - 1)) : 0;
+    if (bits <= 0) return fail(k.line, obj, "DefaultValue: the data type has no size");
+    // Signed types take a negative value or its two's complement bit pattern. 64 bits: the
+    // lower bound is INT64_MIN itself (negating 2^63 overflowed: found by fuzz_eds).
+    const int64_t lo = !is_signed(t) ? 0
+                       : bits >= 64  ? std::numeric_limits<int64_t>::min()
+                                     : -(int64_t{1} << (bits - 1));
     const int64_t hi = bits >= 63 ? std::numeric_limits<int64_t>::max() : (int64_t{1} << bits) - 1;
     if (t == DataType::boolean ? (*v != 0 && *v != 1) : (bits < 64 && (*v < lo || *v > hi))) {
       return fail(
@@ -613,7 +617,7 @@ std::optional<int64_t> parse_eds_integer(std::string_view text, uint8_t node_id)
     std::string_view term = trim(text.substr(0, plus));
     if (term.empty()) return std::nullopt;
     if (iequals(term, "$NODEID")) {
-      sum += node_id;
+      if (__builtin_add_overflow(sum, int64_t{node_id}, &sum)) return std::nullopt;
     } else {
       bool neg = false;
       if (term.front() == '-' || term.front() == '+') {
@@ -637,12 +641,16 @@ std::optional<int64_t> parse_eds_integer(std::string_view text, uint8_t node_id)
           v = next;
         }
       }
-      if (v > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+      if (neg && !any && v == uint64_t{1} << 63) {
+        sum = std::numeric_limits<int64_t>::min();  // the lowest INTEGER64, -2^63
+      } else if (v > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
         // UNSIGNED64 values above INT64_MAX: keep the bit pattern.
         if (neg || any) return std::nullopt;
         sum = static_cast<int64_t>(v);
       } else {
-        sum += neg ? -static_cast<int64_t>(v) : static_cast<int64_t>(v);
+        // A sum beyond int64 is not a number of any CANopen type (and was signed overflow).
+        const int64_t t = neg ? -static_cast<int64_t>(v) : static_cast<int64_t>(v);
+        if (__builtin_add_overflow(sum, t, &sum)) return std::nullopt;
       }
     }
     any = true;

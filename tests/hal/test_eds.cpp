@@ -2,6 +2,7 @@
 // and for every kind of bad input an error that names the file, the line and the object.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <string>
 
 #include "rigdrive/hal/eds.hpp"
@@ -133,6 +134,29 @@ TEST(Eds, StringRealAndSignedDefaults) {
   EXPECT_EQ(name, "rig drive");
   EXPECT_EQ(e.entry(0x2000, 0)->value, (std::vector<uint8_t>{0x00, 0x00, 0xC0, 0x3F}));  // 1.5f
   EXPECT_EQ(e.entry(0x2001, 0)->value, (std::vector<uint8_t>{0xFE, 0xFF}));
+}
+
+// INTEGER64 spans the whole of int64: its lower bound is INT64_MIN itself (computing it as
+// -(2^63) overflowed, found by fuzz_eds: tests/fuzz/eds/regressions/).
+TEST(Eds, Integer64DefaultsAtBothEnds) {
+  const std::string t = kMinimal +
+                        "[2002]\nParameterName=lo\nDataType=0x0015\nAccessType=rw\n"
+                        "DefaultValue=-9223372036854775808\n"
+                        "[2003]\nParameterName=hi\nDataType=0x0015\nAccessType=rw\n"
+                        "DefaultValue=0x7FFFFFFFFFFFFFFF\n";
+  const EdsResult r = parse_eds(t, "t.eds", 1);
+  ASSERT_TRUE(std::holds_alternative<Eds>(r)) << std::get<EdsError>(r).describe();
+  const Eds& e = std::get<Eds>(r);
+  EXPECT_EQ(e.entry(0x2002, 0)->value,
+            (std::vector<uint8_t>{0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x80}));
+  EXPECT_EQ(e.entry(0x2003, 0)->value,
+            (std::vector<uint8_t>{0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x7F}));
+  // A sum beyond int64 is no number (it was signed overflow), and says so.
+  EXPECT_EQ(parse_eds_integer("0x7FFFFFFFFFFFFFFF+1", 0), std::nullopt);
+  EXPECT_EQ(parse_eds_integer("0x7FFFFFFFFFFFFFFF+$NODEID", 1), std::nullopt);
+  EXPECT_EQ(parse_eds_integer("-9223372036854775808+-1", 0), std::nullopt);
+  EXPECT_EQ(parse_eds_integer("-9223372036854775807+-1", 0), std::numeric_limits<int64_t>::min());
+  EXPECT_EQ(parse_eds_integer("-9223372036854775809", 0), std::nullopt);
 }
 
 // kMinimal without 0x1018 (section and list entry).
