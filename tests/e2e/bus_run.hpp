@@ -119,6 +119,36 @@ inline json status_of(const std::string& sock) {
   }
 }
 
+// Polls the status socket until pred(status) or timeout_ms; returns the last status seen.
+template <typename Pred>
+json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
+  json s;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < until) {
+    s = status_of(sock);
+    if (s.is_object() && pred(s)) return s;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return s;
+}
+
+// bus.canopen of the simulator's three CANopen slaves (EDS files in eds_dir, their identities):
+// rigdrived boots them by SDO before its loop starts.
+inline json canopen_bus(const std::string& eds_dir, int sdo_timeout_ms) {
+  return {
+      {"boot", true},
+      {"sdo_timeout_ms", sdo_timeout_ms},
+      {"nodes",
+       {{"drive",
+         {{"eds", eds_dir + "/rig_drive.eds"},
+          {"device_type", 0x00020192},
+          {"vendor_id", 0x0E5D},
+          {"product_code", 0x402},
+          {"revision", 0x00010000}}},
+        {"encoder", {{"eds", eds_dir + "/rig_encoder.eds"}, {"product_code", 0x406}}},
+        {"displacement", {{"eds", eds_dir + "/rig_displacement.eds"}, {"product_code", 0x404}}}}}};
+}
+
 struct DaemonRun {
   json metrics;      // --metrics-json file
   json last_status;  // status when the window was complete

@@ -16,32 +16,8 @@ namespace {
 json canopen_config(const std::string& dir) {
   json cfg = daemon_config({"pid"}, 2000, "sim", dir, kPaperX0);
   cfg["loop"]["start_armed"] = false;
-  const std::string eds = RIGDRIVE_EDS_DIR;
-  cfg["bus"]["canopen"] = {
-      {"boot", true},
-      {"sdo_timeout_ms", 500},
-      {"nodes",
-       {{"drive",
-         {{"eds", eds + "/rig_drive.eds"},
-          {"device_type", 0x00020192},
-          {"vendor_id", 0x0E5D},
-          {"product_code", 0x402},
-          {"revision", 0x00010000}}},
-        {"encoder", {{"eds", eds + "/rig_encoder.eds"}, {"product_code", 0x406}}},
-        {"displacement", {{"eds", eds + "/rig_displacement.eds"}, {"product_code", 0x404}}}}}};
+  cfg["bus"]["canopen"] = canopen_bus(RIGDRIVE_EDS_DIR, 500);
   return cfg;
-}
-
-template <typename Pred>
-json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
-  json s;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < until) {
-    s = status_of(sock);
-    if (s.is_object() && pred(s)) return s;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return s;
 }
 
 }  // namespace

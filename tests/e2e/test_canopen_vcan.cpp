@@ -16,17 +16,6 @@ using namespace rigdrive::test;
 namespace {
 constexpr int64_t kPeriodUs = 20000;
 
-template <typename Pred>
-json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
-  json s;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < until) {
-    s = status_of(sock);
-    if (s.is_object() && pred(s)) return s;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  return s;
-}
 }  // namespace
 
 TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
@@ -38,18 +27,7 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
   cfg["loop"]["start_armed"] = false;
   cfg["metrics"]["window_s"] = 4.0;
   cfg["bus"].erase("sim");
-  cfg["bus"]["canopen"] = {
-      {"boot", true},
-      {"sdo_timeout_ms", 1000},
-      {"nodes",
-       {{"drive",
-         {{"eds", eds + "/rig_drive.eds"},
-          {"device_type", 0x00020192},
-          {"vendor_id", 0x0E5D},
-          {"product_code", 0x402},
-          {"revision", 0x00010000}}},
-        {"encoder", {{"eds", eds + "/rig_encoder.eds"}, {"product_code", 0x406}}},
-        {"displacement", {{"eds", eds + "/rig_displacement.eds"}, {"product_code", 0x404}}}}}};
+  cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
   std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);

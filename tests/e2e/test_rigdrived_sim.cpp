@@ -26,18 +26,6 @@ json call(const std::string& sock, const std::string& method) {
   }
 }
 
-template <typename Pred>
-json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
-  json s;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < until) {
-    s = status_of(sock);
-    if (s.is_object() && pred(s)) return s;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return s;
-}
-
 bool in_state(const json& s, const char* name) {
   return s.is_object() && s.value("state", "") == name;
 }
