@@ -80,7 +80,16 @@ if [ "$flavour" = sanitize ]; then
   # said out loud.
   echo "test.sh: [vcan] sanitize build: BusVsOfflineVcan is run by the normal pass, not here"
   ctest_vcan+=(-E BusVsOfflineVcan)
+  # The ASan build in the emulated guest is 2-3x slower than the Release one, and the fault
+  # tests' timing (cycles to FAULT, a restarted simulator's heartbeats) then fails now and then
+  # (seen once in CI: 3 of 23, all passing on rerun). Here the vcan tests are about memory
+  # errors, so a failed test is run once more; the normal pass runs them strictly, once. A
+  # sanitizer report anywhere in the output fails the pass whatever the rerun gives (below).
+  echo "test.sh: [vcan] sanitize build: a failed vcan test is rerun once (timing in the emulated guest); any sanitizer report fails"
+  ctest_vcan+=(--repeat until-pass:2)
 fi
+vcan_log="$build/vcan-tests.log"
+rm -f "$vcan_log"
 if [ "$vcan_count" = 0 ]; then
   echo "test.sh: [vcan] FAIL: no test labelled vcan in $build (at least tests/vm's smoke test must be there)" >&2
   vcan_rc=1
@@ -88,7 +97,10 @@ if [ "$vcan_count" = 0 ]; then
 elif [ "$mode" != vm ] && native_vcan; then
   vcan_how="native $iface"
   echo "test.sh: [vcan] $vcan_count tests on native $iface"
-  "${ctest_vcan[@]}" || vcan_rc=$?
+  set +e
+  "${ctest_vcan[@]}" 2>&1 | tee "$vcan_log"
+  vcan_rc=${PIPESTATUS[0]}
+  set -e
 elif [ "$mode" = native ]; then
   echo "test.sh: [vcan] FAIL: RIGDRIVE_VCAN_MODE=native but $iface does not exist and cannot be created" >&2
   vcan_rc=1
@@ -102,12 +114,20 @@ else
   vcan_how="QEMU guest (scripts/vcan-vm)"
   echo "test.sh: [vcan] no usable $iface on this kernel: running the $vcan_count vcan tests in a QEMU guest"
   # Source tree read-only (a checkout under /tmp is hidden by the guest tmpfs), build tree rw.
+  set +e
   "$here/scripts/vcan-vm" --timeout "${RIGDRIVE_VM_TIMEOUT:-1800}" --share-ro "$here" --share "$build" \
-    -- "${ctest_vcan[@]}" || vcan_rc=$?
+    -- "${ctest_vcan[@]}" 2>&1 | tee "$vcan_log"
+  vcan_rc=${PIPESTATUS[0]}
+  set -e
   case "$vcan_rc" in
     124) vcan_how="$vcan_how: TIMEOUT" ;;
     125) vcan_how="$vcan_how: VM FAILURE" ;;
   esac
+fi
+if [ "$flavour" = sanitize ] && [ -f "$vcan_log" ] &&
+   grep -q -E 'ERROR: (Address|Leak)Sanitizer|runtime error:|UndefinedBehaviorSanitizer' "$vcan_log"; then
+  echo "test.sh: [vcan] FAIL: a sanitizer report in the vcan tests' output ($vcan_log)" >&2
+  vcan_rc=1
 fi
 vcan_s=$(($(now) - t))
 

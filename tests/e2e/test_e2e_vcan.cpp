@@ -158,8 +158,23 @@ TEST_F(E2e, RunFaultResetStopRestore) {
   EXPECT_LE(s["fault"]["after_cycles"].get<int64_t>(), 10) << s["fault"].dump();
   EXPECT_FALSE(s["fault"]["causes"].empty());
 
-  // Restart the simulator; reset is accepted once its heartbeats are back.
+  // Restart the simulator and wait until it is on the bus (its banner follows the bus open; a
+  // sanitizer build in the emulated guest takes over a second to start). A reset before that
+  // would be accepted on the killed simulator's last heartbeats, still within the timeout, and
+  // end in a heartbeat timeout: that is the daemon doing its job, not a recovery.
+  const auto banners = [&] {
+    const std::string log = sim->log_tail(1 << 16);
+    std::size_t n = 0;
+    for (auto p = log.find("rigdrive-sim run: drive"); p != std::string::npos;
+         p = log.find("rigdrive-sim run: drive", p + 1))
+      ++n;
+    return n;
+  };
   start_sim();
+  for (int i = 0; i < 300 && banners() < 2; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  ASSERT_GE(banners(), 2u) << "the restarted simulator did not come up" << logs();
+  // Reset is accepted once its heartbeats are back.
   bool reset_ok = false;
   for (int i = 0; i < 100 && !reset_ok; ++i) {
     r = call("reset");
