@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzing (docs/reliability.md): builds the libFuzzer harnesses with clang
-# (build-fuzz/, -DRIGDRIVE_FUZZ=ON, ASan + UBSan) if needed, runs each for SECONDS (default 60)
-# one after the other, prints execs and coverage per harness, and FAILS if any harness crashed
-# or violated a property. Every crashing input is kept: copied to
+# (build-fuzz/, -DRIGDRIVE_FUZZ=ON, ASan + UBSan) if needed, runs each for SECONDS (default 60),
+# RIGDRIVE_FUZZ_PARALLEL (default nproc) at a time, prints execs and coverage per harness, and
+# FAILS if any harness crashed or violated a property. Every crashing input is kept: copied to
 # tests/fuzz/<harness>/regressions/ (commit it: ctest's fuzz_regress.<harness> then replays it in
 # every normal build) and left in build-fuzz/crashes/<harness>/.
 #   scripts/fuzz.sh [SECONDS] [HARNESS...]     e.g. scripts/fuzz.sh 600 can_frame theta
@@ -42,20 +42,19 @@ export ASAN_OPTIONS=${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1:quarantine_s
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 summary="$build/fuzz-summary.txt"
 : >"$summary"
-failed=()
-for h in "${harnesses[@]}"; do
-  corpus="$build/corpus/$h"
-  crashes="$build/crashes/$h"
+
+# fuzz_one HARNESS: one bounded run; its summary line goes to $build/fuzz-HARNESS.line, and the
+# return code says whether it crashed or violated a property.
+fuzz_one() {
+  local h=$1 corpus="$build/corpus/$1" crashes="$build/crashes/$1" log="$build/fuzz-$1.log" rc=0
   fuzz_prepare_dirs "$corpus" "$crashes"
-  log="$build/fuzz-$h.log"
-  echo "fuzz.sh: [$h] ${seconds} s"
-  rc=0
   # New inputs go to the first directory; the committed seeds are read only.
-  runs=()
+  local runs=()
   [ -z "${RIGDRIVE_FUZZ_RUNS:-}" ] || runs=(-runs="$RIGDRIVE_FUZZ_RUNS")
   "$build/tests/fuzz/fuzz_$h" "${runs[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=8192 -print_final_stats=1 -artifact_prefix="$crashes/" \
     "$corpus" "$here/tests/fuzz/$h/corpus" >"$log" 2>&1 || rc=$?
+  local execs last cov ft units ncrash line
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
   cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
@@ -65,12 +64,32 @@ for h in "${harnesses[@]}"; do
   line=$(printf '%-15s execs %-10s cov %-6s ft %-6s corpus %-5s rc %s crashes %s' \
     "$h" "${execs:-?}" "${cov:-?}" "${ft:-?}" "$units" "$rc" "$ncrash")
   echo "fuzz.sh:   $line"
-  echo "$line" >>"$summary"
-  if [ "$rc" != 0 ] || [ "$ncrash" != 0 ]; then
+  echo "$line" >"$build/fuzz-$h.line"
+  [ "$rc" = 0 ] && [ "$ncrash" = 0 ]
+}
+
+# Harnesses run side by side, RIGDRIVE_FUZZ_PARALLEL at a time (default nproc): each is one
+# single-threaded libFuzzer process, so on CI's 2 cores the 60 s runs take half the wall time.
+parallel=${RIGDRIVE_FUZZ_PARALLEL:-$(nproc)}
+case "$parallel" in ''|*[!0-9]*|0) echo "fuzz.sh: RIGDRIVE_FUZZ_PARALLEL must be a positive integer, got '$parallel'" >&2; exit 2 ;; esac
+declare -A pid_of
+for h in "${harnesses[@]}"; do
+  while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do wait -n || true; done
+  echo "fuzz.sh: [$h] ${seconds} s"
+  rm -f "$build/fuzz-$h.line"
+  fuzz_one "$h" &
+  pid_of[$h]=$!
+done
+failed=()
+for h in "${harnesses[@]}"; do
+  rc=0
+  wait "${pid_of[$h]}" || rc=$?
+  cat "$build/fuzz-$h.line" >>"$summary" 2>/dev/null || echo "$h: no result (rc $rc)" >>"$summary"
+  if [ "$rc" != 0 ]; then
     failed+=("$h")
-    fuzz_keep_crashes "$here" "$h" "$crashes"
-    echo "fuzz.sh:   FAILED: see $log; inputs copied to tests/fuzz/$h/regressions/" >&2
-    grep -E 'ERROR|property violated|SUMMARY' "$log" | head -5 >&2 || true
+    fuzz_keep_crashes "$here" "$h" "$build/crashes/$h"
+    echo "fuzz.sh:   $h FAILED: see $build/fuzz-$h.log; inputs copied to tests/fuzz/$h/regressions/" >&2
+    grep -E 'ERROR|property violated|SUMMARY' "$build/fuzz-$h.log" | head -5 >&2 || true
   fi
 done
 echo "fuzz.sh: ===== summary ($seconds s per harness, $(($(date +%s) - t0)) s in total) ====="

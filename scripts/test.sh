@@ -78,8 +78,15 @@ if [ "$flavour" = sanitize ]; then
   # guest; an ASan build there misses periods and PDOs (seen: 14 missed periods), which is a
   # timing result, not a memory error. It runs in the normal (Release) pass; here it is left out,
   # said out loud.
-  echo "test.sh: [vcan] sanitize build: BusVsOfflineVcan is run by the normal pass, not here"
-  ctest_vcan+=(-E BusVsOfflineVcan)
+  # The same holds for the three fault tests whose assertion is the loop's timing: a 20 % drop
+  # ridden through needs no gap of 15 cycles (CI's ASan guest stalled 300 ms: compute p50 13 ms
+  # of the 20 ms period, 45 overruns in 108 cycles), a flood "keeps the period", clock steps
+  # "go unnoticed". Their code paths (drop, flood, clock) still run here through the other tests.
+  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps)'
+  echo "test.sh: [vcan] sanitize build: timing tests run by the normal pass, not here: $sanitize_timing_tests"
+  ctest_vcan+=(-E "$sanitize_timing_tests")
+  vcan_count=$(ctest --test-dir "$build" -N -L vcan -E "$sanitize_timing_tests" 2>/dev/null | sed -n 's/^Total Tests: *//p')
+  vcan_count=${vcan_count:-0}
   # The ASan build in the emulated guest is 2-3x slower than the Release one, and the fault
   # tests' timing (cycles to FAULT, a restarted simulator's heartbeats) then fails now and then
   # (seen once in CI: 3 of 23, all passing on rerun). Here the vcan tests are about memory

@@ -36,6 +36,10 @@ class ScriptedRig final : public hal::CanBus {
     bus_state_ = off ? hal::BusState::bus_off : hal::BusState::error_active;
   }
   void set_nan_probe(bool nan) noexcept { nan_probe_ = nan; }
+  // The probes read this radius (at the rig's angle) instead of the rig's; < 0: the rig's.
+  void set_probe_rho(double rho_m) noexcept { probe_rho_m_ = rho_m; }
+  // The probes' TPDO is not sent (a gap the estimator has to bridge by prediction).
+  void set_probe_silent(bool silent) noexcept { probe_silent_ = silent; }
   // A stuck sensor: node 0 drive (α, α̇; the statusword stays live), 1 encoder, 2 probes keep
   // sending the values of the last SYNC before the freeze.
   void set_frozen(int node, bool frozen) noexcept {
@@ -110,7 +114,7 @@ class ScriptedRig final : public hal::CanBus {
     theta_ += 0.5 * dt;
     alpha_ += (0.5 + speed_) * dt;
     const double psi = theta_ + 0.05 * std::sin(3.0 * t_s_);
-    const double rho = 0.019 + 2e-5 * std::sin(7.0 * t_s_);
+    const double rho = probe_rho_m_ >= 0.0 ? probe_rho_m_ : 0.019 + 2e-5 * std::sin(7.0 * t_s_);
     since_hb_ += 1;
     if (since_hb_ >= 50) {  // heartbeat every 50 SYNCs
       since_hb_ = 0;
@@ -139,7 +143,7 @@ class ScriptedRig final : public hal::CanBus {
     push(hal::encode(d1, ids_));
     push(hal::encode(d2, ids_));
     push(hal::encode(en, ids_));
-    push(hal::encode(ds, ids_));
+    if (!probe_silent_) push(hal::encode(ds, ids_));
     if (const auto code = drive_.take_emcy()) {
       hal::EmcyMessage em;
       em.node = ids_.drive;
@@ -154,6 +158,8 @@ class ScriptedRig final : public hal::CanBus {
   bool alive_ = true;
   bool operational_ = false;
   bool nan_probe_ = false;
+  double probe_rho_m_ = -1.0;
+  bool probe_silent_ = false;
   std::array<bool, 3> frozen_{};
   int32_t alpha_counts_ = 0, alpha_vel_counts_ = 0;
   hal::EncoderTpdo en_{};

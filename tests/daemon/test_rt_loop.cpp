@@ -168,6 +168,48 @@ TEST(RtLoop, OtherFaultsStopTheDriveInTheSameCycle) {
   }
 }
 
+// sensor_out_of_range is about what the probes measure. A rotor centre moving out fast, then a
+// probe gap shorter than pdo_missing_cycles: the estimator's extrapolation passes rho_max but no
+// range fault; the next measured radius inside the limit keeps RUNNING, one beyond it faults in
+// its own cycle with zero torque.
+TEST(RtLoop, TheRangeCheckJudgesMeasuredRadiiNotPredictions) {
+  ScriptedRig rig;
+  auto ctl = make_afhinf();
+  auto cfg = test_config();
+  cfg.limits.rho_max_m = 0.025;
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  int64_t deadline = rig.now_ns();
+  const auto running = [&] { return loop.snapshot().state == rd::State::running; };
+  const auto not_running = [&] { return loop.snapshot().state != rd::State::running; };
+  ASSERT_GT(cycles_until(loop, rig, deadline, 3000, running), 0);
+  // 0.3 m/s outwards for 17 ms: 19 mm -> 24.1 mm, inside the limit, the observer sees the speed.
+  double rho = 0.019;
+  for (int i = 0; i < 17; ++i) {
+    rho += 0.3e-3;
+    rig.set_probe_rho(rho);
+    ASSERT_EQ(cycles_until(loop, rig, deadline, 1, not_running), -1) << "rho " << rho;
+  }
+  // 4 silent cycles (limit 5): the prediction runs on to ~25.3 mm + what the model adds.
+  rig.set_probe_silent(true);
+  double predicted_max = 0.0;
+  for (int i = 0; i < cfg.faults.pdo_missing_cycles - 1; ++i) {
+    ASSERT_EQ(cycles_until(loop, rig, deadline, 1, not_running), -1)
+        << "a predicted radius is not a sensor fault: "
+        << rd::fault_names(loop.snapshot().first_cause);
+    predicted_max = std::max(predicted_max, loop.snapshot().x[0]);
+  }
+  EXPECT_GT(predicted_max, cfg.limits.rho_max_m) << "the scenario must extrapolate past the limit";
+  rig.set_probe_silent(false);
+  rig.set_probe_rho(0.0245);
+  ASSERT_EQ(cycles_until(loop, rig, deadline, 20, not_running), -1)
+      << rd::fault_names(loop.snapshot().first_cause);
+  rig.set_probe_rho(0.026);
+  ASSERT_EQ(cycles_until(loop, rig, deadline, 1, not_running), 1);
+  EXPECT_EQ(loop.snapshot().first_cause, rd::kFaultSensorRange)
+      << rd::fault_names(loop.snapshot().first_cause);
+  EXPECT_EQ(rig.last_target_nm(), 0.0);
+}
+
 TEST(RtLoop, AFrozenSensorFaultsAfterExactlyTheConfiguredSamples) {
   // Each sensor in turn keeps repeating its last reading while the rig turns (0.5 rad/s): FAULT
   // sensor_stuck in the cycle of the K-th repeated sample, torque 0 in that cycle's RPDO.

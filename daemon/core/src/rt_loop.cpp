@@ -204,7 +204,10 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (emcy_active_) f |= kFaultEmcy;
   if (bus_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
   if (!finite8(est_.state())) f |= kFaultNonFinite;
-  if (est_.valid() && est_.state()[state::kRho] > rho_max_m_) f |= kFaultSensorRange;
+  // A measured radius only: during a gap the estimator extrapolates (a stalled loop saw its
+  // prediction drift past the limit), and the gap itself is pdo_missing's to bound.
+  if (est_.valid() && est_.displacement_age() == 0 && est_.state()[state::kRho] > rho_max_m_)
+    f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   if (plausibility_.stuck_mask() != 0) f |= kFaultSensorStuck;
   return f;
