@@ -2,7 +2,8 @@
 # Memory, CPU and heap allocations of a 60 s run (issue 13, docs/performance.md):
 #   rigdrived --bus sim at 1 kHz, armed, afhinf-nominal, SCHED_FIFO, for SECONDS s: peak RSS,
 #   CPU share of one core (user + sys over wall time; the process includes the embedded
-#   simulator thread), heap allocations in the whole process (LD_PRELOAD counter
+#   simulator thread; per thread too: rd-rt the loop, rd-sim the simulator, rigdrived the
+#   non-RT main thread), heap allocations in the whole process (LD_PRELOAD counter
 #   build/bench/tools/librigdrive_malloc_count.so) in total and after the first second;
 #   the same with rt.lock_memory off; rigdrive-sim offline over SECONDS s of rig time: peak RSS.
 # usage: bash scripts/resource_bench.sh [--build DIR] [--seconds S] [--json FILE]
@@ -27,7 +28,16 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 shim=$(realpath "$shim")
 
-daemon_run() {  # $1 = lock_memory true|false; prints "rss_kb user_s sys_s wall_s" and the count
+# thread_cpu PID OUT: "comm utime+stime(ticks)" per thread of PID (names: rd-rt the RT loop,
+# rd-sim the embedded simulator, rigdrived the main thread: status socket, logging, saves).
+thread_cpu() {
+  for t in /proc/"$1"/task/*; do
+    printf '%s %s\n' "$(cat "$t/comm" 2>/dev/null)" "$(awk '{print $14 + $15}' "$t/stat" 2>/dev/null)"
+  done > "$2"
+}
+
+daemon_run() {  # $1 = lock_memory true|false; prints "rss_kb user_s sys_s wall_s", the count,
+  # and the per-thread CPU share over the window 2 s .. end - 1 s as "comm=share,..."
   cat > "$tmp/cfg.json" <<CFG
 {"bus": {"interface": "sim"}, "loop": {"period_us": 1000},
  "rt": {"fifo_priority": 80, "cpu": 1, "lock_memory": $1},
@@ -38,12 +48,25 @@ CFG
   rm -f "$tmp/count"
   /usr/bin/time -f "%M %U %S %e" -o "$tmp/time" env LD_PRELOAD="$shim" \
     RIGDRIVE_MALLOC_COUNT_FILE="$tmp/count" "$build/daemon/core/rigdrived" --config "$tmp/cfg.json" \
-    --foreground --armed --latency-test $((seconds * 1000)) > /dev/null 2> "$tmp/log"
-  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count")"
+    --foreground --armed --latency-test $((seconds * 1000)) > /dev/null 2> "$tmp/log" &
+  local timer=$! pid=""
+  for _ in $(seq 50); do pid=$(pgrep -P "$timer" -x rigdrived || true); [ -n "$pid" ] && break; sleep 0.1; done
+  local window=$((seconds > 4 ? seconds - 3 : 1)) shares=""
+  if [ -n "$pid" ]; then
+    sleep 2
+    thread_cpu "$pid" "$tmp/t0"
+    sleep "$window"
+    thread_cpu "$pid" "$tmp/t1"
+    shares=$(awk -v hz="$(getconf CLK_TCK)" -v w="$window" \
+      'NR==FNR {a[$1]+=$2; next} {b[$1]+=$2} END {for (k in b) printf "%s%s=%.4f", (n++ ? "," : ""), k, (b[k]-a[k])/hz/w}' \
+      "$tmp/t0" "$tmp/t1")
+  fi
+  wait "$timer"
+  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count") ${shares:-none}"
 }
 
-read -r rss user sys wall total late <<< "$(daemon_run true)"
-read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl <<< "$(daemon_run false)"
+read -r rss user sys wall total late threads <<< "$(daemon_run true)"
+read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl threads_nl <<< "$(daemon_run false)"
 /usr/bin/time -f "%M %U %S %e" -o "$tmp/time_sim" "$build/plant_sim/rigdrive-sim" offline \
   --duration "$seconds" --controller afhinf-nominal > /dev/null
 read -r sim_rss sim_user sim_sys sim_wall < "$tmp/time_sim"
@@ -51,16 +74,20 @@ read -r sim_rss sim_user sim_sys sim_wall < "$tmp/time_sim"
 mkdir -p "$(dirname "$json")"
 /usr/bin/python3 - "$json" <<PY
 import json, sys
+def shares(s):
+    return {} if s == "none" else {k: float(v) for k, v in (kv.split("=") for kv in s.split(","))}
 cpu = ($user + $sys) / $wall
 cpu_nl = ($user_nl + $sys_nl) / $wall_nl
 r = {
   "seconds": $seconds,
   "rigdrived": {"lock_memory": True, "peak_rss_kb": $rss, "user_s": $user, "sys_s": $sys,
                 "wall_s": $wall, "cpu_share_of_one_core": cpu,
-                "allocations_total": $total, "allocations_after_1s": $late},
+                "allocations_total": $total, "allocations_after_1s": $late,
+                "thread_cpu_share_of_one_core": shares("$threads")},
   "rigdrived_no_mlock": {"lock_memory": False, "peak_rss_kb": $rss_nolock, "user_s": $user_nl,
                          "sys_s": $sys_nl, "wall_s": $wall_nl, "cpu_share_of_one_core": cpu_nl,
-                         "allocations_total": $total_nl, "allocations_after_1s": $late_nl},
+                         "allocations_total": $total_nl, "allocations_after_1s": $late_nl,
+                         "thread_cpu_share_of_one_core": shares("$threads_nl")},
   "rigdrive_sim_offline": {"rig_s": $seconds, "peak_rss_kb": $sim_rss, "user_s": $sim_user,
                            "wall_s": $sim_wall},
 }

@@ -15,7 +15,7 @@ done
 
 pkgs=(build-essential cmake ninja-build pkg-config
       libeigen3-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
-      libgtest-dev libgmock-dev libbenchmark-dev libfuzzylite-dev libsystemd-dev
+      libgtest-dev libgmock-dev libbenchmark-dev libfuzzylite-dev
       can-utils iproute2 socat systemd kmod python3 python3-matplotlib
       rt-tests  # cyclictest: scripts/latency_bench.py
       clang libclang-rt-14-dev)  # clang + libFuzzer/ASan runtimes: scripts/fuzz.sh

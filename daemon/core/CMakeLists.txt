@@ -11,6 +11,7 @@ add_library(rigdrive_daemon_core STATIC
   src/rt_loop_config.cpp
   src/rt_settings.cpp
   src/safety.cpp
+  src/sd_notify.cpp
   src/status_json.cpp
   src/timing.cpp)
 add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
@@ -23,6 +24,6 @@ target_link_libraries(rigdrive_daemon_core
 # rigdrived links the plant only for the embedded simulator bus (--bus sim, app/embedded_bus.cpp).
 add_executable(rigdrived app/main.cpp app/daemon.cpp app/embedded_bus.cpp)
 target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status rigdrive::bus_sim
-  spdlog::spdlog PkgConfig::SYSTEMD rigdrive_flags)
+  spdlog::spdlog rigdrive_flags)
 install(TARGETS rigdrived RUNTIME DESTINATION sbin)
 # The example configuration is installed by systemd/CMakeLists.txt (never over an existing one).

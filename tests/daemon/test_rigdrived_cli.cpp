@@ -1,10 +1,17 @@
 // rigdrived's command line and config handling as a process: bad input → one message naming
 // the problem and exit code 2 before anything starts; --check-config prints the effective config.
 #include <gtest/gtest.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "../e2e/process.hpp"
 
@@ -168,4 +175,60 @@ TEST(RigdrivedCli, CheckConfigRefusesWhatTheStartWouldRefuse) {
   // A name that is not UTF-8 is still printed (replaced), not a crash.
   r = run_rigdrived({"--check-config", RIGDRIVE_EXAMPLE_CONFIG, "--state-dir", "/tmp/\xff\xfe"});
   EXPECT_EQ(r.code, 0) << r.out;
+}
+
+// As systemd starts it (no --foreground, JOURNAL_STREAM and NOTIFY_SOCKET set): READY=1 and a
+// STATUS= line reach the notify socket, and every log line on stderr carries its journal
+// priority ("<6>" info, "<4>" warning, "<3>" error).
+TEST(RigdrivedCli, UnderSystemdItNotifiesAndLogsWithJournalPriorities) {
+  const std::string dir = ::testing::TempDir() + "/rigdrived-svc-" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string notify_path = dir + "/notify";
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::strncpy(a.sun_path, notify_path.c_str(), sizeof(a.sun_path) - 1);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0) << std::strerror(errno);
+  const std::string cfg = write_config("svc.json", R"({"bus": {"interface": "sim"},
+    "loop": {"period_us": 1000}, "controller": {"name": "pid"}, "rt": {"lock_memory": false},
+    "persistence": {"state_dir": ")" + dir + R"(/state", "save_interval_s": 0},
+    "status": {"socket": ")" + dir + R"(/rigdrive.sock"}})");
+  ::setenv("NOTIFY_SOCKET", notify_path.c_str(), 1);
+  ::setenv("JOURNAL_STREAM", "8:12345", 1);
+  const Outcome r = run_rigdrived({"--config", cfg, "--armed", "--latency-test", "2500"});
+  ::unsetenv("NOTIFY_SOCKET");
+  ::unsetenv("JOURNAL_STREAM");
+  EXPECT_EQ(r.code, 0) << r.out;
+  std::vector<std::string> got;
+  for (;;) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 0) != 1) break;
+    char buf[4096];
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    got.emplace_back(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  ASSERT_FALSE(got.empty()) << r.out;
+  EXPECT_EQ(got.front(), "READY=1");
+  const bool status_seen = std::any_of(got.begin(), got.end(), [](const std::string& m) {
+    return m.rfind("STATUS=", 0) == 0 && m.find("RUNNING") != std::string::npos;
+  });
+  EXPECT_TRUE(status_seen) << got.size() << " datagrams, last: " << got.back();
+  std::istringstream lines(r.out);
+  int n_lines = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line[0] == '{') continue;  // the --latency-test report (stdout)
+    ++n_lines;
+    ASSERT_TRUE(line.size() > 3 && line[0] == '<' && line[2] == '>' && line[1] >= '2' &&
+                line[1] <= '7')
+        << "no journal priority: " << line;
+    if (line.find("rigdrived starting") != std::string::npos) {
+      EXPECT_EQ(line.substr(0, 3), "<6>");
+    }
+  }
+  EXPECT_GT(n_lines, 2) << r.out;
+  std::filesystem::remove_all(dir);
 }

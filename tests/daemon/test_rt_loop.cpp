@@ -2,13 +2,16 @@
 // quick stop, reset, disarm/arm, orderly stop -- with a counting allocator proving that none of
 // it allocates once the loop is built. Plus the threaded run() with commands and the Θ hand-off.
 #include <gtest/gtest.h>
+#include <pthread.h>
 
 #include <thread>
+#include <vector>
 
 #include "alloc_counter.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
+#include "rigdrive/daemon/rt_settings.hpp"
 #include "scripted_rig.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -313,4 +316,55 @@ TEST(AllocCounter, SeesAllocations) {
     EXPECT_EQ(v.size(), 1000u);
   }
   EXPECT_GE(n, 1);
+}
+
+// The stack the RT thread really uses, by painting: cycles to RUNNING, a node loss to FAULT, a
+// reset back, on a thread whose stack (kThreadStackBytes, what rigdrived gives every thread) is
+// filled with a pattern first; the deepest byte overwritten is the high-water mark. It must
+// leave the thread's stack at least 4x the room it needs, the pre-fault of RtLoop::run()
+// included.
+TEST(RtLoop, StackHighWaterLeavesFourTimesTheRoomInTheThreadStack) {
+  constexpr std::size_t kSize = rd::kThreadStackBytes;
+  constexpr unsigned char kPaint = 0xA5;
+  std::vector<unsigned char> stack(kSize, kPaint);
+  struct Run {
+    ScriptedRig rig;
+    std::unique_ptr<rc::Controller> ctl = make_afhinf();
+    rd::RtLoop loop{rd::rt_loop_params(test_config()), rig, *ctl,
+                    rd::LoopClock{&rig_now, &rig, &rig_sleep}};
+    int to_running = -1, to_fault = -1, back = -1;
+  } run;
+  auto body = [](void* p) -> void* {
+    auto& r = *static_cast<Run*>(p);
+    int64_t deadline = r.rig.now_ns();
+    const auto state = [&] { return r.loop.snapshot().state; };
+    r.to_running =
+        cycles_until(r.loop, r.rig, deadline, 3000, [&] { return state() == rd::State::running; });
+    r.rig.kill();
+    r.to_fault =
+        cycles_until(r.loop, r.rig, deadline, 100, [&] { return state() == rd::State::fault; });
+    r.rig.boot();
+    cycles_until(r.loop, r.rig, deadline, 60, [] { return false; });  // heartbeats again
+    r.loop.post(rd::CommandKind::reset, 1);
+    r.back =
+        cycles_until(r.loop, r.rig, deadline, 3000, [&] { return state() == rd::State::running; });
+    return nullptr;
+  };
+  pthread_attr_t attr;
+  ASSERT_EQ(pthread_attr_init(&attr), 0);
+  ASSERT_EQ(pthread_attr_setstack(&attr, stack.data(), kSize), 0);
+  pthread_t th{};
+  ASSERT_EQ(pthread_create(&th, &attr, body, &run), 0);
+  ASSERT_EQ(pthread_join(th, nullptr), 0);
+  pthread_attr_destroy(&attr);
+  ASSERT_GT(run.to_running, 0);
+  ASSERT_GT(run.to_fault, 0);
+  ASSERT_GT(run.back, 0);
+  std::size_t untouched = 0;  // the stack grows down from the top of the buffer
+  while (untouched < kSize && stack[untouched] == kPaint) ++untouched;
+  const std::size_t used = kSize - untouched;  // glibc's thread descriptor and TLS included
+  EXPECT_GT(used, 1024u) << "the painting must see the thread's frames";
+  std::cout << "[ figures  ] RT cycles' stack high-water " << used << " B of " << kSize
+            << " B, pre-fault " << rd::kPrefaultStackBytes << " B\n";
+  EXPECT_LE(4 * (used + rd::kPrefaultStackBytes), kSize);
 }

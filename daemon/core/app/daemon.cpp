@@ -1,9 +1,9 @@
 #include "daemon.hpp"
 
+#include <pthread.h>
+#include <spdlog/sinks/base_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
-#include <systemd/sd-daemon.h>
 
 #include <algorithm>
 #include <atomic>
@@ -27,6 +27,7 @@
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/daemon/sd_notify.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
 #include "rigdrive/hal/master.hpp"
@@ -50,12 +51,24 @@ std::string join_names(const std::vector<std::string>& v) {
   return s;
 }
 
+// Under systemd stderr is the journal stream (JOURNAL_STREAM set): a "<N>" prefix gives each
+// line its priority, journald adds the time and the unit.
+class JournalStderrSink final : public spdlog::sinks::base_sink<std::mutex> {
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    spdlog::memory_buf_t line;
+    formatter_->format(msg, line);
+    std::fprintf(stderr, "<%d>%.*s", syslog_priority_of_spdlog_level(static_cast<int>(msg.level)),
+                 static_cast<int>(line.size()), line.data());
+  }
+  void flush_() override { std::fflush(stderr); }
+};
+
 void setup_logging(bool foreground, const std::string& level) {
   std::shared_ptr<spdlog::logger> logger;
-  // Under systemd (JOURNAL_STREAM set) log to the journal with priorities, else to stderr.
   if (!foreground && std::getenv("JOURNAL_STREAM") != nullptr) {
-    logger = std::make_shared<spdlog::logger>(
-        "rigdrived", std::make_shared<spdlog::sinks::systemd_sink_mt>("rigdrived"));
+    logger = std::make_shared<spdlog::logger>("rigdrived", std::make_shared<JournalStderrSink>());
+    logger->set_pattern("%v");
   } else {
     logger = spdlog::stderr_color_mt("rigdrived");
   }
@@ -455,11 +468,10 @@ struct Recording {
 // events, the stop signal, the systemd watchdog and status line, periodic Θ saves.
 // stop_after_cycles > 0 (--latency-test): the stop ramp is started once the loop has run that
 // many cycles, as SIGTERM would.
-void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHandler& commands,
-               Persist& persist, const plant::EmbeddedRig* rig, Recording& recording,
-               uint64_t stop_after_cycles) {
-  uint64_t watchdog_usec = 0;
-  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
+               StatusServer& server, CommandHandler& commands, Persist& persist,
+               const plant::EmbeddedRig* rig, Recording& recording, uint64_t stop_after_cycles) {
+  const std::optional<uint64_t> watchdog_usec = watchdog_usec_from_environment();
   auto last_ping = std::chrono::steady_clock::now();
   auto last_status = last_ping;
   auto last_save = last_ping;
@@ -485,21 +497,21 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
     if (g_stop_signal != 0 && !stop_posted) {
       spdlog::info("signal {}: ramping torque to 0, disabling the drive", int{g_stop_signal});
       stop_posted = commands.post_stop();
-      sd_notify(0, "STOPPING=1");
+      notifier.notify("STOPPING=1");
     }
     // WATCHDOG=1 only while the loop cycles and meets its deadlines.
-    if (watchdog && now - last_ping >= std::chrono::microseconds(watchdog_usec / 3)) {
+    if (watchdog_usec && now - last_ping >= std::chrono::microseconds(*watchdog_usec / 3)) {
       const uint64_t c = loop.timing().cycles.load();
       const uint64_t m = loop.timing().missed_periods.load();
       if (c > cycles_at_ping &&
           m - missed_at_ping <= static_cast<uint64_t>(cfg.faults.overrun_limit))
-        sd_notify(0, "WATCHDOG=1");
+        notifier.notify("WATCHDOG=1");
       cycles_at_ping = c;
       missed_at_ping = m;
       last_ping = now;
     }
     if (now - last_status >= std::chrono::seconds(1)) {
-      sd_notifyf(0, "STATUS=%s", status_line(loop.snapshot()).c_str());
+      notifier.notify("STATUS=" + status_line(loop.snapshot()));
       last_status = now;
     }
     if (cfg.persistence.save_interval_s > 0 &&
@@ -661,7 +673,10 @@ int run_daemon(std::span<const char* const> argv) {
   std::signal(SIGINT, on_stop_signal);
   std::signal(SIGPIPE, SIG_IGN);
 
-  std::thread rt([&] { loop.run(); });
+  std::thread rt([&] {
+    (void)pthread_setname_np(pthread_self(), "rd-rt");  // top -H, /proc/PID/task/*/comm
+    loop.run();
+  });
   // READY=1 once the loop has run its first cycles.
   for (int i = 0; i < 2000 && loop.timing().cycles.load() < 2; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -670,10 +685,12 @@ int run_daemon(std::span<const char* const> argv) {
     spdlog::warn("real-time settings: {}", rt_fail);
   else
     spdlog::info("real-time settings applied");
-  sd_notify(0, "READY=1");
+  const ServiceNotifier notifier = ServiceNotifier::from_environment();
+  if (!notifier.setup_error().empty()) spdlog::warn("{}", notifier.setup_error());
+  notifier.notify("READY=1");
   spdlog::info("loop running");
 
-  supervise(cfg, loop, server, commands, persist, bus.rig.get(), recording,
+  supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording,
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more

@@ -19,9 +19,8 @@ namespace {
 // Touch a stack region once so its pages are resident (and locked under mlockall) before the
 // loop runs: a page fault in the loop is an unbounded delay.
 __attribute__((noinline)) void prefault_stack() noexcept {
-  constexpr std::size_t kBytes = 256 * 1024;
-  unsigned char buf[kBytes];
-  std::memset(buf, 0, kBytes);
+  unsigned char buf[kPrefaultStackBytes];
+  std::memset(buf, 0, sizeof buf);
   asm volatile("" : : "r"(buf) : "memory");  // keep the writes: they are the point
 }
 }  // namespace

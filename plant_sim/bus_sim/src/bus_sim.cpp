@@ -218,6 +218,7 @@ hal::CanBus& EmbeddedRig::master_bus() noexcept {
 void EmbeddedRig::start(int fifo_priority) {
   if (thread_.joinable()) return;
   thread_ = std::thread([this, fifo_priority] {
+    (void)pthread_setname_np(pthread_self(), "rd-sim");  // top -H, /proc/PID/task/*/comm
     if (fifo_priority > 0) {
       sched_param sp{};
       sp.sched_priority = fifo_priority;

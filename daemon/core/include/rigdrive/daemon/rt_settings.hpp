@@ -28,11 +28,15 @@ struct RtReport {
   [[nodiscard]] bool all_applied() const noexcept;
 };
 
-// Stack of every thread rigdrived starts (RT loop, status server, embedded simulator). glibc's
-// default is RLIMIT_STACK (8 MiB): under mlockall each thread's whole stack is resident, which
-// made most of rigdrived's RSS. 1 MiB holds the RT thread's 256 KiB pre-fault with room to
-// spare (no recursion, no large locals on any of these threads).
-inline constexpr std::size_t kThreadStackBytes = 1024 * 1024;
+// Stack of every thread rigdrived starts (RT loop, embedded simulator). glibc's default is
+// RLIMIT_STACK (8 MiB): under mlockall each thread's whole stack is resident, which made most of
+// rigdrived's RSS. The RT cycles use ~12 KiB (painted: RtLoop.StackHighWater* test; the same
+// run unlocked shows 12 KiB resident of each thread's stack); 256 KiB leaves 4x the room for that
+// plus the pre-fault (no recursion, no large locals on these threads).
+inline constexpr std::size_t kThreadStackBytes = 256 * 1024;
+// What the RT thread touches of its stack before the loop (with lock_memory): mlockall already
+// makes a new thread's stack resident; this covers a kernel that did not (MCL_FUTURE failed).
+inline constexpr std::size_t kPrefaultStackBytes = 32 * 1024;
 // Sets the default stack size of threads created afterwards (pthread_setattr_default_np).
 // Call first thing in main, before any thread exists. Returns the errno on failure, 0 when set.
 int set_default_thread_stack(std::size_t bytes) noexcept;
