@@ -242,6 +242,7 @@ def main(argv):
               "cpu": a.cpu, "cycles_per_run": a.cycles, "rounds": a.rounds}
     acc = {k: {"bins": {}, "max": 0.0} for k in ("cyclictest", "loop_quiet", "loop_loaded")}
     comp = {k: {"bins": {}, "max": 0.0} for k in ("loop_quiet", "loop_loaded")}
+    own = {k: {"bins": {}, "max": 0.0} for k in ("loop_quiet", "loop_loaded")}
     loads = []
     with tempfile.TemporaryDirectory() as tmp:
         cfg_path, sock_path = daemon_config(tmp, a)
@@ -257,6 +258,8 @@ def main(argv):
                     bins, mx = bins_of(j["wakeup_latency"]), j["wakeup_latency"]["max_us"]
                     merge(comp[kind]["bins"], bins_of(j["sync_to_rpdo"]))
                     comp[kind]["max"] = max(comp[kind]["max"], j["sync_to_rpdo"]["max_us"])
+                    merge(own[kind]["bins"], bins_of(j["samples_to_rpdo"]))
+                    own[kind]["max"] = max(own[kind]["max"], j["samples_to_rpdo"]["max_us"])
                     if "load" in j:
                         loads.append(j["load"])
                 merge(acc[kind]["bins"], bins)
@@ -267,6 +270,8 @@ def main(argv):
                      "bins": {str(b): c for b, c in sorted(v["bins"].items())}}
     for k, v in comp.items():
         result[k]["sync_to_rpdo"] = quantiles(v["bins"], v["max"])
+    for k, v in own.items():
+        result[k]["samples_to_rpdo"] = quantiles(v["bins"], v["max"])
     result["loop_loaded"]["load"] = loads
     c, q, l = (result[k]["wakeup"] for k in ("cyclictest", "loop_quiet", "loop_loaded"))
     result["ratios"] = {
@@ -283,7 +288,9 @@ def main(argv):
         extra = ""
         if "sync_to_rpdo" in result[k]:
             s = result[k]["sync_to_rpdo"]
-            extra = f"  compute p50 {s['p50_us']} p99 {s['p99_us']} max {s['max_us']:.0f}"
+            o = result[k]["samples_to_rpdo"]
+            extra = (f"  SYNC->RPDO p50 {s['p50_us']} p99 {s['p99_us']} max {s['max_us']:.0f}"
+                     f"  samples->RPDO p50 {o['p50_us']} p99 {o['p99_us']} max {o['max_us']:.0f}")
         print(f"{k:12s} wake-up p50 {w['p50_us']} p99 {w['p99_us']} p99.9 {w['p999_us']} "
               f"max {w['max_us']:.0f} us{extra}")
     print(json.dumps(result["ratios"]))

@@ -193,6 +193,7 @@ TEST(RigdrivedCli, UnderSystemdItNotifiesAndLogsWithJournalPriorities) {
   ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0) << std::strerror(errno);
   const std::string cfg = write_config("svc.json", R"({"bus": {"interface": "sim"},
     "loop": {"period_us": 1000}, "controller": {"name": "pid"}, "rt": {"lock_memory": false},
+    "faults": {"overrun_limit": 1000000},
     "persistence": {"state_dir": ")" + dir + R"(/state", "save_interval_s": 0},
     "status": {"socket": ")" + dir + R"(/rigdrive.sock"}})");
   ::setenv("NOTIFY_SOCKET", notify_path.c_str(), 1);
@@ -200,7 +201,7 @@ TEST(RigdrivedCli, UnderSystemdItNotifiesAndLogsWithJournalPriorities) {
   const Outcome r = run_rigdrived({"--config", cfg, "--armed", "--latency-test", "2500"});
   ::unsetenv("NOTIFY_SOCKET");
   ::unsetenv("JOURNAL_STREAM");
-  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.code, 0) << r.out;  // a loaded host's overruns must not fault: limit set high
   std::vector<std::string> got;
   for (;;) {
     pollfd p{fd, POLLIN, 0};

@@ -108,6 +108,15 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
   }
   EXPECT_EQ(recorded.back().state, rd::State::stopped);
   EXPECT_EQ(recorded.back().x, end.x);
+
+  // The loop's own work (samples in -> RPDO out) is part of SYNC -> RPDO, recorded in the same
+  // cycles: never longer, on average shorter by the wait for the simulator's PDOs.
+  const rd::LoopTiming& t = loop.timing();
+  ASSERT_GT(t.samples_to_rpdo.count(), 2000u);
+  EXPECT_EQ(t.samples_to_rpdo.count(), t.sync_to_rpdo.count());
+  EXPECT_LE(t.samples_to_rpdo.max_ns(), t.sync_to_rpdo.max_ns());
+  EXPECT_LT(t.samples_to_rpdo.mean_ns(), t.sync_to_rpdo.mean_ns());
+  EXPECT_GT(t.samples_to_rpdo.mean_ns(), 0.0);
 }
 
 namespace {

@@ -533,6 +533,7 @@ nlohmann::json latency_json(const Config& cfg, const RtLoop& loop) {
           {"wakeup_latency", histogram_to_json(t.wakeup_latency, true)},
           {"compute", histogram_to_json(t.compute, true)},
           {"sync_to_rpdo", histogram_to_json(t.sync_to_rpdo, true)},
+          {"samples_to_rpdo", histogram_to_json(t.samples_to_rpdo, true)},
           {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, true)}};
 }
 

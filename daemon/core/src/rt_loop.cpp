@@ -424,6 +424,7 @@ struct RtLoop::Cycle {
   uint64_t last_seq = 0;
   CommandKind last_kind = CommandKind::arm;
   Collected got;
+  int64_t samples_ns = 0;     // when collect() ended
   std::array<double, 8> x{};  // the estimate
   control::ControlOutput out{};
   bool stepped = false;            // the controller stepped this cycle
@@ -495,6 +496,7 @@ void RtLoop::collect(Cycle& c) noexcept {
   // Frames that arrived after the set was complete (heartbeats, EMCY) without waiting.
   for (int i = 0; i < 16 && bus_.receive(frame, 0) == hal::ReceiveResult::frame; ++i)
     handle_frame(frame, now(), got);
+  c.samples_ns = now();
 }
 
 // 4. Estimate.
@@ -613,6 +615,7 @@ void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
   const int64_t t_sent = now();
   timing_.cycle_to_rpdo.record(t_sent - c.deadline_ns);
   timing_.sync_to_rpdo.record(t_sent - sync_t_ns_);
+  timing_.samples_to_rpdo.record(t_sent - c.samples_ns);
 }
 
 // 9. Hand-offs to the non-RT thread.

@@ -85,7 +85,8 @@ nlohmann::json timing_to_json(const LoopTiming& t) {
           {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
           {"compute", histogram_to_json(t.compute, false)},
           {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)},
-          {"sync_to_rpdo", histogram_to_json(t.sync_to_rpdo, false)}};
+          {"sync_to_rpdo", histogram_to_json(t.sync_to_rpdo, false)},
+          {"samples_to_rpdo", histogram_to_json(t.samples_to_rpdo, false)}};
 }
 
 nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& r) {

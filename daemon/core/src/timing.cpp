@@ -50,6 +50,7 @@ void LoopTiming::clear() noexcept {
   compute.clear();
   cycle_to_rpdo.clear();
   sync_to_rpdo.clear();
+  samples_to_rpdo.clear();
   cycles.store(0, std::memory_order_relaxed);
   overruns.store(0, std::memory_order_relaxed);
   missed_periods.store(0, std::memory_order_relaxed);

@@ -82,6 +82,9 @@ struct LoopTiming {
   DurationHistogram compute;         // wake-up to end of the cycle's work
   DurationHistogram cycle_to_rpdo;   // deadline (SYNC) to torque RPDO sent
   DurationHistogram sync_to_rpdo;    // SYNC sent to torque RPDO sent (collect, estimate, control)
+  // Samples collected (the PDO set complete, or the window closed) to torque RPDO sent: the
+  // loop's own work (estimate, safety, control step, encode), without the wait for the nodes.
+  DurationHistogram samples_to_rpdo;
   std::atomic<uint64_t> cycles{0};
   std::atomic<uint64_t> overruns{0};        // cycles that ended after the next deadline
   std::atomic<uint64_t> missed_periods{0};  // periods skipped because of overruns
