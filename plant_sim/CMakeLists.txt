@@ -7,6 +7,8 @@
 add_library(rigdrive_plant
   src/params.cpp
   src/dynamics.cpp
+  src/cartesian.cpp
+  src/bit_rock.cpp
   src/plant.cpp
   src/metrics.cpp
   src/runner.cpp)

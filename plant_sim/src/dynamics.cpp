@@ -7,6 +7,26 @@ namespace rigdrive::plant {
 // Notation (docs/model.md): M_t = m + m_b, c = m_b e, psi = theta + phi (orbit angle of the
 // rotor centre), beta = alpha - psi.
 
+Bending bending_terms(const Params& p, double rho, double phi) {
+  Bending b;
+  const double kt = p.K_t_n_per_m;
+  if (p.chord_bending()) {
+    // chord 2 rho sin(phi/2) of the deflection: V = K_t chord^2 / 2 = K_t rho^2 (1 - cos phi)
+    const double one_m_cos = 1.0 - std::cos(phi);
+    const double s = std::sin(phi);
+    b.v_j = kt * rho * rho * one_m_cos;
+    b.d_rho_per_rho = 2.0 * kt * one_m_cos;
+    b.d_phi_per_rho2 = kt * s;
+  } else {
+    b.v_j = 0.5 * kt * rho * rho * phi * phi;
+    b.d_rho_per_rho = kt * phi * phi;
+    b.d_phi_per_rho2 = kt * phi;
+  }
+  b.d_rho_n = b.d_rho_per_rho * rho;
+  b.d_phi_nm = b.d_phi_per_rho2 * rho * rho;
+  return b;
+}
+
 Mat4 mass_matrix(const Params& p, const Vec4& q) {
   const double mt = p.total_mass_kg();
   const double c = p.m_b_kg * p.e_m;
@@ -67,21 +87,19 @@ double kinetic_energy_j(const Params& p, const Vec4& q, const Vec4& qd) {
 double potential_energy_j(const Params& p, const Vec4& q) {
   const double rho = q[kRho];
   const double dr = rho - p.rho0_m;
-  const double rp = rho * q[kPhi];
   const double tw = q[kAlpha] - q[kTheta];
   const double pen = rho - p.clearance_m();
   const double contact = pen > 0.0 ? 0.5 * p.K_p_n_per_m * pen * pen : 0.0;
-  return 0.5 * p.K_r_n_per_m * dr * dr + 0.5 * p.K_t_n_per_m * rp * rp +
+  return 0.5 * p.K_r_n_per_m * dr * dr + bending_terms(p, rho, q[kPhi]).v_j +
          0.5 * p.K_tor_nm_per_rad * tw * tw + contact;
 }
 
 Vec4 potential_gradient(const Params& p, const Vec4& q) {
   const double rho = q[kRho];
-  const double phi = q[kPhi];
   const double tw = q[kAlpha] - q[kTheta];
-  return {
-      p.K_r_n_per_m * (rho - p.rho0_m) + p.K_t_n_per_m * rho * phi * phi + normal_force_n(p, rho),
-      -p.K_tor_nm_per_rad * tw, p.K_t_n_per_m * rho * rho * phi, p.K_tor_nm_per_rad * tw};
+  const Bending bd = bending_terms(p, rho, q[kPhi]);
+  return {p.K_r_n_per_m * (rho - p.rho0_m) + bd.d_rho_n + normal_force_n(p, rho),
+          -p.K_tor_nm_per_rad * tw, bd.d_phi_nm, p.K_tor_nm_per_rad * tw};
 }
 
 double normal_force_n(const Params& p, double rho_m) {
@@ -178,10 +196,11 @@ StageTerms stage_terms(const Params& p, const Vec4& q, const Vec4& qd, double mo
   const double h_al = c * (2.0 * rhod * psid * cb + rho * psid * psid * sb);
   // potential gradient
   const double contact_n = contact ? p.K_p_n_per_m * (rho - p.clearance_m()) : 0.0;
-  const double g_rho =
-      p.K_r_n_per_m * (rho - p.rho0_m) + p.K_t_n_per_m * rho * phi * phi + contact_n;
+  const Bending bd = bending_terms(p, rho, phi);
+  const double g_rho = p.K_r_n_per_m * (rho - p.rho0_m) + bd.d_rho_n + contact_n;
   const double g_th = -p.K_tor_nm_per_rad * tw;
-  const double g_ph = p.K_t_n_per_m * rho * rho * phi;
+  const double g_ph = bd.d_phi_nm;
+  t.q_dist = disturbance;
   t.f = t.q_damp + disturbance;
   t.f[kRho] -= h_rho + g_rho;
   t.f[kTheta] -= h_orb + g_th;

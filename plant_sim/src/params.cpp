@@ -12,9 +12,10 @@ struct Field {
   std::string_view name;
   double Params::*member;
   bool must_be_positive;  // else: must be >= 0
+  bool is_flag = false;   // 0 or 1 only
 };
 
-constexpr std::array<Field, 16> kFields{{
+constexpr std::array<Field, 24> kFields{{
     {"m", &Params::m_kg, true},
     {"m_b", &Params::m_b_kg, false},
     {"I1", &Params::I1_kgm2, true},
@@ -31,11 +32,41 @@ constexpr std::array<Field, 16> kFields{{
     {"damping_r", &Params::damping_r_ns_per_m, false},
     {"damping_t", &Params::damping_t_ns_per_m, false},
     {"damping_tor", &Params::damping_tor_nms_per_rad, false},
+    {"lateral_polar", &Params::lateral_polar, false, true},
+    {"bending_chord", &Params::bending_chord, false, true},
+    {"bit_wob_n", &Params::bit_wob_n, false},
+    {"bit_radius_m", &Params::bit_radius_m, true},
+    {"bit_mu_static", &Params::bit_mu_static, false},
+    {"bit_mu_coulomb", &Params::bit_mu_coulomb, false},
+    {"bit_gamma_s_per_rad", &Params::bit_gamma_s_per_rad, false},
+    {"bit_stick_band_rad_s", &Params::bit_stick_band_rad_s, true},
 }};
 
-constexpr std::array<std::string_view, 17> kNames{
-    "m", "m_b",  "I1", "I2", "K_r",       "K_t",       "K_tor",       "K_p",    "D",
-    "d", "rho0", "e",  "mu", "damping_r", "damping_t", "damping_tor", "damping"};
+constexpr std::array<std::string_view, 25> kNames{"m",
+                                                  "m_b",
+                                                  "I1",
+                                                  "I2",
+                                                  "K_r",
+                                                  "K_t",
+                                                  "K_tor",
+                                                  "K_p",
+                                                  "D",
+                                                  "d",
+                                                  "rho0",
+                                                  "e",
+                                                  "mu",
+                                                  "damping_r",
+                                                  "damping_t",
+                                                  "damping_tor",
+                                                  "damping",
+                                                  "lateral_polar",
+                                                  "bending_chord",
+                                                  "bit_wob_n",
+                                                  "bit_radius_m",
+                                                  "bit_mu_static",
+                                                  "bit_mu_coulomb",
+                                                  "bit_gamma_s_per_rad",
+                                                  "bit_stick_band_rad_s"};
 
 std::string valid_names() {
   std::string s;
@@ -50,6 +81,9 @@ std::optional<std::string> check_value(const Field& f, double v) {
   if (!std::isfinite(v)) return "parameter " + std::string(f.name) + " must be finite";
   if (f.must_be_positive && !(v > 0)) return "parameter " + std::string(f.name) + " must be > 0";
   if (!f.must_be_positive && v < 0) return "parameter " + std::string(f.name) + " must be >= 0";
+  if (f.is_flag && v != 0.0 && v != 1.0) {
+    return "parameter " + std::string(f.name) + " is a flag: 0 or 1";
+  }
   return std::nullopt;
 }
 
@@ -107,6 +141,9 @@ std::optional<std::string> validate(const Params& p) {
     if (auto err = check_value(f, p.*(f.member))) return err;
   }
   if (!(p.D_m > p.d_m)) return std::string("shell diameter D must exceed rotor diameter d");
+  if (p.bit_mu_coulomb > p.bit_mu_static) {
+    return std::string("bit_mu_coulomb must not exceed bit_mu_static (velocity weakening)");
+  }
   return std::nullopt;
 }
 

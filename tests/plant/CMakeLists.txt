@@ -33,3 +33,6 @@ target_compile_definitions(test_canopen_boot PRIVATE
   RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
 rigdrive_add_gtest(NAME test_kernel_closed_loop SOURCES test_kernel_closed_loop.cpp
   LIBS rigdrive::closed_loop TIMEOUT 120)
+rigdrive_add_gtest(NAME test_plant_cartesian SOURCES test_plant_cartesian.cpp LIBS rigdrive::plant
+  TIMEOUT 120)
+rigdrive_add_gtest(NAME test_plant_bit SOURCES test_plant_bit.cpp LIBS rigdrive::plant TIMEOUT 120)

@@ -165,9 +165,23 @@ TEST(PlantCli, UnwritableOutputIsAnError) {
 }
 
 TEST(PlantCli, SingularRunFailsWithExitOne) {
-  const Outcome o = offline({"--duration", "1", "--torque", "0"});
+  // Only the polar model (lateral_polar=1) is singular on the axis.
+  const Outcome o = offline({"--duration", "1", "--torque", "0", "--set", "lateral_polar=1"});
   EXPECT_EQ(o.code, 1);
   EXPECT_NE(o.err.find("singular"), std::string::npos) << o.err;
+}
+
+TEST(PlantCli, TheIssueCaseRunsThroughTheAxisByDefault) {
+  // Issue 14: from rest with no torque the polar model stopped at t = 0.26 s.
+  const Outcome o = offline({"--duration", "1", "--torque", "0"});
+  EXPECT_EQ(o.code, 0) << o.err;
+  EXPECT_NE(o.out.find("sim_seconds 1\n"), std::string::npos) << o.out;
+}
+
+TEST(PlantCli, ModelFlagsAcceptOnlyZeroOrOne) {
+  const Outcome o = offline({"--duration", "0.01", "--set", "lateral_polar=2"});
+  EXPECT_EQ(o.code, 2);
+  EXPECT_NE(o.err.find("lateral_polar"), std::string::npos) << o.err;
 }
 
 // The progress bar of long offline runs: its text, and nothing at all when not on a terminal.

@@ -248,6 +248,7 @@ TEST(PlantIntegrator, AxisCrossingIsAnErrorNotNaN) {
   // At rest with no torque the rotor falls radially through the axis (zero angular momentum):
   // the polar model is singular there and must say so.
   rp::Params p = conservative_params();
+  p.lateral_polar = 1.0;
   rp::State x = rp::State::Zero();
   x[rp::kRho] = 0.019;
   rp::Plant plant(p, x);

@@ -41,6 +41,19 @@ using state::kThetaDot;
   return q[kAlpha] - q[kTheta] - q[kPhi];
 }
 
+// Bending potential V_b(rho, phi) and its partial derivatives, in the form chosen by
+// p.bending_chord: the paper's K_t (rho phi)^2 / 2, or the chord form K_t rho^2 (1 - cos phi)
+// (docs/model.md section 2a). The quotients are given without dividing by rho, so the
+// Cartesian model can use them on the axis.
+struct Bending {
+  double v_j = 0.0;             // V_b
+  double d_rho_n = 0.0;         // dV_b/drho
+  double d_phi_nm = 0.0;        // dV_b/dphi
+  double d_rho_per_rho = 0.0;   // (dV_b/drho) / rho
+  double d_phi_per_rho2 = 0.0;  // (dV_b/dphi) / rho^2
+};
+[[nodiscard]] Bending bending_terms(const Params& p, double rho_m, double phi_rad);
+
 // Mass matrix M(q): symmetric, positive definite for rho > 0 (det M is proportional to rho^2).
 [[nodiscard]] Mat4 mass_matrix(const Params& p, const Vec4& q);
 
@@ -115,6 +128,7 @@ struct StageTerms {
   Vec4 minv_j;                // M^-1 J'
   Vec4 j;                     // J = dV_rel/dq_dot
   Vec4 q_damp;                // damping part of Q_applied
+  Vec4 q_dist;                // the disturbance as a generalised force of these coordinates
   double jdot_qd_m_s2 = 0.0;  // dJ/dt q_dot
 };
 [[nodiscard]] StageTerms stage_terms(const Params& p, const Vec4& q, const Vec4& qd,

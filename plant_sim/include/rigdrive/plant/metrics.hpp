@@ -15,9 +15,42 @@ struct Metric {
   bool is_count = false;  // an integer count (written as an integer in JSON)
 };
 
+// Torsional (stick-slip) metrics of the bit speed theta_dot over a window after the transient
+// (docs/stick-slip.md), from samples at a fixed period:
+//   stick_slip_severity  = (max - min) / (2 mean) of theta_dot   (0: steady; 1: stops at the
+//                          bottom of a symmetric swing; NaN if the mean is 0)
+//   stuck_fraction       = fraction of samples with |theta_dot| <= stuck_speed_rad_s
+//   bit_speed_peak_ratio = max / mean of theta_dot
+//   rms_torque_nm        = RMS of the motor torque
+class StickSlipMetrics {
+ public:
+  explicit StickSlipMetrics(double window_start_s = 2.0, double stuck_speed_rad_s = 0.01)
+      : t0_s_(window_start_s), stuck_speed_(stuck_speed_rad_s) {}
+  void add(double t_s, double theta_dot_rad_s, double torque_nm);
+  [[nodiscard]] long samples() const { return n_; }
+  [[nodiscard]] double mean_speed_rad_s() const;
+  [[nodiscard]] double severity() const;
+  [[nodiscard]] double stuck_fraction() const;
+  [[nodiscard]] double peak_ratio() const;
+  [[nodiscard]] double rms_torque_nm() const;
+  [[nodiscard]] double window_start_s() const { return t0_s_; }
+  [[nodiscard]] std::vector<Metric> summary() const;
+
+ private:
+  double t0_s_;
+  double stuck_speed_;
+  long n_ = 0;
+  long stuck_ = 0;
+  double sum_w_ = 0.0;
+  double max_w_ = 0.0;
+  double min_w_ = 0.0;
+  double sum_u2_ = 0.0;
+};
+
 class RunMetrics {
  public:
-  explicit RunMetrics(double rho_ref_m = 0.019) : rho_ref_m_(rho_ref_m) {}
+  explicit RunMetrics(double rho_ref_m = 0.019, double window_start_s = 2.0)
+      : rho_ref_m_(rho_ref_m), stick_slip_(window_start_s) {}
 
   // Call once per control period (and once at t = 0) with the plant after advance().
   void sample(const Plant& plant);
@@ -33,8 +66,9 @@ class RunMetrics {
   [[nodiscard]] double sim_seconds() const { return sim_s_; }
   [[nodiscard]] double wall_seconds() const { return wall_s_; }
   [[nodiscard]] long samples() const { return n_; }
+  [[nodiscard]] const StickSlipMetrics& stick_slip() const { return stick_slip_; }
 
-  // The plant metrics in their documented order.
+  // The plant metrics in their documented order (the stick-slip ones last).
   [[nodiscard]] std::vector<Metric> summary() const;
 
  private:
@@ -49,6 +83,7 @@ class RunMetrics {
   long impacts_ = 0;
   double sim_s_ = 0.0;
   double wall_s_ = 0.0;
+  StickSlipMetrics stick_slip_;
 };
 
 }  // namespace rigdrive::plant

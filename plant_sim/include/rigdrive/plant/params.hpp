@@ -26,16 +26,34 @@ struct Params {
   double damping_r_ns_per_m = 0.0;  // viscous damping on rho_dot (paper: none)
   double damping_t_ns_per_m = 0.0;  // viscous damping on the whirl speed rho*(theta_dot+phi_dot)
   double damping_tor_nms_per_rad = 0.0;  // viscous damping on alpha_dot - theta_dot
+  // Model choices (flags, 0 or 1; docs/model.md section 2a):
+  // lateral_polar: 0 = rotor centre integrated in Cartesian coordinates (regular on the axis,
+  // default), 1 = the paper's polar coordinates (singular at rho = 0).
+  double lateral_polar = 0.0;
+  // bending_chord: 0 = the paper's small-angle bending K_t (rho phi)^2 / 2 (default),
+  // 1 = the chord form K_t rho^2 (1 - cos phi), 2*pi-periodic in phi, equal to it to 2nd order.
+  double bending_chord = 0.0;
+  // Bit-rock torque on the stator theta (docs/stick-slip.md); off while bit_wob_n = 0.
+  double bit_wob_n = 0.0;              // weight on bit W [N]
+  double bit_radius_m = 0.01;          // bit radius R_b [m]
+  double bit_mu_static = 0.8;          // mu_s (Navarro-Lopez & Cortes 2007)
+  double bit_mu_coulomb = 0.5;         // mu_c
+  double bit_gamma_s_per_rad = 0.9;    // gamma_b: velocity-weakening rate [s/rad]
+  double bit_stick_band_rad_s = 1e-3;  // Karnopp band: |theta_dot| below it counts as stuck
 
   // Radial clearance delta = (D - d) / 2: contact when rho > delta (eq. 10-11).
   [[nodiscard]] double clearance_m() const { return 0.5 * (D_m - d_m); }
   // Rotor radius R = d / 2 (lever arm of the tangential contact force).
   [[nodiscard]] double rotor_radius_m() const { return 0.5 * d_m; }
   [[nodiscard]] double total_mass_kg() const { return m_kg + m_b_kg; }
+  [[nodiscard]] bool polar() const { return lateral_polar != 0.0; }
+  [[nodiscard]] bool chord_bending() const { return bending_chord != 0.0; }
+  [[nodiscard]] bool bit_active() const { return bit_wob_n > 0.0; }
 };
 
 // Names accepted by set_param/get_param (the paper's symbols): m, m_b, I1, I2, K_r, K_t, K_tor,
-// K_p, D, d, rho0, e, mu, damping_r, damping_t, damping_tor, and "damping" (sets all three).
+// K_p, D, d, rho0, e, mu, damping_r, damping_t, damping_tor, "damping" (sets all three),
+// lateral_polar, bending_chord (flags 0/1) and the bit_* parameters.
 [[nodiscard]] std::span<const std::string_view> param_names();
 
 // Sets one parameter by name. Returns an error message (naming the parameter and listing the

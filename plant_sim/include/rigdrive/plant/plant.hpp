@@ -13,9 +13,12 @@
 namespace rigdrive::plant {
 
 struct IntegratorOptions {
-  double max_substep_s = 1e-3;        // upper bound of one RK4 sub-step
-  double max_angle_rad = 0.015;       // max advance of any angle (theta, phi, alpha, psi, beta)
-  double max_rho_fraction = 0.015;    // max |rho_dot| h / rho: follows orbits close to the axis
+  double max_substep_s = 1e-3;      // upper bound of one RK4 sub-step
+  double max_angle_rad = 0.015;     // max advance of any angle (theta, phi, alpha, psi, beta)
+  double max_rho_fraction = 0.015;  // polar: max |rho_dot| h / rho (orbits close to the axis)
+  // Cartesian: the orbit-angle bound uses |v| / max(rho, this) as the rate (regular on the axis;
+  // the passage itself is resolved to about this length).
+  double cartesian_rho_floor_m = 1e-6;
   double contact_steps_per_rad = 20;  // in contact: h <= 1 / (this * sqrt(K_p / (m + m_b)))
   double min_substep_s = 1e-12;       // below this the step is declared singular (error)
   double event_tol_m = 1e-10;         // contact switch located to |rho - delta| <= this
@@ -47,7 +50,10 @@ struct WorkLedger {
   double friction_j = 0.0;     // integral of -F_t V_rel, plus sticking impulses (<= 0)
   double damping_j = 0.0;      // viscous damping (<= 0)
   double disturbance_j = 0.0;  // external disturbance
-  [[nodiscard]] double total_j() const { return motor_j + friction_j + damping_j + disturbance_j; }
+  double bit_j = 0.0;          // bit-rock torque on theta (<= 0)
+  [[nodiscard]] double total_j() const {
+    return motor_j + friction_j + damping_j + disturbance_j + bit_j;
+  }
 };
 
 struct IntegratorStats {
@@ -57,18 +63,23 @@ struct IntegratorStats {
   long impacts = 0;         // entries into contact
   long stick_events = 0;    // slip -> stick transitions (sticking impulses)
   double contact_time_s = 0.0;
-  double min_rho_m = 0.0;  // smallest rho seen at a sub-step boundary
+  double min_rho_m = 0.0;     // smallest rho seen at a sub-step boundary
+  long bit_stick_events = 0;  // bit slip -> stick (theta_dot reversal removed by an impulse)
 };
 
 class Plant {
  public:
   Plant(const Params& params, const State& x0, const IntegratorOptions& options = {});
 
-  // Integrates [t, t + dt_s] with the motor torque held constant. Error (and no NaN) if rho
-  // reaches 0 (the model is singular on the axis) or the state stops being finite.
+  // Integrates [t, t + dt_s] with the motor torque held constant. Error (and no NaN) if the
+  // state stops being finite, or, in the polar model (lateral_polar = 1), if rho reaches 0.
   Status advance(double dt_s, double motor_torque_nm);
 
+  // The polar state (derived from the Cartesian one by default; docs/model.md section 2a).
   [[nodiscard]] const State& state() const { return x_; }
+  // Bit-rock torque T_b at the current state with the last motor torque (0 when the bit is off).
+  [[nodiscard]] double bit_torque_nm() const;
+  [[nodiscard]] double last_torque_nm() const { return last_u_nm_; }
   [[nodiscard]] double time_s() const { return t_s_; }
   [[nodiscard]] const Params& params() const { return params_; }
   [[nodiscard]] const IntegratorOptions& options() const { return options_; }
@@ -96,10 +107,14 @@ class Plant {
   void accept(const Substep& s, double t_end_s, double& remaining_s);
   void remove_slip_overshoot(const Substep& s);
   void apply_stick_impulse(double max_impulse_ns);
+  void stop_bit_reversal(const Substep& s);
+  void sync_polar();
 
   Params params_;
   IntegratorOptions options_;
-  State x_;
+  State y_;           // integrated state: Cartesian [x y theta alpha ...] or polar
+  double psi_ = 0.0;  // unwrapped orbit angle theta + phi (Cartesian model)
+  State x_;           // polar state, derived from y_
   double t_s_ = 0.0;
   double e0_j_ = 0.0;
   Vec4 disturbance_ = Vec4::Zero();
