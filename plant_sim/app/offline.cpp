@@ -30,7 +30,8 @@ struct OfflineConfig {
   Params params;
   State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();  // the paper's: rest at 19 mm
   RunOptions run;
-  double torque_nm = 1.02e-2;  // Table I
+  std::vector<TimedParam> param_changes;  // --set-at
+  double torque_nm = 1.02e-2;             // Table I
   std::string csv_path;
   std::string metrics_json_path;
   OfflineControl control;  // --controller, --controller-set
@@ -76,6 +77,15 @@ const std::vector<Option>& options() {
       {"--set", "NAME=VALUE", "set a model parameter (repeatable; names: see below)",
        [](OfflineConfig& c, std::string_view v) -> Error {
          if (auto e = set_param_assignment(c.params, v)) return "--set: " + *e;
+         return std::nullopt;
+       }},
+      {"--set-at", "T:NAME=VALUE",
+       "change a model parameter at simulated time T s, e.g. a weight-on-bit step "
+       "(repeatable; checked against the parameters set so far)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         TimedParam tp;
+         if (auto e = parse_timed_param(v, c.params, tp)) return "--set-at: " + *e;
+         c.param_changes.push_back(tp);
          return std::nullopt;
        }},
       {"--x0", "v1,...,v8",
@@ -165,7 +175,8 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   };
   const RunResult r = run_offline(
       plant, cfg.run,
-      cfg.control.active() ? cfg.control.torque_source() : constant_torque(cfg.torque_nm), sink);
+      cfg.control.active() ? cfg.control.torque_source() : constant_torque(cfg.torque_nm), sink,
+      cfg.param_changes);
   progress.finish();
 
   auto summary = r.metrics.summary();

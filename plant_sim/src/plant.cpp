@@ -154,6 +154,16 @@ Plant::Plant(const Params& params, const State& x0, const IntegratorOptions& opt
   stats_.min_rho_m = x0[kRho];
 }
 
+std::optional<std::string> Plant::set_param_now(std::string_view name, double value) {
+  if (name == "lateral_polar") {
+    return std::string("lateral_polar cannot change during a run (the coordinates are fixed)");
+  }
+  Params trial = params_;
+  if (auto err = set_param(trial, name, value)) return err;
+  params_ = trial;
+  return std::nullopt;
+}
+
 void Plant::sync_polar() {
   if (params_.polar()) {
     x_ = y_;

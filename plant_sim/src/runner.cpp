@@ -1,5 +1,6 @@
 #include "rigdrive/plant/runner.hpp"
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <chrono>
@@ -9,12 +10,37 @@
 
 namespace rigdrive::plant {
 
+std::optional<std::string> parse_timed_param(std::string_view text, const Params& p,
+                                             TimedParam& out) {
+  const auto colon = text.find(':');
+  if (colon == std::string_view::npos || colon == 0) {
+    return "expected T:NAME=VALUE, got '" + std::string(text) + "'";
+  }
+  const auto t_text = text.substr(0, colon);
+  double t = 0.0;
+  const auto* end = t_text.data() + t_text.size();
+  auto [ptr, ec] = std::from_chars(t_text.data(), end, t);
+  if (ec != std::errc() || ptr != end || !std::isfinite(t) || t < 0.0) {
+    return "time of '" + std::string(text) + "' is not a number >= 0";
+  }
+  const auto assignment = text.substr(colon + 1);
+  const auto eq = assignment.find('=');
+  Params trial = p;
+  if (auto err = set_param_assignment(trial, assignment)) return err;
+  const auto name = assignment.substr(0, eq);
+  if (name == "lateral_polar") return std::string("lateral_polar cannot change during a run");
+  out.t_s = t;
+  out.name = std::string(name);
+  out.value = *get_param(trial, name == "damping" ? "damping_r" : name);
+  return std::nullopt;
+}
+
 TorqueSource constant_torque(double torque_nm) {
   return [torque_nm](double, const State&) { return torque_nm; };
 }
 
 RunResult run_offline(Plant& plant, const RunOptions& options, const TorqueSource& torque,
-                      const SampleSink& sink) {
+                      const SampleSink& sink, const std::vector<TimedParam>& param_changes) {
   RunResult r;
   const auto wall0 = std::chrono::steady_clock::now();
   const auto wall = [&] {
@@ -27,8 +53,22 @@ RunResult run_offline(Plant& plant, const RunOptions& options, const TorqueSourc
   // Integer period count: no drift of t from repeated addition.
   const auto periods = static_cast<long>(std::llround(options.duration_s / options.dt_control_s));
   const double t0 = plant.time_s();
+  std::vector<TimedParam> changes = param_changes;
+  std::stable_sort(changes.begin(), changes.end(),
+                   [](const TimedParam& a, const TimedParam& b) { return a.t_s < b.t_s; });
+  std::size_t next_change = 0;
   r.metrics.sample(plant);
   for (long k = 0; k < periods; ++k) {
+    // (half a period of slack: T on a period boundary applies at that boundary)
+    while (next_change < changes.size() &&
+           changes[next_change].t_s <= plant.time_s() + 0.5 * options.dt_control_s) {
+      if (auto err = plant.set_param_now(changes[next_change].name, changes[next_change].value)) {
+        r.status = Status::error("run: --set-at: " + *err);
+        r.metrics.set_wall_seconds(wall());
+        return r;
+      }
+      ++next_change;
+    }
     Sample s;
     s.t_s = plant.time_s();
     s.x = plant.state();

@@ -9,6 +9,7 @@
 
 #include "rigdrive/plant/bit_rock.hpp"
 #include "rigdrive/plant/plant.hpp"
+#include "rigdrive/plant/runner.hpp"
 
 namespace rp = rigdrive::plant;
 
@@ -159,4 +160,40 @@ TEST(PlantBit, NeverAddsEnergyAndTheLedgerBalances) {
     EXPECT_LT(prev, -1e-3) << "the bit must dissipate in this run";
     EXPECT_LT(max_res, 1e-5 * max_e) << "polar " << polar;
   }
+}
+
+TEST(PlantBit, WeightOnBitStepAtAGivenTime) {
+  // --set-at 1:bit_wob_n=5: no bit work before t = 1 s, dissipation after, balance kept.
+  rp::Params p;
+  rp::State x = rp::State::Zero();
+  x[rp::kRho] = 0.019;
+  rp::Plant plant(p, x);
+  rp::TimedParam step;
+  ASSERT_FALSE(rp::parse_timed_param("1:bit_wob_n=5", p, step).has_value());
+  EXPECT_EQ(step.t_s, 1.0);
+  EXPECT_EQ(step.name, "bit_wob_n");
+  EXPECT_EQ(step.value, 5.0);
+  double bit_work_at_1s = 1.0;
+  const auto sink = [&](const rp::Sample& s) {
+    if (std::abs(s.t_s - 1.0) < 1e-9) bit_work_at_1s = plant.work().bit_j;
+  };
+  const auto r = rp::run_offline(plant, {3.0, 1e-3}, rp::constant_torque(0.045), sink, {step});
+  ASSERT_TRUE(r.status.ok) << r.status.message;
+  EXPECT_EQ(bit_work_at_1s, 0.0);
+  EXPECT_LT(plant.work().bit_j, -1e-3);
+  EXPECT_EQ(plant.params().bit_wob_n, 5.0);
+  EXPECT_LT(r.metrics.energy_balance_rel(), 1e-6);
+}
+
+TEST(PlantBit, TimedParameterErrorsNameTheProblem) {
+  const rp::Params p;
+  rp::TimedParam t;
+  for (const char* bad :
+       {"bit_wob_n=5", "x:bit_wob_n=5", "-1:bit_wob_n=5", "1:nope=5", "1:bit_wob_n=abc",
+        "1:bit_wob_n=-5", "1:lateral_polar=1", "1:bit_mu_coulomb=0.9"}) {
+    const auto err = rp::parse_timed_param(bad, p, t);
+    ASSERT_TRUE(err.has_value()) << bad;
+    EXPECT_FALSE(err->empty());
+  }
+  EXPECT_NE(rp::parse_timed_param("1:nope=5", p, t)->find("nope"), std::string::npos);
 }

@@ -178,6 +178,18 @@ TEST(PlantCli, TheIssueCaseRunsThroughTheAxisByDefault) {
   EXPECT_NE(o.out.find("sim_seconds 1\n"), std::string::npos) << o.out;
 }
 
+TEST(PlantCli, SetAtStepsTheWeightOnBitAndRefusesBadInput) {
+  const Outcome ok = offline({"--duration", "3", "--torque", "0.045", "--set-at", "1:bit_wob_n=5"});
+  EXPECT_EQ(ok.code, 0) << ok.err;
+  const Outcome off = offline({"--duration", "3", "--torque", "0.045"});
+  EXPECT_NE(ok.out, off.out) << "the step must change the run";
+  for (const char* bad : {"1:nope=5", "abc:bit_wob_n=5", "1:bit_wob_n=-1", "1:lateral_polar=1"}) {
+    const Outcome o = offline({"--duration", "0.01", "--set-at", bad});
+    EXPECT_EQ(o.code, 2) << bad;
+    EXPECT_NE(o.err.find("--set-at"), std::string::npos) << o.err;
+  }
+}
+
 TEST(PlantCli, ModelFlagsAcceptOnlyZeroOrOne) {
   const Outcome o = offline({"--duration", "0.01", "--set", "lateral_polar=2"});
   EXPECT_EQ(o.code, 2);

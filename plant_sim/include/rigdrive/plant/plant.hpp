@@ -93,6 +93,10 @@ class Plant {
   // (eq. 16, components on rho, theta, phi, alpha). Held until changed.
   void set_disturbance_torque(double torque_nm) { disturbance_ = Vec4(0, 0, 0, torque_nm); }
   void set_disturbance(const Vec4& d) { disturbance_ = d; }
+  // Changes one parameter during the run (e.g. a weight-on-bit step), by the names of
+  // set_param(). The coordinates (lateral_polar) are fixed at construction. Not for the RT path
+  // of a controller: it allocates its error message.
+  [[nodiscard]] std::optional<std::string> set_param_now(std::string_view name, double value);
   [[nodiscard]] const Vec4& disturbance() const { return disturbance_; }
 
  private:

@@ -5,7 +5,10 @@
 
 #include <functional>
 #include <iosfwd>
+#include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "rigdrive/plant/metrics.hpp"
 #include "rigdrive/plant/plant.hpp"
@@ -15,6 +18,17 @@ namespace rigdrive::plant {
 // (t_s, x) -> motor torque [N*m], called at the start of each control period.
 using TorqueSource = std::function<double(double t_s, const State& x)>;
 [[nodiscard]] TorqueSource constant_torque(double torque_nm);
+
+// A parameter change at simulated time t_s (--set-at T:NAME=VALUE), applied at the start of the
+// first control period that begins at or after t_s.
+struct TimedParam {
+  double t_s = 0.0;
+  std::string name;
+  double value = 0.0;
+};
+// Parses "T:NAME=VALUE"; the error names what is wrong (checked against a copy of p).
+[[nodiscard]] std::optional<std::string> parse_timed_param(std::string_view text, const Params& p,
+                                                           TimedParam& out);
 
 struct RunOptions {
   double duration_s = 20.0;
@@ -37,8 +51,10 @@ struct RunResult {
 };
 
 // Runs until duration_s (or the first error, reported in status with the metrics so far).
+// param_changes: in any order (--set-at).
 [[nodiscard]] RunResult run_offline(Plant& plant, const RunOptions& options,
-                                    const TorqueSource& torque, const SampleSink& sink = {});
+                                    const TorqueSource& torque, const SampleSink& sink = {},
+                                    const std::vector<TimedParam>& param_changes = {});
 
 // CSV with the documented header (docs/model.md), one row per control period, SI units; values in
 // their shortest exact (round-trip) decimal form.
