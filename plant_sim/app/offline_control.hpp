@@ -21,6 +21,7 @@ class OfflineControl {
   // Applies NAME=VALUE to the controller settings.
   [[nodiscard]] std::optional<std::string> set(std::string_view assignment);
   [[nodiscard]] bool active() const { return !name_.empty(); }
+  [[nodiscard]] const std::string& name() const { return name_; }
   // Builds the controller once all options are parsed. The open-loop controller "none" uses
   // open_loop_torque_nm (from --torque); period_s is set to the control period.
   [[nodiscard]] std::optional<std::string> build(double open_loop_torque_nm, double dt_control_s);

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "commands.hpp"
@@ -221,4 +222,67 @@ TEST(OfflineProgress, NoBarWhenStderrIsNotATerminal) {
   EXPECT_EQ(rc, 0) << err.str();
   EXPECT_EQ(std::ftell(tmp), 0L) << "something was drawn on a non-terminal stderr";
   std::fclose(tmp);
+}
+
+// --scenario: the shipped stick-slip file runs, its per-controller settings apply only to that
+// controller and the command line overrides them; bad files exit 2 naming the problem.
+namespace {
+std::string write_temp(const std::string& name, const std::string& text) {
+  const std::string path = ::testing::TempDir() + name;
+  std::ofstream(path) << text;
+  return path;
+}
+}  // namespace
+
+TEST(PlantCli, ScenarioFileWithPerControllerSettings) {
+  const std::string file = std::string(RIGDRIVE_SCENARIO_DIR) + "/stick-slip.json";
+  const Outcome from_file = offline({"--scenario", file, "--controller", "pid", "--duration", "3"});
+  ASSERT_EQ(from_file.code, 0) << from_file.err;
+  EXPECT_NE(from_file.out.find("stick_slip_severity"), std::string::npos);
+  EXPECT_NE(from_file.out.find("stuck_fraction"), std::string::npos);
+  EXPECT_NE(from_file.out.find("bit_speed_peak_ratio"), std::string::npos);
+  // The file's pid settings, given explicitly on top, change nothing...
+  const Outcome explicit_sets =
+      offline({"--scenario", file, "--controller", "pid", "--duration", "3", "--controller-set",
+               "pid_kp=1", "--controller-set", "pid_ki=5"});
+  ASSERT_EQ(explicit_sets.code, 0) << explicit_sets.err;
+  const auto strip_wall = [](const std::string& s) {
+    std::string out;
+    std::istringstream in(s);
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("wall_seconds", 0) != 0) out += line + "\n";
+    }
+    return out;
+  };
+  EXPECT_EQ(strip_wall(from_file.out), strip_wall(explicit_sets.out));
+  // ...and the default pid settings on the command line override them.
+  const Outcome soft =
+      offline({"--scenario", file, "--controller", "pid", "--duration", "3", "--controller-set",
+               "pid_kp=0.05", "--controller-set", "pid_ki=0.2"});
+  ASSERT_EQ(soft.code, 0) << soft.err;
+  EXPECT_NE(strip_wall(from_file.out), strip_wall(soft.out));
+}
+
+TEST(PlantCli, BadScenarioFilesExitTwoNamingTheProblem) {
+  const std::vector<std::pair<std::string, std::string>> cases{
+      {"{\"nope\": 1}", "nope"},
+      {"{\"params\": {\"bit_wob_n\": -1}}", "bit_wob_n"},
+      {"{\"params\": {\"bogus\": 1}}", "bogus"},
+      {"{\"x0\": [1, 2]}", "x0"},
+      {"{\"set_at\": [\"x:bit_wob_n=1\"]}", "set_at"},
+      {"{\"controllers\": {\"nosuch\": {}}}", "nosuch"},
+      {"{\"controllers\": {\"pid\": {\"pid_nope\": 1}}}", "pid_nope"},
+      {"{\"duration_s\": \"long\"}", "duration_s"},
+      {"{ not json", "--scenario"},
+  };
+  int i = 0;
+  for (const auto& [text, culprit] : cases) {
+    const std::string path = write_temp("scenario_bad_" + std::to_string(i++) + ".json", text);
+    const Outcome o = offline({"--scenario", path, "--duration", "0.01"});
+    EXPECT_EQ(o.code, 2) << text;
+    EXPECT_NE(o.err.find(culprit), std::string::npos) << text << "\n" << o.err;
+  }
+  const Outcome missing = offline({"--scenario", "/nonexistent/s.json"});
+  EXPECT_EQ(missing.code, 2);
+  EXPECT_NE(missing.err.find("/nonexistent/s.json"), std::string::npos);
 }
