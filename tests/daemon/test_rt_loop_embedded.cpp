@@ -183,10 +183,23 @@ LockstepRun lockstep_run(const std::string& controller = "pid", LateWakeClock* l
 }
 }  // namespace
 
+// A run the host did not stall past a period (the precondition of comparing runs bit for bit,
+// not the property under test): a loaded 2-core CI host starves the non-RT test threads now and
+// then (seen: 4 periods of 20 ms skipped with ctest -j2), so up to 5 attempts.
+template <typename Run>
+LockstepRun first_unstalled(Run run) {
+  LockstepRun r;
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    r = run();
+    if (r.missed == 0) break;
+  }
+  return r;
+}
+
 // Lock-step is deterministic: with no skipped period, two runs give bit-identical metrics.
 TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
-  const LockstepRun run_a = lockstep_run();
-  const LockstepRun run_b = lockstep_run();
+  const LockstepRun run_a = first_unstalled([] { return lockstep_run(); });
+  const LockstepRun run_b = first_unstalled([] { return lockstep_run(); });
   const rd::Snapshot& a = run_a.end;
   const rd::Snapshot& b = run_b.end;
   ASSERT_TRUE(a.metrics_complete && b.metrics_complete);
@@ -226,9 +239,11 @@ TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
 // period and the run equals an undisturbed one bit for bit. Skipped (fraction 0), the rig holds
 // the torque over two periods and the run differs. The shipped law, 20 ms, 4 late wake-ups.
 TEST(RtLoopEmbedded, ALateCycleRunLateKeepsThePeriodASkipHoldsTheTorqueTwice) {
-  const auto ref = lockstep_run("afhinf-nominal");
-  LateWakeClock late{10, 22'000'000};
-  const auto kept = lockstep_run("afhinf-nominal", &late);
+  const auto ref = first_unstalled([] { return lockstep_run("afhinf-nominal"); });
+  const auto kept = first_unstalled([] {
+    LateWakeClock late{10, 22'000'000};
+    return lockstep_run("afhinf-nominal", &late);
+  });
   LateWakeClock late0{10, 22'000'000};
   const auto skipped = lockstep_run("afhinf-nominal", &late0, 0.0);
   ASSERT_TRUE(ref.end.metrics_complete && kept.end.metrics_complete &&
