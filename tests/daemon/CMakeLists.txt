@@ -19,6 +19,8 @@ rigdrive_add_gtest(NAME test_daemon_rt_settings SOURCES test_rt_settings.cpp
   LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_record SOURCES test_record.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_daemon_sd_notify SOURCES test_sd_notify.cpp LIBS rigdrive_daemon_core)
+rigdrive_add_gtest(NAME test_daemon_bit_speed SOURCES test_bit_speed_stats.cpp
+  LIBS rigdrive_daemon_core rigdrive_test_support)
 rigdrive_add_gtest(NAME test_daemon_rt_header SOURCES test_rt_header.cpp LIBS rigdrive_daemon_core)
 rigdrive_add_gtest(NAME test_rigdrived_cli SOURCES test_rigdrived_cli.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_rigdrived_cli PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"

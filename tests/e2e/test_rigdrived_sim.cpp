@@ -126,7 +126,8 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   ASSERT_TRUE(off.is_object());
   for (const char* k : {"rms_speed_err_theta", "rms_speed_err_alpha", "max_abs_u", "rms_u",
                         "rms_du_dt", "theta_f_norm", "theta_g_norm", "fault_periods", "rms_rho_m",
-                        "rms_radial_dev_m", "max_rho_m"}) {
+                        "rms_radial_dev_m", "max_rho_m", "stick_slip_severity", "stuck_fraction",
+                        "bit_speed_peak_ratio", "bit_speed_mean_rad_s", "rms_torque_nm"}) {
     EXPECT_TRUE(off.contains(k)) << "offline lacks " << k;
     EXPECT_TRUE(file.contains(k)) << "rigdrived lacks " << k;
   }

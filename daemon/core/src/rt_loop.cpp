@@ -265,6 +265,7 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
   snap_.sum_rho_sq = snap_.sum_rho_dev_sq = snap_.max_rho_m = snap_.max_abs_u_nm = 0.0;
   snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
   snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
+  snap_.bit_speed = BitSpeedStats{};
   prev_u_nm_ = 0.0;
 }
 
@@ -309,6 +310,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
       ++snap_.n_speed;
       snap_.sum_e_theta_dot_sq += et * et;
       snap_.sum_e_alpha_dot_sq += ea * ea;
+      snap_.bit_speed.add(x[state::kThetaDot], u);
     }
     if (out.fault != control::Fault::none) ++snap_.fault_periods;
     if (k >= limit_from_cycles_) {

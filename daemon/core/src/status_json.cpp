@@ -53,7 +53,12 @@ nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
                         : 0.0},
       {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
       {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
-      {"max_rho_m", s.max_rho_m}};
+      {"max_rho_m", s.max_rho_m},
+      {"stick_slip_severity", s.bit_speed.severity()},
+      {"stuck_fraction", s.bit_speed.stuck_fraction()},
+      {"bit_speed_peak_ratio", s.bit_speed.peak_ratio()},
+      {"bit_speed_mean_rad_s", s.bit_speed.mean_rad_s()},
+      {"rms_torque_nm", s.bit_speed.rms_torque_nm()}};
 }
 
 nlohmann::json histogram_to_json(const DurationHistogram& h, bool with_bins) {

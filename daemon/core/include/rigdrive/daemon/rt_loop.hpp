@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/bit_speed_stats.hpp"
 #include "rigdrive/daemon/plausibility.hpp"
 #include "rigdrive/daemon/record.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
@@ -106,6 +107,7 @@ struct Snapshot {
   uint64_t n_at_limit = 0;
   double metrics_theta_f_norm = 0.0;  // at the end of the window (or now)
   double metrics_theta_g_norm = 0.0;
+  BitSpeedStats bit_speed;  // stick-slip metrics of θ̇, the steps at or after metrics.settle_s
 };
 
 enum class CommandKind : uint8_t { arm, disarm, reset, stop };
