@@ -1,6 +1,7 @@
 // rigdrive: the operator's command for a running rigdrived, over its status socket.
-// Exit codes: 0 ok, 1 cannot connect / connection or protocol failure, 2 bad arguments,
-// 3 the daemon answered with an error (e.g. permission denied, arm refused).
+// Exit codes: 0 ok, 1 cannot connect / connection or protocol failure, 2 bad arguments (also
+// when the daemon finds sdo's arguments bad, e.g. a value that does not fit the object's type),
+// 3 the daemon answered with an error (e.g. permission denied, arm refused, an SDO abort).
 #include <unistd.h>
 
 #include <algorithm>
@@ -11,11 +12,13 @@
 #include <iostream>
 #include <optional>
 #include <rigdrive/common/cli_options.hpp>
+#include <rigdrive/daemon/sdo_params.hpp>
 #include <rigdrive/daemon/status_client.hpp>
 #include <rigdrive/daemon/status_format.hpp>
 #include <rigdrive/daemon/status_server.hpp>
 #include <string>
 #include <string_view>
+#include <variant>
 #include <vector>
 
 namespace {
@@ -37,6 +40,12 @@ constexpr const char* kUsage =
     "  config    print the daemon's effective configuration\n"
     "  arm | disarm | reset | save\n"
     "            control commands (root or the configured control group only)\n"
+    "  sdo read NODE INDEX SUB [--type T]\n"
+    "  sdo write NODE INDEX SUB VALUE [--type T]\n"
+    "            commissioning by SDO, not while RUNNING (control group only); NODE: drive,\n"
+    "            encoder, displacement or a node id; INDEX, SUB: decimal or 0x hex; the value's\n"
+    "            type comes from the node's EDS, --type T for objects it does not describe\n"
+    "            (u8 u16 u24 u32 u64 i8 i16 i24 i32 i64 r32 r64 str hex)\n"
     "options:\n"
     "  --socket PATH   status socket (default $RIGDRIVE_SOCKET or /run/rigdrive/rigdrive.sock)\n"
     "  --json          raw JSON (one line per reply/update) instead of readable text\n"
@@ -52,6 +61,8 @@ struct Args {
   double rate_hz = 2.0;
   long long count = 0;
   bool help = false;
+  std::vector<std::string> operands;  // sdo: read|write NODE INDEX SUB [VALUE]
+  std::string sdo_type;               // sdo: --type
 };
 
 std::optional<double> to_double(std::string_view s) {
@@ -112,6 +123,15 @@ const std::vector<Option>& options() {
          a.count = *n;
          return std::nullopt;
        }},
+      {"--type", "T", "",
+       [](Args& a, std::string_view v) -> CliError {
+         if (!rigdrive::daemon::sdo_value_type(v)) {
+           return "--type must be one of " + rigdrive::daemon::sdo_value_type_names() + ", got '" +
+                  std::string(v) + "'";
+         }
+         a.sdo_type = std::string(v);
+         return std::nullopt;
+       }},
       {"--help", "", "",
        [](Args& a, std::string_view) -> CliError {
          a.help = true;
@@ -131,7 +151,11 @@ const std::vector<Option>& options() {
 // The command: the first argument that is not an option.
 CliError command_argument(Args& a, std::string_view s) {
   static const std::vector<std::string_view> kCommands{"status", "watch", "config", "arm",
-                                                       "disarm", "reset", "save"};
+                                                       "disarm", "reset", "save",   "sdo"};
+  if (a.command == "sdo") {
+    a.operands.emplace_back(s);
+    return std::nullopt;
+  }
   if (!a.command.empty()) return "unexpected argument '" + std::string(s) + "'";
   if (std::find(kCommands.begin(), kCommands.end(), s) == kCommands.end()) {
     return "unknown command '" + std::string(s) + "'";
@@ -140,12 +164,50 @@ CliError command_argument(Args& a, std::string_view s) {
   return std::nullopt;
 }
 
+// sdo's operands, checked here so that a typo never reaches the daemon: the request's params
+// or the problem ("sdo: INDEX must be 0..65535 ...").
+std::variant<json, std::string> sdo_params(const Args& a) {
+  namespace rd = rigdrive::daemon;
+  const auto& op = a.operands;
+  if (op.empty() || (op[0] != "read" && op[0] != "write"))
+    return std::string("sdo: expected 'read' or 'write'") +
+           (op.empty() ? "" : ", got '" + op[0] + "'");
+  const bool write = op[0] == "write";
+  const std::size_t want = write ? 5 : 4;
+  if (op.size() != want) {
+    return std::string("sdo ") + op[0] + ": expected " +
+           (write ? "NODE INDEX SUB VALUE" : "NODE INDEX SUB") + ", got " +
+           std::to_string(op.size() - 1) + " argument(s)";
+  }
+  json p = json::object();
+  const auto node = rd::parse_sdo_node(op[1]);
+  if (const auto* e = std::get_if<std::string>(&node)) return "sdo: " + *e;
+  const auto& n = std::get<rd::SdoNodeRef>(node);
+  p["node"] = n.role.empty() ? json(n.node_id) : json(n.role);
+  const auto index = rd::parse_sdo_integer(op[2], 0, 0xFFFF);
+  if (!index) return "sdo: INDEX must be 0..65535 (decimal or 0x hex), got '" + op[2] + "'";
+  const auto sub = rd::parse_sdo_integer(op[3], 0, 0xFF);
+  if (!sub) return "sdo: SUB must be 0..255 (decimal or 0x hex), got '" + op[3] + "'";
+  p["index"] = *index;
+  p["sub"] = *sub;
+  if (!a.sdo_type.empty()) p["type"] = a.sdo_type;
+  if (write) {
+    p["value"] = op[4];  // the daemon types it from the EDS; with --type it is checked here too
+    if (const auto t = rd::sdo_value_type(a.sdo_type)) {
+      const auto bytes = rd::encode_sdo_value(*t, p["value"]);
+      if (const auto* e = std::get_if<std::string>(&bytes)) return "sdo: " + *e;
+    }
+  }
+  return p;
+}
+
 // Returns the parsed arguments or an error message naming what is wrong ("" for --help).
 std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::string* err) {
   Args a;
   const char* env = std::getenv("RIGDRIVE_SOCKET");
   a.socket = (env && *env) ? env : rigdrive::daemon::kDefaultSocketPath;
-  constexpr rigdrive::common::CliStyle kStyle{false, false, false, "unknown option"};
+  // Negative numbers are values (sdo write drive 0x60C2 2 -3), not options.
+  constexpr rigdrive::common::CliStyle kStyle{false, false, false, "unknown option", true};
   if (auto e = rigdrive::common::parse_options(std::span<const std::string_view>(argv), options(),
                                                a, kStyle, command_argument)) {
     return *err = *e, std::nullopt;
@@ -154,6 +216,13 @@ std::optional<Args> parse_args(const std::vector<std::string_view>& argv, std::s
   if (a.command.empty()) return *err = "missing command", std::nullopt;
   if (a.command != "watch" && a.count != 0) {
     return *err = "--count only applies to watch", std::nullopt;
+  }
+  if (a.command != "sdo" && !a.sdo_type.empty()) {
+    return *err = "--type only applies to sdo", std::nullopt;
+  }
+  if (a.command == "sdo") {
+    const auto p = sdo_params(a);
+    if (const auto* e = std::get_if<std::string>(&p)) return *err = *e, std::nullopt;
   }
   return a;
 }
@@ -188,6 +257,41 @@ int run_once(const Args& a) {
   json reply = client.call(a.command, nullptr, timeout_ms(a.timeout_s));
   if (report_error(a.command, reply)) return kExitDaemonError;
   print_result(a, reply);
+  return kExitOk;
+}
+
+// One line: "drive (node 0x10) 0x6060sub0 (Modes of operation) = 10 [INTEGER8: 0A]".
+void print_sdo(const Args& a, const json& reply) {
+  if (a.json) {
+    std::cout << reply.dump(-1, ' ', false, json::error_handler_t::replace) << "\n";
+    return;
+  }
+  const json& r = reply.contains("result") ? reply["result"] : reply;
+  char id[8];
+  std::snprintf(id, sizeof id, "0x%02X", r.value("node_id", 0));
+  const bool write = r.value("operation", "") == "write";
+  std::cout << r.value("node", "?") << " (node " << id << ") " << r.value("object", "?")
+            << (write ? " := " : " = ")
+            << (r.contains("value")
+                    ? r["value"].dump(-1, ' ', false, json::error_handler_t::replace)
+                    : "null")
+            << " [" << r.value("type", "?") << ": " << r.value("hex", "") << "]"
+            << (write ? " written" : "") << "\n";
+  if (r.contains("size_error")) std::cout << "note: " << r.value("size_error", "") << "\n";
+}
+
+int run_sdo(const Args& a) {
+  const json params = std::get<json>(sdo_params(a));  // checked by parse_args
+  const std::string method = "sdo_" + a.operands[0];
+  StatusClient client(a.socket);
+  const json reply = client.call(method, params, timeout_ms(a.timeout_s));
+  if (report_error("sdo " + a.operands[0], reply)) {
+    const bool bad_args =
+        reply["error"].is_object() &&
+        reply["error"].value("code", 0) == rigdrive::daemon::status_error::kInvalidParams;
+    return bad_args ? kExitUsage : kExitDaemonError;
+  }
+  print_sdo(a, reply);
   return kExitOk;
 }
 
@@ -241,6 +345,7 @@ int main(int argc, char** argv) {
     return kExitUsage;
   }
   try {
+    if (a->command == "sdo") return run_sdo(*a);
     return a->command == "watch" ? run_watch(*a) : run_once(*a);
   } catch (const StatusClientError& e) {
     std::cerr << "rigdrive: " << e.what() << "\n";

@@ -11,12 +11,14 @@ add_library(rigdrive_daemon_core STATIC
   src/rt_loop_config.cpp
   src/rt_settings.cpp
   src/safety.cpp
+  src/sdo_service.cpp
   src/status_json.cpp
   src/timing.cpp)
 add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
 target_include_directories(rigdrive_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_daemon_core
-  PUBLIC rigdrive_hal rigdrive_control rigdrive::estimator nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC rigdrive_hal rigdrive_control rigdrive::estimator rigdrive::status nlohmann_json::nlohmann_json
+    Threads::Threads
   PRIVATE rigdrive_common
   PRIVATE rigdrive_flags)
 

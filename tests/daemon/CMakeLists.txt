@@ -30,3 +30,10 @@ rigdrive_add_gtest(NAME test_daemon_rt_loop_embedded
   SOURCES test_rt_loop_embedded.cpp ${PROJECT_SOURCE_DIR}/daemon/core/app/embedded_bus.cpp
   LIBS rigdrive_daemon_core rigdrive::bus_sim rigdrive_test_support TIMEOUT 120 SERIAL)
 target_include_directories(test_daemon_rt_loop_embedded PRIVATE ${PROJECT_SOURCE_DIR}/daemon/core/app)
+# Commissioning by SDO through the running loop's relay, against the simulator's CANopen slaves.
+rigdrive_add_gtest(NAME test_daemon_sdo_service
+  SOURCES test_sdo_service.cpp ${PROJECT_SOURCE_DIR}/daemon/core/app/embedded_bus.cpp
+  LIBS rigdrive_daemon_core rigdrive::bus_sim rigdrive_test_support TIMEOUT 120)
+target_include_directories(test_daemon_sdo_service PRIVATE ${PROJECT_SOURCE_DIR}/daemon/core/app)
+target_compile_definitions(test_daemon_sdo_service PRIVATE
+  RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")

@@ -45,6 +45,10 @@ class ScriptedRig final : public hal::CanBus {
   void set_frozen(int node, bool frozen) noexcept {
     frozen_[static_cast<std::size_t>(node)] = frozen;
   }
+  // SDO requests (0x600 + id) get a minimal answer on 0x580 + id (command byte 0x60, the
+  // request's index and sub) when on; off, they are counted and never answered.
+  void set_sdo_answers(bool on) noexcept { sdo_answers_ = on; }
+  [[nodiscard]] uint64_t sdo_requests() const noexcept { return sdo_requests_; }
   [[nodiscard]] const hal::cia402::Drive& drive() const noexcept { return drive_; }
   [[nodiscard]] double last_target_nm() const noexcept { return last_target_nm_; }
   [[nodiscard]] uint64_t syncs() const noexcept { return syncs_; }
@@ -57,6 +61,16 @@ class ScriptedRig final : public hal::CanBus {
   // ---- hal::CanBus ----
   hal::SendResult send(const hal::CanFrame& f) noexcept override {
     ++counters_.frames_out;
+    if (f.id > 0x600 && f.id < 0x680 && f.dlc == 8) {  // SDO: the codec does not know it
+      ++sdo_requests_;
+      if (alive_ && sdo_answers_) {
+        hal::CanFrame r = f;
+        r.id = f.id - 0x80;
+        r.data[0] = 0x60;
+        push(r);
+      }
+      return hal::SendResult::ok;
+    }
     hal::Message m;
     if (hal::decode(f, ids_, m) != hal::DecodeError::ok) return hal::SendResult::ok;
     if (const auto* r = std::get_if<hal::DriveRpdo>(&m))  // what the master sent, alive or not
@@ -158,6 +172,8 @@ class ScriptedRig final : public hal::CanBus {
   bool alive_ = true;
   bool operational_ = false;
   bool nan_probe_ = false;
+  bool sdo_answers_ = false;
+  uint64_t sdo_requests_ = 0;
   double probe_rho_m_ = -1.0;
   bool probe_silent_ = false;
   std::array<bool, 3> frozen_{};

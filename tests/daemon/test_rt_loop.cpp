@@ -1,6 +1,7 @@
 // The RT loop over a scripted rig: start-up to RUNNING, the node-loss fault with zero torque and
-// quick stop, reset, disarm/arm, orderly stop -- with a counting allocator proving that none of
-// it allocates once the loop is built. Plus the threaded run() with commands and the Θ hand-off.
+// quick stop, reset, disarm/arm, orderly stop, the SDO relay (refused while RUNNING, relayed in
+// FAULT) -- with a counting allocator proving that none of it allocates once the loop is built.
+// Plus the threaded run() with commands and the Θ hand-off.
 #include <gtest/gtest.h>
 
 #include <thread>
@@ -74,13 +75,25 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   rd::Snapshot in_running{}, in_fault{}, after_stop{};
   double target_in_fault = 1.0;
   uint16_t cw_in_fault = 0;
+  uint64_t sdo_refused_running = 0, sdo_sent_running = 0, sdo_at_rig_running = 0;
+  uint64_t sdo_sent_fault = 0, sdo_at_rig_fault = 0;
+  bool sdo_answer_relayed = false;
   long allocations = 0;
+  rig.set_sdo_answers(true);
+  const rigdrive::hal::CanFrame sdo_request{0x610, 8, 0, {0x40, 0x60, 0x60, 0, 0, 0, 0, 0}, 0};
   {
     rigdrive::test::CountAllocations count;
     to_running =
         cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });
     cycles_until(loop, rig, deadline, 500, [] { return false; });  // 0.5 s of control
     in_running = loop.snapshot();
+    // The SDO relay while RUNNING: the request is dropped, never sent.
+    (void)loop.post_sdo_request(sdo_request, 0x590);
+    cycles_until(loop, rig, deadline, 2, [] { return false; });
+    sdo_refused_running = loop.sdo_refused();
+    sdo_sent_running = loop.sdo_sent();
+    sdo_at_rig_running = rig.sdo_requests();
+    loop.end_sdo();
 
     rig.kill();  // silence, like kill -9 of the simulator
     to_fault = cycles_until(loop, rig, deadline, 50, [&] { return state() == rd::State::fault; });
@@ -96,6 +109,14 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
 
     rig.boot();                                                   // the simulator restarts
     cycles_until(loop, rig, deadline, 60, [] { return false; });  // heartbeats again
+    // The SDO relay in FAULT (commissioning a node that failed): sent, the answer handed back.
+    (void)loop.post_sdo_request(sdo_request, 0x590);
+    cycles_until(loop, rig, deadline, 2, [] { return false; });
+    sdo_sent_fault = loop.sdo_sent();
+    sdo_at_rig_fault = rig.sdo_requests();
+    const auto answer = loop.pop_sdo_response();
+    sdo_answer_relayed = answer && answer->id == 0x590 && answer->data[0] == 0x60;
+    loop.end_sdo();
     loop.post(rd::CommandKind::reset, 2);
     back_running =
         cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });
@@ -128,6 +149,13 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
   EXPECT_EQ(in_fault.torque_nm, 0.0);
   EXPECT_EQ(target_in_fault, 0.0) << "the RPDO of the fault cycle carries zero torque";
   EXPECT_EQ(cw_in_fault, cia::kCwQuickStop) << "and a quick stop";
+
+  EXPECT_EQ(sdo_refused_running, 1u) << "a relayed SDO request while RUNNING must be dropped";
+  EXPECT_EQ(sdo_sent_running, 0u);
+  EXPECT_EQ(sdo_at_rig_running, 0u) << "an SDO frame reached the bus while RUNNING";
+  EXPECT_EQ(sdo_sent_fault, 1u);
+  EXPECT_EQ(sdo_at_rig_fault, 1u);
+  EXPECT_TRUE(sdo_answer_relayed) << "the node's answer was not handed back";
 
   EXPECT_EQ(reset_refused_state, static_cast<int>(rd::CommandReply::rejected_cause_active));
   EXPECT_GT(back_running, 0) << "reset after the nodes came back must recover";

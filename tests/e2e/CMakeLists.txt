@@ -23,7 +23,9 @@ foreach(t e2e_rigdrived_sim_test e2e_bus_vs_offline_test e2e_bus_vs_offline_vcan
   target_compile_definitions(${t} PRIVATE RIGDRIVED_BIN="$<TARGET_FILE:rigdrived>"
     RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>"
     RIGDRIVE_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/config/rigdrive.json"
-    RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
+    RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds"
+    RIGDRIVE_CLI_BIN="$<TARGET_FILE:rigdrive>")
+  add_dependencies(${t} rigdrive)
 endforeach()
 
 # Fault injection on real vcan (issue 10, docs/reliability.md §4): one ctest entry per case.

@@ -2,7 +2,8 @@
 // with vendor defaults (config/eds/), the daemon boots them by SDO before its loop starts and
 // then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity stops the boot:
 // exit 1, the message names the node and the object, the loop never starts. A bad EDS is refused
-// by --check-config with exit 2, naming file, line and object.
+// by --check-config with exit 2, naming file, line and object. `rigdrive sdo` reads and writes the
+// booted slaves' objects through the daemon while it is DISARMED and is refused while RUNNING.
 #include <gtest/gtest.h>
 
 #include "bus_run.hpp"
@@ -20,6 +21,15 @@ json canopen_config(const std::string& dir) {
   return cfg;
 }
 
+// The `rigdrive` CLI once: exit code and what it printed (stdout and stderr).
+std::pair<int, std::string> rigdrive_cli(const std::string& dir, std::vector<std::string> args) {
+  static int n = 0;
+  args.insert(args.begin(), RIGDRIVE_CLI_BIN);
+  Child c(args, dir + "/cli-" + std::to_string(++n) + ".log");
+  const auto rc = c.wait_for(20000);
+  return {rc.value_or(-1), c.log_tail()};
+}
+
 }  // namespace
 
 TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
@@ -32,6 +42,25 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   json s = wait_status(
       sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
+  // Commissioning while DISARMED: what the boot wrote, a write and its read-back, an abort.
+  auto [rc_read, out_read] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x6060", "0"});
+  EXPECT_EQ(rc_read, 0) << out_read;
+  EXPECT_NE(out_read.find("drive (node 0x10) 0x6060sub0 (Modes of operation) = 10 [INTEGER8: 0A]"),
+            std::string::npos)
+      << out_read;
+  auto [rc_write, out_write] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "write", "encoder", "0x1017", "0", "150"});
+  EXPECT_EQ(rc_write, 0) << out_write;
+  auto [rc_back, out_back] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "32", "0x1017", "0"});
+  EXPECT_NE(out_back.find("= 150 [UNSIGNED16: 96 00]"), std::string::npos) << out_back;
+  auto [rc_abort, out_abort] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x2FFF", "0"});
+  EXPECT_EQ(rc_abort, 3) << out_abort;
+  EXPECT_NE(out_abort.find("0x06020000 (object does not exist in the object dictionary)"),
+            std::string::npos)
+      << out_abort;
   try {
     rigdrive::daemon::StatusClient c(sock);
     const json r = c.call("arm", json::object(), 5000);
@@ -42,12 +71,20 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   s = wait_status(
       sock, [](const json& j) { return j.value("state", "") == "RUNNING"; }, 15000);
   ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
+  auto [rc_run, out_run] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x6060", "0"});
+  EXPECT_EQ(rc_run, 3) << out_run;
+  EXPECT_NE(out_run.find("sdo_read refused while RUNNING"), std::string::npos) << out_run;
+  EXPECT_EQ(wait_status(
+                sock, [](const json&) { return true; }, 5000)
+                .value("state", ""),
+            "RUNNING");
   d.signal(SIGTERM);
   const auto rc = d.wait_for(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
-  // The boot was logged node by node.
-  const std::string log = d.log_tail();
+  // The boot was logged node by node (before the sdo commands' lines).
+  const std::string log = d.log_tail(50000);
   EXPECT_NE(log.find("CANopen drive (node 0x10): booted"), std::string::npos) << log;
   fs::remove_all(dir);
 }

@@ -16,3 +16,5 @@ add_test(NAME systemd_units_verify COMMAND ${RIGDRIVE_CHECK_UNITS} verify ${CMAK
 set_tests_properties(systemd_units_security systemd_units_verify PROPERTIES
   LABELS status TIMEOUT 120)
 set_tests_properties(systemd_units_verify PROPERTIES SKIP_RETURN_CODE 77)
+rigdrive_add_gtest(NAME test_sdo_params SOURCES test_sdo_params.cpp
+  LIBS rigdrive::status LABELS status TIMEOUT 60)

@@ -173,6 +173,7 @@ class ServerFixture : public ::testing::Test {
             return CommandResult::fail(status_error::kCommandFailed, "fault cause still present");
           }
           if (method == "save" && params.contains("explode")) throw std::runtime_error("disk full");
+          if (method == "sdo_read" || method == "sdo_write") return sdo_reply(method, params);
           return CommandResult::ok(json{{"done", method}});
         });
     server_->start();
@@ -183,6 +184,30 @@ class ServerFixture : public ::testing::Test {
     if (server_) server_->stop();
     if (thread_.joinable()) thread_.join();
     server_.reset();
+  }
+
+  // A stand-in for the daemon's SDO service: index 0x1234 is aborted by the node, node
+  // "encoder" is refused as a bad parameter, anything else succeeds.
+  CommandResult sdo_reply(std::string_view method, const json& params) {
+    last_params_ = params;
+    if (params.value("node", json()) == "encoder")
+      return CommandResult::fail(status_error::kInvalidParams, "value '300' does not fit u8");
+    if (params.value("index", 0) == 0x1234)
+      return CommandResult::fail(status_error::kCommandFailed,
+                                 "drive (node 0x10): read 0x1234sub0: aborted by server: "
+                                 "0x06020000 (object does not exist in the object dictionary)");
+    const bool write = method == "sdo_write";
+    return CommandResult::ok({{"node", "drive"},
+                              {"node_id", 16},
+                              {"object", "0x6060sub0 (Modes of operation)"},
+                              {"type", "INTEGER8"},
+                              {"value", write ? json(-3) : json(10)},
+                              {"hex", write ? "FD" : "0A"},
+                              {"operation", write ? "write" : "read"}});
+  }
+  json last_params() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return last_params_;
   }
 
   std::vector<std::string> calls() {
@@ -198,6 +223,7 @@ class ServerFixture : public ::testing::Test {
   std::atomic<std::uint64_t> fail_status_at_{0};
   std::mutex mu_;
   std::vector<std::string> calls_;
+  json last_params_;
   uid_t last_uid_ = 12345;
 };
 

@@ -122,6 +122,70 @@ TEST_F(CliTest, WatchWithRateTheDaemonRefusesFails) {
   EXPECT_NE(r.err.find("rate_hz"), std::string::npos) << r.err;
 }
 
+TEST_F(CliTest, SdoReadAndWriteSendTypedParamsAndPrintOneLine) {
+  auto r = cli({"sdo", "read", "drive", "0x6060", "0", "--socket", path_});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out, "drive (node 0x10) 0x6060sub0 (Modes of operation) = 10 [INTEGER8: 0A]\n");
+  EXPECT_EQ(last_params(), (json{{"node", "drive"}, {"index", 0x6060}, {"sub", 0}}));
+  // A negative value is a value, not an option; ids and hex are sent as numbers.
+  r = cli({"sdo", "write", "16", "0x60C2", "0x02", "-3", "--type", "i8", "--socket", path_});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out,
+            "drive (node 0x10) 0x6060sub0 (Modes of operation) := -3 [INTEGER8: FD] "
+            "written\n");
+  EXPECT_EQ(last_params(),
+            (json{{"node", 16}, {"index", 0x60C2}, {"sub", 2}, {"type", "i8"}, {"value", "-3"}}));
+  r = cli({"sdo", "read", "drive", "0x6060", "0", "--json", "--socket", path_});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(json::parse(r.out)["result"]["value"], 10);
+  EXPECT_EQ(calls(), (std::vector<std::string>{"sdo_read", "sdo_write", "sdo_read"}));
+}
+
+TEST_F(CliTest, SdoAbortExits3AndBadParamsFromTheDaemonExit2) {
+  auto r = cli({"sdo", "read", "drive", "0x1234", "0", "--socket", path_});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("0x06020000 (object does not exist in the object dictionary)"),
+            std::string::npos)
+      << r.err;
+  r = cli({"sdo", "write", "encoder", "0x1017", "0", "300", "--socket", path_});
+  EXPECT_EQ(r.exit_code, 2) << "the daemon found the value bad (it knows the type)";
+  EXPECT_NE(r.err.find("value '300' does not fit u8"), std::string::npos) << r.err;
+}
+
+TEST(CliStandalone, SdoBadArgumentsNameTheProblemAndExit2WithoutConnecting) {
+  TempDir dir;
+  const std::string nowhere = dir.path() + "/nobody.sock";  // never reached
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
+      {{"sdo"}, "sdo: expected 'read' or 'write'"},
+      {{"sdo", "peek", "drive", "1", "0"}, "sdo: expected 'read' or 'write', got 'peek'"},
+      {{"sdo", "read", "drive", "0x6060"}, "sdo read: expected NODE INDEX SUB, got 2 argument(s)"},
+      {{"sdo", "read", "drive", "0x6060", "0", "1"},
+       "sdo read: expected NODE INDEX SUB, got 4 argument(s)"},
+      {{"sdo", "write", "drive", "0x6060", "0"},
+       "sdo write: expected NODE INDEX SUB VALUE, got 3 argument(s)"},
+      {{"sdo", "read", "motor", "0x6060", "0"}, "sdo: node must be drive, encoder, displacement"},
+      {{"sdo", "read", "200", "0x6060", "0"}, "sdo: node must be drive, encoder, displacement"},
+      {{"sdo", "read", "drive", "0x10000", "0"},
+       "sdo: INDEX must be 0..65535 (decimal or 0x hex), got '0x10000'"},
+      {{"sdo", "read", "drive", "0x6060", "256"},
+       "sdo: SUB must be 0..255 (decimal or 0x hex), got '256'"},
+      {{"sdo", "read", "drive", "0x6060", "0", "--type", "u9"}, "--type must be one of u8, u16"},
+      {{"sdo", "write", "drive", "0x6060", "0", "200", "--type", "i8"},
+       "sdo: value '200' does not fit i8 (-128..127, or 0x hex)"},
+      {{"status", "--type", "u8"}, "--type only applies to sdo"},
+  };
+  for (const auto& [args, want] : cases) {
+    std::vector<std::string> a = args;
+    a.insert(a.end(), {"--socket", nowhere});
+    auto r = run_cli(dir, a);
+    std::string joined;
+    for (auto& s : args) joined += s + " ";
+    EXPECT_EQ(r.exit_code, 2) << joined << r.err;
+    EXPECT_NE(r.err.find("rigdrive: " + want), std::string::npos) << joined << ": " << r.err;
+    EXPECT_EQ(r.err.find(nowhere), std::string::npos) << joined << ": it tried to connect";
+  }
+}
+
 TEST(CliStandalone, CannotConnectNamesThePathAndExits1) {
   TempDir dir;
   const std::string missing = dir.path() + "/nobody-here.sock";

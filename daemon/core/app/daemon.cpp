@@ -27,6 +27,7 @@
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/daemon/sdo_service.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
 #include "rigdrive/hal/master.hpp"
@@ -312,10 +313,9 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   uint32_t accept[16];
   const std::size_t n = hal::master_receive_ids(ids, accept);
   bo.accept_ids.assign(accept, accept + n);
-  if (cfg.bus.canopen.boot) {  // the SDO answers of the boot
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
-    }
+  // The SDO answers of the boot and of commissioning (`rigdrive sdo`), whatever bus.canopen.boot.
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
   }
   std::string err;
   out.socket_bus = hal::SocketCanBus::open(bo, &err);
@@ -372,19 +372,45 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
   return std::nullopt;
 }
 
+// What `rigdrive sdo` needs: the nodes' ids, their EDS files (types and names of objects; loaded
+// again here, --check-config and the start already checked them) and the request timeout.
+SdoServiceConfig sdo_service_config(const Config& cfg) {
+  SdoServiceConfig c;
+  c.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+  c.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+  c.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const std::string path = eds_path(cfg.bus.canopen, hal::index(r));
+    if (path.empty()) continue;
+    hal::EdsResult res = hal::load_eds(path, hal::node_id(c.ids, r));
+    if (auto* eds = std::get_if<hal::Eds>(&res)) {
+      c.eds[hal::index(r)] = std::move(*eds);
+    } else {
+      spdlog::warn("rigdrive sdo: {} EDS not used: {}", hal::to_string(r),
+                   std::get<hal::EdsError>(res).describe());
+    }
+  }
+  c.request_timeout_ns =
+      int64_t{cfg.bus.canopen.sdo_timeout_ms} * 1'000'000 + 2 * cfg.loop.period_ns;
+  return c;
+}
+
 // The status socket's control methods: `save` on this thread, arm/disarm/reset posted to the
-// RT loop and answered with its acknowledgement.
+// RT loop and answered with its acknowledgement, sdo_read/sdo_write through the loop's SDO relay.
 class CommandHandler {
  public:
-  CommandHandler(RtLoop& loop, Persist& persist, int64_t period_ns)
+  CommandHandler(RtLoop& loop, Persist& persist, SdoService& sdo, int64_t period_ns)
       : loop_(loop),
         persist_(persist),
+        sdo_(sdo),
         ack_timeout_ns_(std::max<int64_t>(1'000'000'000, 50 * period_ns)) {}
 
-  CommandResult operator()(std::string_view method, const nlohmann::json&,
+  CommandResult operator()(std::string_view method, const nlohmann::json& params,
                            const PeerCredentials& peer) {
     spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
     if (method == "save") return save();
+    if (method == "sdo_read") return sdo(method, sdo_.read(params));
+    if (method == "sdo_write") return sdo(method, sdo_.write(params));
     const std::optional<CommandKind> kind = command_kind(method);
     if (!kind) return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
     return post_and_wait(*kind);
@@ -399,6 +425,18 @@ class CommandHandler {
     if (method == "disarm") return CommandKind::disarm;
     if (method == "reset") return CommandKind::reset;
     return std::nullopt;
+  }
+
+  static CommandResult sdo(std::string_view method, const SdoReply& r) {
+    if (r.kind == SdoReplyKind::ok) {
+      spdlog::info("{}: {} {} = {}", method, r.result.value("node", ""),
+                   r.result.value("object", ""), r.result.value("hex", ""));
+      return CommandResult::ok(r.result);
+    }
+    spdlog::warn("{}: {}", method, r.message);
+    const int code = r.kind == SdoReplyKind::bad_params ? status_error::kInvalidParams
+                                                        : status_error::kCommandFailed;
+    return CommandResult::fail(code, r.message);
   }
 
   CommandResult save() {
@@ -431,6 +469,7 @@ class CommandHandler {
 
   RtLoop& loop_;
   Persist& persist_;
+  SdoService& sdo_;
   int64_t ack_timeout_ns_;
   uint64_t next_seq_ = 1;
 };
@@ -645,7 +684,8 @@ int run_daemon(std::span<const char* const> argv) {
   server.set_status_provider(
       [&] { return status_json(loop.snapshot(), loop.timing(), context()); });
   server.set_config_provider([&] { return config_json; });
-  CommandHandler commands(loop, persist, cfg.loop.period_ns);
+  SdoService sdo(loop, sdo_service_config(cfg));
+  CommandHandler commands(loop, persist, sdo, cfg.loop.period_ns);
   server.set_command_handler(
       [&commands](std::string_view method, const nlohmann::json& params,
                   const PeerCredentials& peer) { return commands(method, params, peer); });

@@ -108,6 +108,12 @@ void RtLoop::send(const hal::CanFrame& f, int64_t t_ns) noexcept {
 }
 
 void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept {
+  // The answer of a relayed SDO transfer goes to the non-RT side (not a frame of the codec).
+  const uint32_t sdo_cob = sdo_response_cob_.load(std::memory_order_acquire);
+  if (sdo_cob != 0 && f.id == sdo_cob && (f.flags & (hal::kFrameExtended | hal::kFrameRtr)) == 0) {
+    if (!sdo_responses_.try_push(f)) sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
   hal::Message m;
   if (codec_.decode(f, m) != hal::DecodeError::ok) return;  // counted by the codec
   auto node_of = [&](uint8_t id) -> int {
@@ -634,6 +640,30 @@ void RtLoop::hand_off(const Cycle& c) noexcept {
   }
 }
 
+// 10. A relayed SDO request (commissioning), after the cycle's own frames: at most one per cycle,
+//     and never once the loop controls the drive (RUNNING) or ramps it down (STOPPING).
+void RtLoop::relay_sdo(const Cycle& c) noexcept {
+  const auto request = sdo_requests_.try_pop();
+  if (!request) return;
+  if (c.so.state == State::running || c.so.state == State::stopping) {
+    sdo_refused_.fetch_add(1, std::memory_order_release);
+    return;
+  }
+  send(*request, c.deadline_ns);
+  sdo_sent_.fetch_add(1, std::memory_order_release);
+}
+
+bool RtLoop::post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept {
+  sdo_response_cob_.store(response_cob, std::memory_order_release);
+  return sdo_requests_.try_push(request);
+}
+
+void RtLoop::end_sdo() noexcept {
+  sdo_response_cob_.store(0, std::memory_order_release);
+  while (sdo_responses_.try_pop()) {
+  }
+}
+
 int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   const int64_t t_wake = now();
   timing_.wakeup_latency.record(t_wake - deadline_ns);
@@ -651,6 +681,7 @@ int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
   choose_torque(c);
   send_drive_rpdo(c);
   hand_off(c);
+  relay_sdo(c);
 
   const int64_t t_end = now();
   timing_.compute.record(t_end - t_wake);

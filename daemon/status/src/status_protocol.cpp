@@ -66,12 +66,14 @@ std::string notification_line(std::string_view method, const json& params) {
 }
 
 bool is_control_method(std::string_view method) {
-  return method == "arm" || method == "disarm" || method == "reset" || method == "save";
+  return method == "arm" || method == "disarm" || method == "reset" || method == "save" ||
+         method == "sdo_read" || method == "sdo_write";
 }
 
 const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> kMethods{"status", "subscribe", "unsubscribe", "config",
-                                                 "arm",    "disarm",    "reset",       "save"};
+  static const std::vector<std::string> kMethods{"status",   "subscribe", "unsubscribe", "config",
+                                                 "arm",      "disarm",    "reset",       "save",
+                                                 "sdo_read", "sdo_write"};
   return kMethods;
 }
 

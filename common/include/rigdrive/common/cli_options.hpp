@@ -34,6 +34,7 @@ struct CliStyle {
   bool metavar_in_missing = true;  // "option --x needs a value (S)" rather than "--x needs a value"
   bool empty_is_missing = false;   // an empty value counts as none
   std::string_view unknown = "unknown argument";  // "<unknown> '<argument>'"
+  bool negative_numbers_positional = false;       // "-5" goes to the positional handler
 };
 
 // An argument that is not an option (does not start with '-'): handled by the tool (a
@@ -60,7 +61,9 @@ CliError parse_options(std::span<const Arg> args, const std::vector<CliOption<Ta
       if (o.name == a) opt = &o;
     }
     if (opt == nullptr) {
-      if (positional && !a.starts_with("-")) {
+      const bool negative_number = style.negative_numbers_positional && a.size() > 1 &&
+                                   a[0] == '-' && a[1] >= '0' && a[1] <= '9';
+      if (positional && (!a.starts_with("-") || negative_number)) {
         if (auto e = positional(target, a)) return e;
         continue;
       }

@@ -5,7 +5,9 @@
 // nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
 // receive with a deadline and clock_nanosleep(TIMER_ABSTIME). It talks to the non-RT thread only
 // through lock-free structures: a command ring (in), an event ring (out), a seqlock snapshot
-// (out), atomics for command acknowledgements and the Θ hand-off.
+// (out), atomics for command acknowledgements and the Θ hand-off, and the SDO relay (two frame
+// rings: requests in, answers out) through which the non-RT side commissions nodes by SDO while
+// the loop keeps the bus; the loop sends a relayed request only outside RUNNING and STOPPING.
 #pragma once
 
 #include <array>
@@ -205,6 +207,22 @@ class RtLoop {
     return record_dropped_.load(std::memory_order_relaxed);
   }
 
+  // ---- SDO relay (non-RT side; one transfer at a time, one thread) ----
+  // Queues one SDO request frame; the RT thread sends it at the end of its next cycle unless the
+  // loop is RUNNING or STOPPING (then it drops it and counts sdo_refused()). From now on every
+  // frame with id response_cob the loop receives is handed back (pop_sdo_response) instead of
+  // being decoded. False when the request ring is full.
+  bool post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept;
+  std::optional<hal::CanFrame> pop_sdo_response() noexcept { return sdo_responses_.try_pop(); }
+  // The transfer is over: stop handing frames back, forget what is queued.
+  void end_sdo() noexcept;
+  [[nodiscard]] uint64_t sdo_sent() const noexcept {
+    return sdo_sent_.load(std::memory_order_acquire);
+  }
+  [[nodiscard]] uint64_t sdo_refused() const noexcept {
+    return sdo_refused_.load(std::memory_order_acquire);
+  }
+
   // Θ hand-off (non-RT side): asks the RT thread for a copy and waits for it (up to
   // timeout_ns of CLOCK_MONOTONIC). When the loop is not running (before run() or after it
   // finished) the controller is read directly. False on timeout.
@@ -227,6 +245,7 @@ class RtLoop {
   void choose_torque(Cycle& c) noexcept;
   void send_drive_rpdo(const Cycle& c) noexcept;
   void hand_off(const Cycle& c) noexcept;
+  void relay_sdo(const Cycle& c) noexcept;
 
   int64_t now() const noexcept;
   void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
@@ -326,6 +345,14 @@ class RtLoop {
   int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
+
+  // SDO relay (commissioning): requests non-RT -> RT, answers RT -> non-RT.
+  SpscRing<hal::CanFrame, 4> sdo_requests_;
+  SpscRing<hal::CanFrame, 16> sdo_responses_;
+  std::atomic<uint32_t> sdo_response_cob_{0};  // 0 = no transfer: nothing handed back
+  std::atomic<uint64_t> sdo_sent_{0};
+  std::atomic<uint64_t> sdo_refused_{0};
+  std::atomic<uint64_t> sdo_dropped_{0};  // answers lost to a full ring (the transfer times out)
 };
 
 }  // namespace rigdrive::daemon

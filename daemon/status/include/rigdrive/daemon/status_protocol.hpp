@@ -59,7 +59,8 @@ std::string result_line(const nlohmann::json& id, const nlohmann::json& result);
 std::string error_line(const nlohmann::json& id, int code, std::string_view message);
 std::string notification_line(std::string_view method, const nlohmann::json& params);
 
-// Methods that change the drive; only authorised peers may call them.
+// Methods that change the drive (and sdo_read/sdo_write, commissioning over SDO); only
+// authorised peers may call them.
 bool is_control_method(std::string_view method);
 // All methods the server knows, for error messages and the CLI.
 const std::vector<std::string>& known_methods();

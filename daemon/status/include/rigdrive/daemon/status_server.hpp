@@ -38,7 +38,7 @@ inline constexpr const char* kDefaultSocketPath = "/run/rigdrive/rigdrive.sock";
 struct StatusServerOptions {
   std::string socket_path = kDefaultSocketPath;
   mode_t socket_mode = 0660;
-  // Group allowed to call arm/disarm/reset/save (root always may). The socket file is also
+  // Group allowed to call arm/disarm/reset/save/sdo_read/sdo_write (root always may). The socket file is also
   // chown'ed to this group so its members can connect at all under mode 0660.
   std::optional<gid_t> control_gid;
   std::size_t max_clients = 32;
@@ -94,7 +94,8 @@ struct StatusServerCounters {
 class StatusServer {
  public:
   using JsonProvider = std::function<nlohmann::json()>;
-  // method is one of arm, disarm, reset, save; called only for authorised peers.
+  // method is one of arm, disarm, reset, save, sdo_read, sdo_write; called only for authorised
+  // peers.
   using CommandHandler = std::function<CommandResult(
       std::string_view method, const nlohmann::json& params, const PeerCredentials& peer)>;
 

@@ -1,0 +1,277 @@
+// Commissioning by SDO through the running loop (daemon/core/src/sdo_service.cpp, the loop's SDO
+// relay): the RT loop runs on its thread over the embedded simulator bus whose nodes are the
+// simulator's CANopen slaves (dictionary from config/eds, SDO server with the standard aborts),
+// booted by SDO as rigdrived boots them; the test thread is the daemon's main thread. Read,
+// write, aborts decoded to text, refused while RUNNING (by the service and by the RT thread's
+// gate), bad arguments; the timeout against a rig whose nodes have no SDO server.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "embedded_bus.hpp"
+#include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/rt_loop.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
+#include "rigdrive/daemon/sdo_service.hpp"
+#include "rigdrive/hal/master.hpp"
+#include "rigdrive/plant/bus_sim.hpp"
+#include "scripted_rig.hpp"
+
+namespace rd = rigdrive::daemon;
+namespace rc = rigdrive::control;
+namespace rh = rigdrive::hal;
+namespace rp = rigdrive::plant;
+using nlohmann::json;
+
+namespace {
+
+constexpr int64_t kPeriodNs = 2'000'000;
+constexpr int64_t kSdoTimeoutNs = 100'000'000;
+
+std::unique_ptr<rc::Controller> make_pid(int64_t period_ns) {
+  rc::ControllerSettings s;
+  s.period_s = static_cast<double>(period_ns) * 1e-9;
+  std::string err;
+  auto c = rc::make_controller("pid", s, &err);
+  EXPECT_NE(c, nullptr) << err;
+  return c;
+}
+
+rd::Config base_config(bool start_armed) {
+  rd::Config cfg;
+  cfg.bus.interface = "sim";
+  cfg.loop.period_ns = kPeriodNs;
+  cfg.loop.start_armed = start_armed;
+  cfg.rt.fifo_priority = 0;
+  cfg.rt.lock_memory = false;
+  cfg.faults.overrun_limit = 1'000'000;
+  cfg.faults.heartbeat_timeout_ms = 2000;
+  cfg.faults.enable_timeout_ms = 10000;
+  cfg.status.publish_hz = 500;
+  cfg.bus.canopen.boot = true;
+  cfg.bus.canopen.base_dir = RIGDRIVE_EDS_DIR;
+  for (const rh::NodeRole r : rh::kNodeRoles)
+    cfg.bus.canopen.nodes[rh::index(r)].eds = "rig_" + std::string(rh::to_string(r)) + ".eds";
+  return cfg;
+}
+
+rd::SdoServiceConfig service_config(const rd::Config& cfg) {
+  rd::SdoServiceConfig c;
+  c.ids = rd::rt_loop_params(cfg).ids;
+  for (const rh::NodeRole r : rh::kNodeRoles) {
+    auto res = rh::load_eds(rd::eds_path(cfg.bus.canopen, rh::index(r)), rh::node_id(c.ids, r));
+    EXPECT_TRUE(std::holds_alternative<rh::Eds>(res));
+    if (auto* e = std::get_if<rh::Eds>(&res)) c.eds[rh::index(r)] = std::move(*e);
+  }
+  c.request_timeout_ns = kSdoTimeoutNs + 2 * kPeriodNs;
+  return c;
+}
+
+// The simulator's slaves on the embedded bus, booted by SDO, then the loop on its own thread.
+class SdoCommissioning : public ::testing::Test {
+ protected:
+  void start(bool start_armed) {
+    cfg_ = base_config(start_armed);
+    ASSERT_FALSE(rd::sim_config_from(cfg_, sc_).has_value());
+    rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
+    rig_->start();
+    const auto params = rd::rt_loop_params(cfg_);
+    for (const rh::NodeRole r : rh::kNodeRoles) {
+      rh::NodeBootConfig b;
+      b.role = r;
+      b.node_id = rh::node_id(params.ids, r);
+      b.loop_period_ns = kPeriodNs;
+      const rh::BootResult res = rh::boot_node(rig_->master_bus(), b);
+      ASSERT_TRUE(res.ok) << res.message;
+    }
+    ctl_ = make_pid(kPeriodNs);
+    loop_ = std::make_unique<rd::RtLoop>(params, rig_->master_bus(), *ctl_);
+    service_ = std::make_unique<rd::SdoService>(*loop_, service_config(cfg_));
+    rt_ = std::thread([this] { loop_->run(); });
+  }
+  bool wait_state(rd::State s, int timeout_ms = 20000) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    while (std::chrono::steady_clock::now() < until) {
+      if (loop_->snapshot().state == s) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return false;
+  }
+  void TearDown() override {
+    if (rt_.joinable()) {
+      (void)loop_->post(rd::CommandKind::stop, 99);
+      rt_.join();
+    }
+    if (rig_) rig_->stop();
+  }
+  static json req(json node, json index, json sub) {
+    return {{"node", std::move(node)}, {"index", std::move(index)}, {"sub", std::move(sub)}};
+  }
+
+  rd::Config cfg_;
+  rp::BusSimConfig sc_;
+  std::unique_ptr<rp::EmbeddedRig> rig_;
+  std::unique_ptr<rc::Controller> ctl_;
+  std::unique_ptr<rd::RtLoop> loop_;
+  std::unique_ptr<rd::SdoService> service_;
+  std::thread rt_;
+};
+
+}  // namespace
+
+TEST_F(SdoCommissioning, ReadsAndWritesTypedFromTheEds) {
+  start(false);
+  ASSERT_TRUE(wait_state(rd::State::disarmed)) << rd::state_name(loop_->snapshot().state);
+
+  // The boot set CST: 0x6060 reads 10, typed INTEGER8 from the drive's EDS.
+  rd::SdoReply r = service_->read(req("drive", "0x6060", 0));
+  ASSERT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+  EXPECT_EQ(r.result["value"], 10);
+  EXPECT_EQ(r.result["type"], "INTEGER8");
+  EXPECT_EQ(r.result["type_from"], "eds");
+  EXPECT_EQ(r.result["hex"], "0A");
+  EXPECT_EQ(r.result["node_id"], 0x10);
+  EXPECT_EQ(r.result["object"], "0x6060sub0 (Modes of operation)");
+
+  // By node id, in hex; the encoder's product code.
+  r = service_->read(req("0x20", 0x1018, 2));
+  ASSERT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+  EXPECT_EQ(r.result["node"], "encoder");
+  EXPECT_EQ(r.result["value"], 0x406);
+
+  // A visible string longer than 4 bytes: a segmented upload through the relay.
+  r = service_->read(req("drive", "0x1008", 0));
+  ASSERT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+  EXPECT_EQ(r.result["value"], "rigdrive sim drive");
+  EXPECT_EQ(r.result["type"], "VISIBLE_STRING");
+
+  // Write the heartbeat producer time, read it back.
+  json w = req("displacement", "0x1017", "0");
+  w["value"] = "250";
+  r = service_->write(w);
+  ASSERT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+  EXPECT_EQ(r.result["value"], 250);
+  EXPECT_EQ(r.result["hex"], "FA 00");
+  EXPECT_EQ(r.result["operation"], "write");
+  r = service_->read(req(48, "0x1017", 0));
+  ASSERT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+  EXPECT_EQ(r.result["value"], 250);
+  EXPECT_EQ(r.result["type"], "UNSIGNED16");
+
+  // The loop went on meanwhile: still DISARMED, the nodes healthy, the relay counted.
+  EXPECT_EQ(loop_->snapshot().state, rd::State::disarmed);
+  EXPECT_GE(loop_->sdo_sent(), 6u);
+  EXPECT_EQ(loop_->sdo_refused(), 0u);
+}
+
+TEST_F(SdoCommissioning, AbortsAreDecodedToText) {
+  start(false);
+  ASSERT_TRUE(wait_state(rd::State::disarmed));
+  rd::SdoReply r = service_->read(req("drive", "0x1234", 0));
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::failed);
+  EXPECT_EQ(r.message,
+            "drive (node 0x10): read 0x1234sub0: aborted by server: 0x06020000 (object does not "
+            "exist in the object dictionary)");
+  json w = req("drive", "0x1018", 1);
+  w["value"] = 5;
+  r = service_->write(w);
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::failed);
+  EXPECT_EQ(r.message,
+            "drive (node 0x10): write 0x1018sub1 (Vendor-ID): aborted by server: 0x06010002 "
+            "(attempt to write a read only object)");
+  // A type the EDS does not know lets a write through to the node, which judges it.
+  w = req("encoder", "0x2345", 0);
+  w["value"] = 1;
+  w["type"] = "u8";
+  r = service_->write(w);
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::failed);
+  EXPECT_NE(r.message.find("0x06020000"), std::string::npos) << r.message;
+}
+
+TEST_F(SdoCommissioning, RefusedWhileRunningAndTheRtThreadNeverSendsOne) {
+  start(true);
+  ASSERT_TRUE(wait_state(rd::State::running)) << rd::state_name(loop_->snapshot().state);
+  const uint64_t sent_before = loop_->sdo_sent();
+  rd::SdoReply r = service_->read(req("drive", "0x6060", 0));
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::refused);
+  EXPECT_EQ(r.message,
+            "sdo_read refused while RUNNING: SDO access is for commissioning, never while the "
+            "loop controls the drive (disarm first)");
+  // A request that slips past the service's check (the loop entered RUNNING meanwhile) is
+  // dropped by the RT thread and the transfer reports it.
+  rh::SdoClientTransfer t(0x10);
+  const rh::CanFrame first = t.start_upload(0x6060, 0, rh::monotonic_now_ns());
+  const rd::RelayedTransfer rt = rd::run_relayed_transfer(*loop_, t, first);
+  EXPECT_TRUE(rt.refused);
+  EXPECT_EQ(loop_->sdo_refused(), 1u);
+  EXPECT_EQ(loop_->sdo_sent(), sent_before) << "an SDO frame went out while RUNNING";
+  EXPECT_EQ(loop_->snapshot().state, rd::State::running);
+  // disarm: commissioning works again.
+  (void)loop_->post(rd::CommandKind::disarm, 1);
+  ASSERT_TRUE(wait_state(rd::State::disarmed));
+  r = service_->read(req("drive", "0x6060", 0));
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::ok) << r.message;
+}
+
+TEST_F(SdoCommissioning, BadArgumentsNameWhatIsWrong) {
+  start(false);
+  ASSERT_TRUE(wait_state(rd::State::disarmed));
+  const uint64_t sent_before = loop_->sdo_sent();
+  auto bad = [&](const json& params, bool write) {
+    const rd::SdoReply r = write ? service_->write(params) : service_->read(params);
+    EXPECT_EQ(r.kind, rd::SdoReplyKind::bad_params) << params.dump() << ": " << r.message;
+    return r.message;
+  };
+  EXPECT_EQ(bad(req(5, 0x1000, 0), false),
+            "node: 0x05 is not one of this rig's nodes (drive 0x10, encoder 0x20, "
+            "displacement 0x30)");
+  EXPECT_EQ(bad({{"node", "drive"}, {"index", 0x1000}}, false), "sub: missing");
+  json w = req("drive", "0x6060", 0);
+  w["value"] = 200;
+  EXPECT_EQ(bad(w, true), "value '200' does not fit INTEGER8 (-128..127, or 0x hex)");
+  w["type"] = "u16";
+  EXPECT_EQ(bad(w, true),
+            "type: 0x6060sub0 (Modes of operation) is INTEGER8 in the drive's EDS; 'u16' does "
+            "not match (leave type out, or hex)");
+  w = req("drive", "0x2345", 0);
+  w["value"] = 1;
+  EXPECT_NE(bad(w, true).find("type: 0x2345sub0 is not in the drive's EDS: give its type (u8"),
+            std::string::npos);
+  EXPECT_EQ(loop_->sdo_sent(), sent_before) << "a bad request reached the bus";
+}
+
+namespace {
+int64_t rig_now(void* ctx) {
+  return static_cast<rigdrive::test::ScriptedRig*>(ctx)->now_ns();
+}
+}  // namespace
+
+TEST(SdoServiceTimeout, ANodeThatNeverAnswersTimesOutAfterOneRetry) {
+  // The scripted rig's nodes have no SDO server: silence after every request.
+  rigdrive::test::ScriptedRig rig(true);
+  rd::Config cfg = base_config(false);
+  cfg.loop.period_ns = 1'000'000;
+  auto ctl = make_pid(cfg.loop.period_ns);
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, nullptr});
+  rd::SdoServiceConfig sc = service_config(cfg);
+  sc.request_timeout_ns = 50'000'000;
+  rd::SdoService service(loop, std::move(sc));
+  std::thread rt([&] { loop.run(); });
+  const auto t0 = std::chrono::steady_clock::now();
+  const rd::SdoReply r = service.read({{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}});
+  const double elapsed_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  (void)loop.post(rd::CommandKind::stop, 1);
+  rt.join();
+  EXPECT_EQ(r.kind, rd::SdoReplyKind::failed);
+  EXPECT_EQ(r.message,
+            "drive (node 0x10): read 0x6060sub0 (Modes of operation): no answer: aborted by "
+            "client: 0x05040000 (SDO protocol timed out) (after 1 retry on timeout)");
+  // Two timeouts of 50 ms (the first request, its one retry), not more.
+  EXPECT_GE(elapsed_ms, 100.0);
+  EXPECT_LT(elapsed_ms, 1000.0);
+  EXPECT_GE(loop.sdo_sent(), 2u) << "the request and its retry";
+}
