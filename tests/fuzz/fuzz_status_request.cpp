@@ -1,10 +1,13 @@
 // Status socket request parser (daemon/status/src/status_protocol.cpp): any line gives a request
 // or a protocol error with a message, never an exception; the reply to it is exactly one line of
-// valid JSON that echoes the id; subscribe's rate is within the limits or refused with a reason.
+// valid JSON that echoes the id; subscribe's rate is within the limits or refused with a reason;
+// sdo_read/sdo_write params parse or are refused with a message, and a parsed value encodes to
+// its type's width (or is refused with a reason) and decodes back to one reply object.
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "fuzz_check.hpp"
+#include "rigdrive/daemon/sdo_params.hpp"
 #include "rigdrive/daemon/status_protocol.hpp"
 
 using namespace rigdrive::daemon;
@@ -50,6 +53,30 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
     FUZZ_CHECK(!why.empty(), "rate refused without a reason");
   }
   (void)notification_line(req->method, req->params);
+  for (const bool write : {false, true}) {
+    const auto sdo = parse_sdo_params(req->params, write);
+    if (const auto* e = std::get_if<std::string>(&sdo)) {
+      FUZZ_CHECK(!e->empty(), "sdo params refused without a message");
+      continue;
+    }
+    const SdoParams& p = std::get<SdoParams>(sdo);
+    FUZZ_CHECK(p.node.role.empty() == (p.node.node_id != 0), "node neither role nor id");
+    FUZZ_CHECK(p.node.node_id >= 0 && p.node.node_id <= 127, "node id %d", p.node.node_id);
+    if (!write) continue;
+    for (const SdoValueType& t : kSdoValueTypes) {
+      const auto bytes = encode_sdo_value(p.type.value_or(t), p.value);
+      if (const auto* b = std::get_if<std::vector<uint8_t>>(&bytes)) {
+        const SdoValueType& used = p.type.value_or(t);
+        FUZZ_CHECK(used.bytes == 0 || b->size() == used.bytes, "value of %zu bytes for %s",
+                   b->size(), std::string(used.name).c_str());
+        FUZZ_CHECK(!b->empty() && b->size() <= kSdoMaxValueBytes, "value of %zu bytes", b->size());
+        const json back = decode_sdo_value(used, *b);
+        FUZZ_CHECK(back.is_object() && back.contains("hex"), "decoded value has no hex");
+      } else {
+        FUZZ_CHECK(!std::get<std::string>(bytes).empty(), "value refused without a reason");
+      }
+    }
+  }
   // /proc/<pid>/status parsing takes any text too.
   (void)parse_proc_status_groups(text);
   return 0;
