@@ -2,7 +2,8 @@
 // --canopen-eds makes the simulator's nodes CANopen slaves with vendor defaults on vcan, rigdrived
 // with bus.canopen.boot boots them by SDO (identity, heartbeats, PDO remapping, CST, torque
 // scaling) before its loop starts, then controls the rig on the PDOs it mapped itself: DISARMED,
-// arm, RUNNING with the sensors flowing and the speed tracked, SIGTERM, exit 0.
+// arm, RUNNING with the sensors flowing and the speed tracked, SIGTERM, exit 0. Before arm, one
+// `sdo_read` of the drive's 0x6060 through the loop's SDO relay.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -53,6 +54,12 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
     EXPECT_NE(boot_log.find(node), std::string::npos) << node << logs();
   try {
     rigdrive::daemon::StatusClient c(sock);
+    // Commissioning over real SocketCAN: the SDO relay of the loop, the kernel filter passing
+    // 0x590. The boot wrote 0x6060 = 10.
+    const json sdo =
+        c.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
+    ASSERT_TRUE(sdo.contains("result")) << sdo.dump() << logs();
+    EXPECT_EQ(sdo["result"]["value"], 10) << sdo.dump();
     const json r = c.call("arm", json::object(), 5000);
     ASSERT_TRUE(r.contains("result")) << r.dump();
   } catch (const std::exception& e) {
