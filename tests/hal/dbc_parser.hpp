@@ -1,5 +1,6 @@
-// A small, independent DBC reader for the tests: BO_/SG_ lines and VAL_ tables, Intel and
-// Motorola byte order, signed and unsigned. It shares no code with the codec on purpose, so a
+// A small, independent DBC reader for the tests: BO_/SG_ lines (with simple multiplexing: one
+// multiplexor "M", signals "m<value>") and VAL_ tables, Intel and Motorola byte order, signed and
+// unsigned. It shares no code with the codec on purpose, so a
 // test that decodes the codec's frames with it checks the codec against hal/rig.dbc.
 #pragma once
 
@@ -27,6 +28,8 @@ struct DbcSignal {
   double max = 0.0;
   std::string unit;
   std::map<int64_t, std::string> values;  // VAL_ table
+  bool multiplexor = false;               // "M"
+  int64_t mux_value = -1;                 // "m<value>": present only when the multiplexor says so
 
   int64_t raw(const std::array<uint8_t, 8>& data) const {
     uint64_t u = 0;
@@ -69,6 +72,22 @@ struct DbcMessage {
     }
     return nullptr;
   }
+  const DbcSignal* multiplexor() const {
+    for (const auto& s : signals) {
+      if (s.multiplexor) return &s;
+    }
+    return nullptr;
+  }
+  // The signals a frame carries: the plain ones, the multiplexor and those it selects.
+  std::vector<const DbcSignal*> present(const std::array<uint8_t, 8>& data) const {
+    const DbcSignal* mux = multiplexor();
+    const int64_t sel = mux ? mux->raw(data) : -1;
+    std::vector<const DbcSignal*> out;
+    for (const auto& s : signals) {
+      if (s.mux_value < 0 || s.mux_value == sel) out.push_back(&s);
+    }
+    return out;
+  }
 };
 
 struct Dbc {
@@ -84,7 +103,7 @@ struct Dbc {
     }
     static const std::regex bo(R"(^BO_\s+(\d+)\s+(\w+)\s*:\s*(\d+)\s+(\w+)\s*$)");
     static const std::regex sg(
-        R"(^\s+SG_\s+(\w+)\s*:\s*(\d+)\|(\d+)@([01])([+-])\s*\(([^,]+),([^)]+)\)\s*\[([^|]+)\|([^\]]+)\]\s*\"([^\"]*)\"\s*(.*)$)");
+        R"(^\s+SG_\s+(\w+)\s*(M|m\d+)?\s*:\s*(\d+)\|(\d+)@([01])([+-])\s*\(([^,]+),([^)]+)\)\s*\[([^|]+)\|([^\]]+)\]\s*\"([^\"]*)\"\s*(.*)$)");
     static const std::regex val(R"(^VAL_\s+(\d+)\s+(\w+)\s+(.*);\s*$)");
     std::string line;
     DbcMessage* current = nullptr;
@@ -110,15 +129,18 @@ struct Dbc {
         }
         DbcSignal s;
         s.name = m[1];
-        s.start_bit = std::stoi(m[2]);
-        s.length = std::stoi(m[3]);
-        s.little_endian = m[4] == "1";
-        s.is_signed = m[5] == "-";
-        s.factor = std::stod(m[6]);
-        s.offset = std::stod(m[7]);
-        s.min = std::stod(m[8]);
-        s.max = std::stod(m[9]);
-        s.unit = m[10];
+        const std::string mux = m[2];
+        s.multiplexor = mux == "M";
+        if (mux.size() > 1) s.mux_value = std::stoll(mux.substr(1));
+        s.start_bit = std::stoi(m[3]);
+        s.length = std::stoi(m[4]);
+        s.little_endian = m[5] == "1";
+        s.is_signed = m[6] == "-";
+        s.factor = std::stod(m[7]);
+        s.offset = std::stod(m[8]);
+        s.min = std::stod(m[9]);
+        s.max = std::stod(m[10]);
+        s.unit = m[11];
         current->signals.push_back(s);
       } else if (line.rfind("VAL_ ", 0) == 0) {
         if (!std::regex_match(line, m, val)) {

@@ -1,16 +1,21 @@
 // The shipped EDS files (config/eds/), hal/rig.dbc, the codec and the rig's PDO layout
 // (rig_layout.hpp) describe the same bus: same COB-IDs, the same objects mapped at the same bits
 // with the same sizes and signedness, the same frame lengths. And the EDS defaults are
-// vendor-like: no PDO is already what the loop needs, so a master has to remap.
+// vendor-like: no PDO is already what the loop needs, so a master has to remap. The SDO frames of
+// the boot (hal/sdo.hpp's codec) decode with the DBC's multiplexed SDO messages, abort codes with
+// the standard's text.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cctype>
+#include <map>
 
 #include "dbc_parser.hpp"
 #include "rigdrive/hal/eds.hpp"
 #include "rigdrive/hal/master.hpp"
 #include "rigdrive/hal/protocol.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/sdo.hpp"
 
 namespace rigdrive::hal {
 namespace {
@@ -100,6 +105,182 @@ TEST(EdsDbc, EveryLoopPdoAgreesInEdsDbcAndCodec) {
       // An RPDO's objects must be writable, a TPDO's readable.
       EXPECT_TRUE(p.transmit ? readable(obj->access) : writable(obj->access));
       bit += pe.bits;
+    }
+  }
+}
+
+// The role's name as the DBC writes it (node and message names).
+std::string dbc_name(NodeRole r) {
+  std::string n(to_string(r));
+  n[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(n[0])));
+  return n;
+}
+
+// The frame carries exactly these signals (the multiplexor and what it selects; names without
+// the message prefix) with these raw values.
+void expect_sdo_signals(const CanFrame& f, const std::map<std::string, uint64_t>& want) {
+  const auto it = dbc().messages.find(f.id);
+  ASSERT_NE(it, dbc().messages.end()) << std::hex << f.id;
+  const test::DbcMessage& m = it->second;
+  EXPECT_EQ(f.dlc, m.dlc);
+  std::map<std::string, uint64_t> got;
+  for (const test::DbcSignal* s : m.present(f.data)) {
+    got[s->name.substr(m.name.size() + 1)] = static_cast<uint64_t>(s->raw(f.data));
+  }
+  EXPECT_EQ(got, want) << m.name;
+}
+
+TEST(EdsDbc, SdoFramesDecodeWithTheDbc) {
+  ASSERT_TRUE(dbc().errors.empty()) << dbc().errors.front();
+  for (NodeRole r : kNodeRoles) {
+    SCOPED_TRACE(to_string(r));
+    const uint8_t id = node_id(kIds, r);
+    const auto rx = dbc().messages.find(cob_sdo_rx(id));
+    const auto tx = dbc().messages.find(cob_sdo_tx(id));
+    ASSERT_NE(rx, dbc().messages.end());
+    ASSERT_NE(tx, dbc().messages.end());
+    EXPECT_EQ(rx->second.name, "SDOrx_" + dbc_name(r));
+    EXPECT_EQ(rx->second.sender, "Master");
+    EXPECT_EQ(tx->second.name, "SDOtx_" + dbc_name(r));
+    EXPECT_EQ(tx->second.sender, dbc_name(r));
+    for (const auto* m : {&rx->second, &tx->second}) {
+      ASSERT_NE(m->multiplexor(), nullptr);
+      EXPECT_EQ(m->multiplexor()->start_bit, 5);  // the command specifier, CiA 301 7.2.4.3
+      EXPECT_EQ(m->multiplexor()->length, 3);
+    }
+    SdoMessage m;
+    // Requests, as the boot sends them.
+    m.kind = SdoKind::initiate;
+    m.upload = true;
+    m.index = 0x1018;
+    m.sub = 2;
+    expect_sdo_signals(encode_sdo_request(id, m), {{"CCS", 2}, {"UpIndex", 0x1018}, {"UpSub", 2}});
+    m = SdoMessage{};
+    m.index = 0x1017;
+    m.expedited = m.size_indicated = true;
+    m.length = 2;
+    m.data = {0x64, 0x00};
+    expect_sdo_signals(encode_sdo_request(id, m), {{"CCS", 1},
+                                                   {"DlExpedited", 1},
+                                                   {"DlSizeIndicated", 1},
+                                                   {"DlEmptyBytes", 2},
+                                                   {"DlIndex", 0x1017},
+                                                   {"DlSub", 0},
+                                                   {"DlData", 100}});
+    m.expedited = false;
+    m.size = 18;  // segmented: the size in the data bytes
+    expect_sdo_signals(encode_sdo_request(id, m), {{"CCS", 1},
+                                                   {"DlExpedited", 0},
+                                                   {"DlSizeIndicated", 1},
+                                                   {"DlEmptyBytes", 0},
+                                                   {"DlIndex", 0x1017},
+                                                   {"DlSub", 0},
+                                                   {"DlData", 18}});
+    m = SdoMessage{};
+    m.kind = SdoKind::segment;
+    m.toggle = m.last = true;
+    m.length = 3;
+    m.data = {0x72, 0x69, 0x67};
+    expect_sdo_signals(encode_sdo_request(id, m), {{"CCS", 0},
+                                                   {"DlSegToggle", 1},
+                                                   {"DlSegEmptyBytes", 4},
+                                                   {"DlSegLast", 1},
+                                                   {"DlSegData", 0x676972}});
+    m = SdoMessage{};
+    m.kind = SdoKind::segment;
+    m.upload = m.toggle = true;
+    expect_sdo_signals(encode_sdo_request(id, m), {{"CCS", 3}, {"UpSegToggle", 1}});
+    m = SdoMessage{};
+    m.kind = SdoKind::abort;
+    m.index = 0x6060;
+    m.abort_code = sdo_abort::kTimeout;
+    expect_sdo_signals(
+        encode_sdo_request(id, m),
+        {{"CCS", 4}, {"AbortIndex", 0x6060}, {"AbortSub", 0}, {"AbortCode", sdo_abort::kTimeout}});
+    // Responses, as the simulator's slaves send them.
+    m = SdoMessage{};
+    m.upload = m.expedited = m.size_indicated = true;
+    m.index = 0x1000;
+    m.length = 4;
+    m.data = {0x92, 0x01, 0x02, 0x00};
+    expect_sdo_signals(encode_sdo_response(id, m), {{"SCS", 2},
+                                                    {"UpExpedited", 1},
+                                                    {"UpSizeIndicated", 1},
+                                                    {"UpEmptyBytes", 0},
+                                                    {"UpIndex", 0x1000},
+                                                    {"UpSub", 0},
+                                                    {"UpData", 0x00020192}});
+    m = SdoMessage{};
+    m.index = 0x1800;
+    m.sub = 1;
+    expect_sdo_signals(encode_sdo_response(id, m), {{"SCS", 3}, {"DlIndex", 0x1800}, {"DlSub", 1}});
+    m = SdoMessage{};
+    m.kind = SdoKind::segment;
+    m.upload = true;
+    m.length = 7;
+    m.data = {1, 2, 3, 4, 5, 6, 7};
+    expect_sdo_signals(encode_sdo_response(id, m), {{"SCS", 0},
+                                                    {"UpSegToggle", 0},
+                                                    {"UpSegEmptyBytes", 0},
+                                                    {"UpSegLast", 0},
+                                                    {"UpSegData", 0x07060504030201}});
+    m = SdoMessage{};
+    m.kind = SdoKind::segment;
+    m.toggle = true;
+    expect_sdo_signals(encode_sdo_response(id, m), {{"SCS", 1}, {"DlSegToggle", 1}});
+    m = SdoMessage{};
+    m.kind = SdoKind::abort;
+    m.index = 0x6502;
+    m.abort_code = sdo_abort::kNoObject;
+    expect_sdo_signals(
+        encode_sdo_response(id, m),
+        {{"SCS", 4}, {"AbortIndex", 0x6502}, {"AbortSub", 0}, {"AbortCode", sdo_abort::kNoObject}});
+  }
+}
+
+TEST(EdsDbc, SdoAbortCodesCarryTheStandardsTextInTheDbc) {
+  namespace a = sdo_abort;
+  const uint32_t codes[] = {a::kToggleBit,
+                            a::kTimeout,
+                            a::kBadCommand,
+                            a::kBlockSize,
+                            a::kBlockSequence,
+                            a::kBlockCrc,
+                            a::kOutOfMemory,
+                            a::kUnsupportedAccess,
+                            a::kWriteOnly,
+                            a::kReadOnly,
+                            a::kNoObject,
+                            a::kNotMappable,
+                            a::kPdoLength,
+                            a::kParameterIncompatible,
+                            a::kInternalIncompatible,
+                            a::kHardware,
+                            a::kTypeLength,
+                            a::kTypeLengthHigh,
+                            a::kTypeLengthLow,
+                            a::kNoSubIndex,
+                            a::kValueRange,
+                            a::kValueHigh,
+                            a::kValueLow,
+                            a::kMaxBelowMin,
+                            a::kNoResource,
+                            a::kGeneral,
+                            a::kStore,
+                            a::kStoreLocal,
+                            a::kStoreState,
+                            a::kNoOd,
+                            a::kNoData};
+  for (NodeRole r : kNodeRoles) {
+    for (const uint32_t cob : {cob_sdo_rx(node_id(kIds, r)), cob_sdo_tx(node_id(kIds, r))}) {
+      const test::DbcMessage& m = dbc().messages.at(cob);
+      const test::DbcSignal* s = m.signal(m.name + "_AbortCode");
+      ASSERT_NE(s, nullptr) << m.name;
+      EXPECT_EQ(s->values.size(), std::size(codes)) << m.name;
+      for (const uint32_t c : codes) {
+        ASSERT_EQ(s->values.count(c), 1u) << m.name << std::hex << " 0x" << c;
+        EXPECT_EQ(s->values.at(c), sdo_abort_text(c)) << m.name;
+      }
     }
   }
 }

@@ -11,6 +11,7 @@
 #include "dbc_parser.hpp"
 #include "rigdrive/hal/cia402.hpp"
 #include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/sdo.hpp"
 
 namespace rigdrive::hal {
 namespace {
@@ -52,7 +53,7 @@ bool in_dbc_range(const CanFrame& f, const std::string& signal) {
 
 TEST(Dbc, ParsesCleanly) {
   EXPECT_TRUE(dbc().errors.empty()) << dbc().errors.front();
-  EXPECT_EQ(dbc().messages.size(), 15u);
+  EXPECT_EQ(dbc().messages.size(), 21u);  // 15 of the codec, 6 SDO (test_eds_dbc.cpp)
 }
 
 TEST(Dbc, MessageSetAndLengthsMatchTheCodec) {
@@ -73,6 +74,13 @@ TEST(Dbc, MessageSetAndLengthsMatchTheCodec) {
       encode(HeartbeatMessage{kIds.drive, NmtState::operational}),
       encode(HeartbeatMessage{kIds.encoder, NmtState::operational}),
       encode(HeartbeatMessage{kIds.displacement, NmtState::operational}),
+      // SDO (hal/sdo.hpp's codec; their signals: EdsDbc.SdoFramesDecodeWithTheDbc).
+      encode_sdo_request(kIds.drive, SdoMessage{}),
+      encode_sdo_response(kIds.drive, SdoMessage{}),
+      encode_sdo_request(kIds.encoder, SdoMessage{}),
+      encode_sdo_response(kIds.encoder, SdoMessage{}),
+      encode_sdo_request(kIds.displacement, SdoMessage{}),
+      encode_sdo_response(kIds.displacement, SdoMessage{}),
   };
   std::set<uint32_t> codec_ids;
   for (const auto& f : frames) {
