@@ -2,6 +2,7 @@
 # status JSON, as a library so that tests drive them directly (no sockets, no systemd).
 # rigdrived: the daemon (non-RT thread: status socket, logging, sd_notify, persistence).
 add_library(rigdrive_daemon_core STATIC
+  src/canopen_nodes.cpp
   src/cli_args.cpp
   src/config.cpp
   src/persistence.cpp

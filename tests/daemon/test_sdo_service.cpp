@@ -7,12 +7,14 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
 
 #include "embedded_bus.hpp"
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/daemon/canopen_nodes.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/sdo_service.hpp"
@@ -274,4 +276,136 @@ TEST(SdoServiceTimeout, ANodeThatNeverAnswersTimesOutAfterOneRetry) {
   EXPECT_GE(elapsed_ms, 100.0);
   EXPECT_LT(elapsed_ms, 1000.0);
   EXPECT_GE(loop.sdo_sent(), 2u) << "the request and its retry";
+}
+
+// ---- Boot failure and re-boot through the running loop (CanopenNodes) ----------------------
+
+namespace {
+
+std::array<rh::NodeBootConfig, rd::kNodeCount> boot_configs(const rd::Config& cfg) {
+  std::array<rh::NodeBootConfig, rd::kNodeCount> b{};
+  const auto ids = rd::rt_loop_params(cfg).ids;
+  for (const rh::NodeRole r : rh::kNodeRoles) {
+    auto& c = b[rh::index(r)];
+    c.role = r;
+    c.node_id = rh::node_id(ids, r);
+    c.loop_period_ns = cfg.loop.period_ns;
+    c.sdo.timeout_ns = kSdoTimeoutNs;
+    c.boot_up_timeout_ns = 1'000'000'000;
+  }
+  return b;
+}
+
+class CanopenReboot : public ::testing::Test {
+ protected:
+  void start(std::array<rh::NodeBootConfig, rd::kNodeCount> boots,
+             const std::function<void(rp::BusSimConfig&)>& adjust = {}) {
+    cfg_ = base_config(false);
+    ASSERT_FALSE(rd::sim_config_from(cfg_, sc_).has_value());
+    if (adjust) adjust(sc_);
+    rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
+    rig_->start();
+    nodes_ = std::make_unique<rd::CanopenNodes>(boots);
+    for (const rh::NodeRole r : rh::kNodeRoles) (void)nodes_->boot_on_bus(rig_->master_bus(), r);
+    ctl_ = make_pid(kPeriodNs);
+    loop_ = std::make_unique<rd::RtLoop>(rd::rt_loop_params(cfg_), rig_->master_bus(), *ctl_);
+    nodes_->apply_to(*loop_);
+    rt_ = std::thread([this] { loop_->run(); });
+  }
+  // The daemon's supervision: events to the booter, until pred or timeout.
+  template <typename Pred>
+  bool supervise_until(Pred pred, int timeout_ms) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    while (std::chrono::steady_clock::now() < until) {
+      while (auto e = loop_->pop_event()) (void)nodes_->on_event(*loop_, *e);
+      if (pred()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    return false;
+  }
+  rd::State state() const { return loop_->snapshot().state; }
+  void nmt_reset_node(uint8_t id) {  // a node that reboots (power cycle): its EDS defaults
+    rd::RelayBus bus(*loop_, id);
+    ASSERT_EQ(bus.send(rh::encode(rh::NmtMessage{rh::NmtCommand::reset_node, id})),
+              rh::SendResult::ok);
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // sent by the next cycle
+  }
+  void TearDown() override {
+    if (rt_.joinable()) {
+      (void)loop_->post(rd::CommandKind::stop, 99);
+      rt_.join();
+    }
+    if (rig_) rig_->stop();
+  }
+  rd::Config cfg_;
+  rp::BusSimConfig sc_;
+  std::unique_ptr<rp::EmbeddedRig> rig_;
+  std::unique_ptr<rd::CanopenNodes> nodes_;
+  std::unique_ptr<rc::Controller> ctl_;
+  std::unique_ptr<rd::RtLoop> loop_;
+  std::thread rt_;
+};
+
+}  // namespace
+
+TEST_F(CanopenReboot, ANodeThatRebootsIsBootedAgainThroughTheLoop) {
+  start(boot_configs(base_config(false)));
+  ASSERT_TRUE(nodes_->all_booted()) << nodes_->to_json().dump();
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000));
+  // The encoder reboots: back to its vendor mapping (no loop PDO), boot-up frame.
+  nmt_reset_node(0x20);
+  ASSERT_TRUE(
+      supervise_until([&] { return nodes_->state(rh::NodeRole::encoder).boots == 2; }, 10000))
+      << nodes_->to_json().dump();
+  EXPECT_EQ(state(), rd::State::fault) << "no torque while a node is not ours";
+  EXPECT_TRUE(nodes_->state(rh::NodeRole::encoder).booted)
+      << nodes_->state(rh::NodeRole::encoder).message;
+  EXPECT_EQ(nodes_->state(rh::NodeRole::drive).boots, 1u) << "only the node that rebooted";
+  // The operator's reset: the remapped encoder's PDOs flow again.
+  (void)loop_->post(rd::CommandKind::reset, 1);
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000))
+      << rd::state_name(state()) << " " << nodes_->to_json().dump();
+  EXPECT_EQ(loop_->snapshot().nodes[1].missing_run, 0u);
+}
+
+TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndAbort) {
+  auto boots = boot_configs(base_config(false));
+  boots[rh::index(rh::NodeRole::displacement)].product_code = 0x999;  // the wrong device
+  start(boots);
+  const rd::NodeBootState& s = nodes_->state(rh::NodeRole::displacement);
+  EXPECT_FALSE(s.booted);
+  EXPECT_EQ(s.message,
+            "displacement (node 0x30): 0x1018sub2 (product code): expected 0x00000999, device "
+            "has 0x00000404");
+  EXPECT_EQ(nodes_->to_json()["displacement"]["object"], "0x1018sub2");
+  // The daemon runs on, out of ENABLING: no NMT start, no torque.
+  EXPECT_FALSE(supervise_until(
+      [&] { return state() != rd::State::wait_nodes && state() != rd::State::init; }, 1000))
+      << rd::state_name(state());
+  EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
+  // It reboots: booted again, fails again the same way (still the wrong device).
+  nmt_reset_node(0x30);
+  ASSERT_TRUE(supervise_until([&] { return s.failures == 2; }, 10000)) << nodes_->to_json().dump();
+  EXPECT_EQ(state(), rd::State::wait_nodes);
+}
+
+TEST_F(CanopenReboot, AnAbortDuringTheBootIsNamedWithItsCode) {
+  // The simulated drive lacks 0x6502 (supported drive modes): its SDO server aborts the read.
+  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+    auto& eds = (*sc.nodes.eds)[rh::index(rh::NodeRole::drive)];
+    eds.entries.erase({0x6502, 0});
+    eds.objects.erase(0x6502);
+  });
+  const rd::NodeBootState& s = nodes_->state(rh::NodeRole::drive);
+  EXPECT_FALSE(s.booted);
+  EXPECT_EQ(s.index, 0x6502);
+  EXPECT_EQ(s.abort_code, rh::sdo_abort::kNoObject);
+  const json j = nodes_->to_json()["drive"];
+  EXPECT_EQ(j["abort_code"], "0x06020000 (object does not exist in the object dictionary)");
+  EXPECT_NE(j["message"].get<std::string>().find("drive (node 0x10): read 0x6502sub0"),
+            std::string::npos)
+      << j.dump();
+  EXPECT_TRUE(nodes_->state(rh::NodeRole::encoder).booted) << "the other nodes boot on";
+  EXPECT_FALSE(supervise_until(
+      [&] { return state() != rd::State::wait_nodes && state() != rd::State::init; }, 500));
 }

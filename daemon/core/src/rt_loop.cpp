@@ -114,6 +114,9 @@ void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got
     if (!sdo_responses_.try_push(f)) sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
     return;
   }
+  const uint32_t copy_cob = sdo_copy_cob_.load(std::memory_order_acquire);
+  if (copy_cob != 0 && f.id == copy_cob && !sdo_responses_.try_push(f))
+    sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
   hal::Message m;
   if (codec_.decode(f, m) != hal::DecodeError::ok) return;  // counted by the codec
   auto node_of = [&](uint8_t id) -> int {
@@ -215,6 +218,8 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
   if (est_.valid() && est_.displacement_age() == 0 && est_.state()[state::kRho] > rho_max_m_)
     f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
+  // A node whose (re)boot by SDO has not succeeded runs with its own defaults: not ours.
+  if (unbooted_mask_.load(std::memory_order_acquire) != 0) f |= kFaultNodeState;
   if (plausibility_.stuck_mask() != 0) f |= kFaultSensorStuck;
   return f;
 }
@@ -537,6 +542,8 @@ void RtLoop::supervise(Cycle& c) noexcept {
   si.all_heartbeats = std::all_of(nodes_.begin(), nodes_.end(), [&](const NodeHealth& n) {
     return n.last_heartbeat_ns != 0 && deadline_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
   });
+  // A node not (re)booted by SDO keeps the loop in WAIT_NODES.
+  si.all_heartbeats = si.all_heartbeats && unbooted_mask_.load(std::memory_order_acquire) == 0;
   si.all_pdos = got.drive1 && got.encoder && got.displacement;
   if (statusword_seen_) si.drive = cia::state_from_statusword(statusword_);
   si.faults = faults;
@@ -569,6 +576,8 @@ void RtLoop::supervise(Cycle& c) noexcept {
 // enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
 // ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
 void RtLoop::start_nodes(const Cycle& c) noexcept {
+  // An NMT start would put a node that is not booted by SDO into operation with its own mapping.
+  if (unbooted_mask_.load(std::memory_order_acquire) != 0) return;
   const bool node_not_started = std::any_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) {
     return n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational);
   });
@@ -660,6 +669,7 @@ bool RtLoop::post_sdo_request(const hal::CanFrame& request, uint32_t response_co
 
 void RtLoop::end_sdo() noexcept {
   sdo_response_cob_.store(0, std::memory_order_release);
+  sdo_copy_cob_.store(0, std::memory_order_release);
   while (sdo_responses_.try_pop()) {
   }
 }

@@ -197,6 +197,7 @@ class RtLoop {
   std::optional<LoopEvent> pop_event() noexcept { return events_.try_pop(); }
   [[nodiscard]] Snapshot snapshot() const noexcept { return snapshot_.load(); }
   [[nodiscard]] const LoopTiming& timing() const noexcept { return timing_; }
+  [[nodiscard]] int64_t period_ns() const noexcept { return period_ns_; }
   [[nodiscard]] bool finished() const noexcept { return finished_.load(std::memory_order_acquire); }
   [[nodiscard]] const RtReport& rt_report() const noexcept { return rt_report_; }
   RtReport& rt_report_mut() noexcept { return rt_report_; }
@@ -214,8 +215,21 @@ class RtLoop {
   // being decoded. False when the request ring is full.
   bool post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept;
   std::optional<hal::CanFrame> pop_sdo_response() noexcept { return sdo_responses_.try_pop(); }
+  // Also hand back a copy of every frame with id cob (still handled by the loop): the node's
+  // heartbeat while a boot runs through the relay. 0 = none; end_sdo() clears it.
+  void copy_to_sdo(uint32_t cob) noexcept { sdo_copy_cob_.store(cob, std::memory_order_release); }
   // The transfer is over: stop handing frames back, forget what is queued.
   void end_sdo() noexcept;
+  // CANopen boot state of a node (bus.canopen.boot): while any node is not booted the loop stays
+  // in WAIT_NODES, sends no NMT start and, in DISARMED/RUNNING, faults (node_not_operational).
+  void set_node_booted(hal::NodeRole role, bool booted) noexcept {
+    const auto bit = static_cast<uint8_t>(1u << hal::index(role));
+    if (booted) {
+      unbooted_mask_.fetch_and(static_cast<uint8_t>(~bit), std::memory_order_release);
+    } else {
+      unbooted_mask_.fetch_or(bit, std::memory_order_release);
+    }
+  }
   [[nodiscard]] uint64_t sdo_sent() const noexcept {
     return sdo_sent_.load(std::memory_order_acquire);
   }
@@ -350,6 +364,8 @@ class RtLoop {
   SpscRing<hal::CanFrame, 4> sdo_requests_;
   SpscRing<hal::CanFrame, 16> sdo_responses_;
   std::atomic<uint32_t> sdo_response_cob_{0};  // 0 = no transfer: nothing handed back
+  std::atomic<uint32_t> sdo_copy_cob_{0};      // copied back as well as handled (0 = none)
+  std::atomic<uint8_t> unbooted_mask_{0};      // bit per NodeRole: not (re)booted by SDO
   std::atomic<uint64_t> sdo_sent_{0};
   std::atomic<uint64_t> sdo_refused_{0};
   std::atomic<uint64_t> sdo_dropped_{0};  // answers lost to a full ring (the transfer times out)
