@@ -1,7 +1,8 @@
 // rigdrived --bus sim with bus.canopen.boot: the embedded simulator's nodes are CANopen slaves
 // with vendor defaults (config/eds/), the daemon boots them by SDO before its loop starts and
-// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity stops the boot:
-// exit 1, the message names the node and the object, the loop never starts. A bad EDS is refused
+// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity fails that node's
+// boot: the daemon stays up in WAIT_NODES (no torque, never RUNNING even armed), status
+// "canopen" names the node and the object. A bad EDS is refused
 // by --check-config with exit 2, naming file, line and object. `rigdrive sdo` reads and writes the
 // booted slaves' objects through the daemon while it is DISARMED and is refused while RUNNING.
 #include <gtest/gtest.h>
@@ -121,22 +122,42 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   fs::remove_all(dir);
 }
 
-TEST(CanopenSim, WrongIdentityStopsBeforeTheLoop) {
+TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObject) {
   const std::string dir = make_temp_dir("rigdrive-canopen-id");
   ASSERT_FALSE(dir.empty());
   json cfg = canopen_config(dir);
+  cfg["loop"]["start_armed"] = true;  // armed: still never RUNNING while a node is not booted
   cfg["bus"]["canopen"]["nodes"]["encoder"]["product_code"] = 0x999;
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
           dir + "/rigdrived.log");
-  const auto rc = d.wait_for(30000);
+  const json s = wait_status(
+      sock, [](const json& j) { return j.contains("canopen") && j["canopen"].is_object(); }, 30000);
+  ASSERT_TRUE(s.is_object() && s.contains("canopen")) << s.dump() << d.log_tail();
+  const json& enc = s["canopen"]["encoder"];
+  EXPECT_FALSE(enc["booted"].get<bool>()) << enc.dump();
+  EXPECT_EQ(enc["object"], "0x1018sub2") << enc.dump();
+  EXPECT_NE(enc["message"].get<std::string>().find(
+                "encoder (node 0x20): 0x1018sub2 (product code): expected 0x00000999"),
+            std::string::npos)
+      << enc.dump();
+  EXPECT_TRUE(s["canopen"]["drive"]["booted"].get<bool>());
+  // A second later: still up, still WAIT_NODES, no torque.
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const json later = status_of(sock);
+  ASSERT_TRUE(later.is_object()) << d.log_tail();
+  EXPECT_EQ(later.value("state", ""), "WAIT_NODES") << later.dump();
+  EXPECT_EQ(later.value("u_nm", 1.0), 0.0) << later.dump();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
-  EXPECT_EQ(*rc, 1);
-  const std::string log = d.log_tail();
-  EXPECT_NE(log.find("encoder (node 0x20): 0x1018sub2 (product code): expected 0x00000999"),
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  const std::string log = d.log_tail(50000);
+  EXPECT_NE(log.find("CANopen boot failed: encoder (node 0x20): 0x1018sub2 (product code)"),
             std::string::npos)
       << log;
-  EXPECT_EQ(log.find("RUNNING"), std::string::npos) << log;
+  EXPECT_EQ(log.find("-> RUNNING"), std::string::npos) << log;
   fs::remove_all(dir);
 }
 

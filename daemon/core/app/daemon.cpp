@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -21,6 +22,7 @@
 
 #include "embedded_bus.hpp"
 #include "rigdrive/control/sampled.hpp"
+#include "rigdrive/daemon/canopen_nodes.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
 #include "rigdrive/daemon/record.hpp"
@@ -324,22 +326,19 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   return std::nullopt;
 }
 
-// bus.canopen.boot: every node booted by SDO (hal/master.hpp) on this (non-RT) thread before
-// the RT loop exists. nullopt when all booted, else the message naming node, object and abort
-// code; the daemon then does not start the loop (it never reaches RUNNING).
-// The drive's torque unit read by the boot goes to scale.
-std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
-                                              hal::scaling::TorqueScale& scale) {
+// The boot of each node as bus.canopen configures it (hal/master.hpp).
+std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
   const CanopenConfig& co = cfg.bus.canopen;
   const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
+  std::array<hal::NodeBootConfig, kNodeCount> out{};
+  auto u32 = [](const std::optional<int64_t>& v) {
+    return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
+  };
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const CanopenNodeConfig& n = co.nodes[hal::index(r)];
-    hal::NodeBootConfig b;
+    hal::NodeBootConfig& b = out[hal::index(r)];
     b.role = r;
     b.node_id = static_cast<uint8_t>(ids[hal::index(r)]);
-    auto u32 = [](const std::optional<int64_t>& v) {
-      return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
-    };
     b.device_type = u32(n.device_type);
     b.vendor_id = u32(n.vendor_id);
     b.product_code = u32(n.product_code);
@@ -349,8 +348,26 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
     b.loop_period_ns = cfg.loop.period_ns;
     b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
     b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
-    const hal::BootResult res = hal::boot_node(bus, b);
-    if (!res.ok) return res.message;
+  }
+  return out;
+}
+
+// bus.canopen.boot: every node booted by SDO on this (non-RT) thread before the RT loop exists.
+// A node whose boot fails (abort, no answer, wrong identity) is logged and left not booted: the
+// loop then stays in WAIT_NODES (no torque) and the node is booted again when it sends a
+// boot-up (CanopenNodes, status "canopen"). nullopt, or a configuration error that no re-boot
+// can cure (the torque limit beyond the drive's): the daemon exits.
+// The drive's torque unit read by the boot goes to scale.
+std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
+                                              CanopenNodes& nodes,
+                                              hal::scaling::TorqueScale& scale) {
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const hal::BootResult res = nodes.boot_on_bus(bus, r);
+    if (!res.ok) {
+      spdlog::error("CANopen boot failed: {} (no torque; booted again on its boot-up)",
+                    res.message);
+      continue;
+    }
     spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
                  res.sdo_retries);
     if (r == hal::NodeRole::drive) {
@@ -369,6 +386,9 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
                    res.rated_torque_mnm, res.max_torque_permille);
     }
   }
+  // The loop's torque unit is fixed when it is built: a later boot must find the same one.
+  nodes.expect_drive_torque(static_cast<uint32_t>(std::lround(scale.rated_nm * 1000.0)),
+                            static_cast<uint16_t>(scale.max_permille));
   return std::nullopt;
 }
 
@@ -496,7 +516,7 @@ struct Recording {
 // many cycles, as SIGTERM would.
 void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHandler& commands,
                Persist& persist, const plant::EmbeddedRig* rig, Recording& recording,
-               uint64_t stop_after_cycles) {
+               CanopenNodes* canopen, uint64_t stop_after_cycles) {
   uint64_t watchdog_usec = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
   auto last_ping = std::chrono::steady_clock::now();
@@ -513,7 +533,22 @@ void supervise(const Config& cfg, RtLoop& loop, StatusServer& server, CommandHan
       rig_failure_logged = true;
     }
     server.poll_once(10);
-    while (auto e = loop.pop_event()) log_event(*e, loop);
+    while (auto e = loop.pop_event()) {
+      log_event(*e, loop);
+      // A node's boot-up (it rebooted or came back): boot it again through the loop (CiA 302).
+      if (canopen && canopen->on_event(loop, *e)) {
+        const auto role = static_cast<hal::NodeRole>(e->a);
+        const NodeBootState& st = canopen->state(role);
+        if (st.booted) {
+          spdlog::info("CANopen re-boot: {}", st.message);
+        } else {
+          spdlog::error(
+              "CANopen re-boot failed: {} (no torque; booted again on its next "
+              "boot-up)",
+              st.message);
+        }
+      }
+    }
     recording.drain();
     const auto now = std::chrono::steady_clock::now();
     if (stop_after_cycles > 0 && !stop_posted &&
@@ -640,8 +675,10 @@ int run_daemon(std::span<const char* const> argv) {
     return 1;
   }
   RtLoopParams loop_params = rt_loop_params(cfg);
+  std::unique_ptr<CanopenNodes> canopen;
   if (cfg.bus.canopen.boot) {
-    if (auto e = boot_canopen_nodes(cfg, *bus.bus, loop_params.torque_scale)) {
+    canopen = std::make_unique<CanopenNodes>(boot_configs(cfg));
+    if (auto e = boot_canopen_nodes(cfg, *bus.bus, *canopen, loop_params.torque_scale)) {
       spdlog::critical("CANopen boot failed: {}", *e);
       return 1;
     }
@@ -649,6 +686,7 @@ int run_daemon(std::span<const char* const> argv) {
 
   // ---- RT settings (process part), loop, status socket ----
   RtLoop loop(loop_params, *bus.bus, *controller);
+  if (canopen) canopen->apply_to(loop);
   Recording recording;
   if (st.args.record) {
     recording.ring = std::make_unique<RecordRing>();
@@ -679,6 +717,7 @@ int run_daemon(std::span<const char* const> argv) {
     c.now_ns = hal::monotonic_now_ns();
     c.rt = rt_report_to_json(cfg.rt, loop.rt_report());
     c.persistence = persist.to_json();
+    if (canopen) c.canopen = canopen->to_json();
     return c;
   };
   server.set_status_provider(
@@ -713,7 +752,7 @@ int run_daemon(std::span<const char* const> argv) {
   sd_notify(0, "READY=1");
   spdlog::info("loop running");
 
-  supervise(cfg, loop, server, commands, persist, bus.rig.get(), recording,
+  supervise(cfg, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more

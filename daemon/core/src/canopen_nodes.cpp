@@ -84,6 +84,16 @@ hal::BootResult CanopenNodes::boot_through_loop(RtLoop& loop, hal::NodeRole role
                   "): boot refused, the loop is RUNNING or STOPPING";
     }
   }
+  if (r.ok && role == hal::NodeRole::drive && expected_rated_mnm_ != 0 &&
+      (r.rated_torque_mnm != expected_rated_mnm_ ||
+       r.max_torque_permille != expected_max_permille_)) {
+    r.ok = false;
+    r.message = std::string(hal::to_string(role)) + " (node " + hex(c.node_id, 2) +
+                "): 0x6076/0x6072 now " + std::to_string(r.rated_torque_mnm) + " mN m / " +
+                std::to_string(r.max_torque_permille) + " per mille, the loop runs with " +
+                std::to_string(expected_rated_mnm_) + " / " +
+                std::to_string(expected_max_permille_) + ": restart rigdrived";
+  }
   record(role, r, from);
   if (r.ok) loop.set_node_booted(role, true);
   return r;

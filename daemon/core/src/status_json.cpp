@@ -191,6 +191,7 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
       {"timing", t},
       {"rt", ctx.rt},
       {"persistence", ctx.persistence},
+      {"canopen", ctx.canopen},
       {"metrics", run_metrics(s, ctx.period_ns)},
       {"cycle", s.cycle},
       {"events_dropped", s.events_dropped},

@@ -62,6 +62,12 @@ class CanopenNodes {
   // A boot through the running loop's relay (reset communication, then the whole sequence).
   // Marks the node not booted in the loop first, booted again when it succeeds.
   hal::BootResult boot_through_loop(RtLoop& loop, hal::NodeRole role);
+  // The loop's torque unit (fixed when it was built): a re-boot of the drive that reads another
+  // 0x6076 / 0x6072 fails ("restart rigdrived"). 0 = not checked.
+  void expect_drive_torque(uint32_t rated_mnm, uint16_t max_permille) {
+    expected_rated_mnm_ = rated_mnm;
+    expected_max_permille_ = max_permille;
+  }
   // Tells the loop which nodes are booted (before run()).
   void apply_to(RtLoop& loop) const;
   // A loop event: a boot-up of a node (not one its own boot caused) boots it again. True when a
@@ -82,6 +88,8 @@ class CanopenNodes {
   std::array<hal::NodeBootConfig, kNodeCount> cfg_;
   std::array<NodeBootState, kNodeCount> state_{};
   hal::BootResult drive_boot_{};
+  uint32_t expected_rated_mnm_ = 0;
+  uint16_t expected_max_permille_ = 0;
 };
 
 }  // namespace rigdrive::daemon

@@ -15,6 +15,7 @@ struct StatusContext {
   int64_t now_ns = 0;          // CLOCK_MONOTONIC, for ages and uptime
   nlohmann::json rt;           // rt_report_to_json
   nlohmann::json persistence;  // restore result, last save
+  nlohmann::json canopen;      // bus.canopen.boot: each node's boot state (null when off)
 };
 
 // Summary of the loop timing: min/mean/max/p50/p99/p99.9 of each histogram, counters.
