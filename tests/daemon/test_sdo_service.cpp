@@ -20,6 +20,7 @@
 #include "rigdrive/daemon/sdo_service.hpp"
 #include "rigdrive/hal/master.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
+#include "rigdrive/plant/nodes/faults.hpp"
 #include "scripted_rig.hpp"
 
 namespace rd = rigdrive::daemon;
@@ -366,6 +367,31 @@ TEST_F(CanopenReboot, ANodeThatRebootsIsBootedAgainThroughTheLoop) {
   ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000))
       << rd::state_name(state()) << " " << nodes_->to_json().dump();
   EXPECT_EQ(loop_->snapshot().nodes[1].missing_run, 0u);
+}
+
+TEST_F(CanopenReboot, TheSimulatorsRebootFaultWhileRunningFaultsThenTheNodeIsBootedAgain) {
+  // rigdrive-sim's fault command `reboot encoder` (plant_sim/nodes/src/faults.cpp), 0.5 s of rig
+  // time after the first SYNC, while the loop is RUNNING.
+  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+    sc.hold_until_enabled = false;
+    rigdrive::plant::nodes::TimedFault f;
+    ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault("0.5:reboot encoder", f));
+    sc.faults.push_back(f);
+  });
+  (void)loop_->post(rd::CommandKind::arm, 1);
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::running; }, 20000));
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::fault; }, 20000))
+      << rd::state_name(state());
+  EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
+  EXPECT_TRUE(loop_->snapshot().first_cause & rd::kFaultNodeState)
+      << rd::fault_names(loop_->snapshot().first_cause);
+  ASSERT_TRUE(
+      supervise_until([&] { return nodes_->state(rh::NodeRole::encoder).boots == 2; }, 10000))
+      << nodes_->to_json().dump();
+  (void)loop_->post(rd::CommandKind::reset, 2);
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::running; }, 20000))
+      << rd::state_name(state()) << " " << nodes_->to_json().dump();
+  EXPECT_EQ(nodes_->state(rh::NodeRole::drive).boots, 1u);
 }
 
 TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndAbort) {

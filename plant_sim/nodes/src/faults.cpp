@@ -53,7 +53,7 @@ std::optional<std::string> node_of(std::string_view w, bool allow_all, int& out)
 const char* kUsage =
     "commands: heartbeat NODE off|on; freeze NODE; unfreeze NODE; noise NODE STD SECONDS; "
     "drop FRACTION; error-frame passive|busoff|restarted|active; disturbance NM | disturbance "
-    "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; status";
+    "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; reboot NODE; status";
 
 // "'WORD' takes N argument(s), got M; <usage>". Built by appending: GCC 12 at -O3 reports a
 // false -Wrestrict (PR 105329) for `"'" + std::string(word) + ...`, which inserts at the front.
@@ -139,6 +139,10 @@ std::optional<std::string> parse_fault_command(std::string_view text, FaultComma
   } else if (w[0] == "drive-fault") {
     if (auto e = need(1)) return e;
     c.kind = K::drive_fault;
+  } else if (w[0] == "reboot") {
+    if (auto e = need(2)) return e;
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    c.kind = K::reboot;
   } else if (w[0] == "status") {
     if (auto e = need(1)) return e;
     c.kind = K::status;
@@ -243,6 +247,9 @@ std::string apply_fault(const FaultCommand& c, RigNodes& nodes, Disturbance& d, 
       break;
     case K::drive_fault:
       nodes.fault_drive();
+      break;
+    case K::reboot:
+      each([&](int i) { nodes.reboot(static_cast<NodeKind>(i), now_ns); });
       break;
     case K::status: {
       std::ostringstream s;

@@ -314,6 +314,10 @@ void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcep
   }
 }
 
+void RigNodes::reboot(NodeKind k, int64_t now_ns) noexcept {
+  (void)on_frame(hal::encode(hal::NmtMessage{hal::NmtCommand::reset_node, nmt(k).id()}), now_ns);
+}
+
 void RigNodes::fault_drive(uint16_t emcy_code) noexcept {
   drive_.raise_fault(emcy_code);
 }

@@ -34,6 +34,7 @@ struct FaultCommand {
     disturbance_sine,
     disturbance_off,
     drive_fault,
+    reboot,  // a power cycle of the node(s): boot-up, EDS defaults
     status,
   };
   Kind kind = Kind::status;

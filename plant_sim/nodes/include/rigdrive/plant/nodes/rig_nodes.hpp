@@ -140,6 +140,9 @@ class RigNodes {
   [[nodiscard]] bool canopen() const noexcept { return cfg_.eds.has_value(); }
   // Injects a drive fault (EMCY generic, fault reaction, zero torque).
   void fault_drive(uint16_t emcy_code = hal::cia402::kEmcyGeneric) noexcept;
+  // A power cycle of one node: what NMT reset node does to it (its dictionary back to the EDS
+  // defaults, CiA 402 machine restarted, boot-up frame, pre-operational).
+  void reboot(NodeKind k, int64_t now_ns) noexcept;
 
  private:
   void send(const hal::CanFrame& f, NodeKind from) noexcept;
