@@ -1,8 +1,10 @@
 // rigdrived --bus sim with bus.canopen.boot: the embedded simulator's nodes are CANopen slaves
 // with vendor defaults (config/eds/), the daemon boots them by SDO before its loop starts and
-// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity stops the boot:
-// exit 1, the message names the node and the object, the loop never starts. A bad EDS is refused
-// by --check-config with exit 2, naming file, line and object.
+// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity fails that node's
+// boot: the daemon stays up in WAIT_NODES (no torque, never RUNNING even armed), status
+// "canopen" names the node and the object. A bad EDS is refused
+// by --check-config with exit 2, naming file, line and object. `rigdrive sdo` reads and writes the
+// booted slaves' objects through the daemon while it is DISARMED and is refused while RUNNING.
 #include <gtest/gtest.h>
 
 #include "bus_run.hpp"
@@ -20,6 +22,15 @@ json canopen_config(const std::string& dir) {
   return cfg;
 }
 
+// The `rigdrive` CLI once: exit code and what it printed (stdout and stderr).
+std::pair<int, std::string> rigdrive_cli(const std::string& dir, std::vector<std::string> args) {
+  static int n = 0;
+  args.insert(args.begin(), RIGDRIVE_CLI_BIN);
+  Child c(args, dir + "/cli-" + std::to_string(++n) + ".log");
+  const auto rc = c.wait_for(20000);
+  return {rc.value_or(-1), c.log_tail()};
+}
+
 }  // namespace
 
 TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
@@ -32,6 +43,25 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   json s = wait_status(
       sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
+  // Commissioning while DISARMED: what the boot wrote, a write and its read-back, an abort.
+  auto [rc_read, out_read] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x6060", "0"});
+  EXPECT_EQ(rc_read, 0) << out_read;
+  EXPECT_NE(out_read.find("drive (node 0x10) 0x6060sub0 (Modes of operation) = 10 [INTEGER8: 0A]"),
+            std::string::npos)
+      << out_read;
+  auto [rc_write, out_write] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "write", "encoder", "0x1017", "0", "150"});
+  EXPECT_EQ(rc_write, 0) << out_write;
+  auto [rc_back, out_back] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "32", "0x1017", "0"});
+  EXPECT_NE(out_back.find("= 150 [UNSIGNED16: 96 00]"), std::string::npos) << out_back;
+  auto [rc_abort, out_abort] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x2FFF", "0"});
+  EXPECT_EQ(rc_abort, 3) << out_abort;
+  EXPECT_NE(out_abort.find("0x06020000 (object does not exist in the object dictionary)"),
+            std::string::npos)
+      << out_abort;
   try {
     rigdrive::daemon::StatusClient c(sock);
     const json r = c.call("arm", json::object(), 5000);
@@ -42,12 +72,20 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   s = wait_status(
       sock, [](const json& j) { return j.value("state", "") == "RUNNING"; }, 15000);
   ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
+  auto [rc_run, out_run] =
+      rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x6060", "0"});
+  EXPECT_EQ(rc_run, 3) << out_run;
+  EXPECT_NE(out_run.find("sdo_read refused while RUNNING"), std::string::npos) << out_run;
+  EXPECT_EQ(wait_status(
+                sock, [](const json&) { return true; }, 5000)
+                .value("state", ""),
+            "RUNNING");
   d.signal(SIGTERM);
   const auto rc = d.wait_for(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
-  // The boot was logged node by node.
-  const std::string log = d.log_tail();
+  // The boot was logged node by node (before the sdo commands' lines).
+  const std::string log = d.log_tail(50000);
   EXPECT_NE(log.find("CANopen drive (node 0x10): booted"), std::string::npos) << log;
   fs::remove_all(dir);
 }
@@ -84,22 +122,42 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   fs::remove_all(dir);
 }
 
-TEST(CanopenSim, WrongIdentityStopsBeforeTheLoop) {
+TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObject) {
   const std::string dir = make_temp_dir("rigdrive-canopen-id");
   ASSERT_FALSE(dir.empty());
   json cfg = canopen_config(dir);
+  cfg["loop"]["start_armed"] = true;  // armed: still never RUNNING while a node is not booted
   cfg["bus"]["canopen"]["nodes"]["encoder"]["product_code"] = 0x999;
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
           dir + "/rigdrived.log");
-  const auto rc = d.wait_for(30000);
+  const json s = wait_status(
+      sock, [](const json& j) { return j.contains("canopen") && j["canopen"].is_object(); }, 30000);
+  ASSERT_TRUE(s.is_object() && s.contains("canopen")) << s.dump() << d.log_tail();
+  const json& enc = s["canopen"]["encoder"];
+  EXPECT_FALSE(enc["booted"].get<bool>()) << enc.dump();
+  EXPECT_EQ(enc["object"], "0x1018sub2") << enc.dump();
+  EXPECT_NE(enc["message"].get<std::string>().find(
+                "encoder (node 0x20): 0x1018sub2 (product code): expected 0x00000999"),
+            std::string::npos)
+      << enc.dump();
+  EXPECT_TRUE(s["canopen"]["drive"]["booted"].get<bool>());
+  // A second later: still up, still WAIT_NODES, no torque.
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const json later = status_of(sock);
+  ASSERT_TRUE(later.is_object()) << d.log_tail();
+  EXPECT_EQ(later.value("state", ""), "WAIT_NODES") << later.dump();
+  EXPECT_EQ(later.value("u_nm", 1.0), 0.0) << later.dump();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
-  EXPECT_EQ(*rc, 1);
-  const std::string log = d.log_tail();
-  EXPECT_NE(log.find("encoder (node 0x20): 0x1018sub2 (product code): expected 0x00000999"),
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  const std::string log = d.log_tail(50000);
+  EXPECT_NE(log.find("CANopen boot failed: encoder (node 0x20): 0x1018sub2 (product code)"),
             std::string::npos)
       << log;
-  EXPECT_EQ(log.find("RUNNING"), std::string::npos) << log;
+  EXPECT_EQ(log.find("-> RUNNING"), std::string::npos) << log;
   fs::remove_all(dir);
 }
 

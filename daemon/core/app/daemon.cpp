@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -21,6 +22,7 @@
 
 #include "embedded_bus.hpp"
 #include "rigdrive/control/sampled.hpp"
+#include "rigdrive/daemon/canopen_nodes.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/persistence.hpp"
 #include "rigdrive/daemon/record.hpp"
@@ -28,6 +30,7 @@
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/daemon/sd_notify.hpp"
+#include "rigdrive/daemon/sdo_service.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
 #include "rigdrive/hal/master.hpp"
@@ -325,10 +328,9 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   uint32_t accept[16];
   const std::size_t n = hal::master_receive_ids(ids, accept);
   bo.accept_ids.assign(accept, accept + n);
-  if (cfg.bus.canopen.boot) {  // the SDO answers of the boot
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
-    }
+  // The SDO answers of the boot and of commissioning (`rigdrive sdo`), whatever bus.canopen.boot.
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
   }
   std::string err;
   out.socket_bus = hal::SocketCanBus::open(bo, &err);
@@ -337,22 +339,19 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   return std::nullopt;
 }
 
-// bus.canopen.boot: every node booted by SDO (hal/master.hpp) on this (non-RT) thread before
-// the RT loop exists. nullopt when all booted, else the message naming node, object and abort
-// code; the daemon then does not start the loop (it never reaches RUNNING).
-// The drive's torque unit read by the boot goes to scale.
-std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
-                                              hal::scaling::TorqueScale& scale) {
+// The boot of each node as bus.canopen configures it (hal/master.hpp).
+std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
   const CanopenConfig& co = cfg.bus.canopen;
   const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
+  std::array<hal::NodeBootConfig, kNodeCount> out{};
+  auto u32 = [](const std::optional<int64_t>& v) {
+    return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
+  };
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const CanopenNodeConfig& n = co.nodes[hal::index(r)];
-    hal::NodeBootConfig b;
+    hal::NodeBootConfig& b = out[hal::index(r)];
     b.role = r;
     b.node_id = static_cast<uint8_t>(ids[hal::index(r)]);
-    auto u32 = [](const std::optional<int64_t>& v) {
-      return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
-    };
     b.device_type = u32(n.device_type);
     b.vendor_id = u32(n.vendor_id);
     b.product_code = u32(n.product_code);
@@ -362,8 +361,26 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
     b.loop_period_ns = cfg.loop.period_ns;
     b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
     b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
-    const hal::BootResult res = hal::boot_node(bus, b);
-    if (!res.ok) return res.message;
+  }
+  return out;
+}
+
+// bus.canopen.boot: every node booted by SDO on this (non-RT) thread before the RT loop exists.
+// A node whose boot fails (abort, no answer, wrong identity) is logged and left not booted: the
+// loop then stays in WAIT_NODES (no torque) and the node is booted again when it sends a
+// boot-up (CanopenNodes, status "canopen"). nullopt, or a configuration error that no re-boot
+// can cure (the torque limit beyond the drive's): the daemon exits.
+// The drive's torque unit read by the boot goes to scale.
+std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
+                                              CanopenNodes& nodes,
+                                              hal::scaling::TorqueScale& scale) {
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const hal::BootResult res = nodes.boot_on_bus(bus, r);
+    if (!res.ok) {
+      spdlog::error("CANopen boot failed: {} (no torque; booted again on its boot-up)",
+                    res.message);
+      continue;
+    }
     spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
                  res.sdo_retries);
     if (r == hal::NodeRole::drive) {
@@ -382,22 +399,51 @@ std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bu
                    res.rated_torque_mnm, res.max_torque_permille);
     }
   }
+  // The loop's torque unit is fixed when it is built: a later boot must find the same one.
+  nodes.expect_drive_torque(static_cast<uint32_t>(std::lround(scale.rated_nm * 1000.0)),
+                            static_cast<uint16_t>(scale.max_permille));
   return std::nullopt;
 }
 
+// What `rigdrive sdo` needs: the nodes' ids, their EDS files (types and names of objects; loaded
+// again here, --check-config and the start already checked them) and the request timeout.
+SdoServiceConfig sdo_service_config(const Config& cfg) {
+  SdoServiceConfig c;
+  c.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+  c.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+  c.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const std::string path = eds_path(cfg.bus.canopen, hal::index(r));
+    if (path.empty()) continue;
+    hal::EdsResult res = hal::load_eds(path, hal::node_id(c.ids, r));
+    if (auto* eds = std::get_if<hal::Eds>(&res)) {
+      c.eds[hal::index(r)] = std::move(*eds);
+    } else {
+      spdlog::warn("rigdrive sdo: {} EDS not used: {}", hal::to_string(r),
+                   std::get<hal::EdsError>(res).describe());
+    }
+  }
+  c.request_timeout_ns =
+      int64_t{cfg.bus.canopen.sdo_timeout_ms} * 1'000'000 + 2 * cfg.loop.period_ns;
+  return c;
+}
+
 // The status socket's control methods: `save` on this thread, arm/disarm/reset posted to the
-// RT loop and answered with its acknowledgement.
+// RT loop and answered with its acknowledgement, sdo_read/sdo_write through the loop's SDO relay.
 class CommandHandler {
  public:
-  CommandHandler(RtLoop& loop, Persist& persist, int64_t period_ns)
+  CommandHandler(RtLoop& loop, Persist& persist, SdoService& sdo, int64_t period_ns)
       : loop_(loop),
         persist_(persist),
+        sdo_(sdo),
         ack_timeout_ns_(std::max<int64_t>(1'000'000'000, 50 * period_ns)) {}
 
-  CommandResult operator()(std::string_view method, const nlohmann::json&,
+  CommandResult operator()(std::string_view method, const nlohmann::json& params,
                            const PeerCredentials& peer) {
     spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
     if (method == "save") return save();
+    if (method == "sdo_read") return sdo(method, sdo_.read(params));
+    if (method == "sdo_write") return sdo(method, sdo_.write(params));
     const std::optional<CommandKind> kind = command_kind(method);
     if (!kind) return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
     return post_and_wait(*kind);
@@ -412,6 +458,18 @@ class CommandHandler {
     if (method == "disarm") return CommandKind::disarm;
     if (method == "reset") return CommandKind::reset;
     return std::nullopt;
+  }
+
+  static CommandResult sdo(std::string_view method, const SdoReply& r) {
+    if (r.kind == SdoReplyKind::ok) {
+      spdlog::info("{}: {} {} = {}", method, r.result.value("node", ""),
+                   r.result.value("object", ""), r.result.value("hex", ""));
+      return CommandResult::ok(r.result);
+    }
+    spdlog::warn("{}: {}", method, r.message);
+    const int code = r.kind == SdoReplyKind::bad_params ? status_error::kInvalidParams
+                                                        : status_error::kCommandFailed;
+    return CommandResult::fail(code, r.message);
   }
 
   CommandResult save() {
@@ -444,6 +502,7 @@ class CommandHandler {
 
   RtLoop& loop_;
   Persist& persist_;
+  SdoService& sdo_;
   int64_t ack_timeout_ns_;
   uint64_t next_seq_ = 1;
 };
@@ -470,7 +529,8 @@ struct Recording {
 // many cycles, as SIGTERM would.
 void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
                StatusServer& server, CommandHandler& commands, Persist& persist,
-               const plant::EmbeddedRig* rig, Recording& recording, uint64_t stop_after_cycles) {
+               const plant::EmbeddedRig* rig, Recording& recording, CanopenNodes* canopen,
+               uint64_t stop_after_cycles) {
   const std::optional<uint64_t> watchdog_usec = watchdog_usec_from_environment();
   auto last_ping = std::chrono::steady_clock::now();
   auto last_status = last_ping;
@@ -486,7 +546,22 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
       rig_failure_logged = true;
     }
     server.poll_once(10);
-    while (auto e = loop.pop_event()) log_event(*e, loop);
+    while (auto e = loop.pop_event()) {
+      log_event(*e, loop);
+      // A node's boot-up (it rebooted or came back): boot it again through the loop (CiA 302).
+      if (canopen && canopen->on_event(loop, *e)) {
+        const auto role = static_cast<hal::NodeRole>(e->a);
+        const NodeBootState& st = canopen->state(role);
+        if (st.booted) {
+          spdlog::info("CANopen re-boot: {}", st.message);
+        } else {
+          spdlog::error(
+              "CANopen re-boot failed: {} (no torque; booted again on its next "
+              "boot-up)",
+              st.message);
+        }
+      }
+    }
     recording.drain();
     const auto now = std::chrono::steady_clock::now();
     if (stop_after_cycles > 0 && !stop_posted &&
@@ -614,8 +689,10 @@ int run_daemon(std::span<const char* const> argv) {
     return 1;
   }
   RtLoopParams loop_params = rt_loop_params(cfg);
+  std::unique_ptr<CanopenNodes> canopen;
   if (cfg.bus.canopen.boot) {
-    if (auto e = boot_canopen_nodes(cfg, *bus.bus, loop_params.torque_scale)) {
+    canopen = std::make_unique<CanopenNodes>(boot_configs(cfg));
+    if (auto e = boot_canopen_nodes(cfg, *bus.bus, *canopen, loop_params.torque_scale)) {
       spdlog::critical("CANopen boot failed: {}", *e);
       return 1;
     }
@@ -623,6 +700,7 @@ int run_daemon(std::span<const char* const> argv) {
 
   // ---- RT settings (process part), loop, status socket ----
   RtLoop loop(loop_params, *bus.bus, *controller);
+  if (canopen) canopen->apply_to(loop);
   Recording recording;
   if (st.args.record) {
     recording.ring = std::make_unique<RecordRing>();
@@ -653,12 +731,14 @@ int run_daemon(std::span<const char* const> argv) {
     c.now_ns = hal::monotonic_now_ns();
     c.rt = rt_report_to_json(cfg.rt, loop.rt_report());
     c.persistence = persist.to_json();
+    if (canopen) c.canopen = canopen->to_json();
     return c;
   };
   server.set_status_provider(
       [&] { return status_json(loop.snapshot(), loop.timing(), context()); });
   server.set_config_provider([&] { return config_json; });
-  CommandHandler commands(loop, persist, cfg.loop.period_ns);
+  SdoService sdo(loop, sdo_service_config(cfg));
+  CommandHandler commands(loop, persist, sdo, cfg.loop.period_ns);
   server.set_command_handler(
       [&commands](std::string_view method, const nlohmann::json& params,
                   const PeerCredentials& peer) { return commands(method, params, peer); });
@@ -692,6 +772,7 @@ int run_daemon(std::span<const char* const> argv) {
   spdlog::info("loop running");
 
   supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording,
+            canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more

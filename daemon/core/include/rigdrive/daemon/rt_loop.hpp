@@ -5,7 +5,9 @@
 // nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
 // receive with a deadline and clock_nanosleep(TIMER_ABSTIME). It talks to the non-RT thread only
 // through lock-free structures: a command ring (in), an event ring (out), a seqlock snapshot
-// (out), atomics for command acknowledgements and the Θ hand-off.
+// (out), atomics for command acknowledgements and the Θ hand-off, and the SDO relay (two frame
+// rings: requests in, answers out) through which the non-RT side commissions nodes by SDO while
+// the loop keeps the bus; the loop sends a relayed request only outside RUNNING and STOPPING.
 #pragma once
 
 #include <array>
@@ -197,6 +199,7 @@ class RtLoop {
   std::optional<LoopEvent> pop_event() noexcept { return events_.try_pop(); }
   [[nodiscard]] Snapshot snapshot() const noexcept { return snapshot_.load(); }
   [[nodiscard]] const LoopTiming& timing() const noexcept { return timing_; }
+  [[nodiscard]] int64_t period_ns() const noexcept { return period_ns_; }
   [[nodiscard]] bool finished() const noexcept { return finished_.load(std::memory_order_acquire); }
   [[nodiscard]] const RtReport& rt_report() const noexcept { return rt_report_; }
   RtReport& rt_report_mut() noexcept { return rt_report_; }
@@ -205,6 +208,35 @@ class RtLoop {
   void set_record_ring(RecordRing* ring) noexcept { record_ring_ = ring; }
   [[nodiscard]] uint64_t record_dropped() const noexcept {
     return record_dropped_.load(std::memory_order_relaxed);
+  }
+
+  // ---- SDO relay (non-RT side; one transfer at a time, one thread) ----
+  // Queues one SDO request frame; the RT thread sends it at the end of its next cycle unless the
+  // loop is RUNNING or STOPPING (then it drops it and counts sdo_refused()). From now on every
+  // frame with id response_cob the loop receives is handed back (pop_sdo_response) instead of
+  // being decoded. False when the request ring is full.
+  bool post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept;
+  std::optional<hal::CanFrame> pop_sdo_response() noexcept { return sdo_responses_.try_pop(); }
+  // Also hand back a copy of every frame with id cob (still handled by the loop): the node's
+  // heartbeat while a boot runs through the relay. 0 = none; end_sdo() clears it.
+  void copy_to_sdo(uint32_t cob) noexcept { sdo_copy_cob_.store(cob, std::memory_order_release); }
+  // The transfer is over: stop handing frames back, forget what is queued.
+  void end_sdo() noexcept;
+  // CANopen boot state of a node (bus.canopen.boot): while any node is not booted the loop stays
+  // in WAIT_NODES, sends no NMT start and, in DISARMED/RUNNING, faults (node_not_operational).
+  void set_node_booted(hal::NodeRole role, bool booted) noexcept {
+    const auto bit = static_cast<uint8_t>(1u << hal::index(role));
+    if (booted) {
+      unbooted_mask_.fetch_and(static_cast<uint8_t>(~bit), std::memory_order_release);
+    } else {
+      unbooted_mask_.fetch_or(bit, std::memory_order_release);
+    }
+  }
+  [[nodiscard]] uint64_t sdo_sent() const noexcept {
+    return sdo_sent_.load(std::memory_order_acquire);
+  }
+  [[nodiscard]] uint64_t sdo_refused() const noexcept {
+    return sdo_refused_.load(std::memory_order_acquire);
   }
 
   // Θ hand-off (non-RT side): asks the RT thread for a copy and waits for it (up to
@@ -229,6 +261,7 @@ class RtLoop {
   void choose_torque(Cycle& c) noexcept;
   void send_drive_rpdo(const Cycle& c) noexcept;
   void hand_off(const Cycle& c) noexcept;
+  void relay_sdo(const Cycle& c) noexcept;
 
   int64_t now() const noexcept;
   void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
@@ -328,6 +361,16 @@ class RtLoop {
   int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
+
+  // SDO relay (commissioning): requests non-RT -> RT, answers RT -> non-RT.
+  SpscRing<hal::CanFrame, 4> sdo_requests_;
+  SpscRing<hal::CanFrame, 16> sdo_responses_;
+  std::atomic<uint32_t> sdo_response_cob_{0};  // 0 = no transfer: nothing handed back
+  std::atomic<uint32_t> sdo_copy_cob_{0};      // copied back as well as handled (0 = none)
+  std::atomic<uint8_t> unbooted_mask_{0};      // bit per NodeRole: not (re)booted by SDO
+  std::atomic<uint64_t> sdo_sent_{0};
+  std::atomic<uint64_t> sdo_refused_{0};
+  std::atomic<uint64_t> sdo_dropped_{0};  // answers lost to a full ring (the transfer times out)
 };
 
 }  // namespace rigdrive::daemon
