@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <iostream>
 #include <string>
 #include <thread>
 #include <utility>
@@ -192,6 +193,8 @@ LockstepRun first_unstalled(Run run) {
   for (int attempt = 0; attempt < 5; ++attempt) {
     r = run();
     if (r.missed == 0) break;
+    std::cout << "[ retry    ] the host skipped " << r.missed << " periods: run " << attempt + 1
+              << " not comparable\n";
   }
   return r;
 }
