@@ -8,7 +8,8 @@ add_library(rigdrive_control
   src/vexp.cpp
   src/sampled.cpp
   src/settings.cpp
-  src/whirl.cpp)
+  src/whirl.cpp
+  src/torsion.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)

@@ -54,13 +54,15 @@ class OpenLoop final : public Controller {
 
 class Pid final : public Controller {
  public:
-  explicit Pid(const ControllerSettings& s) : s_(s), ref_(s), act_(s) {}
+  explicit Pid(const ControllerSettings& s, std::string name = "pid")
+      : s_(s), name_(std::move(name)), ref_(s), act_(s) {}
   ControlOutput step(const ControlInput& in) noexcept override;
   void reset() noexcept override;
-  [[nodiscard]] std::string_view name() const noexcept override { return "pid"; }
+  [[nodiscard]] std::string_view name() const noexcept override { return name_; }
 
  private:
   ControllerSettings s_;
+  std::string name_;
   ReferenceGenerator ref_;
   Actuator act_;
   double integral_nm_ = 0.0;

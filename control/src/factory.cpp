@@ -1,6 +1,7 @@
 #include "controllers.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/sampled.hpp"
+#include "rigdrive/control/torsion.hpp"
 #include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
@@ -87,6 +88,13 @@ const Entry kRegistry[] = {
      }},
     {"pid-whirl", [](const ControllerSettings& s,
                      std::string* err) { return make_whirl_controller("pid", s, err); }},
+    // Stick-slip (docs/stick-slip.md): the industry anchor and the bit-end damping.
+    {"pid-softspeed", [](const ControllerSettings& s,
+                         std::string* err) { return make_softspeed_controller(s, err); }},
+    {"afhinf-nominal-torsion",
+     [](const ControllerSettings& s, std::string* err) {
+       return make_torsion_controller("afhinf-nominal", s, err);
+     }},
 };
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "rigdrive/control/design.hpp"
+#include "rigdrive/control/torsion.hpp"
 
 namespace rigdrive::control {
 namespace {
@@ -421,9 +422,20 @@ SampledDesign design_sampled(const ControllerSettings& s) {
 }
 
 std::optional<LinearController> linearise(std::string_view name, const ControllerSettings& s) {
+  constexpr std::string_view kTorsion = "-torsion";
+  if (name.size() > kTorsion.size() && name.ends_with(kTorsion)) {
+    // Twist damping u_t = -c (e_alpha_dot - e_theta_dot) (the references' speeds are equal).
+    auto c = linearise(name.substr(0, name.size() - kTorsion.size()), s);
+    if (c) {
+      c->d(0, 2) += s.torsion_gain_nms;
+      c->d(0, 3) -= s.torsion_gain_nms;
+    }
+    return c;
+  }
   const std::string_view base = inner_name(name);
   if (base == "none") return std::nullopt;
   if (base == "pid") return pid_linear(s);
+  if (base == "pid-softspeed") return pid_linear(softspeed_pid_settings(s));
   // afhinf family: the variants' fixed settings as the factory sets them.
   ControllerSettings c = s;
   if (base == "afhinf-literal") {

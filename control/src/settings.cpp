@@ -7,6 +7,7 @@
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/design.hpp"
 #include "rigdrive/control/sampled.hpp"
+#include "rigdrive/control/torsion.hpp"
 #include "rigdrive/control/whirl.hpp"
 
 namespace rigdrive::control {
@@ -247,6 +248,10 @@ const std::vector<Entry>& table() {
         {"whirl_filter_s", &S::whirl_filter_s},
         {"whirl_decouple_s", &S::whirl_decouple_s},
         {"whirl_inertia_kgm2", &S::whirl_inertia_kgm2},
+        {"softspeed_impedance_scale", &S::softspeed_impedance_scale},
+        {"softspeed_freq_rad_s", &S::softspeed_freq_rad_s},
+        {"torsion_gain_nms", &S::torsion_gain_nms},
+        {"torsion_torque_max_nm", &S::torsion_torque_max_nm},
     };
     for (const auto& [n, m] : numbers) e.push_back({n, number(m), std::nullopt});
     return e;
@@ -364,6 +369,7 @@ std::optional<std::string> validate(const ControllerSettings& s) {
     }
   }
   if (auto w = validate_whirl(s)) return w;
+  if (auto w = validate_torsion(s)) return w;
   const PResult p = design_p(s);
   if (p.error) return p.error;
   return std::nullopt;

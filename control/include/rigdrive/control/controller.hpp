@@ -150,6 +150,11 @@ struct ControllerSettings {
   double whirl_filter_s = 0.0;         // low-pass on s_w; 0 = none
   double whirl_decouple_s = 1.0;       // inner law shown x minus the damping's effect; 0 = off
   double whirl_inertia_kgm2 = 7.8e-3;  // drive inertia of that prediction (I1 + I2)
+  // --- torsional (stick-slip) damping (pid-softspeed, *-torsion; docs/stick-slip.md) ---
+  double softspeed_impedance_scale = 1.0;  // pid-softspeed kp = scale * sqrt(K_tor I1)
+  double softspeed_freq_rad_s = 0.0;       // tuned frequency; 0 = sqrt(K_tor / I1) (bit mode)
+  double torsion_gain_nms = 0.02;          // u_t = -gain (alpha_dot - theta_dot) [N*m per rad/s]
+  double torsion_torque_max_nm = 0.05;     // bound of the twist damping share alone
   // --- open loop ---
   double open_loop_torque_nm = 1.02e-2;  // Table I
   // --- nominal rotor model: only afhinf-nominal uses it, to start Theta_g at the input gain
