@@ -10,3 +10,4 @@ rigdrive_add_gtest(NAME test_estimator SOURCES test_estimator.cpp LIBS rigdrive:
 rigdrive_add_gtest(NAME test_control_sampled SOURCES test_sampled.cpp LIBS rigdrive::control)
 rigdrive_add_gtest(NAME test_control_fast_kernel SOURCES test_fast_kernel.cpp
   LIBS rigdrive::control)
+rigdrive_add_gtest(NAME test_control_torsion SOURCES test_torsion.cpp LIBS rigdrive::control)

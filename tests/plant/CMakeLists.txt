@@ -36,5 +36,9 @@ rigdrive_add_gtest(NAME test_kernel_closed_loop SOURCES test_kernel_closed_loop.
 rigdrive_add_gtest(NAME test_plant_cartesian SOURCES test_plant_cartesian.cpp LIBS rigdrive::plant
   TIMEOUT 120)
 rigdrive_add_gtest(NAME test_plant_bit SOURCES test_plant_bit.cpp LIBS rigdrive::plant TIMEOUT 120)
+rigdrive_add_gtest(NAME test_stick_slip SOURCES test_stick_slip.cpp LIBS rigdrive_sim_cli
+  TIMEOUT 120)
+target_compile_definitions(test_stick_slip PRIVATE
+  RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
 target_compile_definitions(test_plant_cli PRIVATE
   RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
