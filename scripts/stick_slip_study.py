@@ -47,7 +47,7 @@ def run(sim, controller, dt, extra, params=None):
     with open(path) as f:
         m = json.load(f)
     os.unlink(path)
-    return m
+    return {k: m.get(k) for k in KEYS + ["fault_periods", "impacts"]}
 
 
 def fmt(v):
@@ -89,7 +89,7 @@ def main():
     for label, name, extra in CONTROLLERS:
         for dt in PERIODS:
             rs = [run(a.sim, name, dt, extra, d) for d in draws]
-            out["mc"][f"{label}@{dt}"] = rs
+            out["mc"][f"{label}@{dt}"] = [dict(r, params=d) for r, d in zip(rs, draws)]
             if any("refused" in r for r in rs):
                 print(f"| {label} | {dt*1e3:g} ms | refused by the loop check | | | | |")
                 continue
@@ -103,7 +103,7 @@ def main():
                   f"{col('rms_speed_err_alpha')} | {stuck} of {len(rs)} |")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+            json.dump(out, f, separators=(",", ":"))
 
 
 if __name__ == "__main__":
