@@ -192,7 +192,8 @@ class DaemonPersistence : public ::testing::Test {
 
 }  // namespace
 
-// 50 lives: start (restore), RUNNING, saving every 10 ms, SIGKILL at a random moment. After each
+// 50 lives: start (restore), RUNNING, saving every 10 ms, SIGKILL at a random moment (every
+// other life: the moment a save's temp file appears). After each
 // kill the file on disk must be complete (valid JSON, checksum, shape) and the next start must
 // load exactly it. Then a half-written file put there by hand: reported corrupt, set aside, the
 // daemon runs and writes a good one.
@@ -222,7 +223,15 @@ TEST_F(DaemonPersistence, SigkillWhileSavingAtAHighRateAlwaysRestoresTheLastComp
       ++loaded;
     }
     EXPECT_EQ(s["persistence"]["last_error"], "") << s["persistence"].dump();
-    std::this_thread::sleep_for(std::chrono::microseconds(delay_us(rng)));
+    if (life % 2 == 0) {
+      std::this_thread::sleep_for(std::chrono::microseconds(delay_us(rng)));
+    } else {
+      // Aim inside a save: spin until the temp file exists (a save is between open and
+      // rename), then kill. A random delay alone rarely lands in a window of microseconds.
+      const auto until = Clock::now() + std::chrono::milliseconds(200);
+      while (Clock::now() < until && !fs::exists(state + "/theta.json.tmp")) {
+      }
+    }
     daemon->signal(SIGKILL);
     const auto rc = daemon->wait_for(10000);
     ASSERT_TRUE(rc.has_value());
