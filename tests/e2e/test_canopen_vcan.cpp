@@ -66,7 +66,12 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
     FAIL() << e.what() << logs();
   }
   s = wait_status(
-      sock, [](const json& j) { return j["metrics"].value("complete", false); }, 120000);
+      sock,
+      [](const json& j) {
+        // A fault ends the wait at once: the dump below then says why, not a 2-minute timeout.
+        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
+      },
+      120000);
   ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << logs();
   EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
   const json& m = s["metrics"];
