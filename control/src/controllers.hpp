@@ -2,6 +2,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -127,6 +129,41 @@ class AfHinf final : public Controller {
   std::vector<double> theta_g_;
   double norm_f_ = 0.0, norm_g_ = 0.0;
   std::array<double, 4> col_sq_f_{}, col_sq_g_{};  // squared norms of the Theta columns (fast)
+};
+
+// An inner speed law plus a damping torque, the sum limited again (so the applied torque respects
+// both limits, and gain 0 reproduces the inner law exactly). Forwards everything but step() and
+// the damping's own state to the inner law; Θ is the inner law's.
+class DampedLaw : public Controller {
+ public:
+  DampedLaw(std::unique_ptr<Controller> inner, const ControllerSettings& s, std::string name)
+      : inner_(std::move(inner)), s_(s), act_(s), name_(std::move(name)) {}
+
+  void reset() noexcept final {
+    inner_->reset();
+    act_.reset();
+    clear_state();
+  }
+  [[nodiscard]] std::string_view name() const noexcept final { return name_; }
+  [[nodiscard]] ThetaShape theta_shape() const noexcept final { return inner_->theta_shape(); }
+  [[nodiscard]] std::span<const double> theta_f() const noexcept final { return inner_->theta_f(); }
+  [[nodiscard]] std::span<const double> theta_g() const noexcept final { return inner_->theta_g(); }
+  bool set_theta_f(std::span<const double> v) noexcept final { return inner_->set_theta_f(v); }
+  bool set_theta_g(std::span<const double> v) noexcept final { return inner_->set_theta_g(v); }
+  [[nodiscard]] double theta_f_norm() const noexcept final { return inner_->theta_f_norm(); }
+  [[nodiscard]] double theta_g_norm() const noexcept final { return inner_->theta_g_norm(); }
+  [[nodiscard]] bool theta_in_bound() const noexcept final { return inner_->theta_in_bound(); }
+
+ protected:
+  // The damping's own filters and predictions, cleared on reset and on a fault.
+  virtual void clear_state() noexcept {}
+
+  std::unique_ptr<Controller> inner_;
+  ControllerSettings s_;
+  Actuator act_;
+
+ private:
+  std::string name_;
 };
 
 }  // namespace rigdrive::control::detail

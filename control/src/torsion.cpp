@@ -59,10 +59,9 @@ namespace {
 
 // Inner speed law + twist-rate damping, the sum limited in torque and slew rate. The inner law
 // keeps its own limits, so gain 0 reproduces it exactly.
-class TorsionDamped final : public Controller {
+class TorsionDamped final : public detail::DampedLaw {
  public:
-  TorsionDamped(std::unique_ptr<Controller> inner, const ControllerSettings& s, std::string name)
-      : inner_(std::move(inner)), s_(s), act_(s), name_(std::move(name)) {}
+  using DampedLaw::DampedLaw;
 
   ControlOutput step(const ControlInput& in) noexcept override {
     ControlOutput out;
@@ -83,30 +82,6 @@ class TorsionDamped final : public Controller {
     out.torque_nm = act_.apply(u_raw, dt, in.t_s, out.saturated);
     return out;
   }
-
-  void reset() noexcept override {
-    inner_->reset();
-    act_.reset();
-  }
-  [[nodiscard]] std::string_view name() const noexcept override { return name_; }
-  [[nodiscard]] ThetaShape theta_shape() const noexcept override { return inner_->theta_shape(); }
-  [[nodiscard]] std::span<const double> theta_f() const noexcept override {
-    return inner_->theta_f();
-  }
-  [[nodiscard]] std::span<const double> theta_g() const noexcept override {
-    return inner_->theta_g();
-  }
-  bool set_theta_f(std::span<const double> v) noexcept override { return inner_->set_theta_f(v); }
-  bool set_theta_g(std::span<const double> v) noexcept override { return inner_->set_theta_g(v); }
-  [[nodiscard]] double theta_f_norm() const noexcept override { return inner_->theta_f_norm(); }
-  [[nodiscard]] double theta_g_norm() const noexcept override { return inner_->theta_g_norm(); }
-  [[nodiscard]] bool theta_in_bound() const noexcept override { return inner_->theta_in_bound(); }
-
- private:
-  std::unique_ptr<Controller> inner_;
-  ControllerSettings s_;
-  detail::Actuator act_;
-  std::string name_;
 };
 
 }  // namespace

@@ -38,10 +38,9 @@ namespace {
 // the state minus the predicted effect of the damping's torque on the drive (angles and speeds of
 // stator and rotor), so it neither fights the damping nor learns it as a disturbance
 // (docs/whirl-damping.md).
-class WhirlDamped final : public Controller {
+class WhirlDamped final : public detail::DampedLaw {
  public:
-  WhirlDamped(std::unique_ptr<Controller> inner, const ControllerSettings& s, std::string name)
-      : inner_(std::move(inner)), s_(s), act_(s), name_(std::move(name)) {}
+  using DampedLaw::DampedLaw;
 
   ControlOutput step(const ControlInput& in) noexcept override {
     ControlOutput out;
@@ -73,27 +72,8 @@ class WhirlDamped final : public Controller {
     return out;
   }
 
-  void reset() noexcept override {
-    inner_->reset();
-    act_.reset();
-    clear_state();
-  }
-  [[nodiscard]] std::string_view name() const noexcept override { return name_; }
-  [[nodiscard]] ThetaShape theta_shape() const noexcept override { return inner_->theta_shape(); }
-  [[nodiscard]] std::span<const double> theta_f() const noexcept override {
-    return inner_->theta_f();
-  }
-  [[nodiscard]] std::span<const double> theta_g() const noexcept override {
-    return inner_->theta_g();
-  }
-  bool set_theta_f(std::span<const double> v) noexcept override { return inner_->set_theta_f(v); }
-  bool set_theta_g(std::span<const double> v) noexcept override { return inner_->set_theta_g(v); }
-  [[nodiscard]] double theta_f_norm() const noexcept override { return inner_->theta_f_norm(); }
-  [[nodiscard]] double theta_g_norm() const noexcept override { return inner_->theta_g_norm(); }
-  [[nodiscard]] bool theta_in_bound() const noexcept override { return inner_->theta_in_bound(); }
-
  private:
-  void clear_state() noexcept {
+  void clear_state() noexcept override {
     s_w_filt_ = 0.0;
     has_filt_ = false;
     a_ = b_ = d_speed_rad_s_ = d_angle_rad_ = 0.0;
@@ -123,10 +103,6 @@ class WhirlDamped final : public Controller {
     d_angle_rad_ += dt * d_speed_rad_s_ - k * d_angle_rad_;
   }
 
-  std::unique_ptr<Controller> inner_;
-  ControllerSettings s_;
-  detail::Actuator act_;
-  std::string name_;
   double s_w_filt_ = 0.0;
   bool has_filt_ = false;
   double a_ = 0.0, b_ = 0.0;
