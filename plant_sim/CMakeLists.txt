@@ -41,7 +41,7 @@ target_link_libraries(rigdrive_closed_loop PUBLIC rigdrive::control rigdrive::pl
 
 # Subcommands as a library so tests can call them with their own streams; main.cpp dispatches.
 add_library(rigdrive_sim_cli STATIC app/offline.cpp app/offline_control.cpp app/run_command.cpp
-  app/run_config.cpp)
+  app/run_config.cpp app/scenario.cpp)
 target_include_directories(rigdrive_sim_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app)
 target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant rigdrive_plant_nodes rigdrive_bus_sim
   rigdrive::closed_loop rigdrive::unix_listener

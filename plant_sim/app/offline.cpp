@@ -25,6 +25,7 @@
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
 #include "rigdrive/plant/runner.hpp"
+#include "scenario.hpp"
 
 namespace rigdrive::plant::app {
 namespace {
@@ -150,97 +151,20 @@ const std::vector<Option>& options() {
   return kOptions;
 }
 
-// A scenario file: strict JSON, unknown keys refused, every error names the key.
-Error apply_scenario(const std::string& text, OfflineConfig& c) {
-  using json = nlohmann::json;
-  json j;
-  if (auto err = common::parse_json_strict(text, j)) return err->text();
-  if (!j.is_object()) return std::string("top level must be an object");
-  const auto number = [](const json& v, const std::string& key, double& out) -> Error {
-    if (!v.is_number()) return key + ": must be a number";
-    out = v.get<double>();
-    if (!std::isfinite(out)) return key + ": must be finite";
-    return std::nullopt;
-  };
-  for (const auto& [key, v] : j.items()) {
-    if (key == "description") {
-      if (!v.is_string()) return std::string("description: must be a string");
-    } else if (key == "duration_s") {
-      if (auto e = number(v, key, c.run.duration_s)) return e;
-      if (!(c.run.duration_s > 0)) return std::string("duration_s: must be > 0");
-    } else if (key == "dt_control_s") {
-      if (auto e = number(v, key, c.run.dt_control_s)) return e;
-      if (!(c.run.dt_control_s > 0)) return std::string("dt_control_s: must be > 0");
-    } else if (key == "torque_nm") {
-      if (auto e = number(v, key, c.torque_nm)) return e;
-    } else if (key == "x0") {
-      if (!v.is_array() || v.size() != 8) return std::string("x0: expected 8 numbers");
-      for (std::size_t i = 0; i < 8; ++i) {
-        double x = 0.0;
-        if (auto e = number(v[i], "x0[" + std::to_string(i) + "]", x)) return e;
-        c.x0[static_cast<int>(i)] = x;
-      }
-      if (!(c.x0[kRho] > 0)) return std::string("x0[0] (rho): must be > 0");
-    } else if (key == "params") {
-      if (!v.is_object()) return std::string("params: must be an object");
-      for (const auto& [name, pv] : v.items()) {
-        double x = 0.0;
-        if (auto e = number(pv, "params." + name, x)) return e;
-        if (auto e = set_param(c.params, name, x)) return "params: " + *e;
-      }
-    } else if (key == "set_at") {
-      if (!v.is_array()) return std::string("set_at: expected an array of \"T:NAME=VALUE\"");
-      for (const auto& item : v) {
-        if (!item.is_string()) return std::string("set_at: expected strings");
-        TimedParam tp;
-        if (auto e = parse_timed_param(item.get<std::string>(), c.params, tp)) {
-          return "set_at: " + *e;
-        }
-        c.param_changes.push_back(tp);
-      }
-    } else if (key == "controllers") {
-      if (!v.is_object()) return std::string("controllers: must be an object");
-      for (const auto& [name, settings] : v.items()) {
-        if (!settings.is_object()) return "controllers." + name + ": must be an object";
-        OfflineControl probe;
-        if (auto e = probe.select(name)) return "controllers." + name + ": " + *e;
-        std::vector<std::string> sets;
-        for (const auto& [sname, sv] : settings.items()) {
-          double x = 0.0;
-          if (auto e = number(sv, "controllers." + name + "." + sname, x)) return e;
-          char buf[64];
-          std::snprintf(buf, sizeof buf, "%.17g", x);
-          sets.push_back(sname + "=" + buf);
-          if (auto e = probe.set(sets.back())) return "controllers." + name + ": " + *e;
-        }
-        c.scenario_controllers.emplace_back(name, std::move(sets));
-      }
-    } else {
-      return "unknown key '" + key +
-             "' (valid: description, duration_s, dt_control_s, torque_nm, x0, params, set_at, "
-             "controllers)";
-    }
-  }
-  return std::nullopt;
-}
-
 // Accepts "--name value" and "--name=value".
 Error parse(Args args, OfflineConfig& cfg) {
   // Pass 1: the scenario file, so that the command line overrides it.
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string_view a = args[i];
-    std::string path;
-    if (a == "--scenario") {
-      if (i + 1 >= args.size()) return std::string("option --scenario needs a value (FILE)");
-      path = args[i + 1];
-    } else if (a.starts_with("--scenario=")) {
-      path = a.substr(11);
-    } else {
-      continue;
-    }
-    std::string text;
-    if (auto e = common::read_text_file(path, 1 << 20, text)) return "--scenario: " + *e;
-    if (auto e = apply_scenario(text, cfg)) return "--scenario " + path + ": " + *e;
+  const auto scenario_path = scenario_path_of(args);
+  if (!scenario_path) return std::string("option --scenario needs a value (FILE)");
+  if (!scenario_path->empty()) {
+    Scenario sc;
+    if (auto e = read_scenario(*scenario_path, cfg.params, sc)) return e;
+    if (sc.duration_s) cfg.run.duration_s = *sc.duration_s;
+    if (sc.dt_control_s) cfg.run.dt_control_s = *sc.dt_control_s;
+    if (sc.torque_nm) cfg.torque_nm = *sc.torque_nm;
+    if (sc.x0) cfg.x0 = *sc.x0;
+    cfg.param_changes.insert(cfg.param_changes.end(), sc.set_at.begin(), sc.set_at.end());
+    cfg.scenario_controllers = std::move(sc.controllers);
   }
   if (auto e = common::parse_options(args, options(), cfg)) return e;
   for (const auto& [name, sets] : cfg.scenario_controllers) {

@@ -16,6 +16,7 @@
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
+#include "scenario.hpp"
 
 namespace rigdrive::plant::app {
 
@@ -181,6 +182,19 @@ const std::vector<Option>& options() {
          if (auto e = set_param_assignment(c.params, v)) return "--set: " + *e;
          return std::nullopt;
        }},
+      {"--set-at", "T:NAME=VALUE",
+       "change a model parameter at rig time T s (repeatable; e.g. 10:bit_wob_n=6.5)",
+       [](RunConfig& c, std::string_view v) -> Error {
+         TimedParam tp;
+         if (auto e = parse_timed_param(v, c.params, tp)) return "--set-at: " + *e;
+         c.param_changes.push_back(tp);
+         return std::nullopt;
+       }},
+      {"--scenario", "FILE",
+       "scenario (config/scenarios/): its params, x0, set_at, duration_s and dt_control_s (the "
+       "lock-step period); torque_nm and controllers are the master's side, not used here. Read "
+       "after --config, before the other options",
+       [](RunConfig&, std::string_view) -> Error { return std::nullopt; }},
       {"--canopen-eds", "DIR",
        "nodes as CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds (SDO, remappable "
        "PDOs, vendor defaults: a master must boot them)",
@@ -251,6 +265,30 @@ Error apply_config_json(const std::string& text, RunConfig& c) {
   return std::nullopt;
 }
 
+namespace {
+
+// --scenario FILE: the plant side of the scenario (the torque side is rigdrived's).
+Error apply_scenario_args(Args args, RunConfig& cfg) {
+  const auto path = scenario_path_of(args);
+  if (!path) return std::string("option --scenario needs a value (FILE)");
+  if (path->empty()) return std::nullopt;
+  Scenario sc;
+  if (auto e = read_scenario(*path, cfg.params, sc)) return e;
+  if (sc.x0) cfg.x0 = *sc.x0;
+  if (sc.duration_s) cfg.duration_s = *sc.duration_s;
+  if (sc.dt_control_s) {
+    const double us = std::round(*sc.dt_control_s * 1e6);
+    if (us < 50 || us > 1e6) {
+      return "--scenario " + *path + ": dt_control_s: the lock-step period must be 50 us .. 1 s";
+    }
+    cfg.period_ns = static_cast<int64_t>(us) * 1000;
+  }
+  cfg.param_changes.insert(cfg.param_changes.end(), sc.set_at.begin(), sc.set_at.end());
+  return std::nullopt;
+}
+
+}  // namespace
+
 Error parse_run_args(Args args, RunConfig& cfg) {
   // Pass 1: the config file, so that command-line options override it.
   for (std::size_t i = 0; i < args.size(); ++i) {
@@ -268,6 +306,7 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     if (auto e = common::read_text_file(path, kMaxConfigBytes, text)) return "--config: " + *e;
     if (auto e = apply_config_json(text, cfg)) return "--config " + path + ": " + *e;
   }
+  if (auto e = apply_scenario_args(args, cfg)) return e;
   if (auto e = common::parse_options(args, options(), cfg)) return e;
   if (cfg.interface.empty()) return std::string("no CAN interface: give --bus IFACE");
   if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
@@ -288,7 +327,9 @@ void run_usage(std::ostream& os) {
         "fault COMMANDs (--fault T:COMMAND, or one per line on the --control socket):\n"
         "  heartbeat NODE off|on, freeze NODE, unfreeze NODE, noise NODE STD SECONDS,\n"
         "  drop FRACTION, error-frame passive|busoff|restarted|active, disturbance NM,\n"
-        "  disturbance sine AMP_NM FREQ_HZ, disturbance off, drive-fault, status (socket only)\n"
+        "  disturbance sine AMP_NM FREQ_HZ, disturbance off, drive-fault, reboot NODE,\n"
+        "  set NAME=VALUE (socket only: a model parameter now, e.g. set bit_wob_n=6.5),\n"
+        "  status (socket only)\n"
         "  NODE = drive|encoder|displacement|all\n";
 }
 

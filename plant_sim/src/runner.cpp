@@ -74,6 +74,7 @@ RunResult run_offline(Plant& plant, const RunOptions& options, const TorqueSourc
     s.x = plant.state();
     s.u_nm = torque(s.t_s, s.x);
     s.contact = plant.contact();
+    s.bit_torque_nm = plant.bit_torque_nm();
     if (sink) sink(s);
     if (!std::isfinite(s.u_nm)) {
       r.status = Status::error(
@@ -91,13 +92,13 @@ RunResult run_offline(Plant& plant, const RunOptions& options, const TorqueSourc
 }
 
 std::string_view csv_header() {
-  return "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,contact,F_normal,F_t";
+  return "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,contact,F_normal,F_t,T_bit";
 }
 
 void write_csv_row(std::ostream& out, const Sample& s) {
   // Shortest round-trip text per value (std::to_chars): exact and several times faster than
   // iostream formatting, which dominated long runs with --csv.
-  std::array<char, 13 * 26> buf{};
+  std::array<char, 14 * 26> buf{};
   char* p = buf.data();
   char* const end = buf.data() + buf.size();
   const auto put = [&](double v, bool comma) {
@@ -111,6 +112,7 @@ void write_csv_row(std::ostream& out, const Sample& s) {
   *p++ = s.contact.in_contact ? '1' : '0';
   put(s.contact.f_normal_n, true);
   put(s.contact.f_tangential_n, true);
+  put(s.bit_torque_nm, true);
   *p++ = '\n';
   out.write(buf.data(), p - buf.data());
 }

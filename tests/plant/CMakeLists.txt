@@ -17,7 +17,8 @@ rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_
   TIMEOUT 60)
 rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
   TIMEOUT 60)
-target_compile_definitions(test_sim_run_cli PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
+target_compile_definitions(test_sim_run_cli PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds"
+  RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
 rigdrive_add_gtest(NAME test_sim_vcan SOURCES test_sim_vcan.cpp LIBS rigdrive_hal
   rigdrive_test_support LABELS vcan TIMEOUT 240)
 target_compile_definitions(test_sim_vcan PRIVATE RIGDRIVE_SIM_BIN="$<TARGET_FILE:rigdrive-sim>")
@@ -42,3 +43,6 @@ target_compile_definitions(test_stick_slip PRIVATE
   RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
 target_compile_definitions(test_plant_cli PRIVATE
   RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
+# Timed and run-time model changes (a WOB step) in the bus simulator, and the CSV's T_bit.
+rigdrive_add_gtest(NAME test_bus_sim_scenario SOURCES test_bus_sim_scenario.cpp
+  LIBS rigdrive_bus_sim TIMEOUT 60)

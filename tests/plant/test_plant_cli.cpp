@@ -139,8 +139,9 @@ TEST(PlantCli, RunPrintsMetricsAndWritesCsvAndJson) {
   std::ifstream in(csv);
   std::string header;
   std::getline(in, header);
-  EXPECT_EQ(header,
-            "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,contact,F_normal,F_t");
+  EXPECT_EQ(
+      header,
+      "t,rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot,u,contact,F_normal,F_t,T_bit");
   EXPECT_EQ(header, std::string(rp::csv_header()));
   int rows = 0;
   std::string line;
@@ -148,7 +149,7 @@ TEST(PlantCli, RunPrintsMetricsAndWritesCsvAndJson) {
     ++rows;
     int commas = 0;
     for (char c : line) commas += c == ',';
-    EXPECT_EQ(commas, 12) << line;
+    EXPECT_EQ(commas, 13) << line;
   }
   EXPECT_EQ(rows, 50);  // one per control period
   std::ifstream jin(json);
@@ -189,6 +190,42 @@ TEST(PlantCli, SetAtStepsTheWeightOnBitAndRefusesBadInput) {
     EXPECT_EQ(o.code, 2) << bad;
     EXPECT_NE(o.err.find("--set-at"), std::string::npos) << o.err;
   }
+}
+
+// The CSV's T_bit is the bit torque the model applies: zero before the step (no bit), the issue's
+// slip law (written here, not taken from bit_rock.cpp) after it, never above the static torque.
+TEST(PlantCli, CsvBitTorqueColumnFollowsTheWobStep) {
+  const std::string csv = temp_path("plant_cli_bit.csv");
+  const Outcome o =
+      offline({"--duration", "2", "--torque", "0.045", "--set-at", "1:bit_wob_n=5", "--csv", csv});
+  ASSERT_EQ(o.code, 0) << o.err;
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  int before = 0, slipping = 0, stuck = 0;
+  const double w_r = 5 * 0.01;  // W * R_b with the default radius and friction
+  while (std::getline(in, line)) {
+    std::vector<double> v;
+    std::stringstream ls(line);
+    std::string cell;
+    while (std::getline(ls, cell, ',')) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 14u) << line;
+    const double t = v[0], theta_dot = v[6], t_bit = v[13];
+    if (t < 1.0 - 1e-9) {
+      EXPECT_EQ(t_bit, 0.0) << "t=" << t;
+      ++before;
+    } else if (std::abs(theta_dot) > 0.05) {
+      const double mu = 0.5 + 0.3 * std::exp(-0.9 * std::abs(theta_dot));
+      EXPECT_NEAR(t_bit, std::copysign(w_r * mu, theta_dot), 1e-12) << "t=" << t;
+      ++slipping;
+    } else {
+      EXPECT_LE(std::abs(t_bit), w_r * 0.8 + 1e-12) << "t=" << t;
+      ++stuck;
+    }
+  }
+  EXPECT_EQ(before, 1000);
+  EXPECT_GT(slipping + stuck, 900);
+  std::remove(csv.c_str());
 }
 
 TEST(PlantCli, ModelFlagsAcceptOnlyZeroOrOne) {

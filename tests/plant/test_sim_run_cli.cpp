@@ -50,6 +50,11 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "nosuchcan3"}, "nosuchcan3"},
       {{"--bus", "vcan0", "--canopen-eds", "/nonexistent"},
        "--canopen-eds: /nonexistent/rig_drive.eds: cannot read"},
+      {{"--bus", "vcan0", "--set-at", "x:bit_wob_n=1"}, "--set-at: time of 'x:bit_wob_n=1'"},
+      {{"--bus", "vcan0", "--set-at", "1:warp=9"}, "--set-at: unknown parameter 'warp'"},
+      {{"--bus", "vcan0", "--scenario"}, "--scenario needs a value"},
+      {{"--bus", "vcan0", "--scenario", "/nonexistent/s.json"},
+       "--scenario: cannot read '/nonexistent/s.json'"},
   };
   for (const auto& [args, expect] : cases) {
     const Result r = run(args);
@@ -113,6 +118,32 @@ TEST(SimRunCli, ConfigThenCommandLineOverrides) {
   EXPECT_DOUBLE_EQ(c.initial_disturbance_nm, 0.001);
   ASSERT_EQ(c.faults.size(), 1u);
   EXPECT_DOUBLE_EQ(c.faults[0].at_s, 0.5);
+}
+
+// --scenario: the plant side of the shipped stick-slip file (params, x0, set_at, duration,
+// dt_control_s as the lock-step period); the command line still overrides it.
+TEST(SimRunCli, ScenarioGivesThePlantSideAndTheCommandLineWins) {
+  const std::string file = std::string(RIGDRIVE_SCENARIO_DIR) + "/stick-slip.json";
+  RunConfig c;
+  const std::vector<std::string> args = {"--bus", "vcan0", "--scenario",
+                                         file,    "--set", "bit_mu_coulomb=0.4"};
+  ASSERT_FALSE(parse_run_args(Args(args), c).has_value());
+  EXPECT_DOUBLE_EQ(c.params.K_tor_nm_per_rad, 1.0);
+  EXPECT_DOUBLE_EQ(c.params.bit_wob_n, 5.0);
+  EXPECT_DOUBLE_EQ(c.params.bit_mu_coulomb, 0.4);  // the command line over the file's 0.5
+  EXPECT_EQ(c.period_ns, 1'000'000);
+  EXPECT_DOUBLE_EQ(c.duration_s, 20.0);
+  ASSERT_EQ(c.param_changes.size(), 1u);
+  EXPECT_DOUBLE_EQ(c.param_changes[0].t_s, 10.0);
+  EXPECT_EQ(c.param_changes[0].name, "bit_wob_n");
+  EXPECT_DOUBLE_EQ(c.param_changes[0].value, 6.5);
+
+  const std::string bad = write_temp("scenario_bad_period.json", R"({"dt_control_s": 5})");
+  const Result r = run({"--bus", "vcan0", "--scenario", bad});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.err.find("dt_control_s: the lock-step period must be 50 us .. 1 s"),
+            std::string::npos)
+      << r.err;
 }
 
 // The control socket shares the status socket's policy for its path (common::UnixListener): a

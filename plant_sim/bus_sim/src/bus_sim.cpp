@@ -76,6 +76,9 @@ BusSimulator::BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostre
   faults_ = cfg.faults;
   std::stable_sort(faults_.begin(), faults_.end(),
                    [](const auto& a, const auto& b) { return a.at_s < b.at_s; });
+  param_changes_ = cfg.param_changes;
+  std::stable_sort(param_changes_.begin(), param_changes_.end(),
+                   [](const auto& a, const auto& b) { return a.t_s < b.t_s; });
 }
 
 Status BusSimulator::run(const Hook& hook) {
@@ -164,13 +167,9 @@ bool BusSimulator::on_sync(int64_t now) {
     synced_ = true;
     flush_row();
   }
-  while (next_fault_ < faults_.size() && faults_[next_fault_].at_s <= plant_.time_s() + 1e-12) {
-    nodes::apply_fault(faults_[next_fault_].command, nodes_, disturbance_, bus_, now,
-                       plant_.time_s());
-    ++next_fault_;
-  }
+  apply_due_changes(now);
   nodes_.answer_sync(sample_of(plant_.state()), now);
-  pending_ = Sample{plant_.time_s(), plant_.state(), 0.0, plant_.contact()};
+  pending_ = Sample{plant_.time_s(), plant_.state(), 0.0, plant_.contact(), plant_.bit_torque_nm()};
   has_pending_ = true;
   return true;
 }
@@ -182,7 +181,36 @@ void BusSimulator::flush_row() {
   has_pending_ = false;
 }
 
+void BusSimulator::apply_due_changes(int64_t now) {
+  while (next_fault_ < faults_.size() && faults_[next_fault_].at_s <= plant_.time_s() + 1e-12) {
+    nodes::apply_fault(faults_[next_fault_].command, nodes_, disturbance_, bus_, now,
+                       plant_.time_s());
+    ++next_fault_;
+  }
+  // As offline: at the start of the first period that begins at or after t (half a period of
+  // slack for a t on a period boundary), so a scenario steps at the same sample on the bus.
+  const double slack_s = 0.5 * static_cast<double>(cfg_.period_ns) * 1e-9;
+  while (next_param_change_ < param_changes_.size() &&
+         param_changes_[next_param_change_].t_s <= plant_.time_s() + slack_s) {
+    const TimedParam& p = param_changes_[next_param_change_++];
+    // Checked when parsed (parse_timed_param), so a failure here is a model invariant.
+    if (auto e = plant_.set_param_now(p.name, p.value)) {
+      status_ = Status::error("set-at " + p.name + ": " + *e);
+      request_stop();
+    }
+  }
+}
+
 std::string BusSimulator::control_command(const std::string& line, int64_t now_ns) {
+  if (line.starts_with("set ")) {
+    const std::string_view assignment = std::string_view(line).substr(4);
+    TimedParam p;
+    const std::string timed = "0:" + std::string(assignment);
+    if (auto e = parse_timed_param(timed, plant_.params(), p)) return "error: set: " + *e;
+    if (auto e = plant_.set_param_now(p.name, p.value)) return "error: set: " + *e;
+    return "ok set " + p.name + "=" + std::to_string(p.value) +
+           " at t=" + std::to_string(plant_.time_s());
+  }
   nodes::FaultCommand c;
   if (auto e = nodes::parse_fault_command(line, c)) return "error: " + *e;
   return nodes::apply_fault(c, nodes_, disturbance_, bus_, now_ns, plant_.time_s());

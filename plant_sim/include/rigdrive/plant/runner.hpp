@@ -41,6 +41,7 @@ struct Sample {
   State x = State::Zero();
   double u_nm = 0.0;
   ContactInfo contact;
+  double bit_torque_nm = 0.0;  // T_b at t_s, sign of theta_dot (acts as -T_b on theta); 0: no bit
 };
 using SampleSink = std::function<void(const Sample&)>;
 

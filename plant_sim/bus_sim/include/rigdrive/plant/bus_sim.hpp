@@ -53,6 +53,8 @@ struct BusSimConfig {
   State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();  // the paper's initial state
   nodes::RigNodesConfig nodes;
   std::vector<nodes::TimedFault> faults;
+  // Model parameter changes in rig time (--set-at, a scenario's set_at), e.g. a WOB step.
+  std::vector<TimedParam> param_changes;
   double initial_disturbance_nm = 0.0;
 };
 
@@ -77,7 +79,8 @@ class BusSimulator {
   // Any thread.
   void request_stop() noexcept { stop_.store(true, std::memory_order_release); }
 
-  // A run-time fault command (nodes::parse_fault_command grammar); returns the reply line.
+  // A run-time command: a fault (nodes::parse_fault_command grammar) or "set NAME=VALUE", a model
+  // parameter change now (e.g. "set bit_wob_n=6.5"). Returns the reply line.
   std::string control_command(const std::string& line, int64_t now_ns);
   // "t_s ...\nsyncs ...\n..." summary of the run (rigdrive-sim run prints it at exit).
   void print_summary(std::ostream& out) const;
@@ -93,6 +96,7 @@ class BusSimulator {
   bool advance(double dt_s);
   bool on_sync(int64_t now);
   void flush_row();
+  void apply_due_changes(int64_t now);
 
   BusSimConfig cfg_;
   hal::CanBus& bus_;
@@ -102,6 +106,8 @@ class BusSimulator {
   nodes::Disturbance disturbance_;
   std::vector<nodes::TimedFault> faults_;
   std::size_t next_fault_ = 0;
+  std::vector<TimedParam> param_changes_;
+  std::size_t next_param_change_ = 0;
   bool synced_ = false;
   bool holding_ = false;
   int64_t sync0_ns_ = 0;
