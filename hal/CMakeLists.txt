@@ -7,9 +7,11 @@ add_library(rigdrive_hal STATIC
   src/fake_bus.cpp
   src/inproc_bus.cpp
   src/master.cpp
+  src/node_drivers.cpp
   src/object_dictionary.cpp
   src/protocol.cpp
   src/rig_layout.cpp
+  src/rig_master.cpp
   src/sdo.cpp
   src/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)

@@ -11,4 +11,4 @@ add_library(rigdrive::status ALIAS rigdrive_status)
 target_include_directories(rigdrive_status PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_status
   PUBLIC nlohmann_json::nlohmann_json
-  PRIVATE spdlog::spdlog rigdrive::unix_listener rigdrive::common rigdrive_flags)
+  PRIVATE spdlog::spdlog rigdrive::unix_listener rigdrive::common rigdrive::hal rigdrive_flags)

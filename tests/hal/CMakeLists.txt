@@ -28,3 +28,6 @@ rigdrive_add_gtest(NAME test_hal_eds SOURCES test_eds.cpp LIBS rigdrive_hal TIME
 rigdrive_add_gtest(NAME test_hal_eds_dbc SOURCES test_eds_dbc.cpp LIBS rigdrive_hal TIMEOUT 60)
 target_compile_definitions(test_hal_eds_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}"
   RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
+
+# The RT-path CANopen master and its per-node drivers, on the in-process bus.
+rigdrive_add_gtest(NAME test_hal_rig_master SOURCES test_rig_master.cpp LIBS rigdrive_hal TIMEOUT 60)

@@ -79,8 +79,13 @@ void setup_logging(bool foreground, const std::string& level) {
   spdlog::set_default_logger(logger);
 }
 
+// A node role index of a loop event ("?" for anything else).
+std::string_view node_name(uint32_t role_index) {
+  return role_index < hal::kNodeRoleCount ? hal::to_string(static_cast<hal::NodeRole>(role_index))
+                                          : std::string_view("?");
+}
+
 void log_event(const LoopEvent& e, const RtLoop& loop) {
-  static const char* const kNode[] = {"drive", "encoder", "displacement"};
   switch (e.kind) {
     case LoopEventKind::state_changed: {
       const auto from = state_name(static_cast<State>(e.a));
@@ -97,10 +102,10 @@ void log_event(const LoopEvent& e, const RtLoop& loop) {
                    reply_text(static_cast<CommandReply>(e.b)));
       break;
     case LoopEventKind::emcy:
-      spdlog::warn("EMCY from {} node: code 0x{:04x}", e.a < 3 ? kNode[e.a] : "?", e.b);
+      spdlog::warn("EMCY from {} node: code 0x{:04x}", node_name(e.a), e.b);
       break;
     case LoopEventKind::boot_up:
-      spdlog::warn("{} node sent boot-up (it (re)started)", e.a < 3 ? kNode[e.a] : "?");
+      spdlog::warn("{} node sent boot-up (it (re)started)", node_name(e.a));
       break;
     case LoopEventKind::send_failed:
       spdlog::warn("CAN send of 0x{:03x} failed: {}", e.b,
@@ -771,8 +776,7 @@ int run_daemon(std::span<const char* const> argv) {
   notifier.notify("READY=1");
   spdlog::info("loop running");
 
-  supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording,
-            canopen.get(),
+  supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more

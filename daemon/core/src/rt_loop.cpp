@@ -5,14 +5,10 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
-#include <variant>
 
 #include "rigdrive/common/state_index.hpp"
-#include "rigdrive/hal/cia402.hpp"
 
 namespace rigdrive::daemon {
-
-namespace cia = hal::cia402;
 
 namespace {
 int64_t monotonic_now(void*) {
@@ -42,13 +38,9 @@ std::array<double, 8> to_array(const Vec& v) noexcept {
 
 RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& controller,
                LoopClock clock)
-    : ids_(p.ids),
-      torque_scale_(p.torque_scale),
-      period_ns_(p.period_ns),
+    : period_ns_(p.period_ns),
       collect_ns_(p.collect_ns),
       late_start_ns_(p.late_start_ns),
-      heartbeat_timeout_ns_(p.heartbeat_timeout_ns),
-      master_hb_ns_(p.master_heartbeat_ns),
       pdo_missing_cycles_(p.pdo_missing_cycles),
       overrun_limit_(p.overrun_limit),
       torque_max_nm_(p.torque_max_nm),
@@ -60,10 +52,10 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       settle_cycles_(p.settle_cycles),
       limit_from_cycles_(p.limit_from_cycles),
       window_cycles_(p.window_cycles),
-      bus_(bus),
       ctl_(controller),
       clock_(clock),
-      codec_(ids_),
+      master_({p.ids, p.torque_scale, p.heartbeat_timeout_ns, p.master_heartbeat_ns}, bus,
+              {this, &RtLoop::master_now, &RtLoop::tap_sdo, &RtLoop::on_master_event}),
       est_(p.estimator),
       plausibility_(p.plausibility),
       safety_(p.safety),
@@ -99,96 +91,65 @@ void RtLoop::push_event(const LoopEvent& e) noexcept {
   if (!events_.try_push(e)) ++events_dropped_;
 }
 
-void RtLoop::send(const hal::CanFrame& f, int64_t t_ns) noexcept {
-  const hal::SendResult r = bus_.send(f);
-  if (r != hal::SendResult::ok) {
-    ++send_failures_;
-    push_event({LoopEventKind::send_failed, t_ns, static_cast<uint32_t>(r), f.id, 0});
-  }
+int64_t RtLoop::master_now(void* self) noexcept {
+  return static_cast<const RtLoop*>(self)->now();
 }
 
-void RtLoop::handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept {
-  // The answer of a relayed SDO transfer goes to the non-RT side (not a frame of the codec).
-  const uint32_t sdo_cob = sdo_response_cob_.load(std::memory_order_acquire);
+// The answer of a relayed SDO transfer goes to the non-RT side (not a frame of the codec); a
+// copied COB-ID (the heartbeat of a node being booted) goes there and is handled as well.
+bool RtLoop::tap_sdo(void* self, const hal::CanFrame& f) noexcept {
+  auto& loop = *static_cast<RtLoop*>(self);
+  const uint32_t sdo_cob = loop.sdo_response_cob_.load(std::memory_order_acquire);
   if (sdo_cob != 0 && f.id == sdo_cob && (f.flags & (hal::kFrameExtended | hal::kFrameRtr)) == 0) {
-    if (!sdo_responses_.try_push(f)) sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
-    return;
+    if (!loop.sdo_responses_.try_push(f)) loop.sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
+    return true;
   }
-  const uint32_t copy_cob = sdo_copy_cob_.load(std::memory_order_acquire);
-  if (copy_cob != 0 && f.id == copy_cob && !sdo_responses_.try_push(f))
-    sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
-  hal::Message m;
-  if (codec_.decode(f, m) != hal::DecodeError::ok) return;  // counted by the codec
-  auto node_of = [&](uint8_t id) -> int {
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      if (id == hal::node_id(ids_, r)) return static_cast<int>(hal::index(r));
-    }
-    return -1;
-  };
-  // A PDO proves its node is operational even before its next heartbeat says so.
-  auto operational = [&](int node) {
-    nodes_[static_cast<std::size_t>(node)].nmt_state =
-        static_cast<uint8_t>(hal::NmtState::operational);
-  };
-  // A sensor PDO received before this cycle's SYNC went out answers an earlier SYNC (it came too
-  // late for its own cycle): taking it would feed the loop a sample one period old, for good if
-  // the node keeps lagging. It is dropped and counted; the node counts as missing this cycle
-  // unless its fresh answer arrives.
-  const bool sensor_pdo = std::holds_alternative<hal::DriveTpdo1>(m) ||
-                          std::holds_alternative<hal::DriveTpdo2>(m) ||
-                          std::holds_alternative<hal::EncoderTpdo>(m) ||
-                          std::holds_alternative<hal::DisplacementTpdo>(m);
-  if (sensor_pdo && f.rx_timestamp_ns != 0 && f.rx_timestamp_ns < sync_t_ns_) {
-    ++stale_pdos_;
-    return;
+  const uint32_t copy_cob = loop.sdo_copy_cob_.load(std::memory_order_acquire);
+  if (copy_cob != 0 && f.id == copy_cob && !loop.sdo_responses_.try_push(f))
+    loop.sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+void RtLoop::on_master_event(void* self, const hal::MasterEvent& e) noexcept {
+  LoopEventKind kind = LoopEventKind::receive_error;
+  switch (e.kind) {
+    case hal::MasterEventKind::boot_up:
+      kind = LoopEventKind::boot_up;
+      break;
+    case hal::MasterEventKind::emcy:
+      kind = LoopEventKind::emcy;
+      break;
+    case hal::MasterEventKind::send_failed:
+      kind = LoopEventKind::send_failed;
+      break;
+    case hal::MasterEventKind::receive_error:
+      kind = LoopEventKind::receive_error;
+      break;
   }
-  if (const auto* hb = std::get_if<hal::HeartbeatMessage>(&m)) {
-    const int n = node_of(hb->node);
-    if (n < 0) return;
-    auto& node = nodes_[static_cast<std::size_t>(n)];
-    node.last_heartbeat_ns = now_ns;
-    node.nmt_state = static_cast<uint8_t>(hb->state);
-    if (hb->state == hal::NmtState::boot_up) {
-      ++node.boot_ups;
-      push_event({LoopEventKind::boot_up, now_ns, static_cast<uint32_t>(n), 0, 0});
-    }
-  } else if (const auto* em = std::get_if<hal::EmcyMessage>(&m)) {
-    const int n = node_of(em->node);
-    if (n < 0) return;
-    auto& node = nodes_[static_cast<std::size_t>(n)];
-    node.last_emcy_code = em->error_code;
-    ++node.emcys;
-    // 0x0000 is "error reset": the node says its error is gone.
-    emcy_active_ = em->error_code != cia::kEmcyErrorReset;
-    push_event({LoopEventKind::emcy, now_ns, static_cast<uint32_t>(n), em->error_code, 0});
-  } else if (const auto* d1 = std::get_if<hal::DriveTpdo1>(&m)) {
-    statusword_ = d1->statusword;
-    statusword_seen_ = true;
-    snap_.statusword = d1->statusword;
-    got.drive1 = true;
-    operational(0);
-    drive_pos_raw_rad_ = hal::scaling::counts_to_rad(d1->position_counts);  // wrapped
-  } else if (const auto* d2 = std::get_if<hal::DriveTpdo2>(&m)) {
-    drive_velocity_rad_s_ = hal::scaling::counts_per_s_to_radps(d2->velocity_counts_per_s);
-    drive_torque_actual_nm_ =
-        hal::scaling::permille_to_torque_nm(d2->torque_permille, torque_scale_);
-    got.drive2 = true;
-    operational(0);
-  } else if (const auto* en = std::get_if<hal::EncoderTpdo>(&m)) {
-    enc_sample_ = {hal::scaling::counts_to_rad(en->position_counts),
-                   hal::scaling::counts_per_s_to_radps(en->velocity_counts_per_s)};
-    got.encoder = true;
-    operational(1);
-  } else if (const auto* ds = std::get_if<hal::DisplacementTpdo>(&m)) {
-    disp_sample_ = {hal::scaling::nm_to_metres(ds->x_nm), hal::scaling::nm_to_metres(ds->y_nm)};
-    got.displacement = true;
-    operational(2);
+  static_cast<RtLoop*>(self)->push_event({kind, e.t_ns, e.a, e.b, 0});
+}
+
+// The master's per-node status into the loop's node health (its sample supervision stays).
+void RtLoop::sync_nodes() noexcept {
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const hal::NodeStatus& m = master_.node(r);
+    NodeHealth& n = nodes_[hal::index(r)];
+    n.last_heartbeat_ns = m.last_heartbeat_ns;
+    n.nmt_state = m.nmt_state;
+    n.alive = m.alive;
+    n.boot_ups = m.boot_ups;
+    n.last_emcy_code = m.last_emcy_code;
+    n.emcys = m.emcys;
   }
 }
 
-FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
+FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {
   FaultMask f = 0;
-  const bool present[kNodeCount] = {got.drive1, got.encoder, got.displacement};
+  (void)master_.update_health(t_ns);
+  sync_nodes();
+  const bool present[kNodeCount] = {master_.drive().signals().status_fresh,
+                                    master_.encoder().signals().fresh,
+                                    master_.displacement().signals().fresh};
   for (int i = 0; i < kNodeCount; ++i) {
     auto& n = nodes_[static_cast<std::size_t>(i)];
     if (present[i]) {
@@ -201,17 +162,12 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
     if (n.missing_run >= pdo_missing_cycles_) f |= kFaultPdoMissing;
     n.unchanged_run = plausibility_.unchanged_run(i);
     n.stuck = (plausibility_.stuck_mask() >> i) & 1u;
-    n.alive = n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
     if (!n.alive) f |= kFaultHeartbeat;
     if (n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational)) f |= kFaultNodeState;
   }
-  if (statusword_seen_) {
-    const auto st = cia::state_from_statusword(statusword_);
-    if (st && (*st == cia::State::fault || *st == cia::State::fault_reaction_active))
-      f |= kFaultDriveStatus;
-  }
-  if (emcy_active_) f |= kFaultEmcy;
-  if (bus_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
+  if (master_.drive().signals().faulted()) f |= kFaultDriveStatus;
+  if (master_.emcy_active()) f |= kFaultEmcy;
+  if (master_.bus_state() == hal::BusState::bus_off) f |= kFaultBusOff;
   if (!finite8(est_.state())) f |= kFaultNonFinite;
   // A measured radius only: during a gap the estimator extrapolates (a stalled loop saw its
   // prediction drift past the limit), and the gap itself is pdo_missing's to bound.
@@ -219,7 +175,7 @@ FaultMask RtLoop::detect_faults(int64_t t_ns, const Collected& got) noexcept {
     f |= kFaultSensorRange;
   if (overrun_sum_ > overrun_limit_) f |= kFaultOverruns;
   // A node whose (re)boot by SDO has not succeeded runs with its own defaults: not ours.
-  if (unbooted_mask_.load(std::memory_order_acquire) != 0) f |= kFaultNodeState;
+  if (!master_.all_booted()) f |= kFaultNodeState;
   if (plausibility_.stuck_mask() != 0) f |= kFaultSensorStuck;
   return f;
 }
@@ -345,7 +301,7 @@ void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
     snap_.fault_after_cycles = static_cast<int64_t>(cycle_) - last_complete_cycle_;
     snap_.fault_nodes = nodes_;
   }
-  if (to == State::enabling) emcy_active_ = false;  // stale EMCYs from before the (re)start
+  if (to == State::enabling) master_.clear_emcy();  // stale EMCYs from before the (re)start
   if (to == State::running) {
     prepare_controller(t_ns);
     for (auto& n : nodes_) n.missing_run_max = n.missing_run;  // gaps of this run
@@ -353,7 +309,7 @@ void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
   if (from == State::fault && to == State::wait_nodes) {
     for (auto& n : nodes_) n.missing_run = n.missing_run_max = 0;
     plausibility_.reset();
-    emcy_active_ = false;
+    master_.clear_emcy();
     // A Θ that left its bound is not worth keeping: start from the configured values.
     if (!ctl_.theta_in_bound()) ctl_.reset();
   }
@@ -413,19 +369,21 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   snap_.theta_f_norm = ctl_.theta_f_norm();
   snap_.theta_g_norm = ctl_.theta_g_norm();
   snap_.theta_in_bound = ctl_.theta_in_bound();
-  snap_.controlword = controlword_;
-  const auto st = cia::state_from_statusword(statusword_);
-  snap_.drive_state = statusword_seen_ && st ? static_cast<uint8_t>(*st) : 0xFF;
-  snap_.drive_torque_actual_nm = drive_torque_actual_nm_;
+  const hal::DriveSignals& drive = master_.drive().signals();
+  snap_.statusword = drive.statusword;
+  snap_.controlword = master_.drive().controlword();
+  const auto st = drive.state();
+  snap_.drive_state = st ? static_cast<uint8_t>(*st) : 0xFF;
+  snap_.drive_torque_actual_nm = drive.torque_actual_nm;
   snap_.nodes = nodes_;
   snap_.estimator = est_.counters();
-  snap_.bus = bus_.counters();
-  snap_.bus_state = bus_.bus_state();
-  snap_.decode = codec_.counters();
-  snap_.send_failures = send_failures_;
-  snap_.receive_errors = receive_errors_;
+  snap_.bus = master_.bus_counters();
+  snap_.bus_state = master_.bus_state();
+  snap_.decode = master_.decode_counters();
+  snap_.send_failures = master_.send_failures();
+  snap_.receive_errors = master_.receive_errors();
   snap_.events_dropped = events_dropped_;
-  snap_.stale_pdos = stale_pdos_;
+  snap_.stale_pdos = master_.stale_pdos();
   snap_.overrun_window_missed = overrun_sum_;
   snapshot_.store(snap_);
 }
@@ -436,7 +394,6 @@ struct RtLoop::Cycle {
   bool got_cmd = false;  // commands taken this cycle, the last one's sequence number and kind
   uint64_t last_seq = 0;
   CommandKind last_kind = CommandKind::arm;
-  Collected got;
   int64_t samples_ns = 0;     // when collect() ended
   std::array<double, 8> x{};  // the estimate
   control::ControlOutput out{};
@@ -478,53 +435,35 @@ void RtLoop::send_sync(int64_t deadline_ns) noexcept {
   // The counter (1..240) is the period index on the deadline grid: it jumps when periods were
   // skipped, so a lock-step simulator knows how much rig time passed.
   const int64_t grid_index = (deadline_ns - snap_.start_ns) / period_ns_;
-  sync_t_ns_ = now();
-  send(hal::encode(hal::SyncMessage{static_cast<uint8_t>(grid_index % hal::kSyncCounterMax + 1)}),
-       deadline_ns);
-  if (master_hb_ns_ > 0 && deadline_ns - last_master_hb_ns_ >= master_hb_ns_) {
-    send(hal::encode(hal::HeartbeatMessage{ids_.master, hal::NmtState::operational}), deadline_ns);
-    last_master_hb_ns_ = deadline_ns;
-  }
+  master_.send_sync(static_cast<uint8_t>(grid_index % hal::kSyncCounterMax + 1), deadline_ns);
 }
 
 // 3. Collect until every sensor PDO is in or the collection deadline passes.
 void RtLoop::collect(Cycle& c) noexcept {
-  const int64_t deadline_ns = c.deadline_ns;
-  Collected& got = c.got;
   // The window opens with the SYNC actually sent, so a cycle that starts late (see
   // next_deadline) still gives the nodes their time, but it closes by the next deadline.
-  const int64_t collect_until = std::min(sync_t_ns_ + collect_ns_, deadline_ns + period_ns_);
-  hal::CanFrame frame;
-  while (!got.all()) {
-    const hal::ReceiveResult r = bus_.receive(frame, collect_until);
-    if (r == hal::ReceiveResult::timeout) break;
-    if (r == hal::ReceiveResult::error) {
-      ++receive_errors_;
-      push_event({LoopEventKind::receive_error, deadline_ns,
-                  static_cast<uint32_t>(bus_.last_error()), 0, 0});
-      break;
-    }
-    handle_frame(frame, now(), got);
-  }
-  // Frames that arrived after the set was complete (heartbeats, EMCY) without waiting.
-  for (int i = 0; i < 16 && bus_.receive(frame, 0) == hal::ReceiveResult::frame; ++i)
-    handle_frame(frame, now(), got);
+  const int64_t collect_until =
+      std::min(master_.sync_t_ns() + collect_ns_, c.deadline_ns + period_ns_);
+  (void)master_.read(collect_until, c.deadline_ns);
   c.samples_ns = now();
 }
 
 // 4. Estimate.
 void RtLoop::estimate(Cycle& c) noexcept {
-  const Collected& got = c.got;
+  const hal::DriveSignals& drive = master_.drive().signals();
+  const hal::EncoderSignals& enc = master_.encoder().signals();
+  const hal::DisplacementSignals& disp = master_.displacement().signals();
   estimator::SensorSample s;
-  if (got.displacement) s.displacement_xy_m = disp_sample_;
-  if (got.encoder) s.encoder_pos_vel = enc_sample_;
-  if (got.drive1)
-    s.drive_pos_vel = std::array<double, 2>{drive_pos_raw_rad_, drive_velocity_rad_s_};
+  if (disp.fresh) s.displacement_xy_m = std::array<double, 2>{disp.x_m, disp.y_m};
+  if (enc.fresh) s.encoder_pos_vel = std::array<double, 2>{enc.angle_rad, enc.rate_rad_s};
+  // The velocity is the drive's latest (TPDO2), which may be a cycle older than the position.
+  if (drive.status_fresh)
+    s.drive_pos_vel = std::array<double, 2>{drive.position_rad, drive.velocity_rad_s};
   c.x = est_.update(s, c.deadline_ns);
   (void)plausibility_.update(s.drive_pos_vel ? &*s.drive_pos_vel : nullptr,
                              s.encoder_pos_vel ? &*s.encoder_pos_vel : nullptr,
                              s.displacement_xy_m ? &*s.displacement_xy_m : nullptr);
-  if (got.drive1 && got.encoder && got.displacement)
+  if (drive.status_fresh && enc.fresh && disp.fresh)
     last_complete_cycle_ = static_cast<int64_t>(cycle_);
 }
 
@@ -533,8 +472,7 @@ void RtLoop::estimate(Cycle& c) noexcept {
 // 6. Safety state machine.
 void RtLoop::supervise(Cycle& c) noexcept {
   const int64_t deadline_ns = c.deadline_ns;
-  const Collected& got = c.got;
-  FaultMask faults = detect_faults(deadline_ns, got) | carried_faults_;
+  FaultMask faults = detect_faults(deadline_ns) | carried_faults_;
   carried_faults_ = 0;
   if (safety_.state() == State::running && est_.valid()) {
     c.out = step_controller(c.x, deadline_ns, faults);
@@ -543,13 +481,14 @@ void RtLoop::supervise(Cycle& c) noexcept {
 
   SafetyInputs si;
   si.now_ns = deadline_ns;
-  si.all_heartbeats = std::all_of(nodes_.begin(), nodes_.end(), [&](const NodeHealth& n) {
-    return n.last_heartbeat_ns != 0 && deadline_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
-  });
+  si.all_heartbeats =
+      std::all_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) { return n.alive; });
   // A node not (re)booted by SDO keeps the loop in WAIT_NODES.
-  si.all_heartbeats = si.all_heartbeats && unbooted_mask_.load(std::memory_order_acquire) == 0;
-  si.all_pdos = got.drive1 && got.encoder && got.displacement;
-  if (statusword_seen_) si.drive = cia::state_from_statusword(statusword_);
+  si.all_heartbeats = si.all_heartbeats && master_.all_booted();
+  const hal::DriveSignals& drive = master_.drive().signals();
+  si.all_pdos = drive.status_fresh && master_.encoder().signals().fresh &&
+                master_.displacement().signals().fresh;
+  si.drive = drive.state();
   si.faults = faults;
   si.torque_ramp_done = torque_nm_ == 0.0;
   si.cmd_arm = cmd_arm_;
@@ -576,21 +515,10 @@ void RtLoop::supervise(Cycle& c) noexcept {
   c.ack = so.reset_reply == CommandReply::none ? CommandReply::accepted : so.reset_reply;
 }
 
-// A node that booted after our NMT start (a restarted simulator, a drive power-cycled while we
-// enable) reports pre-operational in its heartbeat and would wait forever: repeat the start while
-// ENABLING, at most every kNmtRetryCycles, as a CANopen master does for a node that reboots.
+// NMT start when the state machine asks for it, repeated while ENABLING a node that is not
+// operational (the master's retry, hal::Master::maintain_nmt).
 void RtLoop::start_nodes(const Cycle& c) noexcept {
-  // An NMT start would put a node that is not booted by SDO into operation with its own mapping.
-  if (unbooted_mask_.load(std::memory_order_acquire) != 0) return;
-  const bool node_not_started = std::any_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) {
-    return n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational);
-  });
-  const bool retry_nmt = c.so.state == State::enabling && node_not_started &&
-                         cycle_ - last_nmt_start_cycle_ >= kNmtRetryCycles;
-  if (c.so.nmt_start_all || retry_nmt) {
-    send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, hal::kNmtAllNodes}), c.deadline_ns);
-    last_nmt_start_cycle_ = cycle_;
-  }
+  master_.maintain_nmt(c.so.nmt_start_all, c.so.state == State::enabling, cycle_, c.deadline_ns);
 }
 
 // 7. Torque.
@@ -624,14 +552,10 @@ void RtLoop::choose_torque(Cycle& c) noexcept {
 // 8. Drive RPDO.
 void RtLoop::send_drive_rpdo(const Cycle& c) noexcept {
   if (!c.so.send_rpdo) return;
-  controlword_ = cia::next_controlword(statusword_, c.so.drive_goal, controlword_);
-  hal::DriveRpdo rp;
-  rp.controlword = controlword_;
-  rp.target_torque_permille = hal::scaling::torque_nm_to_permille(c.torque_nm, torque_scale_);
-  send(hal::encode(rp, ids_), c.deadline_ns);
+  master_.write(c.so.drive_goal, c.torque_nm, c.deadline_ns);
   const int64_t t_sent = now();
   timing_.cycle_to_rpdo.record(t_sent - c.deadline_ns);
-  timing_.sync_to_rpdo.record(t_sent - sync_t_ns_);
+  timing_.sync_to_rpdo.record(t_sent - master_.sync_t_ns());
   timing_.samples_to_rpdo.record(t_sent - c.samples_ns);
 }
 
@@ -663,7 +587,7 @@ void RtLoop::relay_sdo(const Cycle& c) noexcept {
     sdo_refused_.fetch_add(1, std::memory_order_release);
     return;
   }
-  send(*request, c.deadline_ns);
+  master_.send(*request, c.deadline_ns);
   sdo_sent_.fetch_add(1, std::memory_order_release);
 }
 

@@ -6,11 +6,11 @@
 
 #include "rigdrive/common/state_index.hpp"
 #include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
 namespace {
-const char* const kNodeNames[kNodeCount] = {"drive", "encoder", "displacement"};
 
 nlohmann::json vec8(const std::array<double, 8>& v) {
   // JSON has no NaN: a non-finite value is shown as null (and is a fault anyway).
@@ -136,10 +136,10 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
   nlohmann::json nodes = nlohmann::json::object();
   nlohmann::json fault_nodes = nlohmann::json::object();
   for (int i = 0; i < kNodeCount; ++i) {
-    nodes[kNodeNames[i]] = node_json(s.nodes[static_cast<std::size_t>(i)], ctx.now_ns);
+    const std::string name(hal::to_string(static_cast<hal::NodeRole>(i)));
+    nodes[name] = node_json(s.nodes[static_cast<std::size_t>(i)], ctx.now_ns);
     if (in_fault)
-      fault_nodes[kNodeNames[i]] =
-          node_json(s.fault_nodes[static_cast<std::size_t>(i)], s.fault_t_ns);
+      fault_nodes[name] = node_json(s.fault_nodes[static_cast<std::size_t>(i)], s.fault_t_ns);
   }
   nlohmann::json t = timing_to_json(timing);
   t["period_us"] = ctx.period_ns / 1000;

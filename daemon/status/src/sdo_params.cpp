@@ -7,6 +7,7 @@
 #include <limits>
 #include <rigdrive/common/json_section.hpp>
 #include <rigdrive/daemon/sdo_params.hpp>
+#include <rigdrive/hal/rig_layout.hpp>
 #include <stdexcept>
 
 namespace rigdrive::daemon {
@@ -189,7 +190,7 @@ std::optional<int64_t> parse_sdo_integer(std::string_view text, int64_t lo, int6
 
 std::variant<SdoNodeRef, std::string> parse_sdo_node(std::string_view text) {
   SdoNodeRef n;
-  if (std::find(kSdoRoleNames.begin(), kSdoRoleNames.end(), text) != kSdoRoleNames.end()) {
+  if (hal::node_role_from_string(text)) {
     n.role = std::string(text);
     return n;
   }

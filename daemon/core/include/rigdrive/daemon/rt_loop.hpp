@@ -1,5 +1,7 @@
 // The real-time loop: per cycle SYNC → collect the sensor PDOs until a deadline inside the
-// cycle → estimate → faults + safety state machine → control step → drive RPDO.
+// cycle → estimate → faults + safety state machine → control step → drive RPDO. The loop keeps
+// the cycle (timing, estimate, control, safety, publish); every frame goes through the CANopen
+// master and its per-node drivers (hal/rig_master.hpp, hal/node_drivers.hpp).
 //
 // Everything it needs is allocated in the constructor. After that, run_cycle()/run() allocate
 // nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
@@ -29,6 +31,7 @@
 #include "rigdrive/hal/can_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/rig_master.hpp"
 
 namespace rigdrive::daemon {
 
@@ -36,6 +39,8 @@ namespace rigdrive::daemon {
 using NodeIndex = hal::NodeRole;
 inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
 
+// The master's view of a node (heartbeat, NMT, EMCY: hal::NodeStatus) and the loop's
+// supervision of its samples.
 struct NodeHealth {
   int64_t last_heartbeat_ns = 0;  // 0 = never
   uint8_t nmt_state = 0xFF;       // last heartbeat state byte (0xFF = none)
@@ -225,12 +230,7 @@ class RtLoop {
   // CANopen boot state of a node (bus.canopen.boot): while any node is not booted the loop stays
   // in WAIT_NODES, sends no NMT start and, in DISARMED/RUNNING, faults (node_not_operational).
   void set_node_booted(hal::NodeRole role, bool booted) noexcept {
-    const auto bit = static_cast<uint8_t>(1u << hal::index(role));
-    if (booted) {
-      unbooted_mask_.fetch_and(static_cast<uint8_t>(~bit), std::memory_order_release);
-    } else {
-      unbooted_mask_.fetch_or(bit, std::memory_order_release);
-    }
+    master_.set_node_booted(role, booted);
   }
   [[nodiscard]] uint64_t sdo_sent() const noexcept {
     return sdo_sent_.load(std::memory_order_acquire);
@@ -246,10 +246,6 @@ class RtLoop {
                   int64_t timeout_ns) noexcept;
 
  private:
-  struct Collected {
-    bool drive1 = false, drive2 = false, encoder = false, displacement = false;
-    [[nodiscard]] bool all() const noexcept { return drive1 && drive2 && encoder && displacement; }
-  };
   // One cycle's phases, in the order run_cycle() calls them (Cycle: rt_loop.cpp).
   struct Cycle;
   void take_commands(Cycle& c) noexcept;
@@ -264,9 +260,12 @@ class RtLoop {
   void relay_sdo(const Cycle& c) noexcept;
 
   int64_t now() const noexcept;
-  void handle_frame(const hal::CanFrame& f, int64_t now_ns, Collected& got) noexcept;
-  FaultMask detect_faults(int64_t t_ns, const Collected& got) noexcept;
-  void send(const hal::CanFrame& f, int64_t t_ns) noexcept;
+  // The master's hooks: the SDO relay's tap on received frames, its events into the event ring.
+  static int64_t master_now(void* self) noexcept;
+  static bool tap_sdo(void* self, const hal::CanFrame& f) noexcept;
+  static void on_master_event(void* self, const hal::MasterEvent& e) noexcept;
+  void sync_nodes() noexcept;
+  FaultMask detect_faults(int64_t t_ns) noexcept;
   void push_event(const LoopEvent& e) noexcept;
   void on_enter(State from, State to, int64_t t_ns) noexcept;
   void prepare_controller(int64_t t_ns) noexcept;
@@ -278,13 +277,9 @@ class RtLoop {
   void publish(int64_t t_ns) noexcept;
 
   // configuration (copied from RtLoopParams)
-  hal::NodeIds ids_;
-  hal::scaling::TorqueScale torque_scale_;
   int64_t period_ns_;
   int64_t collect_ns_;
   int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
-  int64_t heartbeat_timeout_ns_;
-  int64_t master_hb_ns_;
   uint32_t pdo_missing_cycles_;
   uint64_t overrun_limit_;
   double torque_max_nm_;
@@ -297,26 +292,15 @@ class RtLoop {
   uint64_t limit_from_cycles_;  // torque_limit_fraction counts from 1 s, as offline
   uint64_t window_cycles_;      // 0 = unbounded
 
-  hal::CanBus& bus_;
   control::Controller& ctl_;
   LoopClock clock_;
-  hal::Codec codec_;
+  hal::Master master_;  // the bus, NMT, SYNC, heartbeats, EMCY and the node drivers
   estimator::Estimator est_;
   StuckSensorMonitor plausibility_;
   SafetyMachine safety_;
 
-  // drive / nodes
+  // nodes: the master's status plus the loop's sample supervision
   std::array<NodeHealth, kNodeCount> nodes_{};
-  uint16_t statusword_ = 0;
-  bool statusword_seen_ = false;
-  uint16_t controlword_ = 0;
-  double drive_velocity_rad_s_ = 0.0;
-  double drive_pos_raw_rad_ = 0.0;
-  std::array<double, 2> enc_sample_{};   // this cycle's encoder θ, θ̇
-  std::array<double, 2> disp_sample_{};  // this cycle's probe x, y
-  double drive_torque_actual_nm_ = 0.0;
-  bool emcy_active_ = false;
-  int64_t last_master_hb_ns_ = 0;
   int64_t last_complete_cycle_ = 0;  // cycle number of the last complete PDO set
 
   // control
@@ -352,22 +336,15 @@ class RtLoop {
   LoopTiming timing_;
   RtReport rt_report_{};
   uint64_t cycle_ = 0;
-  static constexpr uint64_t kNmtRetryCycles = 10;  // NMT start repeated while a node is not started
-  uint64_t last_nmt_start_cycle_ = 0;
   uint64_t events_dropped_ = 0;
   RecordRing* record_ring_ = nullptr;
   std::atomic<uint64_t> record_dropped_{0};
-  uint64_t stale_pdos_ = 0;
-  int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
-  uint64_t send_failures_ = 0;
-  uint64_t receive_errors_ = 0;
 
   // SDO relay (commissioning): requests non-RT -> RT, answers RT -> non-RT.
   SpscRing<hal::CanFrame, 4> sdo_requests_;
   SpscRing<hal::CanFrame, 16> sdo_responses_;
   std::atomic<uint32_t> sdo_response_cob_{0};  // 0 = no transfer: nothing handed back
   std::atomic<uint32_t> sdo_copy_cob_{0};      // copied back as well as handled (0 = none)
-  std::atomic<uint8_t> unbooted_mask_{0};      // bit per NodeRole: not (re)booted by SDO
   std::atomic<uint64_t> sdo_sent_{0};
   std::atomic<uint64_t> sdo_refused_{0};
   std::atomic<uint64_t> sdo_dropped_{0};  // answers lost to a full ring (the transfer times out)

@@ -48,15 +48,12 @@ inline constexpr std::array<SdoValueType, 14> kSdoValueTypes{{
 std::optional<SdoValueType> sdo_value_type(std::string_view name) noexcept;
 std::string sdo_value_type_names();  // "u8, u16, ..., hex"
 
-// The node roles a request may name instead of an id.
-inline constexpr std::array<std::string_view, 3> kSdoRoleNames{"drive", "encoder", "displacement"};
-
 // Longest value a request may write or the daemon reads back (segmented transfers take two loop
 // periods per 7 bytes, and the status socket waits for them).
 inline constexpr std::size_t kSdoMaxValueBytes = 256;
 
 struct SdoNodeRef {
-  std::string role;  // one of kSdoRoleNames, or empty when the node was given as an id
+  std::string role;  // a hal::NodeRole's name, or empty when the node was given as an id
   int node_id = 0;   // 1..127 when given as an id, else 0
 };
 
