@@ -25,18 +25,18 @@ CanFrame Cia402DriveDriver::write(cia402::Goal goal, double torque_nm) noexcept 
   return encode(rp, ids_);
 }
 
-void EncoderDriver::on_pdo(const EncoderTpdo& m, int64_t t_ns) noexcept {
-  s_.fresh = true;
-  s_.angle_rad = scaling::counts_to_rad(m.position_counts);
-  s_.rate_rad_s = scaling::counts_per_s_to_radps(m.velocity_counts_per_s);
-  s_.sample_ns = t_ns;
+EncoderSignals scale(const EncoderTpdo& m) noexcept {
+  EncoderSignals s;
+  s.angle_rad = scaling::counts_to_rad(m.position_counts);
+  s.rate_rad_s = scaling::counts_per_s_to_radps(m.velocity_counts_per_s);
+  return s;
 }
 
-void DisplacementDriver::on_pdo(const DisplacementTpdo& m, int64_t t_ns) noexcept {
-  s_.fresh = true;
-  s_.x_m = scaling::nm_to_metres(m.x_nm);
-  s_.y_m = scaling::nm_to_metres(m.y_nm);
-  s_.sample_ns = t_ns;
+DisplacementSignals scale(const DisplacementTpdo& m) noexcept {
+  DisplacementSignals s;
+  s.x_m = scaling::nm_to_metres(m.x_nm);
+  s.y_m = scaling::nm_to_metres(m.y_nm);
+  return s;
 }
 
 }  // namespace rigdrive::hal

@@ -151,27 +151,31 @@ void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
   }
   if (const auto* hb = std::get_if<HeartbeatMessage>(&m)) {
     on_heartbeat(*hb, now_ns);
-  } else if (const auto* em = std::get_if<EmcyMessage>(&m)) {
-    on_emcy(*em, now_ns);
-  } else if (const auto* d1 = std::get_if<DriveTpdo1>(&m)) {
-    drive_.on_pdo(*d1, now_ns);
-    mark_operational(NodeRole::drive);
-  } else if (const auto* d2 = std::get_if<DriveTpdo2>(&m)) {
-    drive_.on_pdo(*d2, now_ns);
-    mark_operational(NodeRole::drive);
-  } else if (const auto* en = std::get_if<EncoderTpdo>(&m)) {
-    encoder_.on_pdo(*en, now_ns);
-    mark_operational(NodeRole::encoder);
-  } else if (const auto* ds = std::get_if<DisplacementTpdo>(&m)) {
-    displacement_.on_pdo(*ds, now_ns);
-    mark_operational(NodeRole::displacement);
+    return;
   }
+  if (const auto* em = std::get_if<EmcyMessage>(&m)) {
+    on_emcy(*em, now_ns);
+    return;
+  }
+  // Each PDO to its node's driver.
+  auto to_driver = [&](const auto* pdo, auto& driver, NodeRole role) {
+    if (pdo == nullptr) return false;
+    driver.on_pdo(*pdo, now_ns);
+    mark_operational(role);
+    return true;
+  };
+  (void)(to_driver(std::get_if<DriveTpdo1>(&m), drive_, NodeRole::drive) ||
+         to_driver(std::get_if<DriveTpdo2>(&m), drive_, NodeRole::drive) ||
+         to_driver(std::get_if<EncoderTpdo>(&m), encoder_, NodeRole::encoder) ||
+         to_driver(std::get_if<DisplacementTpdo>(&m), displacement_, NodeRole::displacement));
 }
 
 bool Master::update_health(int64_t t_ns) noexcept {
   bool all = true;
-  for (NodeStatus& n : nodes_) {
-    n.alive = n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_;
+  for (const NodeRole r : kNodeRoles) {
+    NodeStatus& n = nodes_[index(r)];
+    n.alive =
+        n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_[index(r)];
     all = all && n.alive;
   }
   return all;

@@ -33,7 +33,7 @@ struct Harness {
 
 rh::MasterParams params() {
   rh::MasterParams p;
-  p.heartbeat_timeout_ns = 500 * kMs;
+  p.heartbeat_timeout_ns = {500 * kMs, 500 * kMs, 500 * kMs};
   p.master_heartbeat_ns = 100 * kMs;
   return p;
 }
@@ -77,6 +77,16 @@ TEST(Master, BootUpIsReportedAndAHeartbeatTimeoutLosesTheNode) {
   EXPECT_TRUE(m.node(rh::NodeRole::encoder).alive);
   EXPECT_FALSE(m.node(rh::NodeRole::displacement).alive);
   EXPECT_EQ(h.events.size(), 1u);  // only the boot-up was an event
+
+  // Each node has its own consumer time.
+  rh::MasterParams p = params();
+  p.heartbeat_timeout_ns[rh::index(rh::NodeRole::displacement)] = 50 * kMs;
+  rh::Master m2(p, bus.master(), h.hooks());
+  for (const rh::NodeRole r : rh::kNodeRoles)
+    m2.handle(heartbeat(rh::node_id(ids, r), rh::NmtState::operational), h.t_ns);
+  EXPECT_FALSE(m2.update_health(h.t_ns + 51 * kMs));
+  EXPECT_TRUE(m2.node(rh::NodeRole::drive).alive);
+  EXPECT_FALSE(m2.node(rh::NodeRole::displacement).alive);
 
   // A heartbeat of a node that is not ours changes nothing.
   m.handle(heartbeat(0x55, rh::NmtState::boot_up), h.t_ns);

@@ -54,8 +54,11 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       window_cycles_(p.window_cycles),
       ctl_(controller),
       clock_(clock),
-      master_({p.ids, p.torque_scale, p.heartbeat_timeout_ns, p.master_heartbeat_ns}, bus,
-              {this, &RtLoop::master_now, &RtLoop::tap_sdo, &RtLoop::on_master_event}),
+      master_({p.ids,
+               p.torque_scale,
+               {p.heartbeat_timeout_ns, p.heartbeat_timeout_ns, p.heartbeat_timeout_ns},
+               p.master_heartbeat_ns},
+              bus, {this, &RtLoop::master_now, &RtLoop::tap_sdo, &RtLoop::on_master_event}),
       est_(p.estimator),
       plausibility_(p.plausibility),
       safety_(p.safety),
@@ -111,36 +114,19 @@ bool RtLoop::tap_sdo(void* self, const hal::CanFrame& f) noexcept {
 }
 
 void RtLoop::on_master_event(void* self, const hal::MasterEvent& e) noexcept {
-  LoopEventKind kind = LoopEventKind::receive_error;
-  switch (e.kind) {
-    case hal::MasterEventKind::boot_up:
-      kind = LoopEventKind::boot_up;
-      break;
-    case hal::MasterEventKind::emcy:
-      kind = LoopEventKind::emcy;
-      break;
-    case hal::MasterEventKind::send_failed:
-      kind = LoopEventKind::send_failed;
-      break;
-    case hal::MasterEventKind::receive_error:
-      kind = LoopEventKind::receive_error;
-      break;
-  }
-  static_cast<RtLoop*>(self)->push_event({kind, e.t_ns, e.a, e.b, 0});
+  // Indexed by hal::MasterEventKind; the payload (a, b) means the same in both.
+  static constexpr LoopEventKind kKind[] = {LoopEventKind::boot_up, LoopEventKind::emcy,
+                                            LoopEventKind::send_failed,
+                                            LoopEventKind::receive_error};
+  static_assert(static_cast<int>(hal::MasterEventKind::receive_error) == 3);
+  static_cast<RtLoop*>(self)->push_event(
+      {kKind[static_cast<std::size_t>(e.kind)], e.t_ns, e.a, e.b, 0});
 }
 
 // The master's per-node status into the loop's node health (its sample supervision stays).
 void RtLoop::sync_nodes() noexcept {
-  for (const hal::NodeRole r : hal::kNodeRoles) {
-    const hal::NodeStatus& m = master_.node(r);
-    NodeHealth& n = nodes_[hal::index(r)];
-    n.last_heartbeat_ns = m.last_heartbeat_ns;
-    n.nmt_state = m.nmt_state;
-    n.alive = m.alive;
-    n.boot_ups = m.boot_ups;
-    n.last_emcy_code = m.last_emcy_code;
-    n.emcys = m.emcys;
-  }
+  for (const hal::NodeRole r : hal::kNodeRoles)
+    static_cast<hal::NodeStatus&>(nodes_[hal::index(r)]) = master_.node(r);
 }
 
 FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {

@@ -35,12 +35,8 @@ std::optional<std::string> number(std::string_view w, std::string_view what, dou
 }
 
 std::optional<std::string> node_of(std::string_view w, bool allow_all, int& out) {
-  if (w == "drive")
-    out = 0;
-  else if (w == "encoder")
-    out = 1;
-  else if (w == "displacement")
-    out = 2;
+  if (const auto role = hal::node_role_from_string(w))
+    out = static_cast<int>(hal::index(*role));
   else if (allow_all && w == "all")
     out = -1;
   else {

@@ -64,41 +64,39 @@ class Cia402DriveDriver {
   uint16_t controlword_ = 0;  // the last one sent
 };
 
-// ---- Stator encoder: TPDO1 (angle, rate) ------------------------------------------------------
+// ---- Sensors with one TPDO: the stator encoder (angle, rate), the probes (rotor centre x, y) ---
 struct EncoderSignals {
   bool fresh = false;
   double angle_rad = 0.0;  // wrapped as the bus carries it
   double rate_rad_s = 0.0;
   int64_t sample_ns = 0;  // 0 = never
 };
-
-class EncoderDriver {
- public:
-  void begin_cycle() noexcept { s_.fresh = false; }
-  void on_pdo(const EncoderTpdo& m, int64_t t_ns) noexcept;
-  [[nodiscard]] const EncoderSignals& signals() const noexcept { return s_; }
-
- private:
-  EncoderSignals s_{};
-};
-
-// ---- Radial displacement probes: TPDO1 (x, y of the rotor centre) -----------------------------
 struct DisplacementSignals {
   bool fresh = false;
   double x_m = 0.0;
   double y_m = 0.0;
   int64_t sample_ns = 0;  // 0 = never
 };
+// The protocol's scaling of each sensor PDO (fresh and sample_ns left to the driver).
+[[nodiscard]] EncoderSignals scale(const EncoderTpdo& m) noexcept;
+[[nodiscard]] DisplacementSignals scale(const DisplacementTpdo& m) noexcept;
 
-class DisplacementDriver {
+template <typename Pdo, typename Signals>
+class SensorDriver {
  public:
   void begin_cycle() noexcept { s_.fresh = false; }
-  void on_pdo(const DisplacementTpdo& m, int64_t t_ns) noexcept;
-  [[nodiscard]] const DisplacementSignals& signals() const noexcept { return s_; }
+  void on_pdo(const Pdo& m, int64_t t_ns) noexcept {
+    s_ = scale(m);
+    s_.fresh = true;
+    s_.sample_ns = t_ns;
+  }
+  [[nodiscard]] const Signals& signals() const noexcept { return s_; }
 
  private:
-  DisplacementSignals s_{};
+  Signals s_{};
 };
+using EncoderDriver = SensorDriver<EncoderTpdo, EncoderSignals>;
+using DisplacementDriver = SensorDriver<DisplacementTpdo, DisplacementSignals>;
 
 // How old a signal is at now_ns (sample_ns 0 = never received: -1).
 [[nodiscard]] constexpr int64_t signal_age_ns(int64_t sample_ns, int64_t now_ns) noexcept {

@@ -36,16 +36,18 @@ namespace rigdrive::hal {
 
 struct MasterParams {
   NodeIds ids;
-  scaling::TorqueScale torque_scale{};         // the drive's torque unit
-  int64_t heartbeat_timeout_ns = 500'000'000;  // a node's heartbeat older than this: not alive
-  int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat producer time (0 = off)
+  scaling::TorqueScale torque_scale{};  // the drive's torque unit
+  // Heartbeat consumer time per node (by NodeRole, as a CiA 301 0x1016 entry per node): a node
+  // whose last heartbeat is older than its time is not alive.
+  std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns{500'000'000, 500'000'000, 500'000'000};
+  int64_t master_heartbeat_ns = 100'000'000;  // our own heartbeat producer time (0 = off)
 };
 
 // What the master knows of one node (heartbeat consumer, NMT, EMCY).
 struct NodeStatus {
   int64_t last_heartbeat_ns = 0;  // 0 = never
   uint8_t nmt_state = 0xFF;       // last heartbeat state byte (0xFF = none); a PDO says 0x05
-  bool alive = false;             // heartbeat within heartbeat_timeout_ns (update_health)
+  bool alive = false;             // heartbeat within its node's timeout (update_health)
   uint64_t boot_ups = 0;
   uint16_t last_emcy_code = 0;
   uint64_t emcys = 0;
@@ -145,7 +147,7 @@ class Master {
   void mark_operational(NodeRole r) noexcept;
 
   NodeIds ids_;
-  int64_t heartbeat_timeout_ns_;
+  std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns_;
   int64_t master_hb_ns_;
   CanBus& bus_;
   MasterHooks hooks_;

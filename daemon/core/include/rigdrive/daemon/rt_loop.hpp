@@ -39,20 +39,14 @@ namespace rigdrive::daemon {
 using NodeIndex = hal::NodeRole;
 inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
 
-// The master's view of a node (heartbeat, NMT, EMCY: hal::NodeStatus) and the loop's
-// supervision of its samples.
-struct NodeHealth {
-  int64_t last_heartbeat_ns = 0;  // 0 = never
-  uint8_t nmt_state = 0xFF;       // last heartbeat state byte (0xFF = none)
-  bool alive = false;             // heartbeat within faults.heartbeat_timeout_ms
-  uint32_t missing_run = 0;       // consecutive cycles without this node's TPDO (sensors)
-  uint32_t missing_run_max = 0;   // longest such run since the last start of RUNNING / reset
+// The master's view of a node (heartbeat within faults.heartbeat_timeout_ms, NMT state, boot-ups,
+// EMCY: hal::NodeStatus) and the loop's supervision of its samples.
+struct NodeHealth : hal::NodeStatus {
+  uint32_t missing_run = 0;      // consecutive cycles without this node's TPDO (sensors)
+  uint32_t missing_run_max = 0;  // longest such run since the last start of RUNNING / reset
   uint64_t missing_total = 0;
   uint32_t unchanged_run = 0;  // fresh samples in a row with a bit-identical reading
   bool stuck = false;          // that reading is stuck (StuckSensorMonitor)
-  uint64_t boot_ups = 0;
-  uint16_t last_emcy_code = 0;
-  uint64_t emcys = 0;
 };
 
 // What the status thread sees. Plain data, published through a seqlock.
