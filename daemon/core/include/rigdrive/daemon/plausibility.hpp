@@ -20,6 +20,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "rigdrive/hal/rig_layout.hpp"
+
 namespace rigdrive::daemon {
 
 struct PlausibilitySettings {
@@ -29,8 +31,11 @@ struct PlausibilitySettings {
 
 class StuckSensorMonitor {
  public:
-  // Sensor indices (the loop's NodeIndex order).
-  static constexpr int kDrive = 0, kEncoder = 1, kDisplacement = 2, kCount = 3;
+  // Sensor indices: the node's hal::NodeRole.
+  static constexpr int kDrive = static_cast<int>(hal::index(hal::NodeRole::drive));
+  static constexpr int kEncoder = static_cast<int>(hal::index(hal::NodeRole::encoder));
+  static constexpr int kDisplacement = static_cast<int>(hal::index(hal::NodeRole::displacement));
+  static constexpr int kCount = static_cast<int>(hal::kNodeRoleCount);
 
   explicit StuckSensorMonitor(const PlausibilitySettings& s) noexcept : s_(s) {}
 

@@ -35,8 +35,7 @@
 
 namespace rigdrive::daemon {
 
-// The project's one node-role type (hal/rig_layout.hpp): drive 0, encoder 1, displacement 2.
-using NodeIndex = hal::NodeRole;
+// Node tables are indexed by the project's one node-role type, hal::NodeRole (rig_layout.hpp).
 inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
 
 // The master's view of a node (heartbeat within faults.heartbeat_timeout_ms, NMT state, boot-ups,
