@@ -9,6 +9,7 @@
 #include "rigdrive/hal/fake_bus.hpp"
 #include "rigdrive/hal/protocol.hpp"
 #include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/plant/nodes/faults.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 
 namespace rigdrive::plant::nodes {
@@ -141,6 +142,84 @@ TEST(SimSlaves, StandardAborts) {
   // Target torque beyond its EDS limit.
   EXPECT_EQ(s.write(NodeKind::drive, obj::kTargetTorque, 0, 10001, 2).abort_code,
             hal::sdo_abort::kValueHigh);
+}
+
+// The fault commands that make a slave misbehave at run time (plant_sim/nodes/src/faults.cpp):
+// an SDO server that stops answering, answers late, aborts one object, or a node that is
+// another device (0x1018 product code), which a reset does not undo.
+TEST(SimSlaves, SdoFaultCommandsSilenceDelayAbortAndChangeTheIdentity) {
+  Slaves s;
+  Disturbance d;
+  const auto apply = [&](const char* text) {
+    FaultCommand c;
+    const auto e = parse_fault_command(text, c);
+    EXPECT_FALSE(e.has_value()) << text << ": " << e.value_or("");
+    return apply_fault(c, s.nodes, d, s.sim, s.bus.now_ns(), 0.0);
+  };
+  const auto product = [&](NodeKind k) { return s.channel(k).upload(0x1018, 2); };
+  ASSERT_TRUE(product(NodeKind::encoder).ok());
+
+  EXPECT_EQ(apply("sdo encoder silent"), "ok");
+  const hal::SdoResult silent = product(NodeKind::encoder);
+  EXPECT_EQ(silent.abort_code, hal::sdo_abort::kTimeout) << silent.describe();
+  EXPECT_EQ(silent.retries, 1);
+  EXPECT_TRUE(product(NodeKind::drive).ok()) << "only the encoder";
+
+  // Late: the answer leaves 2 ms after its request (driven by hand: the fake clock only moves
+  // when the test moves it).
+  EXPECT_EQ(apply("sdo encoder late 2"), "ok");
+  hal::SdoMessage rq;  // upload request for 0x1018 sub 2
+  rq.kind = hal::SdoKind::initiate;
+  rq.upload = true;
+  rq.index = 0x1018;
+  rq.sub = 2;
+  s.master.send(hal::encode_sdo_request(hal::node_id(s.nodes.config().ids, NodeKind::encoder), rq));
+  s.serve(s.bus.now_ns());
+  EXPECT_TRUE(s.drain().empty()) << "nothing yet";
+  s.bus.advance_ns(kMs);
+  s.serve(s.bus.now_ns());
+  EXPECT_TRUE(s.drain().empty()) << "nothing after 1 ms";
+  s.bus.advance_ns(kMs);
+  s.serve(s.bus.now_ns());
+  const auto late = s.drain();
+  ASSERT_EQ(late.size(), 1u) << "the answer after 2 ms";
+  EXPECT_EQ(late[0].id, hal::cob_sdo_tx(hal::node_id(s.nodes.config().ids, NodeKind::encoder)));
+  EXPECT_EQ(late[0].data[0] & 0xE0, 0x40) << "an upload response";
+  EXPECT_EQ(apply("sdo encoder late 50"), "ok");  // beyond the client's 5 ms, twice
+  EXPECT_EQ(product(NodeKind::encoder).abort_code, hal::sdo_abort::kTimeout);
+  EXPECT_EQ(apply("sdo encoder normal"), "ok");
+  EXPECT_TRUE(product(NodeKind::encoder).ok());
+
+  EXPECT_EQ(apply("sdo-abort drive 0x6502"), "ok");
+  EXPECT_EQ(s.channel(NodeKind::drive).upload(0x6502, 0).abort_code, hal::sdo_abort::kGeneral);
+  EXPECT_TRUE(s.channel(NodeKind::drive).upload(0x6076, 0).ok()) << "other objects as before";
+  EXPECT_EQ(apply("sdo-abort drive 0x6060 0x06010002"), "ok");
+  EXPECT_EQ(s.write(NodeKind::drive, obj::kModesOfOperation, 0, 10, 1).abort_code, 0x06010002u);
+  EXPECT_EQ(apply("sdo-abort drive off"), "ok");
+  EXPECT_TRUE(s.write(NodeKind::drive, obj::kModesOfOperation, 0, 10, 1).ok());
+
+  EXPECT_EQ(apply("identity displacement 0x999"), "ok");
+  EXPECT_EQ(hal::le_value(product(NodeKind::displacement).data), 0x999u);
+  s.nmt(hal::NmtCommand::reset_node);  // a power cycle: still the other device
+  (void)s.drain();
+  EXPECT_EQ(hal::le_value(product(NodeKind::displacement).data), 0x999u);
+  EXPECT_EQ(apply("identity displacement off"), "ok");
+  s.nmt(hal::NmtCommand::reset_node);
+  (void)s.drain();
+  EXPECT_EQ(hal::le_value(product(NodeKind::displacement).data), 0x404u) << "the EDS default";
+
+  // Bad forms are named; in the fixed layout (no SDO server) the commands are refused.
+  FaultCommand c;
+  for (const char* bad :
+       {"sdo encoder", "sdo encoder late", "sdo encoder late x", "sdo nobody silent",
+        "sdo-abort drive 0", "sdo-abort drive 0x10000", "identity drive 0", "identity drive"}) {
+    EXPECT_TRUE(parse_fault_command(bad, c).has_value()) << bad;
+  }
+  hal::FakeBus bus;
+  hal::FakeEndpoint& end = bus.add_endpoint();
+  RigNodes fixed(RigNodesConfig{}, end);
+  ASSERT_FALSE(parse_fault_command("sdo drive silent", c).has_value());
+  EXPECT_NE(apply_fault(c, fixed, d, end, 0, 0.0).find("need CANopen slaves"), std::string::npos);
 }
 
 TEST(SimSlaves, VendorDefaultsSendNoLoopFramesUntilRemapped) {

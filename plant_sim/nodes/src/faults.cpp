@@ -34,6 +34,26 @@ std::optional<std::string> number(std::string_view w, std::string_view what, dou
   return std::nullopt;
 }
 
+// An unsigned integer, decimal or 0x-hex, up to `max`.
+std::optional<std::string> unsigned_of(std::string_view w, std::string_view what, uint64_t max,
+                                       double& out) {
+  int base = 10;
+  std::string_view digits = w;
+  if (digits.starts_with("0x") || digits.starts_with("0X")) {
+    base = 16;
+    digits.remove_prefix(2);
+  }
+  uint64_t v = 0;
+  const auto* end = digits.data() + digits.size();
+  auto [p, ec] = std::from_chars(digits.data(), end, v, base);
+  if (digits.empty() || ec != std::errc() || p != end || v > max) {
+    return std::string(what) + ": not an integer in 0.." + std::to_string(max) + ": '" +
+           std::string(w) + "'";
+  }
+  out = static_cast<double>(v);
+  return std::nullopt;
+}
+
 std::optional<std::string> node_of(std::string_view w, bool allow_all, int& out) {
   if (const auto role = hal::node_role_from_string(w))
     out = static_cast<int>(hal::index(*role));
@@ -49,7 +69,9 @@ std::optional<std::string> node_of(std::string_view w, bool allow_all, int& out)
 const char* kUsage =
     "commands: heartbeat NODE off|on; freeze NODE; unfreeze NODE; noise NODE STD SECONDS; "
     "drop FRACTION; error-frame passive|busoff|restarted|active; disturbance NM | disturbance "
-    "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; reboot NODE; status";
+    "sine AMP_NM FREQ_HZ | disturbance off; drive-fault; reboot NODE; sdo NODE normal|silent|late "
+    "MS; sdo-abort NODE INDEX [CODE] | sdo-abort NODE off; identity NODE PRODUCT_CODE | identity "
+    "NODE off; status";
 
 // "'WORD' takes N argument(s), got M; <usage>". Built by appending: GCC 12 at -O3 reports a
 // false -Wrestrict (PR 105329) for `"'" + std::string(word) + ...`, which inserts at the front.
@@ -139,6 +161,43 @@ std::optional<std::string> parse_fault_command(std::string_view text, FaultComma
     if (auto e = need(2)) return e;
     if (auto e = node_of(w[1], true, c.node)) return e;
     c.kind = K::reboot;
+  } else if (w[0] == "sdo") {
+    if (w.size() < 3) return arity_error(w[0], 2, w.size() - 1);
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    if (w[2] == "late") {
+      if (auto e = need(4)) return e;
+      if (auto e = unsigned_of(w[3], "sdo late MS", 60'000, c.a)) return e;
+      c.kind = K::sdo_late;
+    } else if (w[2] == "silent" || w[2] == "normal") {
+      if (auto e = need(3)) return e;
+      c.kind = w[2] == "silent" ? K::sdo_silent : K::sdo_normal;
+    } else {
+      return "sdo: expected normal, silent or late MS, got '" + std::string(w[2]) + "'";
+    }
+  } else if (w[0] == "sdo-abort") {
+    if (w.size() < 3 || w.size() > 4) return arity_error(w[0], 2, w.size() - 1);
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    if (w[2] == "off" && w.size() == 3) {
+      c.kind = K::sdo_abort_off;
+    } else {
+      if (auto e = unsigned_of(w[2], "sdo-abort INDEX", 0xFFFF, c.a)) return e;
+      if (c.a == 0) return std::string("sdo-abort: INDEX must not be 0");
+      c.b = 0x08000000;  // general error (CiA 301 table 22)
+      if (w.size() == 4) {
+        if (auto e = unsigned_of(w[3], "sdo-abort CODE", 0xFFFFFFFF, c.b)) return e;
+      }
+      c.kind = K::sdo_abort;
+    }
+  } else if (w[0] == "identity") {
+    if (auto e = need(3)) return e;
+    if (auto e = node_of(w[1], true, c.node)) return e;
+    if (w[2] == "off") {
+      c.kind = K::identity_off;
+    } else {
+      if (auto e = unsigned_of(w[2], "identity PRODUCT_CODE", 0xFFFFFFFF, c.a)) return e;
+      if (c.a == 0) return std::string("identity: PRODUCT_CODE must not be 0 (use 'off')");
+      c.kind = K::identity;
+    }
   } else if (w[0] == "status") {
     if (auto e = need(1)) return e;
     c.kind = K::status;
@@ -246,6 +305,44 @@ std::string apply_fault(const FaultCommand& c, RigNodes& nodes, Disturbance& d, 
       break;
     case K::reboot:
       each([&](int i) { nodes.reboot(static_cast<NodeKind>(i), now_ns); });
+      break;
+    case K::sdo_normal:
+    case K::sdo_silent:
+    case K::sdo_late:
+    case K::sdo_abort:
+    case K::sdo_abort_off:
+    case K::identity:
+    case K::identity_off:
+      if (!nodes.canopen()) return "error: SDO faults need CANopen slaves (--canopen-eds)";
+      each([&](int i) {
+        SdoFault s = f.sdo[i];
+        switch (c.kind) {
+          case K::sdo_normal:
+            s.mode = SdoFault::Mode::normal;
+            break;
+          case K::sdo_silent:
+            s.mode = SdoFault::Mode::silent;
+            break;
+          case K::sdo_late:
+            s.mode = SdoFault::Mode::late;
+            s.late_ns = static_cast<int64_t>(c.a) * 1'000'000;
+            break;
+          case K::sdo_abort:
+            s.abort_index = static_cast<uint16_t>(c.a);
+            s.abort_code = static_cast<uint32_t>(c.b);
+            break;
+          case K::sdo_abort_off:
+            s.abort_index = 0;
+            break;
+          case K::identity:
+            s.product_code = static_cast<uint32_t>(c.a);
+            break;
+          default:  // identity_off: the EDS default comes back with the next reset
+            s.product_code = 0;
+            break;
+        }
+        nodes.set_sdo_fault(static_cast<NodeKind>(i), s);
+      });
       break;
     case K::status: {
       std::ostringstream s;

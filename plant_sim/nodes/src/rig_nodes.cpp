@@ -126,7 +126,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
       // SDO is served in pre-operational and operational (CiA 301 table 81), not in stopped.
       if (!nmt(k).booted() || nmt(k).state() == hal::NmtState::stopped) return Event::none;
       ++stats_.sdo_requests;
-      if (auto r = sdo_[index(k)]->on_frame(frame)) send(*r, k);
+      serve_sdo(k, frame, now_ns);
       if (k == NodeKind::drive) {
         auto& od = *od_[index(k)];
         od.set(hal::obj::kModesOfOperationDisplay, 0,
@@ -169,6 +169,8 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
             od_[index(k)]->reset_communication();
           }
           sdo_[index(k)]->reset();
+          late_[index(k)].count = 0;
+          apply_identity_fault(k);
           next_heartbeat_ns_[index(k)] = now_ns + heartbeat_period_ns(k);
         }
         if (k == NodeKind::drive) {
@@ -318,6 +320,52 @@ void RigNodes::reboot(NodeKind k, int64_t now_ns) noexcept {
   (void)on_frame(hal::encode(hal::NmtMessage{hal::NmtCommand::reset_node, nmt(k).id()}), now_ns);
 }
 
+void RigNodes::serve_sdo(NodeKind k, const hal::CanFrame& request, int64_t now_ns) noexcept {
+  const SdoFault& f = faults_.sdo[index(k)];
+  if (f.mode == SdoFault::Mode::silent) return;
+  std::optional<hal::CanFrame> answer;
+  // Initiate requests carry the object (bytes 1..3); segments do not and are served as usual.
+  const uint8_t ccs = request.data[0] >> 5;
+  const bool initiate = ccs == 1 || ccs == 2;
+  const uint16_t object = static_cast<uint16_t>(request.data[1] | (request.data[2] << 8));
+  if (f.abort_index != 0 && initiate && request.dlc == 8 && object == f.abort_index) {
+    hal::CanFrame a;
+    a.id = hal::cob_sdo_tx(nmt(k).id());
+    a.dlc = 8;
+    a.data[0] = 0x80;  // abort transfer (CiA 301 7.2.4.3.17)
+    a.data[1] = request.data[1];
+    a.data[2] = request.data[2];
+    a.data[3] = request.data[3];
+    for (int i = 0; i < 4; ++i) a.data[4 + i] = static_cast<uint8_t>(f.abort_code >> (8 * i));
+    sdo_[index(k)]->reset();
+    answer = a;
+  } else {
+    answer = sdo_[index(k)]->on_frame(request);
+  }
+  if (!answer) return;
+  if (f.mode == SdoFault::Mode::late) {
+    LateAnswers& q = late_[index(k)];
+    if (q.count < LateAnswers::kCapacity) {
+      q.frame[q.count] = *answer;
+      q.due_ns[q.count] = now_ns + f.late_ns;
+      ++q.count;
+    }
+    return;
+  }
+  send(*answer, k);
+}
+
+void RigNodes::apply_identity_fault(NodeKind k) noexcept {
+  const uint32_t code = faults_.sdo[index(k)].product_code;
+  if (code != 0 && od_[index(k)]) (void)od_[index(k)]->set(0x1018, 2, code);
+}
+
+void RigNodes::set_sdo_fault(NodeKind k, const SdoFault& f) noexcept {
+  faults_.sdo[index(k)] = f;
+  if (f.mode != SdoFault::Mode::late) late_[index(k)].count = 0;
+  apply_identity_fault(k);
+}
+
 void RigNodes::fault_drive(uint16_t emcy_code) noexcept {
   drive_.raise_fault(emcy_code);
 }
@@ -333,6 +381,16 @@ void RigNodes::poll(int64_t now_ns) noexcept {
   }
   if (auto e = drive_.take_emcy()) {
     if (nmt(NodeKind::drive).emcy_allowed()) send_emcy(NodeKind::drive, *e);
+  }
+  for (const NodeKind k : kNodeKinds) {
+    LateAnswers& q = late_[index(k)];
+    int sent = 0;
+    while (sent < q.count && now_ns >= q.due_ns[sent]) send(q.frame[sent++], k);
+    for (int i = sent; i < q.count; ++i) {
+      q.frame[i - sent] = q.frame[i];
+      q.due_ns[i - sent] = q.due_ns[i];
+    }
+    q.count -= sent;
   }
   for (const NodeKind k : kNodeKinds) {
     const int64_t period = heartbeat_period_ns(k);
@@ -351,6 +409,7 @@ int64_t RigNodes::next_poll_ns() const noexcept {
   int64_t t = INT64_MAX;
   for (const NodeKind k : kNodeKinds) {
     if (heartbeat_period_ns(k) > 0) t = std::min(t, next_heartbeat_ns_[index(k)]);
+    if (late_[index(k)].count > 0) t = std::min(t, late_[index(k)].due_ns[0]);
   }
   if (cfg_.rpdo_timeout_ns > 0 && drive_.state() == cia402::State::operation_enabled) {
     t = std::min(t, last_rpdo_ns_ + cfg_.rpdo_timeout_ns + 1);

@@ -9,6 +9,10 @@
 //   error-frame passive|busoff|restarted|active   put a controller error frame on the bus
 //   disturbance NM | disturbance sine AMP_NM FREQ_HZ | disturbance off   torque on the rotor
 //   drive-fault                  the drive faults (EMCY 0x1000, zero torque)
+//   reboot NODE                  a power cycle: boot-up, EDS defaults
+//   sdo NODE normal|silent|late MS        CANopen slaves: how the SDO server answers
+//   sdo-abort NODE INDEX [CODE] | sdo-abort NODE off   abort every request for INDEX
+//   identity NODE PRODUCT_CODE | identity NODE off     0x1018 sub 2 reads another device's code
 //   status                       (socket only) one-line summary
 #pragma once
 
@@ -34,7 +38,14 @@ struct FaultCommand {
     disturbance_sine,
     disturbance_off,
     drive_fault,
-    reboot,  // a power cycle of the node(s): boot-up, EDS defaults
+    reboot,      // a power cycle of the node(s): boot-up, EDS defaults
+    sdo_normal,  // CANopen slaves: the SDO server answers normally again
+    sdo_silent,  // ... never answers
+    sdo_late,    // ... answers a = MS milliseconds late
+    sdo_abort,   // ... aborts every request for object a with code b
+    sdo_abort_off,
+    identity,  // ... 0x1018 sub 2 (product code) reads a: another device
+    identity_off,
     status,
   };
   Kind kind = Kind::status;

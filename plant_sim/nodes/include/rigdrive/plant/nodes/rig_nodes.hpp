@@ -78,7 +78,18 @@ struct RigNodesConfig {
 };
 
 // Everything the fault injection can change at run time.
+// A CANopen slave's SDO server misbehaving (fault commands `sdo`, `sdo-abort`, `identity`).
+struct SdoFault {
+  enum class Mode : uint8_t { normal, silent, late } mode = Mode::normal;
+  int64_t late_ns = 0;       // late: every answer this long after its request
+  uint16_t abort_index = 0;  // != 0: every request for this object is aborted with abort_code
+  uint32_t abort_code = 0;
+  uint32_t product_code = 0;  // != 0: 0x1018 sub 2 reads this (another device), also after a
+                              // reset (the EDS default would come back otherwise)
+};
+
 struct FaultState {
+  std::array<SdoFault, kNodeCount> sdo{};
   std::array<bool, kNodeCount> heartbeat_stopped{};
   std::array<bool, kNodeCount> frozen{};
   std::array<double, kNodeCount> noise_burst_std{};  // SI std (rad or m) while active
@@ -143,6 +154,8 @@ class RigNodes {
   // A power cycle of one node: what NMT reset node does to it (its dictionary back to the EDS
   // defaults, CiA 402 machine restarted, boot-up frame, pre-operational).
   void reboot(NodeKind k, int64_t now_ns) noexcept;
+  // Sets node k's SDO fault (CANopen mode); applies a product-code change at once.
+  void set_sdo_fault(NodeKind k, const SdoFault& f) noexcept;
 
  private:
   void send(const hal::CanFrame& f, NodeKind from) noexcept;
@@ -153,6 +166,10 @@ class RigNodes {
   void measure_drive(const PlantSample& s, int64_t now_ns) noexcept;
   int64_t heartbeat_period_ns(NodeKind k) const noexcept;
   void answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcept;
+  // An SDO request to node k under its SdoFault: answered, answered later, aborted or dropped.
+  void serve_sdo(NodeKind k, const hal::CanFrame& request, int64_t now_ns) noexcept;
+  // A product-code fault survives the node's resets (it is another device).
+  void apply_identity_fault(NodeKind k) noexcept;
   bool drive_in_cst() const noexcept;
 
   RigNodesConfig cfg_;
@@ -163,6 +180,15 @@ class RigNodes {
   FaultState faults_{};
   NodeStats stats_{};
   std::array<int64_t, kNodeCount> next_heartbeat_ns_{};
+  // Answers held back by an `sdo NODE late MS` fault, oldest first (a client that retries while
+  // one is held gets both answers, late, as from a real slow server; more are dropped).
+  struct LateAnswers {
+    static constexpr int kCapacity = 4;
+    std::array<hal::CanFrame, kCapacity> frame{};
+    std::array<int64_t, kCapacity> due_ns{};
+    int count = 0;
+  };
+  std::array<LateAnswers, kNodeCount> late_{};
   int64_t last_rpdo_ns_ = 0;
   uint8_t last_sync_counter_ = 0;
   int64_t last_master_heartbeat_ns_ = -1;
