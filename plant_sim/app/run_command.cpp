@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <memory>
 
 #include "commands.hpp"
 #include "rigdrive/hal/protocol.hpp"
@@ -77,6 +78,18 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
     err << "rigdrive-sim run: cannot open the CAN bus: " << bus_error << '\n';
     return 2;
   }
+  std::unique_ptr<hal::SocketCanBus> shaft;
+  if (!cfg.shaft_interface.empty()) {
+    hal::SocketCanOptions so;
+    so.interface = cfg.shaft_interface;
+    so.accept_ids = {nodes::kShaftTorqueId};
+    shaft = hal::SocketCanBus::open(so, &bus_error);
+    if (!shaft) {
+      err << "rigdrive-sim run: cannot open the motor shaft bus (--external-drive): " << bus_error
+          << '\n';
+      return 2;
+    }
+  }
   ControlSocket control;
   if (!cfg.control_path.empty()) {
     if (auto e = control.open(cfg.control_path)) {
@@ -89,9 +102,10 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
       << std::dec << " on " << cfg.interface << ", "
       << (cfg.lockstep ? "lock-step " + std::to_string(cfg.period_ns / 1000) + " us per SYNC"
                        : std::string("real time"))
+      << (shaft ? ", drive external (motor shaft on " + cfg.shaft_interface + ")" : std::string())
       << std::endl;
   const StopSignals signals;
-  BusSimulator sim(cfg, *bus, csv.is_open() ? &csv : nullptr);
+  BusSimulator sim(cfg, *bus, csv.is_open() ? &csv : nullptr, shaft.get());
   const Status st = sim.run([&](int64_t now) {
     control.service([&](const std::string& line) { return sim.control_command(line, now); });
     if (signals.pending()) {

@@ -188,6 +188,15 @@ const std::vector<Option>& options() {
          c.canopen_eds_dir = v;
          return std::nullopt;
        }},
+      {"--external-drive", "IFACE",
+       "the drive node is another device (not emulated); the motor shaft: its torque in (0x100), "
+       "the rotor angle and rate out (0x101) on IFACE, a bus other than --bus",
+       [](RunConfig& c, std::string_view v) -> Error {
+         if (v.empty()) return std::string("--external-drive: empty interface name");
+         c.shaft_interface = v;
+         c.nodes.external_drive = true;
+         return std::nullopt;
+       }},
       {"--seed", "N", "noise / frame-drop random seed (default 1)",
        [](RunConfig& c, std::string_view v) -> Error {
          int64_t s = 0;
@@ -272,6 +281,14 @@ Error parse_run_args(Args args, RunConfig& cfg) {
   if (cfg.interface.empty()) return std::string("no CAN interface: give --bus IFACE");
   if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
     return "bus interface '" + cfg.interface + "': longer than 15 characters";
+  if (!cfg.shaft_interface.empty()) {
+    if (cfg.shaft_interface == cfg.interface) {
+      return "--external-drive " + cfg.shaft_interface +
+             ": the motor shaft needs a bus of its own, not the rig bus (--bus)";
+    }
+    if (cfg.shaft_interface.size() > 15)
+      return "--external-drive '" + cfg.shaft_interface + "': longer than 15 characters";
+  }
   if (auto e = validate(cfg.params)) return "plant parameters: " + *e;
   if (auto e = nodes::validate(cfg.nodes); !e.empty())
     return std::string("nodes: ") + std::string(e);

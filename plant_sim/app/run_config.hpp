@@ -24,6 +24,9 @@ struct RunConfig : BusSimConfig {
   // --canopen-eds DIR: the nodes are CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds
   // (loaded by load_canopen_eds once the node ids are known).
   std::string canopen_eds_dir;
+  // --external-drive IFACE: the drive is another device on the rig bus; its motor shaft frames
+  // (rig_nodes.hpp kShaftTorqueId/kShaftStateId) go over IFACE. Empty: the simulator's own drive.
+  std::string shaft_interface;
 };
 
 // Loads the three EDS files of --canopen-eds into cfg.nodes.eds; the error names the file, line

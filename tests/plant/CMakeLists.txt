@@ -15,6 +15,9 @@ rigdrive_add_gtest(NAME test_plant_metrics SOURCES test_plant_metrics.cpp LIBS r
 # simulator on real vcan against a scripted master (label vcan: native or in scripts/vcan-vm).
 rigdrive_add_gtest(NAME test_sim_nodes SOURCES test_sim_nodes.cpp LIBS rigdrive_plant_nodes
   TIMEOUT 60)
+# The simulator with an external drive: motor shaft frames on a second bus (issue 12 interop).
+rigdrive_add_gtest(NAME test_sim_external_drive SOURCES test_sim_external_drive.cpp
+  LIBS rigdrive_bus_sim TIMEOUT 60)
 rigdrive_add_gtest(NAME test_sim_run_cli SOURCES test_sim_run_cli.cpp LIBS rigdrive_sim_cli
   TIMEOUT 60)
 target_compile_definitions(test_sim_run_cli PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")

@@ -50,6 +50,8 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "nosuchcan3"}, "nosuchcan3"},
       {{"--bus", "vcan0", "--canopen-eds", "/nonexistent"},
        "--canopen-eds: /nonexistent/rig_drive.eds: cannot read"},
+      {{"--bus", "vcan0", "--external-drive", "vcan0"}, "needs a bus of its own"},
+      {{"--bus", "vcan0", "--external-drive"}, "--external-drive needs a value"},
   };
   for (const auto& [args, expect] : cases) {
     const Result r = run(args);

@@ -65,13 +65,15 @@ std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view n
   return e;
 }
 
-BusSimulator::BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv)
+BusSimulator::BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv,
+                           hal::CanBus* shaft)
     : cfg_(cfg),
       bus_(bus),
       csv_(csv),
       plant_(cfg.params, cfg.x0),
       nodes_(cfg.nodes, bus),
-      holding_(cfg.hold_until_enabled) {
+      holding_(cfg.hold_until_enabled),
+      shaft_(shaft) {
   disturbance_.constant_nm = cfg.initial_disturbance_nm;
   faults_ = cfg.faults;
   std::stable_sort(faults_.begin(), faults_.end(),
@@ -94,6 +96,9 @@ Status BusSimulator::run(const Hook& hook) {
       status_ = Status::error("bus receive failed: " + hal::describe_can_errno(bus_.last_error()));
       break;
     }
+    // The external drive's torque frames queued so far act before this rig frame (in lock-step
+    // the torque it applied after SYNC k is queued before SYNC k+1 arrives).
+    if (!drain_shaft()) break;
     // Real time: the plant clock starts at the first SYNC (the rig waits for its master), or
     // with hold_until_enabled at the first SYNC that finds the drive enabled.
     if (!cfg_.lockstep && synced_ && !holding_ &&
@@ -119,6 +124,26 @@ Status BusSimulator::run(const Hook& hook) {
   return status_;
 }
 
+bool BusSimulator::drain_shaft() {
+  if (shaft_ == nullptr) return true;
+  hal::CanFrame f;
+  while (true) {
+    const hal::ReceiveResult r = shaft_->receive(f, 0);  // a deadline in the past polls once
+    if (r == hal::ReceiveResult::timeout) return true;
+    if (r == hal::ReceiveResult::error) {
+      status_ = Status::error("shaft bus receive failed: " +
+                              hal::describe_can_errno(shaft_->last_error()));
+      return false;
+    }
+    if (const auto t = nodes::decode_shaft_torque(f)) {
+      nodes_.set_external_torque(*t);
+      ++shaft_frames_;
+    } else {
+      ++shaft_rejected_;
+    }
+  }
+}
+
 bool BusSimulator::advance_to(double t_s) {
   const double dt = t_s - plant_.time_s();
   if (dt <= 0) return true;
@@ -138,7 +163,7 @@ bool BusSimulator::advance(double dt_s) {
 
 bool BusSimulator::on_sync(int64_t now) {
   const bool was_holding = holding_;
-  if (holding_ && nodes_.drive().state() == hal::cia402::State::operation_enabled) {
+  if (holding_ && nodes_.drive_enabled()) {
     // Control starts on this SYNC's sample: the rig is still exactly at x0.
     holding_ = false;
   }
@@ -170,6 +195,15 @@ bool BusSimulator::on_sync(int64_t now) {
     ++next_fault_;
   }
   nodes_.answer_sync(sample_of(plant_.state()), now);
+  if (shaft_ != nullptr) {
+    const int64_t cpr = cfg_.nodes.sensors.encoder_counts_per_rev;
+    const State& x = plant_.state();
+    if (shaft_->send(nodes::encode_shaft_state(nodes::quantise_angle_counts(x[kAlpha], cpr),
+                                               nodes::quantise_rate_counts(x[kAlphaDot], cpr))) !=
+        hal::SendResult::ok) {
+      ++shaft_send_failures_;  // not sent: the drive reports its last sample again
+    }
+  }
   pending_ = Sample{plant_.time_s(), plant_.state(), 0.0, plant_.contact()};
   has_pending_ = true;
   return true;
@@ -194,8 +228,14 @@ void BusSimulator::print_summary(std::ostream& out) const {
       << "\nrpdos " << s.rpdos << "\nnmt_commands " << s.nmt_commands << "\nrejected_frames "
       << s.rejected_frames << "\nframes_dropped_by_fault " << s.frames_dropped_by_fault
       << "\nsend_failures " << s.send_failures << "\nlate_steps " << late_steps_
-      << "\nskipped_periods " << skipped_periods_ << "\ndrive_state "
-      << hal::cia402::to_string(nodes_.drive().state()) << '\n';
+      << "\nskipped_periods " << skipped_periods_;
+  if (cfg_.nodes.external_drive) {
+    out << "\nshaft_torque_frames " << shaft_frames_ << "\nshaft_rejected " << shaft_rejected_
+        << "\nshaft_send_failures " << shaft_send_failures_ << "\ndrive external";
+  } else {
+    out << "\ndrive_state " << hal::cia402::to_string(nodes_.drive().state());
+  }
+  out << '\n';
 }
 
 // ---- EmbeddedRig ----

@@ -37,6 +37,24 @@ int32_t quantise_displacement_nm(double m, double resolution_m) noexcept {
   return scaling::metres_to_nm(std::nearbyint(m / resolution_m) * resolution_m);
 }
 
+hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s) noexcept {
+  hal::CanFrame f;
+  f.id = kShaftStateId;
+  f.dlc = 8;
+  for (int i = 0; i < 4; ++i) {
+    f.data[i] = static_cast<uint8_t>(static_cast<uint32_t>(alpha_counts) >> (8 * i));
+    f.data[4 + i] = static_cast<uint8_t>(static_cast<uint32_t>(alpha_dot_counts_per_s) >> (8 * i));
+  }
+  return f;
+}
+
+std::optional<ShaftTorque> decode_shaft_torque(const hal::CanFrame& f) noexcept {
+  if (f.id != kShaftTorqueId || f.flags != 0 || f.dlc != 5) return std::nullopt;
+  uint32_t raw = 0;
+  for (int i = 0; i < 4; ++i) raw |= static_cast<uint32_t>(f.data[i]) << (8 * i);
+  return ShaftTorque{static_cast<double>(static_cast<int32_t>(raw)) * 1e-6, (f.data[4] & 1) != 0};
+}
+
 std::string_view validate(const RigNodesConfig& c) noexcept {
   if (!hal::valid(c.ids)) return "node ids must be distinct and in 1..127";
   const int64_t cpr = c.sensors.encoder_counts_per_rev;
@@ -112,6 +130,7 @@ void RigNodes::send_emcy(NodeKind from, uint16_t code) noexcept {
 
 void RigNodes::power_on(int64_t now_ns) noexcept {
   for (const NodeKind k : kNodeKinds) {
+    if (!emulated(k)) continue;
     nmt_[index(k)].boot();
     send(hal::encode(hal::HeartbeatMessage{nmt(k).id(), hal::NmtState::boot_up}), k);
     next_heartbeat_ns_[index(k)] = now_ns + heartbeat_period_ns(k);
@@ -123,6 +142,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
   if (canopen()) {
     for (const NodeKind k : kNodeKinds) {
       if (frame.id != hal::cob_sdo_rx(nmt(k).id())) continue;
+      if (!emulated(k)) return Event::none;  // the external drive answers its own SDO
       // SDO is served in pre-operational and operational (CiA 301 table 81), not in stopped.
       if (!nmt(k).booted() || nmt(k).state() == hal::NmtState::stopped) return Event::none;
       ++stats_.sdo_requests;
@@ -136,6 +156,9 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
     }
     const auto& od = *od_[index(NodeKind::drive)];
     const hal::PdoConfig rp = od.rpdo(1);
+    if (!emulated(NodeKind::drive) && rp.present && rp.valid && frame.id == rp.cob_id) {
+      return Event::none;  // the external drive's RPDO
+    }
     if (rp.present && rp.valid && frame.id == rp.cob_id && frame.flags == 0) {
       if (!nmt(NodeKind::drive).pdo_allowed()) return Event::none;
       if (!od_[index(NodeKind::drive)]->unpack(rp, frame)) {
@@ -159,6 +182,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
   if (const auto* nmt = std::get_if<hal::NmtMessage>(&msg)) {
     bool any = false;
     for (const NodeKind k : kNodeKinds) {
+      if (!emulated(k)) continue;
       const auto e = nmt_[index(k)].on_command(nmt->command, nmt->target);
       any = any || e.applies;
       if (e.send_boot_up) {
@@ -188,6 +212,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
     return Event::sync;
   }
   if (const auto* r = std::get_if<hal::DriveRpdo>(&msg)) {
+    if (!emulated(NodeKind::drive)) return Event::none;
     if (!nmt(NodeKind::drive).pdo_allowed()) return Event::none;  // PDOs only in operational
     drive_.on_rpdo(r->controlword, r->target_torque_permille, now_ns);
     last_rpdo_ns_ = now_ns;
@@ -297,7 +322,7 @@ void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcep
     od.set(obj::kRotorY, 0, to_u(last_disp_.y_nm));
   }
   for (const NodeKind k : kNodeKinds) {
-    if (!nmt(k).pdo_allowed()) continue;
+    if (!emulated(k) || !nmt(k).pdo_allowed()) continue;
     const auto& od = *od_[index(k)];
     for (uint8_t n = 1; n <= 4; ++n) {
       const hal::PdoConfig p = od.tpdo(n);
@@ -336,7 +361,7 @@ void RigNodes::poll(int64_t now_ns) noexcept {
   }
   for (const NodeKind k : kNodeKinds) {
     const int64_t period = heartbeat_period_ns(k);
-    if (period <= 0) continue;
+    if (period <= 0 || !emulated(k)) continue;
     int64_t& next_ns = next_heartbeat_ns_[index(k)];
     if (now_ns < next_ns) continue;
     if (!faults_.heartbeat_stopped[index(k)] && nmt(k).heartbeat_allowed()) {
@@ -350,7 +375,7 @@ void RigNodes::poll(int64_t now_ns) noexcept {
 int64_t RigNodes::next_poll_ns() const noexcept {
   int64_t t = INT64_MAX;
   for (const NodeKind k : kNodeKinds) {
-    if (heartbeat_period_ns(k) > 0) t = std::min(t, next_heartbeat_ns_[index(k)]);
+    if (emulated(k) && heartbeat_period_ns(k) > 0) t = std::min(t, next_heartbeat_ns_[index(k)]);
   }
   if (cfg_.rpdo_timeout_ns > 0 && drive_.state() == cia402::State::operation_enabled) {
     t = std::min(t, last_rpdo_ns_ + cfg_.rpdo_timeout_ns + 1);
@@ -363,7 +388,13 @@ int64_t RigNodes::next_poll_ns() const noexcept {
   return t;
 }
 
+bool RigNodes::drive_enabled() const noexcept {
+  if (cfg_.external_drive) return external_torque_.enabled;
+  return drive_.state() == cia402::State::operation_enabled;
+}
+
 double RigNodes::applied_torque_nm() const noexcept {
+  if (cfg_.external_drive) return external_torque_.torque_nm;
   if (!nmt(NodeKind::drive).pdo_allowed()) return 0.0;
   if (const auto& od = od_[index(NodeKind::drive)]) {
     if (!drive_in_cst()) return 0.0;

@@ -66,7 +66,11 @@ std::optional<std::string> set_sensor(nodes::SensorConfig& s, std::string_view n
 class BusSimulator {
  public:
   // csv (optional): one row per SYNC with the truth the sensors saw and the torque held after it.
-  BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv = nullptr);
+  // shaft (with cfg.nodes.external_drive): the motor shaft bus of the external drive; its torque
+  // frames (0x100) are read before every rig-bus frame is handled, and each SYNC's rotor sample
+  // goes out on it (0x101) after the sensors' TPDOs (rig_nodes.hpp, docs/can-protocol.md).
+  BusSimulator(const BusSimConfig& cfg, hal::CanBus& bus, std::ostream* csv = nullptr,
+               hal::CanBus* shaft = nullptr);
 
   // Called once per loop iteration (at least every 20 ms) with CLOCK_MONOTONIC now; returning
   // false stops the run.
@@ -87,8 +91,12 @@ class BusSimulator {
   [[nodiscard]] bool holding() const noexcept { return holding_; }
   [[nodiscard]] uint64_t late_steps() const noexcept { return late_steps_; }
   [[nodiscard]] uint64_t skipped_periods() const noexcept { return skipped_periods_; }
+  // External drive: shaft torque frames applied / shaft frames rejected.
+  [[nodiscard]] uint64_t shaft_frames() const noexcept { return shaft_frames_; }
+  [[nodiscard]] uint64_t shaft_rejected() const noexcept { return shaft_rejected_; }
 
  private:
+  bool drain_shaft();
   bool advance_to(double t_s);
   bool advance(double dt_s);
   bool on_sync(int64_t now);
@@ -111,6 +119,10 @@ class BusSimulator {
   uint64_t late_steps_ = 0;
   uint8_t last_counter_ = 0;
   uint64_t skipped_periods_ = 0;  // lock-step: periods the master's SYNC counter skipped
+  hal::CanBus* shaft_ = nullptr;
+  uint64_t shaft_frames_ = 0;
+  uint64_t shaft_rejected_ = 0;
+  uint64_t shaft_send_failures_ = 0;
   Status status_;
 };
 

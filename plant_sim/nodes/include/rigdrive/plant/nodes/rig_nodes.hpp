@@ -75,7 +75,27 @@ struct RigNodesConfig {
   uint64_t seed = 1;
   // CANopen slaves from these EDS files (by NodeKind index); the fixed layout when empty.
   std::optional<std::array<hal::Eds, hal::kNodeRoleCount>> eds;
+  // The drive is another device on the rig bus (`rigdrive-sim run --external-drive`): the
+  // simulator does not emulate it (no boot-up, heartbeat, SDO, PDO, EMCY for its id) and takes
+  // the torque it applies from set_external_torque() (the "motor shaft" frames below).
+  bool external_drive = false;
 };
+
+// The motor shaft of an external drive (docs/can-protocol.md, "The motor shaft"): two frames on
+// a bus of their own, not the rig's CANopen bus. Little-endian like the rig's PDOs.
+//   0x100 shaft torque, drive -> simulator, DLC 5: torque the drive applies to the rotor, i32 in
+//         uN*m (0 unless it is in operation enabled), flags u8 (bit 0: operation enabled).
+//   0x101 shaft state, simulator -> drive, DLC 8: rotor angle alpha i32 (2^20 counts/rev, wraps,
+//         as 0x6064) and rate alpha-dot i32 (counts/s, as 0x606C), the sample of this SYNC.
+inline constexpr uint32_t kShaftTorqueId = 0x100;
+inline constexpr uint32_t kShaftStateId = 0x101;
+struct ShaftTorque {
+  double torque_nm = 0.0;
+  bool enabled = false;
+};
+hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s) noexcept;
+// nullopt for any other frame (id, DLC, flags): the caller counts it as rejected.
+std::optional<ShaftTorque> decode_shaft_torque(const hal::CanFrame& f) noexcept;
 
 // Everything the fault injection can change at run time.
 struct FaultState {
@@ -121,6 +141,10 @@ class RigNodes {
 
   // Torque the drive applies to the rotor [N*m] (0 unless operation enabled).
   double applied_torque_nm() const noexcept;
+  // The drive is enabled (operation enabled; external drive: its last shaft torque frame said so).
+  bool drive_enabled() const noexcept;
+  // External drive: the torque and state it reported last (ignored otherwise).
+  void set_external_torque(const ShaftTorque& t) noexcept { external_torque_ = t; }
   const hal::cia402::Drive& drive() const noexcept { return drive_; }
   hal::cia402::Drive& drive() noexcept { return drive_; }
   const hal::NmtNode& nmt(NodeKind k) const noexcept { return nmt_[index(k)]; }
@@ -154,6 +178,10 @@ class RigNodes {
   int64_t heartbeat_period_ns(NodeKind k) const noexcept;
   void answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcept;
   bool drive_in_cst() const noexcept;
+  // The simulator plays this node (all of them, except the drive when it is external).
+  bool emulated(NodeKind k) const noexcept {
+    return !(cfg_.external_drive && k == NodeKind::drive);
+  }
 
   RigNodesConfig cfg_;
   hal::CanBus& bus_;
@@ -179,6 +207,7 @@ class RigNodes {
   std::uniform_real_distribution<double> uniform_{0.0, 1.0};
   std::array<std::optional<hal::ObjectDictionary>, hal::kNodeRoleCount> od_;
   std::array<std::optional<hal::SdoServer>, hal::kNodeRoleCount> sdo_;
+  ShaftTorque external_torque_{};
 };
 
 // Quantises an angle to a sensor of counts_per_rev, expressed in protocol counts (2^20/rev).
