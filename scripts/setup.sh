@@ -35,6 +35,44 @@ if [ "${#missing[@]}" -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
+# The interop test (tests/interop, docs/interop.md) plays the drive with node-canopen: node and npm
+# (Debian's nodejs/npm, installed only when `node`/`npm` are missing, so a newer node stays), the
+# node headers for the native addons (libnode-dev: /usr/include/node), then `npm ci` of the
+# committed lockfile into tests/interop/node_modules (git-ignored). node-gyp is pointed at the
+# installed headers (npm_config_nodedir): it never downloads them, nodejs.org is not needed.
+node_pkgs=()
+command -v node >/dev/null 2>&1 || node_pkgs+=(nodejs)
+command -v npm >/dev/null 2>&1 || node_pkgs+=(npm)
+if [ "${#node_pkgs[@]}" -gt 0 ]; then
+  sudo_cmd=""
+  [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
+  echo "setup.sh: installing ${node_pkgs[*]} (Debian)"
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${node_pkgs[@]}"
+fi
+node_prefix=$(dirname "$(dirname "$(readlink -f "$(command -v node)")")")
+if [ ! -f "$node_prefix/include/node/common.gypi" ]; then
+  if [ "$node_prefix" = /usr ]; then  # Debian's node: its headers are a package of their own
+    sudo_cmd=""
+    [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
+    echo "setup.sh: installing libnode-dev (node headers for the native npm addons)"
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends libnode-dev
+  fi
+  if [ ! -f "$node_prefix/include/node/common.gypi" ]; then
+    echo "setup.sh: no node headers at $node_prefix/include/node (node $(node --version)): install" \
+         "the headers of this node there, or Debian's nodejs + libnode-dev" >&2
+    exit 1
+  fi
+fi
+interop="$here/tests/interop"
+stamp="$interop/node_modules/.rigdrive-lock"
+if ! cmp -s "$interop/package-lock.json" "$stamp" ||
+   [ ! -f "$interop/node_modules/socketcan/build/Release/can.node" ]; then
+  echo "setup.sh: npm ci in tests/interop (node $(node --version), headers $node_prefix/include/node)"
+  (cd "$interop" && npm_config_nodedir="$node_prefix" npm ci --no-audit --no-fund)
+  cp "$interop/package-lock.json" "$stamp"
+fi
+
 if [ "$build" = 1 ]; then
   cmake -S "$here" -B "$here/build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
   cmake --build "$here/build" -j "$(nproc)"

@@ -1,0 +1,205 @@
+// Interoperability with an independent CANopen stack (issue 12 item 6; label vcan: natively or in
+// the test VM). The drive node 0x10 is played by node-canopen (npm `canopen` over npm
+// `socketcan`, tests/interop/drive.js: CiA 301 device from config/eds/rig_drive.eds with a small
+// CiA 402 machine and torque response); the plant stays in `rigdrive-sim run --external-drive`,
+// coupled to that drive by the motor shaft frames on a second bus (docs/can-protocol.md, "The
+// motor shaft"). rigdrived boots all three nodes by SDO, reaches RUNNING and tracks the speed
+// with pid through the JS drive's PDOs. The drive's report shows what the boot wrote.
+//
+// Fails (never skips) when node, the npm modules (scripts/setup.sh runs `npm ci` in
+// tests/interop) or the second vcan interface are missing. docs/interop.md.
+#include <gtest/gtest.h>
+#include <net/if.h>
+#include <sys/stat.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+
+#include "../e2e/bus_run.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace rigdrive::test;
+
+namespace {
+constexpr int64_t kPeriodUs = 20000;
+
+// The node binary: $RIGDRIVE_NODE, else `node` on PATH; empty when there is none.
+std::string find_node() {
+  if (const char* n = std::getenv("RIGDRIVE_NODE"); n != nullptr && *n != '\0')
+    return ::access(n, X_OK) == 0 ? std::string(n) : std::string();
+  const char* path = std::getenv("PATH");
+  std::stringstream ss(path != nullptr ? path : "");
+  std::string dir;
+  while (std::getline(ss, dir, ':')) {
+    const std::string p = (dir.empty() ? std::string(".") : dir) + "/node";
+    if (::access(p.c_str(), X_OK) == 0) return p;
+  }
+  return {};
+}
+
+bool wait_for_file(const std::string& path, int timeout_ms, Child& owner) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < until) {
+    if (fs::exists(path)) return true;
+    if (owner.wait_for(0).has_value()) return false;  // died
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return false;
+}
+
+}  // namespace
+
+TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
+  const std::string iface = env_or("RIGDRIVE_VCAN", "vcan0");
+  const std::string shaft_iface = env_or("RIGDRIVE_VCAN_SHAFT", "vcan1");
+  // Preconditions: each missing piece is a failure naming what to do.
+  const std::string node = find_node();
+  ASSERT_FALSE(node.empty()) << "no `node` on PATH (nor $RIGDRIVE_NODE): run scripts/setup.sh "
+                                "(installs Debian's nodejs/npm when missing)";
+  const std::string interop = RIGDRIVE_INTEROP_DIR;
+  for (const char* f :
+       {"/node_modules/canopen/package.json", "/node_modules/socketcan/build/Release/can.node"}) {
+    ASSERT_TRUE(fs::exists(interop + f))
+        << interop + f << " is missing: run scripts/setup.sh (npm ci in tests/interop)";
+  }
+  ASSERT_NE(::if_nametoindex(shaft_iface.c_str()), 0u)
+      << "no interface " << shaft_iface << " for the motor shaft ($RIGDRIVE_VCAN_SHAFT; the test "
+      << "VM has vcan0 and vcan1)";
+
+  const std::string dir = make_temp_dir("rigdrive-interop");
+  ASSERT_FALSE(dir.empty());
+  const std::string eds = RIGDRIVE_EDS_DIR;
+  json cfg = daemon_config({"pid"}, kPeriodUs, iface, dir, kPaperX0);
+  cfg["loop"]["start_armed"] = false;
+  cfg["metrics"]["window_s"] = 4.0;
+  cfg["bus"].erase("sim");
+  cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
+  cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;  // node's event loop under TCG
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
+  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
+
+  // Under TCG the guest has too little CPU for rigdrived, the simulator and node at normal
+  // priority (seen: node's event loop stalled 0.3-1 s, not GC: --trace-gc showed pauses of
+  // 3-70 ms; with node real-time, the simulator's encoder missed 8 SYNCs in a row) and the loop
+  // faults pdo_missing. A plant and a drive's firmware are real-time: both run SCHED_FIFO 40,
+  // below rigdrived's RT thread (50), via chrt when it is there.
+  std::vector<std::string> rt;
+  if (::access("/usr/bin/chrt", X_OK) == 0) rt = {"/usr/bin/chrt", "-f", "40"};
+  std::vector<std::string> sim_argv = rt;
+  sim_argv.insert(sim_argv.end(),
+                  {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
+                   std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
+                   dir + "/sim.json", "--canopen-eds", eds, "--external-drive", shaft_iface});
+  Child sim(sim_argv, dir + "/sim.log");
+  const std::string report_path = dir + "/drive.json";
+  // --jitless: V8's generated code is self-modifying code to the emulator (every JIT write
+  // throws away translated blocks); the interpreter alone is cheaper there.
+  std::vector<std::string> drive_argv = rt;
+  drive_argv.insert(drive_argv.end(),
+                    {node, "--jitless", interop + "/drive.js", "--rig", iface, "--shaft",
+                     shaft_iface, "--eds", eds + "/rig_drive.eds", "--report", report_path});
+  Child drive(drive_argv, dir + "/drive.log");
+  // The drive writes its first report once it is on the bus (node starts slowly under TCG).
+  ASSERT_TRUE(wait_for_file(report_path, 60000, drive)) << "the JS drive did not start:\n"
+                                                        << drive.log_tail(4000);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const auto logs = [&] {
+    return "\n--- rigdrived ---\n" + d.log_tail(6000) + "\n--- sim ---\n" + sim.log_tail(3000) +
+           "\n--- drive.js ---\n" + drive.log_tail(3000);
+  };
+
+  json s = wait_status(
+      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 90000);
+  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
+  const std::string boot_log = d.log_tail(20000);
+  for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
+                        "displacement (node 0x30): booted"})
+    EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
+  try {
+    rigdrive::daemon::StatusClient c(sock);
+    json r = c.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
+    ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
+    EXPECT_EQ(r["result"]["value"], 10) << r.dump();
+    // A 1-byte write to the 2-byte heartbeat producer time: node-canopen would throw on it and
+    // die; the harness answers the CiA 301 abort "data type does not match, length too low".
+    r = c.call(
+        "sdo_write",
+        {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}, {"type", "hex"}, {"value", "05"}},
+        10000);
+    EXPECT_FALSE(r.contains("result")) << r.dump();
+    EXPECT_NE(r.dump().find("0x06070013"), std::string::npos) << r.dump() << logs();
+    r = c.call("sdo_read", {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}}, 10000);
+    ASSERT_TRUE(r.contains("result"))
+        << "the drive died on the wrong-size write? " << r.dump() << logs();
+    EXPECT_EQ(r["result"]["value"], 100) << r.dump();
+    r = c.call("arm", json::object(), 5000);
+    ASSERT_TRUE(r.contains("result")) << r.dump();
+  } catch (const std::exception& e) {
+    FAIL() << e.what() << logs();
+  }
+  s = wait_status(
+      sock,
+      [](const json& j) {
+        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
+      },
+      180000);
+  ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << logs();
+  EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
+  const json& m = s["metrics"];
+  // The torque goes through the JS drive's CiA 402 gating and scaling to the plant, the rotor
+  // state comes back in its TPDOs: pid tracks the 5 rpm reference as with the simulator's drive.
+  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
+  EXPECT_GT(m["rms_rho_m"].get<double>(), 1e-3) << m.dump();
+  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(30000);
+  ASSERT_TRUE(rc.has_value()) << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+  drive.signal(SIGTERM);
+  const auto drc = drive.wait_for(20000);
+  ASSERT_TRUE(drc.has_value()) << logs();
+  EXPECT_EQ(*drc, 0) << logs();
+  sim.signal(SIGTERM);
+  (void)sim.wait_for(10000);
+
+  // What the JS drive saw: the boot's SDO writes landed in node-canopen's dictionary.
+  const json rep = read_json_file(report_path);
+  ASSERT_TRUE(rep.is_object()) << report_path << logs();
+  EXPECT_EQ(rep["modes_of_operation"], 10) << rep.dump();
+  EXPECT_EQ(rep["interpolation_period"], json::array({2, -2})) << rep.dump();
+  EXPECT_EQ(rep["heartbeat_producer_ms"], 100) << rep.dump();
+  EXPECT_EQ(rep["tpdo1"], json({{"cob_id", "0x00000190"},
+                                {"transmission_type", 1},
+                                {"mapping", {"0x60410010", "0x60640020"}}}))
+      << rep.dump();
+  EXPECT_EQ(rep["tpdo2"], json({{"cob_id", "0x00000290"},
+                                {"transmission_type", 1},
+                                {"mapping", {"0x606C0020", "0x60770010"}}}))
+      << rep.dump();
+  EXPECT_EQ(rep["rpdo1"]["cob_id"], "0x00000210") << rep.dump();
+  EXPECT_EQ(rep["rpdo1"]["mapping"], json::array({"0x60400010", "0x60710010"})) << rep.dump();
+  EXPECT_GE(rep["boot_ups_sent"].get<int>(), 2)
+      << "power-on and the boot's reset communication" << rep.dump();
+  EXPECT_EQ(rep["guarded_aborts"], json::array({"0x1017sub0: 0x06070013"})) << rep.dump();
+  EXPECT_EQ(rep["exceptions"], json::array()) << rep.dump();
+  EXPECT_GT(rep["rpdos_enabled"].get<int>(), 150) << rep.dump();
+  EXPECT_GT(rep["max_abs_torque_permille"].get<int>(), 0) << rep.dump();
+  // Most TPDOs carried the sample of their own SYNC (the rest the previous one).
+  EXPECT_GT(rep["syncs_with_fresh_shaft"].get<double>(), 0.8 * rep["syncs"].get<double>())
+      << rep.dump();
+  std::cout << "[ interop  ] rms_speed_err_alpha " << m["rms_speed_err_alpha"] << " rad/s, "
+            << "running_cycles " << m["running_cycles"] << ", rpdos_enabled "
+            << rep["rpdos_enabled"] << ", syncs_with_fresh_shaft " << rep["syncs_with_fresh_shaft"]
+            << "/" << rep["syncs"] << ", max_rx_lag_ms " << rep["max_rx_lag_ms"]
+            << ", max_event_loop_stall_ms " << rep["max_event_loop_stall_ms"] << "\n";
+  const std::string sim_log = sim.log_tail(3000);
+  EXPECT_NE(sim_log.find("drive external"), std::string::npos) << sim_log;
+  EXPECT_EQ(sim_log.find("shaft_torque_frames 0\n"), std::string::npos) << sim_log;
+  if (!HasFailure()) fs::remove_all(dir);
+}
