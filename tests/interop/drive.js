@@ -5,7 +5,7 @@
 // rigdrived must boot it by SDO and control the rig through it (docs/interop.md).
 //
 //   node drive.js --rig vcan0 --shaft vcan1 --eds config/eds/rig_drive.eds --report FILE
-//                 [--node 16] [--shaft-wait-ms 5]
+//                 [--node 16] [--shaft-wait-ms 8]
 //
 // The plant stays in `rigdrive-sim run --external-drive vcan1`: this drive sends the torque it
 // applies on the motor shaft bus (0x100) and reports the rotor angle/rate the simulator publishes
@@ -36,7 +36,7 @@ function fail(msg) {
 }
 
 // ---- arguments ----
-const opts = { rig: '', shaft: '', eds: '', report: '', node: 0x10, shaftWaitMs: 5 };
+const opts = { rig: '', shaft: '', eds: '', report: '', node: 0x10, shaftWaitMs: 8 };
 {
   const argv = process.argv.slice(2);
   for (let i = 0; i < argv.length; ++i) {
@@ -286,10 +286,13 @@ function onSync(m) {
     releaseSync(true);
     return;
   }
+  // The wait ends shaftWaitMs after the SYNC's receive stamp (not after this handler ran): a
+  // late handler waits less. rigdrived collects the PDOs for half a period (10 ms at 20 ms).
   const mine = pending;
+  const delay = Math.max(0, pending.ts / 1000 + opts.shaftWaitMs - Date.now());
   pending.timer = setTimeout(() => setImmediate(() => {
     if (pending === mine) releaseSync(false);
-  }), opts.shaftWaitMs);
+  }), delay);
 }
 shaft.addListener('onMessage', (m) => {
   if (m.id !== 0x101 || m.data.length !== 8) return;
