@@ -86,8 +86,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // Under TCG the guest has too little CPU for rigdrived, the simulator and node at normal
   // priority (seen: node's event loop stalled 0.3-1 s, not GC: --trace-gc showed pauses of
   // 3-70 ms; with node real-time, the simulator's encoder missed 8 SYNCs in a row) and the loop
-  // faults pdo_missing. A plant and a drive's firmware are real-time: both run SCHED_FIFO 40,
-  // below rigdrived's RT thread (50), via chrt when it is there.
+  // faults pdo_missing. A plant and a drive's firmware are real-time: they run SCHED_FIFO 45 and
+  // 40, below rigdrived's RT thread (50), via chrt when it is there.
   // rigdrived -> SYNC -> simulator -> rotor sample -> JS drive -> TPDO -> rigdrived is a chain of
   // wake-ups every period; under TCG one across virtual CPUs costs milliseconds (test_sim_vcan),
   // so all of them stay on this test's CPU (children inherit the mask; harmless natively).
@@ -95,9 +95,11 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   CPU_ZERO(&one);
   CPU_SET(std::max(0, sched_getcpu()), &one);
   sched_setaffinity(0, sizeof one, &one);
-  std::vector<std::string> rt;
-  if (::access("/usr/bin/chrt", X_OK) == 0) rt = {"/usr/bin/chrt", "-f", "40"};
-  std::vector<std::string> sim_argv = rt;
+  // The plant above the drive (45 > 40): on the shared CPU the JS drive must not hold the
+  // simulator off (seen: its encoder and displacement sensor missing 8 SYNCs in a row).
+  const bool chrt = ::access("/usr/bin/chrt", X_OK) == 0;
+  std::vector<std::string> sim_argv;
+  if (chrt) sim_argv = {"/usr/bin/chrt", "-f", "45"};
   sim_argv.insert(sim_argv.end(),
                   {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
                    std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
@@ -107,7 +109,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // --jitless: V8's generated code is self-modifying code to the emulator (every JIT write
   // throws away translated blocks); the interpreter alone is cheaper there.
   // $RIGDRIVE_INTEROP_NODE_FLAGS: node's own options (space-separated), default "--jitless".
-  std::vector<std::string> drive_argv = rt;
+  std::vector<std::string> drive_argv;
+  if (chrt) drive_argv = {"/usr/bin/chrt", "-f", "40"};
   drive_argv.push_back(node);
   {
     std::stringstream flags(env_or("RIGDRIVE_INTEROP_NODE_FLAGS", "--jitless"));
