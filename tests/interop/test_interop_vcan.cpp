@@ -79,7 +79,6 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   cfg["bus"].erase("sim");
   cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
   cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;  // node's event loop under TCG
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
   std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
 
@@ -88,12 +87,20 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // 3-70 ms; with node real-time, the simulator's encoder missed 8 SYNCs in a row) and the loop
   // faults pdo_missing. A plant and a drive's firmware are real-time: they run SCHED_FIFO 45 and
   // 40, below rigdrived's RT thread (50), via chrt when it is there.
-  // rigdrived -> SYNC -> simulator -> rotor sample -> JS drive -> TPDO -> rigdrived is a chain of
-  // wake-ups every period; under TCG one across virtual CPUs costs milliseconds (test_sim_vcan),
-  // so all of them stay on this test's CPU (children inherit the mask; harmless natively).
+  // Simulator -> rotor sample -> JS drive is a chain of wake-ups every period; under TCG one
+  // across virtual CPUs costs milliseconds (test_sim_vcan), so those two share this test's CPU
+  // (children inherit the mask). rigdrived's RT thread, which needs 12-15 ms of the 20 ms period
+  // in the guest, gets another CPU (rt.cpu) when there is one: with all three on one CPU the
+  // simulator's encoder missed 8 SYNCs in a row when the host was loaded. Harmless natively.
+  cpu_set_t all;
+  sched_getaffinity(0, sizeof all, &all);
+  const int here = std::max(0, sched_getcpu());
+  int other = -1;
+  for (int c = 0; c < CPU_SETSIZE && other < 0; ++c)
+    if (c != here && CPU_ISSET(c, &all)) other = c;
   cpu_set_t one;
   CPU_ZERO(&one);
-  CPU_SET(std::max(0, sched_getcpu()), &one);
+  CPU_SET(here, &one);
   sched_setaffinity(0, sizeof one, &one);
   // The plant above the drive (45 > 40): on the shared CPU the JS drive must not hold the
   // simulator off (seen: its encoder and displacement sensor missing 8 SYNCs in a row).
@@ -124,6 +131,9 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   ASSERT_TRUE(wait_for_file(report_path, 60000, drive)) << "the JS drive did not start:\n"
                                                         << drive.log_tail(4000);
   const std::string sock = dir + "/rigdrive.sock";
+  if (other >= 0) cfg["rt"]["cpu"] = other;
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  sched_setaffinity(0, sizeof all, &all);  // rigdrived's other threads go where there is room
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
           dir + "/rigdrived.log");
   const auto logs = [&] {
