@@ -55,6 +55,8 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "vcan0", "--scenario"}, "--scenario needs a value"},
       {{"--bus", "vcan0", "--scenario", "/nonexistent/s.json"},
        "--scenario: cannot read '/nonexistent/s.json'"},
+      {{"--bus", "vcan0", "--external-drive", "vcan0"}, "needs a bus of its own"},
+      {{"--bus", "vcan0", "--external-drive"}, "--external-drive needs a value"},
   };
   for (const auto& [args, expect] : cases) {
     const Result r = run(args);
