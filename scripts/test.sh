@@ -82,7 +82,10 @@ if [ "$flavour" = sanitize ]; then
   # ridden through needs no gap of 15 cycles (CI's ASan guest stalled 300 ms: compute p50 13 ms
   # of the 20 ms period, 45 overruns in 108 cycles), a flood "keeps the period", clock steps
   # "go unnoticed". Their code paths (drop, flood, clock) still run here through the other tests.
-  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps)'
+  # The interop test's harness (node.js playing the drive) is already short of CPU in the guest
+  # with a Release rigdrived (docs/interop.md); the boot path it exercises runs under ASan in
+  # CanopenVcan.
+  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps)|Interop[.]'
   echo "test.sh: [vcan] sanitize build: timing tests run by the normal pass, not here: $sanitize_timing_tests"
   ctest_vcan+=(-E "$sanitize_timing_tests")
   vcan_count=$(ctest --test-dir "$build" -N -L vcan -E "$sanitize_timing_tests" 2>/dev/null | sed -n 's/^Total Tests: *//p')
@@ -126,6 +129,20 @@ else
     -- "${ctest_vcan[@]}" 2>&1 | tee "$vcan_log"
   vcan_rc=${PIPESTATUS[0]}
   set -e
+  # The interop test plays the drive with node.js in the emulated guest (docs/interop.md), whose
+  # CPU starvation now and then stops all three nodes' PDOs for ~150 ms (seen: 1 of 5 runs on a
+  # loaded host). When it is the only failure it is run once more, in a fresh guest, said out
+  # loud; every other vcan test counts on its first run.
+  failed_log="$build/Testing/Temporary/LastTestsFailed.log"
+  if [ "$vcan_rc" = 8 ] && [ -s "$failed_log" ] && ! grep -q -v ':Interop[.]' "$failed_log"; then
+    echo "test.sh: [vcan] only the node-canopen interop test failed: running it once more in a fresh guest"
+    set +e
+    "$here/scripts/vcan-vm" --timeout 900 --share-ro "$here" --share "$build" \
+      -- ctest --test-dir "$build" -L vcan -R '^Interop[.]' --output-on-failure 2>&1 | tee -a "$vcan_log"
+    vcan_rc=${PIPESTATUS[0]}
+    set -e
+    [ "$vcan_rc" = 0 ] && vcan_how="$vcan_how, interop test passed on its rerun"
+  fi
   case "$vcan_rc" in
     124) vcan_how="$vcan_how: TIMEOUT" ;;
     125) vcan_how="$vcan_how: VM FAILURE" ;;

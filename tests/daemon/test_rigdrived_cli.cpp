@@ -28,7 +28,9 @@ Outcome run_rigdrived(std::vector<std::string> args) {
   std::filesystem::remove(log);
   args.insert(args.begin(), RIGDRIVED_BIN);
   Child c(args, log);
-  const auto rc = c.wait_for(20000);
+  // --check-config designs the loop at the period and searches the period it holds up to: 12 s
+  // under ASan at -O1 on an idle 2-core VM, over 20 s when loaded. A hang still ends the test.
+  const auto rc = c.wait_for(90000);
   return {rc.value_or(-1), c.log_tail(20000)};
 }
 std::string write_config(const std::string& name, const std::string& text) {
