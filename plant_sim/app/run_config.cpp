@@ -345,6 +345,8 @@ void run_usage(std::ostream& os) {
         "  heartbeat NODE off|on, freeze NODE, unfreeze NODE, noise NODE STD SECONDS,\n"
         "  drop FRACTION, error-frame passive|busoff|restarted|active, disturbance NM,\n"
         "  disturbance sine AMP_NM FREQ_HZ, disturbance off, drive-fault, reboot NODE,\n"
+        "  sdo NODE normal|silent|late MS, sdo-abort NODE INDEX [CODE]|off,\n"
+        "  identity NODE PRODUCT_CODE|off (these three: CANopen slaves, --canopen-eds),\n"
         "  set NAME=VALUE (socket only: a model parameter now, e.g. set bit_wob_n=6.5),\n"
         "  status (socket only)\n"
         "  NODE = drive|encoder|displacement|all\n";

@@ -115,6 +115,7 @@ class SdoCommissioning : public ::testing::Test {
   }
 
   rd::Config cfg_;
+  int64_t retry_ns_ = 0;  // the daemon's bus.canopen.boot_retry_ms (0: only on boot-up)
   rp::BusSimConfig sc_;
   std::unique_ptr<rp::EmbeddedRig> rig_;
   std::unique_ptr<rc::Controller> ctl_;
@@ -319,6 +320,7 @@ class CanopenReboot : public ::testing::Test {
     const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
     while (std::chrono::steady_clock::now() < until) {
       while (auto e = loop_->pop_event()) (void)nodes_->on_event(*loop_, *e);
+      (void)nodes_->retry_failed(*loop_, rh::monotonic_now_ns(), retry_ns_);
       if (pred()) return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
@@ -339,6 +341,7 @@ class CanopenReboot : public ::testing::Test {
     if (rig_) rig_->stop();
   }
   rd::Config cfg_;
+  int64_t retry_ns_ = 0;  // the daemon's bus.canopen.boot_retry_ms (0: only on boot-up)
   rp::BusSimConfig sc_;
   std::unique_ptr<rp::EmbeddedRig> rig_;
   std::unique_ptr<rd::CanopenNodes> nodes_;
@@ -434,4 +437,65 @@ TEST_F(CanopenReboot, AnAbortDuringTheBootIsNamedWithItsCode) {
   EXPECT_TRUE(nodes_->state(rh::NodeRole::encoder).booted) << "the other nodes boot on";
   EXPECT_FALSE(supervise_until(
       [&] { return state() != rd::State::wait_nodes && state() != rd::State::init; }, 500));
+}
+
+// Run-time faults of the simulator's slaves (plant_sim/nodes/src/faults.cpp) against the boot
+// through the running loop: a node that stops answering SDO, a node that comes back as another
+// device, a node that aborts one object. Each re-boot fails with the node, object and cause in
+// the status; the node stays not booted (no NMT start, no torque); once the fault is gone the
+// periodic retry boots it again although it sends no further boot-up.
+TEST_F(CanopenReboot, RunTimeSdoFaultsFailTheReBootAndThePeriodicRetryRecovers) {
+  auto boots = boot_configs(base_config(false));
+  boots[rh::index(rh::NodeRole::drive)].product_code = 0x402;  // the drive's EDS identity
+  retry_ns_ = 300'000'000;
+  start(boots, [](rp::BusSimConfig& sc) {
+    sc.hold_until_enabled = false;
+    for (const char* f :
+         {"0.2:sdo encoder silent", "0.3:reboot encoder", "1.5:sdo encoder normal",
+          "2.5:identity drive 0x999", "2.6:reboot drive", "3.5:identity drive off",
+          "4.5:sdo-abort displacement 0x1A00", "4.6:reboot displacement",
+          "5.5:sdo-abort displacement off"}) {
+      rigdrive::plant::nodes::TimedFault tf;
+      ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault(f, tf)) << f;
+      sc.faults.push_back(tf);
+    }
+  });
+  ASSERT_TRUE(nodes_->all_booted()) << nodes_->to_json().dump();
+  const auto& enc = nodes_->state(rh::NodeRole::encoder);
+  const auto& drv = nodes_->state(rh::NodeRole::drive);
+  const auto& dsp = nodes_->state(rh::NodeRole::displacement);
+
+  // The encoder reboots and answers no SDO: its re-boot times out.
+  ASSERT_TRUE(supervise_until([&] { return enc.failures >= 1; }, 20000)) << nodes_->to_json();
+  EXPECT_FALSE(enc.booted);
+  EXPECT_NE(enc.message.find("encoder (node 0x20)"), std::string::npos) << enc.message;
+  EXPECT_EQ(enc.abort_code, rh::sdo_abort::kTimeout) << enc.message;
+  EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
+  EXPECT_NE(state(), rd::State::running);
+  // It answers again but sends no boot-up: only the periodic retry brings it back.
+  ASSERT_TRUE(supervise_until([&] { return enc.booted; }, 20000)) << nodes_->to_json().dump();
+  EXPECT_GE(enc.retries, 1u);
+  EXPECT_EQ(enc.boots, 2u);
+
+  // The drive comes back as another device: named, not booted, until it is ours again.
+  ASSERT_TRUE(supervise_until([&] { return drv.failures >= 1; }, 20000)) << nodes_->to_json();
+  EXPECT_FALSE(drv.booted);
+  EXPECT_EQ(drv.message,
+            "drive (node 0x10): 0x1018sub2 (product code): expected 0x00000402, device has "
+            "0x00000999");
+  EXPECT_EQ(nodes_->to_json()["drive"]["object"], "0x1018sub2");
+  EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
+  ASSERT_TRUE(supervise_until([&] { return drv.booted; }, 20000)) << nodes_->to_json().dump();
+  EXPECT_GE(drv.retries, 1u);
+
+  // The displacement sensor aborts its TPDO mapping object: the abort code and the object.
+  ASSERT_TRUE(supervise_until([&] { return dsp.failures >= 1; }, 20000)) << nodes_->to_json();
+  EXPECT_FALSE(dsp.booted);
+  EXPECT_EQ(dsp.index, 0x1A00) << dsp.message;
+  EXPECT_EQ(dsp.abort_code, rh::sdo_abort::kGeneral) << dsp.message;
+  EXPECT_EQ(nodes_->to_json()["displacement"]["abort_code"], "0x08000000 (general error)");
+  ASSERT_TRUE(supervise_until([&] { return dsp.booted; }, 20000)) << nodes_->to_json().dump();
+  EXPECT_GE(dsp.retries, 1u);
+  EXPECT_TRUE(nodes_->all_booted());
+  EXPECT_EQ(nodes_->to_json()["encoder"]["retries"], enc.retries);
 }

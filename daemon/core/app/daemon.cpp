@@ -544,6 +544,9 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
   uint64_t missed_at_ping = loop.timing().missed_periods.load();
   bool stop_posted = false;
   bool rig_failure_logged = false;
+  const int64_t retry_ns = int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000;
+  const std::string retry_note =
+      retry_ns > 0 ? ", or in " + std::to_string(cfg.bus.canopen.boot_retry_ms) + " ms" : "";
 
   while (!loop.finished()) {
     if (rig && rig->failed() && !rig_failure_logged) {
@@ -561,9 +564,20 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
           spdlog::info("CANopen re-boot: {}", st.message);
         } else {
           spdlog::error(
-              "CANopen re-boot failed: {} (no torque; booted again on its next "
-              "boot-up)",
-              st.message);
+              "CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
+              st.message, retry_note);
+        }
+      }
+    }
+    // A node whose boot failed and that never sends another boot-up: try it again (CiA 302).
+    if (canopen) {
+      if (const auto role = canopen->retry_failed(loop, hal::monotonic_now_ns(), retry_ns)) {
+        const NodeBootState& st = canopen->state(*role);
+        if (st.booted) {
+          spdlog::info("CANopen boot retry: {}", st.message);
+        } else {
+          spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message,
+                       cfg.bus.canopen.boot_retry_ms);
         }
       }
     }

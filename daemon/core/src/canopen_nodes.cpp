@@ -113,6 +113,19 @@ bool CanopenNodes::on_event(RtLoop& loop, const LoopEvent& e) {
   return true;
 }
 
+std::optional<hal::NodeRole> CanopenNodes::retry_failed(RtLoop& loop, int64_t now_ns,
+                                                        int64_t retry_after_ns) {
+  if (retry_after_ns <= 0) return std::nullopt;
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const NodeBootState& s = state(r);
+    if (s.booted || !s.attempted || now_ns - s.busy_until_ns < retry_after_ns) continue;
+    ++state_[hal::index(r)].retries;
+    (void)boot_through_loop(loop, r);
+    return r;
+  }
+  return std::nullopt;
+}
+
 bool CanopenNodes::all_booted() const {
   for (const NodeBootState& s : state_) {
     if (!s.booted) return false;
@@ -124,8 +137,9 @@ nlohmann::json CanopenNodes::to_json() const {
   nlohmann::json j = nlohmann::json::object();
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const NodeBootState& s = state(r);
-    nlohmann::json n{{"booted", s.booted},   {"boots", s.boots},      {"failures", s.failures},
-                     {"message", s.message}, {"abort_code", nullptr}, {"object", nullptr}};
+    nlohmann::json n{{"booted", s.booted},   {"boots", s.boots},     {"failures", s.failures},
+                     {"retries", s.retries}, {"message", s.message}, {"abort_code", nullptr},
+                     {"object", nullptr}};
     if (s.index != 0) n["object"] = hex(s.index, 4) + "sub" + std::to_string(s.sub);
     if (s.abort_code != 0) n["abort_code"] = hal::describe_sdo_abort(s.abort_code);
     j[std::string(hal::to_string(r))] = n;

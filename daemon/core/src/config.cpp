@@ -177,6 +177,7 @@ void parse_canopen(const json& j, CanopenConfig& c) {
   s.boolean("boot", c.boot);
   s.integer("sdo_timeout_ms", c.sdo_timeout_ms, 1, 60000);
   s.integer("boot_timeout_ms", c.boot_timeout_ms, 1, 600000);
+  s.integer("boot_retry_ms", c.boot_retry_ms, 0, 3600000);
   s.integer("heartbeat_producer_ms", c.heartbeat_producer_ms, 0, 65535);
   s.integer("heartbeat_consumer_ms", c.heartbeat_consumer_ms, 0, 65535);
   if (const json* nj = s.object("nodes")) {
@@ -392,6 +393,7 @@ json canopen_json(const CanopenConfig& c) {
   return {{"boot", c.boot},
           {"sdo_timeout_ms", c.sdo_timeout_ms},
           {"boot_timeout_ms", c.boot_timeout_ms},
+          {"boot_retry_ms", c.boot_retry_ms},
           {"heartbeat_producer_ms", c.heartbeat_producer_ms},
           {"heartbeat_consumer_ms", c.heartbeat_consumer_ms},
           {"nodes", nodes}};

@@ -10,6 +10,7 @@
 #include <array>
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "rigdrive/daemon/rt_loop.hpp"
@@ -49,6 +50,7 @@ struct NodeBootState {
   uint32_t abort_code = 0;
   uint64_t boots = 0;                           // successful boots
   uint64_t failures = 0;                        // failed boots
+  uint64_t retries = 0;                         // boots started by the periodic retry
   int64_t busy_from_ns = 0, busy_until_ns = 0;  // the last boot (boot-ups in it are its own)
 };
 
@@ -73,6 +75,10 @@ class CanopenNodes {
   // A loop event: a boot-up of a node (not one its own boot caused) boots it again. True when a
   // boot ran.
   bool on_event(RtLoop& loop, const LoopEvent& e);
+  // The periodic retry: the first node whose last boot failed at least retry_after_ns before
+  // now_ns is booted again (one per call, so the caller keeps serving its socket between boots).
+  // The node booted, or nullopt when none was due (retry_after_ns <= 0: never).
+  std::optional<hal::NodeRole> retry_failed(RtLoop& loop, int64_t now_ns, int64_t retry_after_ns);
 
   [[nodiscard]] const NodeBootState& state(hal::NodeRole role) const {
     return state_[hal::index(role)];
