@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -130,6 +131,31 @@ json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   return s;
+}
+
+// After arm: waits for the metrics window to complete (a FAULT ends the wait at once, so the
+// failure says why instead of timing out), then checks that the loop is RUNNING and that pid
+// tracks the paper's 5 rpm reference over the bus (rotor speed error < 10 % of it, the rig
+// whirling, no fault periods). `logs` is appended to every failure.
+// Returns the metrics ({} when the window never completed).
+inline json expect_pid_tracks_over_the_bus(const std::string& sock, int timeout_ms,
+                                           const std::function<std::string()>& logs) {
+  const json s = wait_status(
+      sock,
+      [](const json& j) {
+        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
+      },
+      timeout_ms);
+  if (!(s.is_object() && s["metrics"].value("complete", false))) {
+    ADD_FAILURE() << "the metrics window never completed: " << s.dump() << logs();
+    return json::object();
+  }
+  EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
+  const json& m = s["metrics"];
+  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
+  EXPECT_GT(m["rms_rho_m"].get<double>(), 1e-3) << m.dump();
+  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+  return m;
 }
 
 // bus.canopen of the simulator's three CANopen slaves (EDS files in eds_dir, their identities):

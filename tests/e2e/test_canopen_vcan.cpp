@@ -65,20 +65,9 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
   } catch (const std::exception& e) {
     FAIL() << e.what() << logs();
   }
-  s = wait_status(
-      sock,
-      [](const json& j) {
-        // A fault ends the wait at once: the dump below then says why, not a 2-minute timeout.
-        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
-      },
-      120000);
-  ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << logs();
-  EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
-  const json& m = s["metrics"];
   // The remapped PDOs carry the sensors: pid tracks the 5 rpm reference as over the fixed layout.
-  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
-  EXPECT_GT(m["rms_rho_m"].get<double>(), 1e-3) << m.dump();
-  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+  const json m = expect_pid_tracks_over_the_bus(sock, 120000, logs);
+  if (m.empty()) return;
 
   d.signal(SIGTERM);
   const auto rc = d.wait_for(30000);

@@ -170,20 +170,10 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   } catch (const std::exception& e) {
     FAIL() << e.what() << logs();
   }
-  s = wait_status(
-      sock,
-      [](const json& j) {
-        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
-      },
-      180000);
-  ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << logs();
-  EXPECT_EQ(s.value("state", ""), "RUNNING") << s.dump() << logs();
-  const json& m = s["metrics"];
   // The torque goes through the JS drive's CiA 402 gating and scaling to the plant, the rotor
   // state comes back in its TPDOs: pid tracks the 5 rpm reference as with the simulator's drive.
-  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * 0.5235987755982988) << m.dump();
-  EXPECT_GT(m["rms_rho_m"].get<double>(), 1e-3) << m.dump();
-  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+  const json m = expect_pid_tracks_over_the_bus(sock, 180000, logs);
+  if (m.empty()) return;
 
   d.signal(SIGTERM);
   const auto rc = d.wait_for(30000);
