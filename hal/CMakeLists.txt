@@ -1,5 +1,6 @@
 # hal: CAN bus boundary (SocketCAN + fake bus), CANopen/CiA 402 subset, the rig bus protocol.
 add_library(rigdrive_hal STATIC
+  src/boot_service.cpp
   src/can_bus.cpp
   src/canopen.cpp
   src/cia402.cpp
@@ -13,7 +14,8 @@ add_library(rigdrive_hal STATIC
   src/rig_layout.cpp
   src/rig_master.cpp
   src/sdo.cpp
+  src/sdo_relay.cpp
   src/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)
 target_include_directories(rigdrive_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_hal PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_hal PUBLIC Threads::Threads PRIVATE rigdrive_flags)

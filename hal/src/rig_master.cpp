@@ -38,6 +38,10 @@ void Master::send(const CanFrame& f, int64_t t_ns) noexcept {
   }
 }
 
+void Master::relay_sdo(bool allowed, int64_t t_ns) noexcept {
+  if (const auto request = relay_.next_request(allowed)) send(*request, t_ns);
+}
+
 void Master::send_sync(uint8_t counter, int64_t t_ns) noexcept {
   sync_t_ns_ = now();
   send(encode(SyncMessage{counter}), t_ns);
@@ -135,7 +139,7 @@ void Master::on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept {
 }
 
 void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
-  if (hooks_.tap != nullptr && hooks_.tap(hooks_.ctx, f)) return;
+  if (relay_.take(f)) return;  // an SDO answer for the non-RT client
   Message m;
   if (codec_.decode(f, m) != DecodeError::ok) return;  // counted by the codec
   // A sensor PDO received before this cycle's SYNC went out answers an earlier SYNC (it came too

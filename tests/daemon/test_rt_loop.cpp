@@ -91,12 +91,13 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
     cycles_until(loop, rig, deadline, 500, [] { return false; });  // 0.5 s of control
     in_running = loop.snapshot();
     // The SDO relay while RUNNING: the request is dropped, never sent.
-    (void)loop.post_sdo_request(sdo_request, 0x590);
+    ASSERT_TRUE(loop.sdo_relay().acquire());
+    (void)loop.sdo_relay().post(sdo_request, 0x590);
     cycles_until(loop, rig, deadline, 2, [] { return false; });
     sdo_refused_running = loop.sdo_refused();
     sdo_sent_running = loop.sdo_sent();
     sdo_at_rig_running = rig.sdo_requests();
-    loop.end_sdo();
+    loop.sdo_relay().release();
 
     rig.kill();  // silence, like kill -9 of the simulator
     to_fault = cycles_until(loop, rig, deadline, 50, [&] { return state() == rd::State::fault; });
@@ -113,13 +114,14 @@ TEST(RtLoop, FullScenarioAllocatesNothing) {
     rig.boot();                                                   // the simulator restarts
     cycles_until(loop, rig, deadline, 60, [] { return false; });  // heartbeats again
     // The SDO relay in FAULT (commissioning a node that failed): sent, the answer handed back.
-    (void)loop.post_sdo_request(sdo_request, 0x590);
+    ASSERT_TRUE(loop.sdo_relay().acquire());
+    (void)loop.sdo_relay().post(sdo_request, 0x590);
     cycles_until(loop, rig, deadline, 2, [] { return false; });
     sdo_sent_fault = loop.sdo_sent();
     sdo_at_rig_fault = rig.sdo_requests();
-    const auto answer = loop.pop_sdo_response();
+    const auto answer = loop.sdo_relay().pop_response();
     sdo_answer_relayed = answer && answer->id == 0x590 && answer->data[0] == 0x60;
-    loop.end_sdo();
+    loop.sdo_relay().release();
     loop.post(rd::CommandKind::reset, 2);
     back_running =
         cycles_until(loop, rig, deadline, 3000, [&] { return state() == rd::State::running; });

@@ -280,7 +280,7 @@ TEST(SdoServiceTimeout, ANodeThatNeverAnswersTimesOutAfterOneRetry) {
   EXPECT_GE(loop.sdo_sent(), 2u) << "the request and its retry";
 }
 
-// ---- Boot failure and re-boot through the running loop (CanopenNodes) ----------------------
+// ---- Boot failure and re-boot through the running loop (hal::BootService) ----------------------
 
 namespace {
 
@@ -307,20 +307,20 @@ class CanopenReboot : public ::testing::Test {
     if (adjust) adjust(sc_);
     rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
     rig_->start();
-    nodes_ = std::make_unique<rd::CanopenNodes>(boots);
+    nodes_ = std::make_unique<rh::BootService>(boots);
     for (const rh::NodeRole r : rh::kNodeRoles) (void)nodes_->boot_on_bus(rig_->master_bus(), r);
     ctl_ = make_pid(kPeriodNs);
     loop_ = std::make_unique<rd::RtLoop>(rd::rt_loop_params(cfg_), rig_->master_bus(), *ctl_);
-    nodes_->apply_to(*loop_);
+    nodes_->start(rd::loop_side(*loop_, retry_ns_));
     rt_ = std::thread([this] { loop_->run(); });
   }
-  // The daemon's supervision: events to the booter, until pred or timeout.
+  // The daemon's supervision: boot-ups to the boot service (which boots and retries on its own
+  // thread), until pred or timeout.
   template <typename Pred>
   bool supervise_until(Pred pred, int timeout_ms) {
     const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
     while (std::chrono::steady_clock::now() < until) {
-      while (auto e = loop_->pop_event()) (void)nodes_->on_event(*loop_, *e);
-      (void)nodes_->retry_failed(*loop_, rh::monotonic_now_ns(), retry_ns_);
+      while (auto e = loop_->pop_event()) (void)rd::forward_boot_up(*nodes_, *e);
       if (pred()) return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
@@ -328,7 +328,8 @@ class CanopenReboot : public ::testing::Test {
   }
   rd::State state() const { return loop_->snapshot().state; }
   void nmt_reset_node(uint8_t id) {  // a node that reboots (power cycle): its EDS defaults
-    rd::RelayBus bus(*loop_, id);
+    rh::SdoRelayBus bus(loop_->sdo_relay(), id, rh::monotonic_now_ns() + 3'000'000'000);
+    ASSERT_TRUE(bus.leased());
     ASSERT_EQ(bus.send(rh::encode(rh::NmtMessage{rh::NmtCommand::reset_node, id})),
               rh::SendResult::ok);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));  // sent by the next cycle
@@ -338,13 +339,16 @@ class CanopenReboot : public ::testing::Test {
       (void)loop_->post(rd::CommandKind::stop, 99);
       rt_.join();
     }
+    if (nodes_) nodes_->stop();
     if (rig_) rig_->stop();
   }
+  [[nodiscard]] json status() const { return rd::canopen_status_json(*nodes_); }
+  [[nodiscard]] rd::NodeBootState node(rh::NodeRole r) const { return nodes_->state(r); }
   rd::Config cfg_;
   int64_t retry_ns_ = 0;  // the daemon's bus.canopen.boot_retry_ms (0: only on boot-up)
   rp::BusSimConfig sc_;
   std::unique_ptr<rp::EmbeddedRig> rig_;
-  std::unique_ptr<rd::CanopenNodes> nodes_;
+  std::unique_ptr<rh::BootService> nodes_;
   std::unique_ptr<rc::Controller> ctl_;
   std::unique_ptr<rd::RtLoop> loop_;
   std::thread rt_;
@@ -354,21 +358,19 @@ class CanopenReboot : public ::testing::Test {
 
 TEST_F(CanopenReboot, ANodeThatRebootsIsBootedAgainThroughTheLoop) {
   start(boot_configs(base_config(false)));
-  ASSERT_TRUE(nodes_->all_booted()) << nodes_->to_json().dump();
+  ASSERT_TRUE(nodes_->all_booted()) << status().dump();
   ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000));
   // The encoder reboots: back to its vendor mapping (no loop PDO), boot-up frame.
   nmt_reset_node(0x20);
-  ASSERT_TRUE(
-      supervise_until([&] { return nodes_->state(rh::NodeRole::encoder).boots == 2; }, 10000))
-      << nodes_->to_json().dump();
+  ASSERT_TRUE(supervise_until([&] { return node(rh::NodeRole::encoder).boots == 2; }, 10000))
+      << status().dump();
   EXPECT_EQ(state(), rd::State::fault) << "no torque while a node is not ours";
-  EXPECT_TRUE(nodes_->state(rh::NodeRole::encoder).booted)
-      << nodes_->state(rh::NodeRole::encoder).message;
-  EXPECT_EQ(nodes_->state(rh::NodeRole::drive).boots, 1u) << "only the node that rebooted";
+  EXPECT_TRUE(node(rh::NodeRole::encoder).booted) << node(rh::NodeRole::encoder).message;
+  EXPECT_EQ(node(rh::NodeRole::drive).boots, 1u) << "only the node that rebooted";
   // The operator's reset: the remapped encoder's PDOs flow again.
   (void)loop_->post(rd::CommandKind::reset, 1);
   ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000))
-      << rd::state_name(state()) << " " << nodes_->to_json().dump();
+      << rd::state_name(state()) << " " << status().dump();
   EXPECT_EQ(loop_->snapshot().nodes[1].missing_run, 0u);
 }
 
@@ -388,25 +390,24 @@ TEST_F(CanopenReboot, TheSimulatorsRebootFaultWhileRunningFaultsThenTheNodeIsBoo
   EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
   EXPECT_TRUE(loop_->snapshot().first_cause & rd::kFaultNodeState)
       << rd::fault_names(loop_->snapshot().first_cause);
-  ASSERT_TRUE(
-      supervise_until([&] { return nodes_->state(rh::NodeRole::encoder).boots == 2; }, 10000))
-      << nodes_->to_json().dump();
+  ASSERT_TRUE(supervise_until([&] { return node(rh::NodeRole::encoder).boots == 2; }, 10000))
+      << status().dump();
   (void)loop_->post(rd::CommandKind::reset, 2);
   ASSERT_TRUE(supervise_until([&] { return state() == rd::State::running; }, 20000))
-      << rd::state_name(state()) << " " << nodes_->to_json().dump();
-  EXPECT_EQ(nodes_->state(rh::NodeRole::drive).boots, 1u);
+      << rd::state_name(state()) << " " << status().dump();
+  EXPECT_EQ(node(rh::NodeRole::drive).boots, 1u);
 }
 
 TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndAbort) {
   auto boots = boot_configs(base_config(false));
   boots[rh::index(rh::NodeRole::displacement)].product_code = 0x999;  // the wrong device
   start(boots);
-  const rd::NodeBootState& s = nodes_->state(rh::NodeRole::displacement);
-  EXPECT_FALSE(s.booted);
-  EXPECT_EQ(s.message,
+  const auto s = [&] { return node(rh::NodeRole::displacement); };
+  EXPECT_FALSE(s().booted);
+  EXPECT_EQ(s().message,
             "displacement (node 0x30): 0x1018sub2 (product code): expected 0x00000999, device "
             "has 0x00000404");
-  EXPECT_EQ(nodes_->to_json()["displacement"]["object"], "0x1018sub2");
+  EXPECT_EQ(status()["displacement"]["object"], "0x1018sub2");
   // The daemon runs on, out of ENABLING: no NMT start, no torque.
   EXPECT_FALSE(supervise_until(
       [&] { return state() != rd::State::wait_nodes && state() != rd::State::init; }, 1000))
@@ -414,7 +415,7 @@ TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndA
   EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
   // It reboots: booted again, fails again the same way (still the wrong device).
   nmt_reset_node(0x30);
-  ASSERT_TRUE(supervise_until([&] { return s.failures == 2; }, 10000)) << nodes_->to_json().dump();
+  ASSERT_TRUE(supervise_until([&] { return s().failures == 2; }, 10000)) << status().dump();
   EXPECT_EQ(state(), rd::State::wait_nodes);
 }
 
@@ -425,16 +426,16 @@ TEST_F(CanopenReboot, AnAbortDuringTheBootIsNamedWithItsCode) {
     eds.entries.erase({0x6502, 0});
     eds.objects.erase(0x6502);
   });
-  const rd::NodeBootState& s = nodes_->state(rh::NodeRole::drive);
+  const rd::NodeBootState s = node(rh::NodeRole::drive);
   EXPECT_FALSE(s.booted);
   EXPECT_EQ(s.index, 0x6502);
   EXPECT_EQ(s.abort_code, rh::sdo_abort::kNoObject);
-  const json j = nodes_->to_json()["drive"];
+  const json j = status()["drive"];
   EXPECT_EQ(j["abort_code"], "0x06020000 (object does not exist in the object dictionary)");
   EXPECT_NE(j["message"].get<std::string>().find("drive (node 0x10): read 0x6502sub0"),
             std::string::npos)
       << j.dump();
-  EXPECT_TRUE(nodes_->state(rh::NodeRole::encoder).booted) << "the other nodes boot on";
+  EXPECT_TRUE(node(rh::NodeRole::encoder).booted) << "the other nodes boot on";
   EXPECT_FALSE(supervise_until(
       [&] { return state() != rd::State::wait_nodes && state() != rd::State::init; }, 500));
 }
@@ -450,52 +451,104 @@ TEST_F(CanopenReboot, RunTimeSdoFaultsFailTheReBootAndThePeriodicRetryRecovers) 
   retry_ns_ = 300'000'000;
   start(boots, [](rp::BusSimConfig& sc) {
     sc.hold_until_enabled = false;
-    for (const char* f :
-         {"0.2:sdo encoder silent", "0.3:reboot encoder", "1.5:sdo encoder normal",
-          "2.5:identity drive 0x999", "2.6:reboot drive", "3.5:identity drive off",
-          "4.5:sdo-abort displacement 0x1A00", "4.6:reboot displacement",
-          "5.5:sdo-abort displacement off"}) {
+    for (const char* f : {"0.2:sdo encoder silent", "0.3:reboot encoder", "1.5:sdo encoder normal",
+                          "2.5:identity drive 0x999", "2.6:reboot drive", "3.5:identity drive off",
+                          "4.5:sdo-abort displacement 0x1A00", "4.6:reboot displacement",
+                          "5.5:sdo-abort displacement off"}) {
       rigdrive::plant::nodes::TimedFault tf;
       ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault(f, tf)) << f;
       sc.faults.push_back(tf);
     }
   });
-  ASSERT_TRUE(nodes_->all_booted()) << nodes_->to_json().dump();
-  const auto& enc = nodes_->state(rh::NodeRole::encoder);
-  const auto& drv = nodes_->state(rh::NodeRole::drive);
-  const auto& dsp = nodes_->state(rh::NodeRole::displacement);
+  ASSERT_TRUE(nodes_->all_booted()) << status().dump();
+  const auto enc = [&] { return node(rh::NodeRole::encoder); };
+  const auto drv = [&] { return node(rh::NodeRole::drive); };
+  const auto dsp = [&] { return node(rh::NodeRole::displacement); };
 
   // The encoder reboots and answers no SDO: its re-boot times out.
-  ASSERT_TRUE(supervise_until([&] { return enc.failures >= 1; }, 20000)) << nodes_->to_json();
-  EXPECT_FALSE(enc.booted);
-  EXPECT_NE(enc.message.find("encoder (node 0x20)"), std::string::npos) << enc.message;
-  EXPECT_EQ(enc.abort_code, rh::sdo_abort::kTimeout) << enc.message;
+  ASSERT_TRUE(supervise_until([&] { return enc().failures >= 1; }, 20000)) << status();
+  EXPECT_FALSE(enc().booted);
+  EXPECT_NE(enc().message.find("encoder (node 0x20)"), std::string::npos) << enc().message;
+  EXPECT_EQ(enc().abort_code, rh::sdo_abort::kTimeout) << enc().message;
   EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
   EXPECT_NE(state(), rd::State::running);
   // It answers again but sends no boot-up: only the periodic retry brings it back.
-  ASSERT_TRUE(supervise_until([&] { return enc.booted; }, 20000)) << nodes_->to_json().dump();
-  EXPECT_GE(enc.retries, 1u);
-  EXPECT_EQ(enc.boots, 2u);
+  ASSERT_TRUE(supervise_until([&] { return enc().booted; }, 20000)) << status().dump();
+  EXPECT_GE(enc().retries, 1u);
+  EXPECT_EQ(enc().boots, 2u);
 
   // The drive comes back as another device: named, not booted, until it is ours again.
-  ASSERT_TRUE(supervise_until([&] { return drv.failures >= 1; }, 20000)) << nodes_->to_json();
-  EXPECT_FALSE(drv.booted);
-  EXPECT_EQ(drv.message,
+  ASSERT_TRUE(supervise_until([&] { return drv().failures >= 1; }, 20000)) << status();
+  EXPECT_FALSE(drv().booted);
+  EXPECT_EQ(drv().message,
             "drive (node 0x10): 0x1018sub2 (product code): expected 0x00000402, device has "
             "0x00000999");
-  EXPECT_EQ(nodes_->to_json()["drive"]["object"], "0x1018sub2");
+  EXPECT_EQ(status()["drive"]["object"], "0x1018sub2");
   EXPECT_EQ(loop_->snapshot().torque_nm, 0.0);
-  ASSERT_TRUE(supervise_until([&] { return drv.booted; }, 20000)) << nodes_->to_json().dump();
-  EXPECT_GE(drv.retries, 1u);
+  ASSERT_TRUE(supervise_until([&] { return drv().booted; }, 20000)) << status().dump();
+  EXPECT_GE(drv().retries, 1u);
 
   // The displacement sensor aborts its TPDO mapping object: the abort code and the object.
-  ASSERT_TRUE(supervise_until([&] { return dsp.failures >= 1; }, 20000)) << nodes_->to_json();
-  EXPECT_FALSE(dsp.booted);
-  EXPECT_EQ(dsp.index, 0x1A00) << dsp.message;
-  EXPECT_EQ(dsp.abort_code, rh::sdo_abort::kGeneral) << dsp.message;
-  EXPECT_EQ(nodes_->to_json()["displacement"]["abort_code"], "0x08000000 (general error)");
-  ASSERT_TRUE(supervise_until([&] { return dsp.booted; }, 20000)) << nodes_->to_json().dump();
-  EXPECT_GE(dsp.retries, 1u);
+  ASSERT_TRUE(supervise_until([&] { return dsp().failures >= 1; }, 20000)) << status();
+  EXPECT_FALSE(dsp().booted);
+  EXPECT_EQ(dsp().index, 0x1A00) << dsp().message;
+  EXPECT_EQ(dsp().abort_code, rh::sdo_abort::kGeneral) << dsp().message;
+  EXPECT_EQ(status()["displacement"]["abort_code"], "0x08000000 (general error)");
+  ASSERT_TRUE(supervise_until([&] { return dsp().booted; }, 20000)) << status().dump();
+  EXPECT_GE(dsp().retries, 1u);
   EXPECT_TRUE(nodes_->all_booted());
-  EXPECT_EQ(nodes_->to_json()["encoder"]["retries"], enc.retries);
+  EXPECT_EQ(status()["encoder"]["retries"], enc().retries);
+}
+
+// The boot service runs a re-boot on its own thread: the supervising thread (the daemon's, which
+// serves the status socket) is never held up by it, the status shows the node as booting while
+// it runs, and a commissioning transfer asked for meanwhile is refused as busy instead of
+// interleaving its frames with the boot's.
+TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
+  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+    sc.hold_until_enabled = false;
+    // Answers each SDO request 60 ms late (within the boot's 100 ms request timeout): the
+    // re-boot succeeds, slowly, as a real node on a busy bus might.
+    for (const char* f : {"0.2:sdo encoder late 60", "0.3:reboot encoder"}) {
+      rigdrive::plant::nodes::TimedFault tf;
+      ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault(f, tf)) << f;
+      sc.faults.push_back(tf);
+    }
+  });
+  ASSERT_TRUE(nodes_->all_booted()) << status().dump();
+  rd::SdoServiceConfig sc;
+  sc.ids = rd::rt_loop_params(cfg_).ids;
+  sc.request_timeout_ns = kSdoTimeoutNs;
+  rd::SdoService service(*loop_, sc);
+
+  // Supervise as the daemon does; time every turn of it while the re-boot runs.
+  bool seen_booting = false;
+  int64_t longest_turn_ns = 0;
+  rd::SdoReply during{};
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (std::chrono::steady_clock::now() < until && node(rh::NodeRole::encoder).boots < 2 &&
+         node(rh::NodeRole::encoder).failures == 0) {
+    const int64_t t0 = rh::monotonic_now_ns();
+    while (auto e = loop_->pop_event()) (void)rd::forward_boot_up(*nodes_, *e);
+    const json st = status();
+    if (st["encoder"]["booting"].get<bool>() && !seen_booting) {
+      seen_booting = true;
+      EXPECT_FALSE(st["encoder"]["booted"].get<bool>()) << st.dump();
+      during = service.read(json{{"node", "drive"}, {"index", "0x1000"}, {"sub", 0}});
+    }
+    longest_turn_ns = std::max(longest_turn_ns, rh::monotonic_now_ns() - t0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  const rd::NodeBootState enc = node(rh::NodeRole::encoder);
+  ASSERT_TRUE(seen_booting) << status().dump();
+  EXPECT_EQ(enc.boots, 2u) << enc.message;
+  EXPECT_TRUE(enc.booted) << enc.message;
+  EXPECT_GE(enc.busy_until_ns - enc.busy_from_ns, 500'000'000)
+      << "a slow node's boot takes many SDO timeouts";
+  // One turn takes microseconds; the bound leaves room for a loaded host, not for a boot.
+  EXPECT_LT(longest_turn_ns, 200'000'000) << "the supervision waited for the boot";
+  EXPECT_EQ(during.kind, rd::SdoReplyKind::refused) << during.message;
+  EXPECT_NE(during.message.find("boot is using the SDO channel"), std::string::npos)
+      << during.message;
+  EXPECT_FALSE(status()["encoder"]["booting"].get<bool>());
 }

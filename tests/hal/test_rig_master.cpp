@@ -28,7 +28,7 @@ struct Harness {
   static void on_event(void* self, const rh::MasterEvent& e) noexcept {
     static_cast<Harness*>(self)->events.push_back(e);
   }
-  rh::MasterHooks hooks() { return {this, &Harness::now, nullptr, &Harness::on_event}; }
+  rh::MasterHooks hooks() { return {this, &Harness::now, &Harness::on_event}; }
 };
 
 rh::MasterParams params() {

@@ -373,11 +373,11 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
 // bus.canopen.boot: every node booted by SDO on this (non-RT) thread before the RT loop exists.
 // A node whose boot fails (abort, no answer, wrong identity) is logged and left not booted: the
 // loop then stays in WAIT_NODES (no torque) and the node is booted again when it sends a
-// boot-up (CanopenNodes, status "canopen"). nullopt, or a configuration error that no re-boot
-// can cure (the torque limit beyond the drive's): the daemon exits.
-// The drive's torque unit read by the boot goes to scale.
+// boot-up, or every bus.canopen.boot_retry_ms (hal::BootService, status "canopen"). nullopt, or a
+// configuration error that no re-boot can cure (the torque limit beyond the drive's): the daemon
+// exits. The drive's torque unit read by the boot goes to scale.
 std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
-                                              CanopenNodes& nodes,
+                                              hal::BootService& nodes,
                                               hal::scaling::TorqueScale& scale) {
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const hal::BootResult res = nodes.boot_on_bus(bus, r);
@@ -528,13 +528,29 @@ struct Recording {
   }
 };
 
+// A boot by the boot service (its thread): what the operator reads in the journal.
+void log_reboot(const Config& cfg, hal::BootCause cause, const NodeBootState& st) {
+  const bool retry = cause == hal::BootCause::retry;
+  if (st.booted) {
+    spdlog::info("CANopen {}: {}", retry ? "boot retry" : "re-boot", st.message);
+    return;
+  }
+  const int retry_ms = cfg.bus.canopen.boot_retry_ms;
+  if (retry) {
+    spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message, retry_ms);
+  } else {
+    spdlog::error("CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
+                  st.message, retry_ms > 0 ? ", or in " + std::to_string(retry_ms) + " ms" : "");
+  }
+}
+
 // Supervision on the non-RT thread until the loop finishes: the status socket, the loop's
 // events, the stop signal, the systemd watchdog and status line, periodic Θ saves.
 // stop_after_cycles > 0 (--latency-test): the stop ramp is started once the loop has run that
 // many cycles, as SIGTERM would.
 void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
                StatusServer& server, CommandHandler& commands, Persist& persist,
-               const plant::EmbeddedRig* rig, Recording& recording, CanopenNodes* canopen,
+               const plant::EmbeddedRig* rig, Recording& recording, hal::BootService* canopen,
                uint64_t stop_after_cycles) {
   const std::optional<uint64_t> watchdog_usec = watchdog_usec_from_environment();
   auto last_ping = std::chrono::steady_clock::now();
@@ -544,9 +560,6 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
   uint64_t missed_at_ping = loop.timing().missed_periods.load();
   bool stop_posted = false;
   bool rig_failure_logged = false;
-  const int64_t retry_ns = int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000;
-  const std::string retry_note =
-      retry_ns > 0 ? ", or in " + std::to_string(cfg.bus.canopen.boot_retry_ms) + " ms" : "";
 
   while (!loop.finished()) {
     if (rig && rig->failed() && !rig_failure_logged) {
@@ -556,30 +569,9 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
     server.poll_once(10);
     while (auto e = loop.pop_event()) {
       log_event(*e, loop);
-      // A node's boot-up (it rebooted or came back): boot it again through the loop (CiA 302).
-      if (canopen && canopen->on_event(loop, *e)) {
-        const auto role = static_cast<hal::NodeRole>(e->a);
-        const NodeBootState& st = canopen->state(role);
-        if (st.booted) {
-          spdlog::info("CANopen re-boot: {}", st.message);
-        } else {
-          spdlog::error(
-              "CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
-              st.message, retry_note);
-        }
-      }
-    }
-    // A node whose boot failed and that never sends another boot-up: try it again (CiA 302).
-    if (canopen) {
-      if (const auto role = canopen->retry_failed(loop, hal::monotonic_now_ns(), retry_ns)) {
-        const NodeBootState& st = canopen->state(*role);
-        if (st.booted) {
-          spdlog::info("CANopen boot retry: {}", st.message);
-        } else {
-          spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message,
-                       cfg.bus.canopen.boot_retry_ms);
-        }
-      }
+      // A node's boot-up (it rebooted or came back): the boot service boots it again (CiA 302)
+      // on its own thread; this one goes on serving the socket.
+      if (canopen) (void)forward_boot_up(*canopen, *e);
     }
     recording.drain();
     const auto now = std::chrono::steady_clock::now();
@@ -708,9 +700,9 @@ int run_daemon(std::span<const char* const> argv) {
     return 1;
   }
   RtLoopParams loop_params = rt_loop_params(cfg);
-  std::unique_ptr<CanopenNodes> canopen;
+  std::unique_ptr<hal::BootService> canopen;
   if (cfg.bus.canopen.boot) {
-    canopen = std::make_unique<CanopenNodes>(boot_configs(cfg));
+    canopen = std::make_unique<hal::BootService>(boot_configs(cfg));
     if (auto e = boot_canopen_nodes(cfg, *bus.bus, *canopen, loop_params.torque_scale)) {
       spdlog::critical("CANopen boot failed: {}", *e);
       return 1;
@@ -719,7 +711,10 @@ int run_daemon(std::span<const char* const> argv) {
 
   // ---- RT settings (process part), loop, status socket ----
   RtLoop loop(loop_params, *bus.bus, *controller);
-  if (canopen) canopen->apply_to(loop);
+  if (canopen)
+    canopen->start(loop_side(loop, int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000,
+                             [&cfg](hal::NodeRole, hal::BootCause cause,
+                                    const NodeBootState& node) { log_reboot(cfg, cause, node); }));
   Recording recording;
   if (st.args.record) {
     recording.ring = std::make_unique<RecordRing>();
@@ -750,7 +745,7 @@ int run_daemon(std::span<const char* const> argv) {
     c.now_ns = hal::monotonic_now_ns();
     c.rt = rt_report_to_json(cfg.rt, loop.rt_report());
     c.persistence = persist.to_json();
-    if (canopen) c.canopen = canopen->to_json();
+    if (canopen) c.canopen = canopen_status_json(*canopen);
     return c;
   };
   server.set_status_provider(
@@ -793,6 +788,7 @@ int run_daemon(std::span<const char* const> argv) {
   supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
+  if (canopen) canopen->stop();  // its boot, if one runs, sees the loop gone and times out
   if (bus.rig) bus.rig->stop();  // after the loop: nobody waits on the simulator any more
   return shut_down(st, loop, persist, *controller, recording);
 }

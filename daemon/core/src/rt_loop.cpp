@@ -58,7 +58,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
                p.torque_scale,
                {p.heartbeat_timeout_ns, p.heartbeat_timeout_ns, p.heartbeat_timeout_ns},
                p.master_heartbeat_ns},
-              bus, {this, &RtLoop::master_now, &RtLoop::tap_sdo, &RtLoop::on_master_event}),
+              bus, {this, &RtLoop::master_now, &RtLoop::on_master_event}),
       est_(p.estimator),
       plausibility_(p.plausibility),
       safety_(p.safety),
@@ -96,21 +96,6 @@ void RtLoop::push_event(const LoopEvent& e) noexcept {
 
 int64_t RtLoop::master_now(void* self) noexcept {
   return static_cast<const RtLoop*>(self)->now();
-}
-
-// The answer of a relayed SDO transfer goes to the non-RT side (not a frame of the codec); a
-// copied COB-ID (the heartbeat of a node being booted) goes there and is handled as well.
-bool RtLoop::tap_sdo(void* self, const hal::CanFrame& f) noexcept {
-  auto& loop = *static_cast<RtLoop*>(self);
-  const uint32_t sdo_cob = loop.sdo_response_cob_.load(std::memory_order_acquire);
-  if (sdo_cob != 0 && f.id == sdo_cob && (f.flags & (hal::kFrameExtended | hal::kFrameRtr)) == 0) {
-    if (!loop.sdo_responses_.try_push(f)) loop.sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
-    return true;
-  }
-  const uint32_t copy_cob = loop.sdo_copy_cob_.load(std::memory_order_acquire);
-  if (copy_cob != 0 && f.id == copy_cob && !loop.sdo_responses_.try_push(f))
-    loop.sdo_dropped_.fetch_add(1, std::memory_order_relaxed);
-  return false;
 }
 
 void RtLoop::on_master_event(void* self, const hal::MasterEvent& e) noexcept {
@@ -567,26 +552,7 @@ void RtLoop::hand_off(const Cycle& c) noexcept {
 // 10. A relayed SDO request (commissioning), after the cycle's own frames: at most one per cycle,
 //     and never once the loop controls the drive (RUNNING) or ramps it down (STOPPING).
 void RtLoop::relay_sdo(const Cycle& c) noexcept {
-  const auto request = sdo_requests_.try_pop();
-  if (!request) return;
-  if (c.so.state == State::running || c.so.state == State::stopping) {
-    sdo_refused_.fetch_add(1, std::memory_order_release);
-    return;
-  }
-  master_.send(*request, c.deadline_ns);
-  sdo_sent_.fetch_add(1, std::memory_order_release);
-}
-
-bool RtLoop::post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept {
-  sdo_response_cob_.store(response_cob, std::memory_order_release);
-  return sdo_requests_.try_push(request);
-}
-
-void RtLoop::end_sdo() noexcept {
-  sdo_response_cob_.store(0, std::memory_order_release);
-  sdo_copy_cob_.store(0, std::memory_order_release);
-  while (sdo_responses_.try_pop()) {
-  }
+  master_.relay_sdo(c.so.state != State::running && c.so.state != State::stopping, c.deadline_ns);
 }
 
 int64_t RtLoop::run_cycle(int64_t deadline_ns) noexcept {
@@ -630,6 +596,7 @@ void RtLoop::run() noexcept {
   }
   publish(deadline);
   running_.store(false, std::memory_order_release);
+  master_.sdo_relay().close();  // a boot or transfer still running ends now, not by timeouts
   finished_.store(true, std::memory_order_release);
 }
 

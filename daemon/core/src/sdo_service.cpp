@@ -43,17 +43,21 @@ bool types_agree(const SdoValueType& eds, const SdoValueType& given) {
 RelayedTransfer run_relayed_transfer(RtLoop& loop, hal::SdoClientTransfer& t,
                                      const hal::CanFrame& first) {
   RelayedTransfer out;
+  hal::SdoRelay& relay = loop.sdo_relay();
+  if (!relay.acquire()) {
+    out.busy = true;
+    return out;
+  }
   const uint32_t response_cob = hal::cob_sdo_tx(t.node());
-  while (loop.pop_sdo_response()) {
-  }  // leftovers of an earlier transfer
-  const uint64_t refused_before = loop.sdo_refused();
+  relay.drain();  // leftovers of an earlier transfer
+  const uint64_t refused_before = relay.refused();
   std::optional<hal::CanFrame> next = first;
   while (true) {
     // A full ring is a lost request: the transfer's timeout sends it again (once).
-    if (next) (void)loop.post_sdo_request(*next, response_cob);
+    if (next) (void)relay.post(*next, response_cob);
     next.reset();
     if (t.finished()) break;
-    if (loop.sdo_refused() != refused_before) {
+    if (relay.refused() != refused_before) {
       out.refused = true;
       break;
     }
@@ -61,14 +65,14 @@ RelayedTransfer run_relayed_transfer(RtLoop& loop, hal::SdoClientTransfer& t,
       out.loop_stopped = true;
       break;
     }
-    if (const auto f = loop.pop_sdo_response()) {
+    if (const auto f = relay.pop_response()) {
       next = t.on_frame(*f, hal::monotonic_now_ns());
       continue;
     }
     next = t.on_time(hal::monotonic_now_ns());
     if (!next) sleep_short();
   }
-  loop.end_sdo();
+  relay.release();
   out.result = hal::SdoResult{t.status(), t.abort_code(), t.retries(), t.data()};
   return out;
 }
@@ -182,6 +186,12 @@ std::optional<SdoReply> SdoService::prepare(const nlohmann::json& params, bool w
 }
 
 SdoReply SdoService::finish(const Prepared& p, const char* verb, const RelayedTransfer& t) const {
+  if (t.busy) {
+    return reply(SdoReplyKind::refused,
+                 p.prefix + verb + " " + p.object +
+                     ": refused, a node's CANopen boot is using the SDO channel (status "
+                     "\"canopen\" says which; try again when it is done)");
+  }
   if (t.refused) {
     return reply(SdoReplyKind::refused, p.prefix + verb + " " + p.object +
                                             ": refused, the loop entered RUNNING during the "

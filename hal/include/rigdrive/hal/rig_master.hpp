@@ -13,10 +13,11 @@
 //   maintain_nmt(...)       NMT start (and its retry)
 //   write(goal, torque)     the drive's RPDO
 //
-// SDO does not run here: the boot (master.hpp, boot_node) and commissioning transfers run on a
-// non-RT thread, and their frames reach the bus through the loop (send(), and the tap hook that
-// takes a transfer's answers before they are decoded). Nodes not yet (re)booted by SDO are marked
-// with set_node_booted(): no NMT start goes out while one is unbooted.
+// SDO transfers do not run here: the boot (master.hpp, boot_node, sequenced by the BootService in
+// boot_service.hpp) and commissioning transfers run on non-RT threads through the master's SDO
+// relay (sdo_relay.hpp): relay_sdo() sends a queued request in the loop's non-RT phase, read()
+// hands a transfer's answers back before they are decoded. Nodes not yet (re)booted by SDO are
+// marked with set_node_booted(): no NMT start goes out while one is unbooted.
 //
 // Everything is noexcept and allocation-free; the only blocking call is the bus receive with a
 // deadline. One thread (the RT thread) calls all of it, except set_node_booted / all_booted.
@@ -31,6 +32,7 @@
 #include "rigdrive/hal/node_drivers.hpp"
 #include "rigdrive/hal/protocol.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/sdo_relay.hpp"
 
 namespace rigdrive::hal {
 
@@ -69,9 +71,6 @@ struct MasterEvent {
 struct MasterHooks {
   void* ctx = nullptr;
   int64_t (*now_ns)(void* ctx) = nullptr;  // nullptr: CLOCK_MONOTONIC
-  // Sees every received frame first; true = taken (an SDO answer for the non-RT side), not
-  // decoded.
-  bool (*tap)(void* ctx, const CanFrame& f) noexcept = nullptr;
   void (*on_event)(void* ctx, const MasterEvent& e) noexcept = nullptr;
 };
 
@@ -93,8 +92,11 @@ class Master {
   // last start is at least kNmtRetryCycles cycles old; never while a node is not booted by SDO.
   void maintain_nmt(bool start_now, bool retry, uint64_t cycle, int64_t t_ns) noexcept;
   static constexpr uint64_t kNmtRetryCycles = 10;
-  // Any frame (a relayed SDO request); a failure is counted and reported as an event.
+  // Any frame; a failure is counted and reported as an event.
   void send(const CanFrame& f, int64_t t_ns) noexcept;
+  // The SDO relay's next request, if one is queued: sent when allowed (the loop does not control
+  // the drive), else dropped and counted as refused. At most one per call (per cycle).
+  void relay_sdo(bool allowed, int64_t t_ns) noexcept;
 
   // ---- read side ----
   // Clears the drivers' fresh flags, then takes frames until every sensor PDO of this SYNC is
@@ -120,6 +122,9 @@ class Master {
   }
   [[nodiscard]] bool any_not_operational() const noexcept;
 
+  // ---- SDO (non-RT clients: the boot service, commissioning) ----
+  [[nodiscard]] SdoRelay& sdo_relay() noexcept { return relay_; }
+  [[nodiscard]] const SdoRelay& sdo_relay() const noexcept { return relay_; }
   // ---- SDO boot hand-off (any thread) ----
   void set_node_booted(NodeRole role, bool booted) noexcept;
   [[nodiscard]] bool all_booted() const noexcept {
@@ -156,6 +161,7 @@ class Master {
   EncoderDriver encoder_;
   DisplacementDriver displacement_;
   std::array<NodeStatus, kNodeRoleCount> nodes_{};
+  SdoRelay relay_;
   bool emcy_active_ = false;
   int64_t sync_t_ns_ = 0;  // when this cycle's SYNC was sent
   int64_t last_master_hb_ns_ = 0;

@@ -7,9 +7,10 @@
 // nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
 // receive with a deadline and clock_nanosleep(TIMER_ABSTIME). It talks to the non-RT thread only
 // through lock-free structures: a command ring (in), an event ring (out), a seqlock snapshot
-// (out), atomics for command acknowledgements and the Θ hand-off, and the SDO relay (two frame
-// rings: requests in, answers out) through which the non-RT side commissions nodes by SDO while
-// the loop keeps the bus; the loop sends a relayed request only outside RUNNING and STOPPING.
+// (out), atomics for command acknowledgements and the Θ hand-off, and the master's SDO relay
+// (hal/sdo_relay.hpp: two frame rings, requests in, answers out) through which the non-RT side
+// boots and commissions nodes by SDO while the loop keeps the bus; the loop sends a relayed
+// request only outside RUNNING and STOPPING.
 #pragma once
 
 #include <array>
@@ -208,29 +209,17 @@ class RtLoop {
     return record_dropped_.load(std::memory_order_relaxed);
   }
 
-  // ---- SDO relay (non-RT side; one transfer at a time, one thread) ----
-  // Queues one SDO request frame; the RT thread sends it at the end of its next cycle unless the
-  // loop is RUNNING or STOPPING (then it drops it and counts sdo_refused()). From now on every
-  // frame with id response_cob the loop receives is handed back (pop_sdo_response) instead of
-  // being decoded. False when the request ring is full.
-  bool post_sdo_request(const hal::CanFrame& request, uint32_t response_cob) noexcept;
-  std::optional<hal::CanFrame> pop_sdo_response() noexcept { return sdo_responses_.try_pop(); }
-  // Also hand back a copy of every frame with id cob (still handled by the loop): the node's
-  // heartbeat while a boot runs through the relay. 0 = none; end_sdo() clears it.
-  void copy_to_sdo(uint32_t cob) noexcept { sdo_copy_cob_.store(cob, std::memory_order_release); }
-  // The transfer is over: stop handing frames back, forget what is queued.
-  void end_sdo() noexcept;
+  // ---- SDO relay (the master's, hal/sdo_relay.hpp; non-RT clients hold its lease) ----
+  // The loop sends a queued request at the end of its next cycle unless it is RUNNING or
+  // STOPPING (then it drops it and counts it refused).
+  [[nodiscard]] hal::SdoRelay& sdo_relay() noexcept { return master_.sdo_relay(); }
   // CANopen boot state of a node (bus.canopen.boot): while any node is not booted the loop stays
   // in WAIT_NODES, sends no NMT start and, in DISARMED/RUNNING, faults (node_not_operational).
   void set_node_booted(hal::NodeRole role, bool booted) noexcept {
     master_.set_node_booted(role, booted);
   }
-  [[nodiscard]] uint64_t sdo_sent() const noexcept {
-    return sdo_sent_.load(std::memory_order_acquire);
-  }
-  [[nodiscard]] uint64_t sdo_refused() const noexcept {
-    return sdo_refused_.load(std::memory_order_acquire);
-  }
+  [[nodiscard]] uint64_t sdo_sent() const noexcept { return master_.sdo_relay().sent(); }
+  [[nodiscard]] uint64_t sdo_refused() const noexcept { return master_.sdo_relay().refused(); }
 
   // Θ hand-off (non-RT side): asks the RT thread for a copy and waits for it (up to
   // timeout_ns of CLOCK_MONOTONIC). When the loop is not running (before run() or after it
@@ -253,9 +242,8 @@ class RtLoop {
   void relay_sdo(const Cycle& c) noexcept;
 
   int64_t now() const noexcept;
-  // The master's hooks: the SDO relay's tap on received frames, its events into the event ring.
+  // The master's hooks: its clock, its events into the event ring.
   static int64_t master_now(void* self) noexcept;
-  static bool tap_sdo(void* self, const hal::CanFrame& f) noexcept;
   static void on_master_event(void* self, const hal::MasterEvent& e) noexcept;
   void sync_nodes() noexcept;
   FaultMask detect_faults(int64_t t_ns) noexcept;
@@ -332,15 +320,6 @@ class RtLoop {
   uint64_t events_dropped_ = 0;
   RecordRing* record_ring_ = nullptr;
   std::atomic<uint64_t> record_dropped_{0};
-
-  // SDO relay (commissioning): requests non-RT -> RT, answers RT -> non-RT.
-  SpscRing<hal::CanFrame, 4> sdo_requests_;
-  SpscRing<hal::CanFrame, 16> sdo_responses_;
-  std::atomic<uint32_t> sdo_response_cob_{0};  // 0 = no transfer: nothing handed back
-  std::atomic<uint32_t> sdo_copy_cob_{0};      // copied back as well as handled (0 = none)
-  std::atomic<uint64_t> sdo_sent_{0};
-  std::atomic<uint64_t> sdo_refused_{0};
-  std::atomic<uint64_t> sdo_dropped_{0};  // answers lost to a full ring (the transfer times out)
 };
 
 }  // namespace rigdrive::daemon

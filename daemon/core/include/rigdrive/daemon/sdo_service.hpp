@@ -38,7 +38,7 @@ struct SdoServiceConfig {
 enum class SdoReplyKind : uint8_t {
   ok,
   bad_params,  // the request is wrong (the CLI exits 2)
-  refused,     // RUNNING / STOPPING, or the loop entered it during the transfer
+  refused,     // RUNNING / STOPPING, the loop entered it during the transfer, or a boot runs
   failed,      // abort by the node or by us (timeout ...), the loop is not running
 };
 
@@ -53,10 +53,12 @@ struct RelayedTransfer {
   hal::SdoResult result;
   bool refused = false;       // the loop dropped a request (RUNNING / STOPPING)
   bool loop_stopped = false;  // the loop ended during the transfer
+  bool busy = false;          // another client (a node's boot) holds the relay: nothing sent
 };
 
 // Runs transfer t (first = its initiate request) through the loop's relay until it finishes.
-// Blocking (polls every 200 µs); bounded by the transfer's timeouts.
+// Blocking (polls every 200 µs); bounded by the transfer's timeouts. It does not wait for the
+// relay: while a boot holds it, the transfer is not started (busy).
 RelayedTransfer run_relayed_transfer(RtLoop& loop, hal::SdoClientTransfer& t,
                                      const hal::CanFrame& first);
 
