@@ -21,7 +21,8 @@
 //   * transmission type 0xFF is ignored (no event drives it): not needed, rigdrived maps every
 //     PDO with type 1; the report lists each PDO's type so a test sees one left at 0xFF;
 //   * without 0x1200 in the EDS it serves no SDO, without 0x1005 it answers no SYNC: both are
-//     added to the dictionary when the EDS lacks them (the default SDO server, SYNC 0x080).
+//     added to the dictionary when the EDS lacks them (the default SDO server, SYNC 0x080;
+//     the shipped EDS files have 0x1005, not 0x1200).
 'use strict';
 
 const fs = require('fs');
