@@ -8,6 +8,7 @@ target_compile_definitions(test_hal_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DB
 rigdrive_add_gtest(NAME test_hal_cia402 SOURCES test_cia402.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_sdo SOURCES test_sdo.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_sdo_relay SOURCES test_sdo_relay.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_fake_bus SOURCES test_fake_bus.cpp test_socketcan_open.cpp test_rx_stamps.cpp
   LIBS rigdrive_hal TIMEOUT 60)
 
