@@ -76,12 +76,19 @@ void BootService::stop() {
 bool BootService::on_boot_up(NodeRole role, int64_t t_ns) {
   {
     const std::lock_guard lock(mutex_);
-    const NodeBootState& s = state_[index(role)];
-    // The boot-up that answers our own reset communication is part of that boot.
-    const bool own =
+    const std::size_t i = index(role);
+    const NodeBootState& s = state_[i];
+    // A boot-up inside the node's running or last boot: the first one answers the boot's own
+    // reset communication; a second one means the node rebooted during its boot (its vendor
+    // mapping is back), so it is booted again.
+    const bool in_boot =
         s.booting ? t_ns >= s.busy_from_ns : (t_ns >= s.busy_from_ns && t_ns <= s.busy_until_ns);
-    if (own) return false;
-    queued_[index(role)] = true;
+    if (in_boot) {
+      ++boot_ups_in_boot_[i];
+      // While booting, run() sees the count when the boot ends; after it, queue here.
+      if (s.booting || boot_ups_in_boot_[i] < 2) return false;
+    }
+    queued_[i] = true;
   }
   wake_.notify_all();
   return true;
@@ -160,10 +167,17 @@ void BootService::run() {
     state_[index(role)].booting = true;
     state_[index(role)].booted = false;  // as the master sees it from now on (no NMT start)
     state_[index(role)].busy_from_ns = monotonic_now_ns();
+    boot_ups_in_boot_[index(role)] = 0;
     const int64_t from = state_[index(role)].busy_from_ns;
     lock.unlock();
-    const BootResult r = boot_through_relay(role);
+    BootResult r = boot_through_relay(role);
     lock.lock();
+    if (boot_ups_in_boot_[index(role)] > 1) {
+      r.ok = false;
+      r.message = node_text(cfg_[index(role)]) +
+                  "rebooted during its boot (a second boot-up): booted again";
+      queued_[index(role)] = true;
+    }
     record(role, r, from);
     const NodeBootState s = state_[index(role)];
     const auto report = side_.on_result;

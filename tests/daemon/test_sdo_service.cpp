@@ -552,3 +552,31 @@ TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
       << during.message;
   EXPECT_FALSE(status()["encoder"]["booting"].get<bool>());
 }
+
+// A node that reboots in the middle of its re-boot (CiA 302: a boot-up during the boot restarts
+// it): the mapping written before the reboot is gone, so that boot must not count. It fails
+// naming the reboot and the node is booted again; afterwards its PDOs flow.
+TEST_F(CanopenReboot, ANodeThatRebootsDuringItsBootIsBootedAgain) {
+  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+    sc.hold_until_enabled = false;
+    // Every SDO answer 80 ms late: the re-boot from 0.3 s takes over a second, and the second
+    // reboot at 0.8 s falls inside it (past its reset communication and first transfers).
+    for (const char* f : {"0.2:sdo encoder late 80", "0.3:reboot encoder", "0.8:reboot encoder"}) {
+      rigdrive::plant::nodes::TimedFault tf;
+      ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault(f, tf)) << f;
+      sc.faults.push_back(tf);
+    }
+  });
+  ASSERT_TRUE(nodes_->all_booted()) << status().dump();
+  const auto enc = [&] { return node(rh::NodeRole::encoder); };
+  ASSERT_TRUE(supervise_until([&] { return enc().failures >= 1; }, 20000)) << status().dump();
+  EXPECT_EQ(enc().message,
+            "encoder (node 0x20): rebooted during its boot (a second boot-up): "
+            "booted again");
+  ASSERT_TRUE(supervise_until([&] { return enc().booted; }, 20000)) << status().dump();
+  EXPECT_EQ(enc().boots, 2u);
+  (void)loop_->post(rd::CommandKind::reset, 1);
+  ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000))
+      << rd::state_name(state()) << " " << status().dump();
+  EXPECT_EQ(loop_->snapshot().nodes[1].missing_run, 0u) << "the encoder's PDOs flow again";
+}

@@ -75,7 +75,9 @@ class BootService {
   void stop();
 
   // A boot-up the master received at t_ns (any thread, never blocks): queues a boot of that node
-  // unless the boot-up answers the node's own running or last boot. True when one was queued.
+  // unless the boot-up answers the node's own running or last boot. A second boot-up within a
+  // boot (the node rebooted during it) fails that boot and queues another. True when one was
+  // queued.
   bool on_boot_up(NodeRole role, int64_t t_ns);
   // Queues a boot now (tests; an operator's request).
   void request_boot(NodeRole role);
@@ -99,6 +101,8 @@ class BootService {
   std::condition_variable wake_;
   std::array<NodeBootState, kNodeRoleCount> state_{};
   std::array<bool, kNodeRoleCount> queued_{};
+  // Boot-ups of the node seen within its current or last boot (the first is its own).
+  std::array<int, kNodeRoleCount> boot_ups_in_boot_{};
   BootResult drive_boot_{};
   uint32_t expected_rated_mnm_ = 0;
   uint16_t expected_max_permille_ = 0;
