@@ -2,7 +2,7 @@
 # The hardware-in-the-loop demo: rigdrive-sim emulates the rig's CAN nodes, rigdrived controls it
 # over real SocketCAN vcan, exactly as on a rig. One command:
 #   scripts/demo.sh [--seconds S] [--controller NAME] [--period-us N] [--metrics-json FILE]
-#                   [--embedded] [--plot DIR]
+#                   [--embedded] [--plot DIR] [--fixed-layout]
 # Runs the default controller (controller.name and .settings of config/rigdrive.json, or NAME)
 # and then pid on the same bus, each from the paper's initial state (the rig is held there until
 # the drive is enabled): arms, shows live status for S seconds of control (default 20), prints
@@ -13,7 +13,10 @@
 # itself inside the test VM (scripts/vcan-vm, period 20 ms). --embedded: no CAN at all,
 # rigdrived's embedded simulator bus (--bus sim), natively, period 1 ms. --plot DIR: both runs
 # are recorded (rigdrived --record) and drawn side by side by scripts/plot into DIR (orbit.png,
-# states.png, velocities.png, torque.png; the CSVs are kept there too).
+# states.png, velocities.png, torque.png; the CSVs are kept there too). The simulator's nodes
+# are CANopen slaves from config/eds and rigdrived boots them by SDO first (bus.canopen of the
+# shipped config with boot on: identity, heartbeats, remap, CST, NMT start; the boot's figures
+# are printed); --fixed-layout: the nodes send the project's fixed PDO layout, no boot.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
@@ -25,7 +28,8 @@ embedded=0
 plot_dir=""
 record_dir=""  # where each run's CSV goes (inner use: the VM's shared build tree)
 iface=${RIGDRIVE_VCAN:-vcan0}
-usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+canopen_boot=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds=${2:?--seconds needs a value}; shift 2 ;;
@@ -35,8 +39,9 @@ while [ $# -gt 0 ]; do
     --embedded) embedded=1; shift ;;
     --plot) plot_dir=${2:?--plot needs a directory}; shift 2 ;;
     --record-dir) record_dir=${2:?--record-dir needs a directory}; shift 2 ;;
+    --fixed-layout) canopen_boot=0; shift ;;
     -h|--help) usage; exit 0 ;;
-    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded, --plot DIR)" >&2; exit 2 ;;
+    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded, --plot DIR, --fixed-layout)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in ''|*[!0-9.]*|.*|*.*.*) echo "demo.sh: --seconds must be a positive number, got '$seconds'" >&2; exit 2 ;; esac
@@ -123,6 +128,7 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
       # TCG emulation is ~15x slower and wakes timers late now and then: a longer period.
       vm_args=(--timeout $((300 + ${seconds%.*} * 40)) --share-ro "$here" --share "$build")
       inner_args=(--seconds "$seconds" --controller "$controller")
+      [ "$canopen_boot" = 1 ] || inner_args+=(--fixed-layout)
       # The guest writes the metrics into the (shared) build tree; the file is moved to FILE on
       # the host afterwards. Sharing FILE's own directory could hide the guest's tmpfs (/tmp),
       # where the demo's sockets live (a socket cannot be bound on 9p: ENXIO).
@@ -180,6 +186,23 @@ wait_state() {
   echo "demo.sh: timed out waiting for $1 (state: ${st:-none})"; tail -20 "$run/rigdrived.log"; exit 1
 }
 
+# The shipped bus.canopen with the boot on and the EDS paths made absolute (the demo's config
+# lives in a temporary directory), or {"boot": false}.
+canopen_json='{"boot": false}'
+if [ "$canopen_boot" = 1 ]; then
+  canopen_json=$("$py" -c '
+import json, os, sys
+cfg = sys.argv[1]
+c = json.load(open(cfg))["bus"]["canopen"]
+c["boot"] = True
+for n in c.get("nodes", {}).values():
+    if "eds" in n:
+        n["eds"] = os.path.join(os.path.dirname(cfg), n["eds"])
+print(json.dumps(c))' "$config") || { echo "demo.sh: cannot read bus.canopen from $config" >&2; exit 2; }
+fi
+sim_canopen_args=()
+[ "$canopen_boot" = 1 ] && sim_canopen_args=(--canopen-eds "$here/config/eds")
+
 # run_one NAME SETTINGS_JSON: one controller from the paper's initial state, S seconds of control.
 run_one() {
   local name=$1 settings=$2
@@ -189,7 +212,8 @@ run_one() {
   cat >"$run/rigdrive.json" <<JSON
 {
   "bus": {"interface": "$bus_name",
-          "sim": {"mode": "lockstep", "x0": [0.019, 0, 0, 0, 0, 0, 0, 0], "hold_until_enabled": true}},
+          "sim": {"mode": "lockstep", "x0": [0.019, 0, 0, 0, 0, 0, 0, 0], "hold_until_enabled": true},
+          "canopen": $canopen_json},
   "loop": {"period_us": $period_us, "collect_fraction": 0.9},
   "rt": {"fifo_priority": 50, "lock_memory": false},
   "controller": {"name": "$name", "settings": $settings},
@@ -210,7 +234,7 @@ JSON
     chrt_cmd=()
     command -v chrt >/dev/null && chrt -f 49 true 2>/dev/null && chrt_cmd=(chrt -f 49)
     "${chrt_cmd[@]}" "$sim" run --bus "$iface" --lockstep --period-us "$period_us" --rpdo-timeout-ms 1000 \
-      --config "$run/sim.json" >"$run/sim.log" 2>&1 &
+      "${sim_canopen_args[@]}" --config "$run/sim.json" >"$run/sim.log" 2>&1 &
     sim_pid=$!
     pids+=("$sim_pid")
   fi
@@ -224,6 +248,11 @@ JSON
   echo
   echo "demo.sh: ===== $name: period ${period_us} us, bus $bus_name, ${seconds} s of control ====="
   wait_state DISARMED
+  if [ "$canopen_boot" = 1 ]; then
+    # The boot as rigdrived logged it (one line per node) and its status.
+    grep -E "CANopen .*booted|drive torque unit" "$run/rigdrived.log" | sed 's/^.*\] /  /' || true
+    status_json | field '"  canopen: " + ", ".join("%s %s (%d boot%s)" % (n, "booted" if v["booted"] else "NOT booted: " + v["message"], v["boots"], "" if v["boots"] == 1 else "s") for n, v in s["canopen"].items())' || true
+  fi
   "$cli" arm --socket "$sock"
   wait_state RUNNING
   echo "   rig_s  state     rho[mm]  theta_dot  alpha_dot   u[mNm]  |Θ_f|     |Θ_g|"
