@@ -56,6 +56,7 @@ if [ ! -f "$node_prefix/include/node/common.gypi" ]; then
     sudo_cmd=""
     [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
     echo "setup.sh: installing libnode-dev (node headers for the native npm addons)"
+    $sudo_cmd apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends libnode-dev
   fi
   if [ ! -f "$node_prefix/include/node/common.gypi" ]; then
