@@ -37,7 +37,7 @@ void BootService::record(NodeRole role, const BootResult& r, int64_t from_ns) {
 
 BootResult BootService::boot_on_bus(CanBus& bus, NodeRole role) {
   const int64_t from = monotonic_now_ns();
-  const BootResult r = boot_node(bus, cfg_[index(role)]);
+  BootResult r = boot_node(bus, cfg_[index(role)]);
   const std::lock_guard lock(mutex_);
   record(role, r, from);
   return r;
