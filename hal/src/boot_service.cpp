@@ -26,6 +26,8 @@ void BootService::record(NodeRole role, const BootResult& r, int64_t from_ns) {
   s.booting = false;
   s.booted = r.ok;
   s.message = r.message;
+  s.sdo_transfers = r.sdo_transfers;
+  s.sdo_retries = r.sdo_retries;
   s.index = r.index;
   s.sub = r.sub;
   s.abort_code = r.abort_code;
@@ -41,12 +43,6 @@ BootResult BootService::boot_on_bus(CanBus& bus, NodeRole role) {
   const std::lock_guard lock(mutex_);
   record(role, r, from);
   return r;
-}
-
-void BootService::expect_drive_torque(uint32_t rated_mnm, uint16_t max_permille) {
-  const std::lock_guard lock(mutex_);
-  expected_rated_mnm_ = rated_mnm;
-  expected_max_permille_ = max_permille;
 }
 
 void BootService::start(LoopSide side) {
@@ -78,6 +74,8 @@ bool BootService::on_boot_up(NodeRole role, int64_t t_ns) {
     const std::lock_guard lock(mutex_);
     const std::size_t i = index(role);
     const NodeBootState& s = state_[i];
+    // Older than the node's latest boot, which began by resetting it: nothing new.
+    if (t_ns < s.busy_from_ns) return false;
     // A boot-up inside the node's running or last boot: the first one answers the boot's own
     // reset communication; a second one means the node rebooted during its boot (its vendor
     // mapping is back), so it is booted again.
@@ -129,7 +127,7 @@ int BootService::next_role(int64_t now_ns, int64_t* wait_ns, BootCause* cause) {
   for (const NodeRole r : kNodeRoles) {
     if (queued_[index(r)]) {
       queued_[index(r)] = false;
-      *cause = BootCause::boot_up;
+      *cause = state_[index(r)].attempted ? BootCause::boot_up : BootCause::first;
       return static_cast<int>(index(r));
     }
   }
@@ -205,20 +203,11 @@ BootResult BootService::boot_through_relay(NodeRole role) {
       r.message = node_text(c) + "boot refused, the loop is RUNNING or STOPPING";
     }
   }
-  uint32_t rated = 0;
-  uint16_t max = 0;
-  {
-    const std::lock_guard lock(mutex_);
-    rated = expected_rated_mnm_;
-    max = expected_max_permille_;
-  }
-  if (r.ok && role == NodeRole::drive && rated != 0 &&
-      (r.rated_torque_mnm != rated || r.max_torque_permille != max)) {
-    r.ok = false;
-    r.message = node_text(c) + "0x6076/0x6072 now " + std::to_string(r.rated_torque_mnm) +
-                " mN m / " + std::to_string(r.max_torque_permille) +
-                " per mille, the loop runs with " + std::to_string(rated) + " / " +
-                std::to_string(max) + ": restart rigdrived";
+  if (r.ok && role == NodeRole::drive && side_.accept_drive) {
+    if (auto refused = side_.accept_drive(r)) {
+      r.ok = false;
+      r.message = node_text(c) + *refused;
+    }
   }
   return r;
 }

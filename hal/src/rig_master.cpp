@@ -42,7 +42,24 @@ void Master::relay_sdo(bool allowed, int64_t t_ns) noexcept {
   if (const auto request = relay_.next_request(allowed)) send(*request, t_ns);
 }
 
+void Master::post_torque_unit(uint32_t rated_mnm, uint16_t max_permille) noexcept {
+  posted_torque_unit_.store(
+      (uint64_t{1} << 63) | (uint64_t{rated_mnm} << 16) | uint64_t{max_permille},
+      std::memory_order_release);
+}
+
+void Master::take_torque_unit() noexcept {
+  if (posted_torque_unit_.load(std::memory_order_relaxed) == 0) return;
+  const uint64_t v = posted_torque_unit_.exchange(0, std::memory_order_acq_rel);
+  if (v == 0) return;
+  scaling::TorqueScale s;
+  s.rated_nm = static_cast<double>((v >> 16) & 0xFFFFFFFFu) * 1e-3;
+  s.max_permille = static_cast<int16_t>(std::min<uint64_t>(v & 0xFFFFu, 32767));
+  drive_.set_torque_scale(s);
+}
+
 void Master::send_sync(uint8_t counter, int64_t t_ns) noexcept {
+  take_torque_unit();
   sync_t_ns_ = now();
   send(encode(SyncMessage{counter}), t_ns);
   if (master_hb_ns_ > 0 && t_ns - last_master_hb_ns_ >= master_hb_ns_) {
@@ -52,6 +69,7 @@ void Master::send_sync(uint8_t counter, int64_t t_ns) noexcept {
 }
 
 void Master::write(cia402::Goal goal, double torque_nm, int64_t t_ns) noexcept {
+  take_torque_unit();
   send(drive_.write(goal, torque_nm), t_ns);
 }
 

@@ -1,7 +1,7 @@
 // rigdrived --bus sim with bus.canopen.boot: the embedded simulator's nodes are CANopen slaves
-// with vendor defaults (config/eds/), the daemon boots them by SDO before its loop starts and
-// then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity fails that node's
-// boot: the daemon stays up in WAIT_NODES (no torque, never RUNNING even armed), status
+// with vendor defaults (config/eds/), the daemon boots them by SDO while its loop waits in
+// WAIT_NODES and then runs: DISARMED, arm, RUNNING with the sensors flowing. A wrong identity fails
+// that node's boot: the daemon stays up in WAIT_NODES (no torque, never RUNNING even armed), status
 // "canopen" names the node and the object. A bad EDS is refused
 // by --check-config with exit 2, naming file, line and object. `rigdrive sdo` reads and writes the
 // booted slaves' objects through the daemon while it is DISARMED and is refused while RUNNING.
@@ -122,6 +122,51 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   fs::remove_all(dir);
 }
 
+// A torque limit beyond what the booted drive takes (a drive rated 5 mN m: 0x6076 x 0x6072 =
+// 0.05 N m, the configured limit 0.1 N m): the drive's boot is refused by name, the daemon stays
+// up without torque.
+TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-limit");
+  ASSERT_FALSE(dir.empty());
+  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const std::string from = "AccessType=ro\nDefaultValue=10\n";
+  const auto at = text.find(from, text.find("[6076]"));
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, from.size(), "AccessType=ro\nDefaultValue=5\n");
+  std::ofstream(dir + "/drive.eds") << text;
+  json cfg = canopen_config(dir);
+  cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
+  cfg["limits"]["torque_max_nm"] = 0.1;
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const json s = wait_status(
+      sock,
+      [](const json& j) {
+        return j.contains("canopen") && j["canopen"]["drive"]["failures"].get<int>() >= 1;
+      },
+      30000);
+  ASSERT_TRUE(s.contains("canopen")) << s.dump() << d.log_tail();
+  const json& drv = s["canopen"]["drive"];
+  EXPECT_FALSE(drv["booted"].get<bool>()) << drv.dump();
+  EXPECT_NE(drv["message"].get<std::string>().find(
+                "drive (node 0x10): limits.torque_max_nm 0.100000 N m exceeds what the drive "
+                "takes (0x6076 5 mN m x 0x6072 10000 per mille = 0.050000 N m)"),
+            std::string::npos)
+      << drv.dump();
+  EXPECT_EQ(s.value("state", ""), "WAIT_NODES") << s.dump();
+  EXPECT_EQ(s.value("u_nm", 1.0), 0.0);
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  fs::remove_all(dir);
+}
+
 TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObject) {
   const std::string dir = make_temp_dir("rigdrive-canopen-id");
   ASSERT_FALSE(dir.empty());
@@ -132,9 +177,23 @@ TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObjec
   const std::string sock = dir + "/rigdrive.sock";
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
           dir + "/rigdrived.log");
+  // The socket answers from the start, while the boot service boots the nodes: the status shows
+  // each node's boot as it goes (booting, then booted or failed).
+  bool seen_before_done = false;
   const json s = wait_status(
-      sock, [](const json& j) { return j.contains("canopen") && j["canopen"].is_object(); }, 30000);
+      sock,
+      [&](const json& j) {
+        if (!j.contains("canopen") || !j["canopen"].is_object()) return false;
+        const json& c = j["canopen"];
+        const bool done = c["encoder"]["failures"].get<int>() >= 1 &&
+                          c["drive"]["boots"].get<int>() >= 1 &&
+                          c["displacement"]["boots"].get<int>() >= 1;
+        if (!done) seen_before_done = true;
+        return done;
+      },
+      30000);
   ASSERT_TRUE(s.is_object() && s.contains("canopen")) << s.dump() << d.log_tail();
+  EXPECT_TRUE(seen_before_done) << "the status was not served before the boot ended";
   const json& enc = s["canopen"]["encoder"];
   EXPECT_FALSE(enc["booted"].get<bool>()) << enc.dump();
   EXPECT_EQ(enc["object"], "0x1018sub2") << enc.dump();

@@ -370,43 +370,30 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
   return out;
 }
 
-// bus.canopen.boot: every node booted by SDO on this (non-RT) thread before the RT loop exists.
-// A node whose boot fails (abort, no answer, wrong identity) is logged and left not booted: the
-// loop then stays in WAIT_NODES (no torque) and the node is booted again when it sends a
-// boot-up, or every bus.canopen.boot_retry_ms (hal::BootService, status "canopen"). nullopt, or a
-// configuration error that no re-boot can cure (the torque limit beyond the drive's): the daemon
-// exits. The drive's torque unit read by the boot goes to scale.
-std::optional<std::string> boot_canopen_nodes(const Config& cfg, hal::CanBus& bus,
-                                              hal::BootService& nodes,
-                                              hal::scaling::TorqueScale& scale) {
-  for (const hal::NodeRole r : hal::kNodeRoles) {
-    const hal::BootResult res = nodes.boot_on_bus(bus, r);
-    if (!res.ok) {
-      spdlog::error("CANopen boot failed: {} (no torque; booted again on its boot-up)",
-                    res.message);
-      continue;
-    }
-    spdlog::info("CANopen {} ({} SDO transfers, {} retries)", res.message, res.sdo_transfers,
-                 res.sdo_retries);
-    if (r == hal::NodeRole::drive) {
-      // The loop's torque follows the drive: per-mille of its 0x6076, clamped at its 0x6072.
-      if (res.max_torque_permille == 0) return "drive: 0x6072 max torque is 0";
-      scale.rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
-      scale.max_permille = static_cast<int16_t>(std::min<int>(res.max_torque_permille, 32767));
-      const double drive_max_nm = scale.rated_nm * scale.max_permille / 1000.0;
-      if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
-        return "drive: limits.torque_max_nm " + std::to_string(cfg.limits.torque_max_nm) +
-               " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
-               " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
-               " per mille = " + std::to_string(drive_max_nm) + " N m)";
-      }
-      spdlog::info("drive torque unit: 0x6076 = {} mN m, 0x6072 = {} per mille",
-                   res.rated_torque_mnm, res.max_torque_permille);
-    }
+// bus.canopen.boot: the drive's torque unit as each of its boots reads it (0x6076 rated torque,
+// 0x6072 max torque; hal::BootService::LoopSide::accept_drive, on the boot service's thread).
+// The loop converts torque with it from its next cycle on: the unit follows the drive, also a
+// drive swapped for another model. A unit under which limits.torque_max_nm is more than the drive
+// takes is refused: that boot fails with the message, and the drive gets no torque.
+std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
+                                             const hal::BootResult& res, hal::BootResult& last) {
+  if (res.max_torque_permille == 0) return "0x6072 max torque is 0";
+  const double rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
+  const int max_permille = std::min<int>(res.max_torque_permille, 32767);
+  const double drive_max_nm = rated_nm * max_permille / 1000.0;
+  if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
+    return "limits.torque_max_nm " + std::to_string(cfg.limits.torque_max_nm) +
+           " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
+           " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
+           " per mille = " + std::to_string(drive_max_nm) + " N m): lower the limit";
   }
-  // The loop's torque unit is fixed when it is built: a later boot must find the same one.
-  nodes.expect_drive_torque(static_cast<uint32_t>(std::lround(scale.rated_nm * 1000.0)),
-                            static_cast<uint16_t>(scale.max_permille));
+  loop.post_drive_torque_unit(res.rated_torque_mnm, static_cast<uint16_t>(max_permille));
+  if (res.rated_torque_mnm != last.rated_torque_mnm ||
+      res.max_torque_permille != last.max_torque_permille) {
+    spdlog::info("drive torque unit: 0x6076 = {} mN m, 0x6072 = {} per mille", res.rated_torque_mnm,
+                 res.max_torque_permille);
+  }
+  last = res;
   return std::nullopt;
 }
 
@@ -529,18 +516,34 @@ struct Recording {
 };
 
 // A boot by the boot service (its thread): what the operator reads in the journal.
-void log_reboot(const Config& cfg, hal::BootCause cause, const NodeBootState& st) {
-  const bool retry = cause == hal::BootCause::retry;
-  if (st.booted) {
-    spdlog::info("CANopen {}: {}", retry ? "boot retry" : "re-boot", st.message);
-    return;
-  }
+void log_boot(const Config& cfg, hal::BootCause cause, const NodeBootState& st) {
   const int retry_ms = cfg.bus.canopen.boot_retry_ms;
-  if (retry) {
-    spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message, retry_ms);
-  } else {
-    spdlog::error("CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
-                  st.message, retry_ms > 0 ? ", or in " + std::to_string(retry_ms) + " ms" : "");
+  const std::string retry_note = retry_ms > 0 ? ", or in " + std::to_string(retry_ms) + " ms" : "";
+  switch (cause) {
+    case hal::BootCause::first:
+      if (st.booted) {
+        spdlog::info("CANopen {} ({} SDO transfers, {} retries)", st.message, st.sdo_transfers,
+                     st.sdo_retries);
+      } else {
+        spdlog::error("CANopen boot failed: {} (no torque; booted again on its boot-up{})",
+                      st.message, retry_note);
+      }
+      return;
+    case hal::BootCause::boot_up:
+      if (st.booted) {
+        spdlog::info("CANopen re-boot: {}", st.message);
+      } else {
+        spdlog::error("CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
+                      st.message, retry_note);
+      }
+      return;
+    case hal::BootCause::retry:
+      if (st.booted) {
+        spdlog::info("CANopen boot retry: {}", st.message);
+      } else {
+        spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message, retry_ms);
+      }
+      return;
   }
 }
 
@@ -700,21 +703,16 @@ int run_daemon(std::span<const char* const> argv) {
     return 1;
   }
   RtLoopParams loop_params = rt_loop_params(cfg);
+  // bus.canopen.boot: the nodes are booted by the boot service once the loop runs (below).
   std::unique_ptr<hal::BootService> canopen;
-  if (cfg.bus.canopen.boot) {
-    canopen = std::make_unique<hal::BootService>(boot_configs(cfg));
-    if (auto e = boot_canopen_nodes(cfg, *bus.bus, *canopen, loop_params.torque_scale)) {
-      spdlog::critical("CANopen boot failed: {}", *e);
-      return 1;
-    }
-  }
+  if (cfg.bus.canopen.boot) canopen = std::make_unique<hal::BootService>(boot_configs(cfg));
 
   // ---- RT settings (process part), loop, status socket ----
   RtLoop loop(loop_params, *bus.bus, *controller);
-  if (canopen)
-    canopen->start(loop_side(loop, int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000,
-                             [&cfg](hal::NodeRole, hal::BootCause cause,
-                                    const NodeBootState& node) { log_reboot(cfg, cause, node); }));
+  // Not booted until the boot service has booted them: no NMT start, no torque before.
+  if (canopen) {
+    for (const hal::NodeRole r : hal::kNodeRoles) loop.set_node_booted(r, false);
+  }
   Recording recording;
   if (st.args.record) {
     recording.ring = std::make_unique<RecordRing>();
@@ -784,6 +782,21 @@ int run_daemon(std::span<const char* const> argv) {
   if (!notifier.setup_error().empty()) spdlog::warn("{}", notifier.setup_error());
   notifier.notify("READY=1");
   spdlog::info("loop running");
+  // The first boot of every node, through the running loop (it waits in WAIT_NODES, no torque),
+  // on the boot service's thread: the status socket answers meanwhile (status "canopen").
+  hal::BootResult drive_unit{};
+  if (canopen) {
+    hal::BootService::LoopSide side =
+        loop_side(loop, int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000,
+                  [&cfg](hal::NodeRole, hal::BootCause cause, const NodeBootState& node) {
+                    log_boot(cfg, cause, node);
+                  });
+    side.accept_drive = [&cfg, &loop, &drive_unit](const hal::BootResult& r) {
+      return accept_drive_unit(cfg, loop, r, drive_unit);
+    };
+    canopen->start(std::move(side));
+    for (const hal::NodeRole r : hal::kNodeRoles) canopen->request_boot(r);
+  }
 
   supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));

@@ -2,15 +2,19 @@
 // node while the RT loop owns the bus, on its own non-RT thread ("rd-boot"), so that whoever
 // serves the status socket is never held up by a node that answers slowly or not at all.
 //
-//   * The first boot runs before the loop exists, directly on the bus (boot_on_bus).
-//   * Then start(): a node that sends a boot-up (it rebooted or came back; on_boot_up, from the
+//   * start(), then request_boot() of every node: the first boot, through the relay, while the
+//     loop already runs (in WAIT_NODES, no torque). (boot_on_bus: a boot directly on a bus that
+//     no loop owns yet.)
+//   * A node that sends a boot-up (it rebooted or came back; on_boot_up, from the
 //     master's events) is booted again through the master's SDO relay, as a CiA 302 master boots
 //     a slave on its boot-up; a node whose boot failed and that sends nothing more is booted
 //     again every retry_after_ns. One boot at a time (the relay has one lease, shared with
 //     `rigdrive sdo`); the node is marked not booted in the master while it is being booted,
 //     and booted again when its boot succeeds.
-//   * A drive whose re-boot reads another torque unit (0x6076 / 0x6072) than the loop was built
-//     with fails ("restart rigdrived"): the loop's scale is fixed when it is built.
+//   * A drive's successful boot goes through LoopSide::accept_drive before the drive counts as
+//     booted: the daemon hands the drive's torque unit (0x6076 / 0x6072) to the loop there, or
+//     refuses it (a limit beyond the drive's, another unit than the loop already runs with),
+//     which fails that boot with the daemon's message.
 //
 // Thread-safe: state() and all_booted() copy under a mutex; nothing here is on the RT path.
 #pragma once
@@ -20,6 +24,7 @@
 #include <cstdint>
 #include <functional>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -33,9 +38,11 @@ namespace rigdrive::hal {
 struct NodeBootState {
   bool booted = false;
   bool attempted = false;
-  bool booting = false;  // a boot of the node is running now
-  std::string message;   // the last boot's result ("drive (node 0x10): booted" or the failure)
-  uint16_t index = 0;    // the object that failed, its abort code (0: none)
+  bool booting = false;   // a boot of the node is running now
+  std::string message;    // the last boot's result ("drive (node 0x10): booted" or the failure)
+  int sdo_transfers = 0;  // of the last boot, and its retries on timeout
+  int sdo_retries = 0;
+  uint16_t index = 0;  // the object that failed, its abort code (0: none)
   uint8_t sub = 0;
   uint32_t abort_code = 0;
   uint64_t boots = 0;                           // successful boots
@@ -55,6 +62,9 @@ class BootService {
     std::function<void(NodeRole, bool)> set_booted;
     int64_t relay_latency_ns = 0;
     int64_t retry_after_ns = 0;  // <= 0: only on a boot-up
+    // After a successful boot of the drive, on the service's thread, before it counts as booted:
+    // an error message fails the boot. Empty: accepted.
+    std::function<std::optional<std::string>(const BootResult&)> accept_drive;
     // After every boot on the service's thread (logging); the state is the node's new one.
     std::function<void(NodeRole, BootCause, const NodeBootState&)> on_result;
   };
@@ -64,10 +74,8 @@ class BootService {
   BootService(const BootService&) = delete;
   BootService& operator=(const BootService&) = delete;
 
-  // The first boot, before the loop runs, directly on the bus (this thread). Records the result.
+  // A boot directly on a bus no loop owns yet (this thread; before start()). Records the result.
   BootResult boot_on_bus(CanBus& bus, NodeRole role);
-  // See the header comment. 0 = not checked.
-  void expect_drive_torque(uint32_t rated_mnm, uint16_t max_permille);
 
   // Starts the service's thread; from now on every boot runs there, through the relay.
   void start(LoopSide side);
@@ -79,7 +87,7 @@ class BootService {
   // boot (the node rebooted during it) fails that boot and queues another. True when one was
   // queued.
   bool on_boot_up(NodeRole role, int64_t t_ns);
-  // Queues a boot now (tests; an operator's request).
+  // Queues a boot (the first boot of each node after start(); an operator's request).
   void request_boot(NodeRole role);
 
   [[nodiscard]] NodeBootState state(NodeRole role) const;
@@ -104,8 +112,6 @@ class BootService {
   // Boot-ups of the node seen within its current or last boot (the first is its own).
   std::array<int, kNodeRoleCount> boot_ups_in_boot_{};
   BootResult drive_boot_{};
-  uint32_t expected_rated_mnm_ = 0;
-  uint16_t expected_max_permille_ = 0;
   LoopSide side_;
   bool stopping_ = false;
   std::thread thread_;

@@ -56,6 +56,8 @@ class Cia402DriveDriver {
   [[nodiscard]] CanFrame write(cia402::Goal goal, double torque_nm) noexcept;
   [[nodiscard]] uint16_t controlword() const noexcept { return controlword_; }
   [[nodiscard]] const scaling::TorqueScale& torque_scale() const noexcept { return torque_scale_; }
+  // The drive's unit as its boot read it (0x6076 / 0x6072); the RT thread calls it (Master).
+  void set_torque_scale(const scaling::TorqueScale& s) noexcept { torque_scale_ = s; }
 
  private:
   NodeIds ids_;

@@ -127,6 +127,10 @@ class Master {
   [[nodiscard]] const SdoRelay& sdo_relay() const noexcept { return relay_; }
   // ---- SDO boot hand-off (any thread) ----
   void set_node_booted(NodeRole role, bool booted) noexcept;
+  // The drive's torque unit as its boot read it (0x6076 rated torque in mN m, 0x6072 max torque
+  // in per mille): taken over by the RT thread at its next SYNC or RPDO. Post it before marking
+  // the drive booted, so that no torque is ever converted with the old unit once it is.
+  void post_torque_unit(uint32_t rated_mnm, uint16_t max_permille) noexcept;
   [[nodiscard]] bool all_booted() const noexcept {
     return unbooted_mask_.load(std::memory_order_acquire) == 0;
   }
@@ -150,6 +154,7 @@ class Master {
   void on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept;
   // A PDO proves its node is operational even before its next heartbeat says so.
   void mark_operational(NodeRole r) noexcept;
+  void take_torque_unit() noexcept;  // RT: a posted unit, if any
 
   NodeIds ids_;
   std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns_;
@@ -170,6 +175,8 @@ class Master {
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
   std::atomic<uint8_t> unbooted_mask_{0};  // bit per NodeRole: not (re)booted by SDO
+  // bit 63: posted; bits 16..47 rated torque [mN m]; bits 0..15 max torque [per mille]
+  std::atomic<uint64_t> posted_torque_unit_{0};
 };
 
 }  // namespace rigdrive::hal

@@ -218,6 +218,11 @@ class RtLoop {
   void set_node_booted(hal::NodeRole role, bool booted) noexcept {
     master_.set_node_booted(role, booted);
   }
+  // The drive's torque unit from its boot (hal::Master::post_torque_unit): from the next cycle
+  // on, torque is converted with it. Post before set_node_booted(drive, true).
+  void post_drive_torque_unit(uint32_t rated_mnm, uint16_t max_permille) noexcept {
+    master_.post_torque_unit(rated_mnm, max_permille);
+  }
   [[nodiscard]] uint64_t sdo_sent() const noexcept { return master_.sdo_relay().sent(); }
   [[nodiscard]] uint64_t sdo_refused() const noexcept { return master_.sdo_relay().refused(); }
 
