@@ -364,3 +364,35 @@ TEST(EncoderAndDisplacementDrivers, ScaleTheirPdosAndKeepTheLastValue) {
   EXPECT_DOUBLE_EQ(disp.signals().y_m, 1e-9);
   EXPECT_EQ(disp.signals().sample_ns, 7);
 }
+
+// The drive's unit as its boot read it, posted from another thread: the RPDO carries the torque
+// in the old unit until the master takes the new one over at its next SYNC or RPDO.
+TEST(Master, APostedTorqueUnitIsTakenOverAtTheNextRpdo) {
+  rh::InProcessBus bus;
+  Harness h;
+  rh::Master m(params(), bus.master(), h.hooks());  // default unit: 10 mN m, 10000 per mille
+  const rh::NodeIds ids;
+  auto rpdo_permille = [&] {
+    int16_t permille = 0;
+    for (const rh::CanFrame& f : sent(bus)) {
+      rh::Message msg;
+      if (rh::decode(f, ids, msg) != rh::DecodeError::ok) continue;
+      if (const auto* rp = std::get_if<rh::DriveRpdo>(&msg)) permille = rp->target_torque_permille;
+    }
+    return permille;
+  };
+  m.write(cia::Goal::operation_enabled, 0.005, h.t_ns);
+  EXPECT_EQ(rpdo_permille(), 500);
+  m.post_torque_unit(20, 1500);  // 20 mN m rated, at most 150 % of it (0.03 N m)
+  EXPECT_DOUBLE_EQ(m.drive().torque_scale().rated_nm, 0.01) << "taken only by the RT side";
+  m.write(cia::Goal::operation_enabled, 0.005, h.t_ns);
+  EXPECT_EQ(rpdo_permille(), 250);
+  EXPECT_DOUBLE_EQ(m.drive().torque_scale().rated_nm, 0.02);
+  EXPECT_EQ(m.drive().torque_scale().max_permille, 1500);
+  m.write(cia::Goal::operation_enabled, 1.0, h.t_ns);
+  EXPECT_EQ(rpdo_permille(), 1500) << "clamped at the new maximum";
+  // At SYNC as well.
+  m.post_torque_unit(5, 10000);
+  m.send_sync(1, h.t_ns);
+  EXPECT_DOUBLE_EQ(m.drive().torque_scale().rated_nm, 0.005);
+}
