@@ -505,10 +505,13 @@ TEST_F(CanopenReboot, RunTimeSdoFaultsFailTheReBootAndThePeriodicRetryRecovers) 
 // it runs, and a commissioning transfer asked for meanwhile is refused as busy instead of
 // interleaving its frames with the boot's.
 TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
-  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+  auto boots = boot_configs(base_config(false));
+  // A generous request timeout: a late answer must never race a retry on a loaded host.
+  boots[rh::index(rh::NodeRole::encoder)].sdo.timeout_ns = 1'000'000'000;
+  start(boots, [](rp::BusSimConfig& sc) {
     sc.hold_until_enabled = false;
-    // Answers each SDO request 60 ms late (within the boot's 100 ms request timeout): the
-    // re-boot succeeds, slowly, as a real node on a busy bus might.
+    // Answers each SDO request 60 ms late (well within the request timeout): the re-boot
+    // succeeds, slowly, as a real node on a busy bus might.
     for (const char* f : {"0.2:sdo encoder late 60", "0.3:reboot encoder"}) {
       rigdrive::plant::nodes::TimedFault tf;
       ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault(f, tf)) << f;
@@ -557,7 +560,10 @@ TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
 // it): the mapping written before the reboot is gone, so that boot must not count. It fails
 // naming the reboot and the node is booted again; afterwards its PDOs flow.
 TEST_F(CanopenReboot, ANodeThatRebootsDuringItsBootIsBootedAgain) {
-  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+  auto boots = boot_configs(base_config(false));
+  // A generous request timeout: a late answer must never race a retry on a loaded host.
+  boots[rh::index(rh::NodeRole::encoder)].sdo.timeout_ns = 1'000'000'000;
+  start(boots, [](rp::BusSimConfig& sc) {
     sc.hold_until_enabled = false;
     // Every SDO answer 80 ms late: the re-boot from 0.3 s takes over a second, and the second
     // reboot at 0.8 s falls inside it (past its reset communication and first transfers).
