@@ -22,3 +22,8 @@ add_library(rigdrive::estimator ALIAS rigdrive_estimator)
 target_include_directories(rigdrive_estimator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/estimator/include)
 target_link_libraries(rigdrive_estimator PUBLIC rigdrive::state
   PRIVATE rigdrive::control Eigen3::Eigen rigdrive_flags)
+
+# The kernels with AVX2 + FMA versions (control/src/cpu_dispatch.hpp): no implicit contraction of
+# a * b + c into a fused multiply-add; they fuse only where they say so.
+set_source_files_properties(src/kernels.cpp src/vexp.cpp src/fuzzy.cpp
+  PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

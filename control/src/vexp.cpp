@@ -4,6 +4,12 @@
 #include <cstdint>
 #include <cstring>
 
+#include "cpu_dispatch.hpp"
+
+#if RIGDRIVE_KERNEL_DISPATCH
+#include <immintrin.h>
+#endif
+
 namespace rigdrive::control {
 
 namespace {
@@ -61,9 +67,42 @@ int64_t bits_of(double d) noexcept {
   return (below | above) ? zero_or_inf : out;
 }
 
+#if RIGDRIVE_KERNEL_DISPATCH
+RIGDRIVE_TARGET_AVX2_FMA inline __m256d set4(double d) noexcept {
+  return _mm256_set1_pd(d);
+}
+
+// exp2 above, four lanes; the polynomials and the reduction by ln 2 in fused multiply-adds.
+RIGDRIVE_TARGET_AVX2_FMA inline __m256d exp4(__m256d x) noexcept {
+  const __m256d below = _mm256_cmp_pd(x, set4(kMin), _CMP_LT_OQ);
+  const __m256d above = _mm256_cmp_pd(x, set4(kMax), _CMP_GT_OQ);
+  x = _mm256_blendv_pd(x, set4(kMin), below);
+  x = _mm256_blendv_pd(x, set4(0.0), above);
+  const __m256d t = _mm256_fmadd_pd(x, set4(kLog2e), set4(kRound));
+  const __m256d k = _mm256_sub_pd(t, set4(kRound));
+  const __m256d r = _mm256_fnmadd_pd(k, set4(kLn2Lo), _mm256_fnmadd_pd(k, set4(kLn2Hi), x));
+  const __m256d rr = _mm256_mul_pd(r, r);
+  const __m256d px =
+      _mm256_mul_pd(r, _mm256_fmadd_pd(_mm256_fmadd_pd(set4(kP0), rr, set4(kP1)), rr, set4(kP2)));
+  const __m256d qx = _mm256_fmadd_pd(
+      _mm256_fmadd_pd(_mm256_fmadd_pd(set4(kQ0), rr, set4(kQ1)), rr, set4(kQ2)), rr, set4(kQ3));
+  const __m256d e =
+      _mm256_add_pd(set4(1.0), _mm256_div_pd(_mm256_mul_pd(set4(2.0), px), _mm256_sub_pd(qx, px)));
+  const __m256i k_bits =
+      _mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(bits_of(kRound)));
+  const __m256i scale_bits =
+      _mm256_slli_epi64(_mm256_add_epi64(k_bits, _mm256_set1_epi64x(1023)), 52);
+  const __m256d out = _mm256_mul_pd(e, _mm256_castsi256_pd(scale_bits));
+  const __m256d zero_or_inf = _mm256_blendv_pd(set4(0.0), set4(HUGE_VAL), above);
+  return _mm256_blendv_pd(out, zero_or_inf, _mm256_or_pd(below, above));
+}
+#endif
+
 }  // namespace
 
-void exp_inplace(std::span<double> v) noexcept {
+namespace isa {
+
+void exp_inplace_baseline(std::span<double> v) noexcept {
   std::size_t i = 0;
   // Four independent pairs per iteration: the approximation is a chain of dependent operations
   // (and a division), so interleaving them keeps the vector units busy.
@@ -85,5 +124,63 @@ void exp_inplace(std::span<double> v) noexcept {
     v[i] = x[0];
   }
 }
+
+#if RIGDRIVE_KERNEL_DISPATCH
+
+// Four independent vectors of four per iteration, then one vector at a time; the last 1-3
+// values through a zero-padded vector.
+RIGDRIVE_TARGET_AVX2_FMA void exp_inplace_avx2(std::span<double> v) noexcept {
+  double* p = v.data();
+  const std::size_t n = v.size();
+  std::size_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    const __m256d e0 = exp4(_mm256_loadu_pd(p + i));
+    const __m256d e1 = exp4(_mm256_loadu_pd(p + i + 4));
+    const __m256d e2 = exp4(_mm256_loadu_pd(p + i + 8));
+    const __m256d e3 = exp4(_mm256_loadu_pd(p + i + 12));
+    _mm256_storeu_pd(p + i, e0);
+    _mm256_storeu_pd(p + i + 4, e1);
+    _mm256_storeu_pd(p + i + 8, e2);
+    _mm256_storeu_pd(p + i + 12, e3);
+  }
+  for (; i + 4 <= n; i += 4) _mm256_storeu_pd(p + i, exp4(_mm256_loadu_pd(p + i)));
+  if (i < n) {
+    double tail[4] = {0.0, 0.0, 0.0, 0.0};
+    std::memcpy(tail, p + i, (n - i) * sizeof(double));
+    _mm256_storeu_pd(tail, exp4(_mm256_loadu_pd(tail)));
+    std::memcpy(p + i, tail, (n - i) * sizeof(double));
+  }
+}
+
+#else
+
+void exp_inplace_avx2(std::span<double> v) noexcept {
+  exp_inplace_baseline(v);
+}
+
+#endif
+
+}  // namespace isa
+
+#if RIGDRIVE_KERNEL_DISPATCH
+
+using ExpInplaceFn = decltype(&isa::exp_inplace_baseline);
+
+extern "C" {
+RIGDRIVE_IFUNC_RESOLVER ExpInplaceFn rigdrive_resolve_exp_inplace() noexcept {
+  return detail::cpu_has_avx2_fma() ? &isa::exp_inplace_avx2 : &isa::exp_inplace_baseline;
+}
+}
+
+__attribute__((ifunc("rigdrive_resolve_exp_inplace"))) void exp_inplace(
+    std::span<double> v) noexcept;
+
+#else
+
+void exp_inplace(std::span<double> v) noexcept {
+  isa::exp_inplace_baseline(v);
+}
+
+#endif
 
 }  // namespace rigdrive::control

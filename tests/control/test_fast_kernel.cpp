@@ -109,6 +109,86 @@ TEST(Kernels, DotColumnsAndUpdateMatchPlainLoops) {
   }
 }
 
+// The public kernels run one version, the one this CPU has (bound once at load, an ifunc); the
+// same checks on each version by name: the baseline (the build's SSE2) everywhere, AVX2 + FMA
+// where the CPU has them.
+TEST(Kernels, EachVersionMatchesPlainLoopsAndStdExp) {
+  struct Version {
+    const char* name;
+    decltype(&rc::isa::dot_columns_baseline) dot;
+    decltype(&rc::isa::update_column_baseline) update;
+    decltype(&rc::isa::exp_inplace_baseline) exp;
+  };
+  std::vector<Version> versions{{"baseline", rc::isa::dot_columns_baseline,
+                                 rc::isa::update_column_baseline, rc::isa::exp_inplace_baseline}};
+  if (rc::isa::avx2_fma())
+    versions.push_back({"avx2_fma", rc::isa::dot_columns_avx2, rc::isa::update_column_avx2,
+                        rc::isa::exp_inplace_avx2});
+  std::printf("kernels bound to the %s versions\n", versions.back().name);
+  for (const Version& ver : versions) {
+    std::mt19937_64 gen(7);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    for (std::size_t n : {1u, 2u, 3u, 5u, 7u, 17u, 100u, 101u, 103u}) {
+      std::vector<double> xi(n), tf(4 * n), tg(4 * n);
+      for (double& d : xi) d = u(gen);
+      for (double& d : tf) d = u(gen);
+      for (double& d : tg) d = u(gen);
+      std::array<double, 4> f{}, g{};
+      ver.dot(xi, tf.data(), tg.data(), f, g);
+      for (std::size_t j = 0; j < 4; ++j) {
+        double pf = 0.0, pg = 0.0, scale = 0.0;
+        for (std::size_t k = 0; k < n; ++k) {
+          pf += xi[k] * tf[j * n + k];
+          pg += xi[k] * tg[j * n + k];
+          scale += std::abs(xi[k] * tf[j * n + k]) + std::abs(xi[k] * tg[j * n + k]);
+        }
+        EXPECT_NEAR(f[j], pf, 1e-15 * scale) << ver.name << " " << n;
+        EXPECT_NEAR(g[j], pg, 1e-15 * scale) << ver.name << " " << n;
+      }
+      for (double keep : {1.0, 0.999}) {
+        std::vector<double> col(tf.begin(), tf.begin() + static_cast<long>(n)), plain = col;
+        const double sq = ver.update(col, xi, keep, 0.3);
+        double psq = 0.0;
+        for (std::size_t k = 0; k < n; ++k) {
+          plain[k] = keep * plain[k] + 0.3 * xi[k];
+          psq += plain[k] * plain[k];
+          EXPECT_EQ(col[k], plain[k]) << ver.name << ": element-wise update is exact";
+        }
+        EXPECT_NEAR(sq, psq, 1e-14 * psq) << ver.name;
+      }
+    }
+    // exp: every length's tail, the 2-ulp bound and the edges.
+    std::vector<double> v;
+    for (double x = -708.3; x < 709.4; x += 0.0137) v.push_back(x);
+    for (std::size_t len : {v.size(), std::size_t{1}, std::size_t{3}, std::size_t{5},
+                            std::size_t{19}, std::size_t{20}, std::size_t{21}}) {
+      std::vector<double> e(v.begin(), v.begin() + static_cast<long>(len));
+      ver.exp(e);
+      double worst = 0.0;
+      for (std::size_t i = 0; i < len; ++i) {
+        const double ref = std::exp(v[i]);
+        worst = std::max(worst, std::abs(e[i] - ref) / ulp(ref));
+      }
+      EXPECT_LE(worst, 2.0) << ver.name << " " << len;
+    }
+    std::vector<double> edges{-1e6,
+                              -std::numeric_limits<double>::infinity(),
+                              1e6,
+                              std::numeric_limits<double>::infinity(),
+                              std::numeric_limits<double>::quiet_NaN(),
+                              0.0,
+                              -0.0};
+    ver.exp(edges);
+    EXPECT_EQ(edges[0], 0.0) << ver.name;
+    EXPECT_EQ(edges[1], 0.0) << ver.name;
+    EXPECT_TRUE(std::isinf(edges[2]) && edges[2] > 0) << ver.name;
+    EXPECT_TRUE(std::isinf(edges[3]) && edges[3] > 0) << ver.name;
+    EXPECT_TRUE(std::isnan(edges[4])) << ver.name;
+    EXPECT_EQ(edges[5], 1.0) << ver.name;
+    EXPECT_EQ(edges[6], 1.0) << ver.name;
+  }
+}
+
 TEST(FastBasis, EqualsReferenceOverRandomStates) {
   for (int sets : {2, 3, 4, 5, 8}) {
     rc::ControllerSettings s;

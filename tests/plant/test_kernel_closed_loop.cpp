@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <utility>
 #include <vector>
@@ -70,6 +71,8 @@ TEST_P(KernelClosedLoop, SixtySecondsSameTorquesAndTheta) {
                     std::abs(fast.theta_g[i] - ref.theta_g[i])});
   }
   dth /= scale;
+  std::printf("%s: torque %.3g of the largest, theta %.3g of its scale\n", GetParam().c_str(),
+              du / u_max, dth);
   EXPECT_LE(dth, 1e-11) << dth;
 }
 
