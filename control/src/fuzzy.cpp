@@ -21,14 +21,41 @@ FuzzyBasis::FuzzyBasis(const std::array<InputRange, 8>& ranges, int sets_per_inp
     for (int a = 0; a < n_; ++a) {
       centres_[static_cast<std::size_t>(i * n_ + a)] = r.min + spacing * a;
     }
-    sigma_[static_cast<std::size_t>(i)] = std::max(width_fraction * spacing, 1e-12);
-    spacing_[static_cast<std::size_t>(i)] = spacing;
+    const auto u = static_cast<std::size_t>(i);
+    sigma_[u] = std::max(width_fraction * spacing, 1e-12);
+    spacing_[u] = spacing;
+    inv_sigma_[u] = 1.0 / sigma_[u];
+    inv_spacing_[u] = 1.0 / spacing;
+    inv_span_[u] = 1.0 / span;
+    up_scale_[u] = spacing / (sigma_[u] * sigma_[u]);
   }
   ladder_.assign(static_cast<std::size_t>(8 * n_), 0.0);
   for (int i = 0; i < 8; ++i) {
     const double hs = spacing_[static_cast<std::size_t>(i)] / sigma_[static_cast<std::size_t>(i)];
     for (int k = 1; k < n_; ++k)
       ladder_[static_cast<std::size_t>(i * n_ + k)] = std::exp(-(2.0 * k - 1.0) * hs * hs / 2.0);
+  }
+  // The stored centres are min + a spacing rounded; the ladder steps by exactly the spacing.
+  // eps = centre - (min + a spacing), exactly (two-sum and fma), divided by sigma^2: the
+  // membership of set a relative to set c is then the ladder's times exp(d (eps_a - eps_c)),
+  // 1 + d (eps_a - eps_c) to 1e-24. Non-periodic inputs only: far outside the range d is large
+  // and this ulp of a centre moves a membership by up to ~1e-12 relative; periodic inputs have
+  // |d| <= spacing / 2.
+  centre_eps_.assign(static_cast<std::size_t>(8 * n_), 0.0);
+  for (int i = 0; i < 8; ++i) {
+    const auto u = static_cast<std::size_t>(i);
+    if (ranges_[u].periodic) continue;
+    for (int a = 1; a < n_; ++a) {
+      const double c = centres_[u * static_cast<std::size_t>(n_) + static_cast<std::size_t>(a)];
+      const double m = -ranges_[u].min;
+      const double s = c + m;  // two-sum: s + t = c - min exactly
+      const double bb = s - c;
+      const double t = (c - (s - bb)) + (m - bb);
+      const double p = a * spacing_[u];  // p + q = a spacing exactly
+      const double q = std::fma(a, spacing_[u], -p);
+      centre_eps_[u * static_cast<std::size_t>(n_) + static_cast<std::size_t>(a)] =
+          ((s - p) + (t - q)) * inv_sigma_[u] * inv_sigma_[u];
+    }
   }
 }
 
@@ -107,36 +134,53 @@ double round_small(double x) noexcept {
   return (x + kRound) - kRound;
 }
 
-double circular(double x, double span) noexcept {
-  const double q = x / span;
+double circular(double x, double span, double inv_span) noexcept {
+  const double q = x * inv_span;
   if (!(std::abs(q) < 0x1p51)) return std::remainder(x, span);
   return x - round_small(q) * span;
 }
 
 // The nearest centre of one input and the distance to it (x - centre, circular when periodic).
+// Divisions by the spacing and the span are products with their reciprocals: the quotient only
+// picks the nearest centre (either one at a tie), the distance is x - centre as before.
 struct Nearest {
   int set;
   double d;
 };
-Nearest nearest(double x, const InputRange& r, const double* centres, int n,
-                double spacing) noexcept {
+[[gnu::always_inline]] inline Nearest nearest(double x, const InputRange& r, const double* centres,
+                                              int n, double spacing, double inv_spacing,
+                                              double inv_span) noexcept {
   if (r.periodic) {
     const double span = r.max - r.min;
-    const double d0 = circular(x - centres[0], span);  // in [-span/2, span/2]
-    double m = round_small(d0 / spacing);              // |d0 / spacing| <= n / 2
+    const double d0 = circular(x - centres[0], span, inv_span);  // in [-span/2, span/2]
+    double m = round_small(d0 * inv_spacing);                    // |d0 / spacing| <= n / 2
     const double d = d0 - m * spacing;
     if (m < 0) m += n;
     const int set = std::clamp(static_cast<int>(m), 0, n - 1) % n;
     return {set, d};
   }
-  const double q = (x - centres[0]) / spacing;
+  const double q = (x - centres[0]) * inv_spacing;
   const int set = q <= 0.0 ? 0 : (q >= n - 1 ? n - 1 : static_cast<int>(round_small(q)));
   return {set, x - centres[set]};
 }
 }  // namespace
 
+// The fast path with the number of sets known at compile time (kN > 0: every loop over the sets
+// has a constant trip count, unrolled and vectorised) or not (kN = 0).
 bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexcept {
-  const int n = std::min(n_, kMaxSets);
+  switch (n_) {
+    case 3:
+      return evaluate_sets<3>(x, out);
+    case 5:  // the default rule base: 100 rules
+      return evaluate_sets<5>(x, out);
+    default:
+      return evaluate_sets<0>(x, out);
+  }
+}
+
+template <int kN>
+bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const noexcept {
+  const int n = kN > 0 ? kN : std::min(n_, kMaxSets);
   const int nrules = size();
   if (!x.allFinite() || static_cast<int>(out.size()) < nrules || n != n_) {
     const int m = std::min(nrules, static_cast<int>(out.size()));
@@ -146,15 +190,16 @@ bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexce
   // Per input: the nearest centre (membership 1 after the per-input shift), its log membership,
   // and Q = exp(d h / sigma^2), 1/Q = exp(-d h / sigma^2) for the ladder; the four group log
   // scales. One vectorised exp over these 20 values.
-  std::array<Nearest, 8> near{};
-  std::array<double, 8> log_max{};
-  std::array<double, 20> ex{};
+  std::array<Nearest, 8> near;  // every element written below (no zero fill: it was a rep stos)
+  std::array<double, 8> log_max;
+  std::array<double, 20> ex;
   for (std::size_t i = 0; i < 8; ++i) {
     const double* c = &centres_[i * static_cast<std::size_t>(n)];
-    near[i] = nearest(x(static_cast<Eigen::Index>(i)), ranges_[i], c, n, spacing_[i]);
-    const double z = near[i].d / sigma_[i];
+    near[i] = nearest(x(static_cast<Eigen::Index>(i)), ranges_[i], c, n, spacing_[i],
+                      inv_spacing_[i], inv_span_[i]);
+    const double z = near[i].d * inv_sigma_[i];
     log_max[i] = -0.5 * z * z;
-    const double up = near[i].d * spacing_[i] / (sigma_[i] * sigma_[i]);
+    const double up = near[i].d * up_scale_[i];
     ex[i] = up;
     ex[8 + i] = -up;
   }
@@ -167,30 +212,37 @@ bool FuzzyBasis::evaluate(const StateVec& x, std::span<double> out) const noexce
   for (std::size_t g = 0; g < 4; ++g) ex[16 + g] -= glmax;
   exp_inplace(ex);
   // Memberships relative to the nearest centre's, walked up and down the ladder (periodic
-  // inputs: around the circle, floor((n-1)/2) steps one way and the rest the other).
+  // inputs: around the circle, floor((n-1)/2) steps one way and the rest the other). Both walks
+  // go all n - 1 steps (fixed trip counts, no branch on the state), into r[n-1+m] for the set m
+  // steps from the nearest; the n sets the input has are then one contiguous run of r, copied
+  // (rotated when the circle wraps) into set order.
   std::array<double, 8 * kMaxSets> mu;
-  std::array<double, 8> msum{};
+  std::array<double, 8> msum;
+  std::array<double, 2 * kMaxSets> r;
+  double* r0 = &r[static_cast<std::size_t>(n - 1)];
+  r0[0] = 1.0;
   for (std::size_t i = 0; i < 8; ++i) {
     double* m = &mu[i * static_cast<std::size_t>(n)];
     const double* lad = &ladder_[i * static_cast<std::size_t>(n)];
     const int c = near[i].set;
-    int ups = n - 1 - c, downs = c;
-    if (ranges_[i].periodic) {
-      ups = near[i].d >= 0.0 ? n / 2 : (n - 1) / 2;
-      downs = n - 1 - ups;
+    int downs = c;
+    if (ranges_[i].periodic) downs = n - 1 - (near[i].d >= 0.0 ? n / 2 : (n - 1) / 2);
+    double vu = 1.0, vd = 1.0;
+    for (int k = 1; k < n; ++k) {
+      vu *= ex[i] * lad[k];
+      vd *= ex[8 + i] * lad[k];
+      r0[k] = vu;
+      r0[-k] = vd;
     }
-    m[c] = 1.0;
-    double acc = 1.0, v = 1.0;
-    for (int k = 1, a = c; k <= ups; ++k) {
-      a = a + 1 == n ? 0 : a + 1;
-      v *= ex[i] * lad[k];
-      m[a] = v;
-      acc += v;
-    }
-    v = 1.0;
-    for (int k = 1, a = c; k <= downs; ++k) {
-      a = a == 0 ? n - 1 : a - 1;
-      v *= ex[8 + i] * lad[k];
+    // r[n-1-downs+j] is the membership of set (c - downs + j) mod n, j = 0..n-1.
+    const double* run = r0 - downs;
+    const int first = c - downs < 0 ? c - downs + n : c - downs;  // 0 unless periodic
+    const double* eps = &centre_eps_[i * static_cast<std::size_t>(n)];
+    const double d = near[i].d, eps_c = eps[c];
+    double acc = 0.0;
+    for (int a = 0; a < n; ++a) {
+      const int j = a - first < 0 ? a - first + n : a - first;
+      const double v = run[j] * (1.0 + d * (eps[a] - eps_c));
       m[a] = v;
       acc += v;
     }

@@ -209,6 +209,7 @@ TEST(FastBasis, EqualsReferenceOverRandomStates) {
       }
       ASSERT_NEAR(sum, 1.0, 1e-13);
     }
+    std::printf("basis %d sets: %.3g\n", sets, worst);
     EXPECT_LE(worst, kRel) << sets << " sets";
   }
 }

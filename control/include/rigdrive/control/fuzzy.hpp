@@ -41,15 +41,26 @@ class FuzzyBasis {
   bool evaluate_reference(const StateVec& x, std::span<double> out) const noexcept;
 
  private:
+  template <int kN>
+  bool evaluate_sets(const StateVec& x, std::span<double> out) const noexcept;
+
   int n_;
   std::array<InputRange, 8> ranges_;
   std::vector<double> centres_;  // 8 x n
   std::array<double, 8> sigma_{};
   std::array<double, 8> spacing_{};
+  // 1 / sigma, 1 / spacing, 1 / span and spacing / sigma^2 per input, for the fast path.
+  std::array<double, 8> inv_sigma_{};
+  std::array<double, 8> inv_spacing_{};
+  std::array<double, 8> inv_span_{};
+  std::array<double, 8> up_scale_{};
   // ladder_[i n + k] = exp(-(2k - 1) h^2 / (2 sigma^2)), k = 1..n-1: with Q = exp(d h / sigma^2)
   // (d the distance to the nearest centre), the membership of the set k steps up is the one of
   // the set k-1 steps up times Q ladder_[k] (down: 1/Q ladder_[k]).
   std::vector<double> ladder_;
+  // centre_eps_[i n + a]: (stored centre - (min + a spacing)) / sigma^2, exactly; 0 for periodic
+  // inputs (fuzzy.cpp).
+  std::vector<double> centre_eps_;
 };
 
 }  // namespace rigdrive::control
