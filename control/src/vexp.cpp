@@ -129,21 +129,27 @@ void exp_inplace_baseline(std::span<double> v) noexcept {
 
 // Four independent vectors of four per iteration, then one vector at a time; the last 1-3
 // values through a zero-padded vector.
+// Four values loaded one by one: they were usually just stored one by one (the basis writes
+// them so), and a vector load of them would wait for those stores to retire.
+RIGDRIVE_TARGET_AVX2_FMA inline __m256d load4(const double* p) noexcept {
+  return _mm256_setr_pd(p[0], p[1], p[2], p[3]);
+}
+
 RIGDRIVE_TARGET_AVX2_FMA void exp_inplace_avx2(std::span<double> v) noexcept {
   double* p = v.data();
   const std::size_t n = v.size();
   std::size_t i = 0;
   for (; i + 16 <= n; i += 16) {
-    const __m256d e0 = exp4(_mm256_loadu_pd(p + i));
-    const __m256d e1 = exp4(_mm256_loadu_pd(p + i + 4));
-    const __m256d e2 = exp4(_mm256_loadu_pd(p + i + 8));
-    const __m256d e3 = exp4(_mm256_loadu_pd(p + i + 12));
+    const __m256d e0 = exp4(load4(p + i));
+    const __m256d e1 = exp4(load4(p + i + 4));
+    const __m256d e2 = exp4(load4(p + i + 8));
+    const __m256d e3 = exp4(load4(p + i + 12));
     _mm256_storeu_pd(p + i, e0);
     _mm256_storeu_pd(p + i + 4, e1);
     _mm256_storeu_pd(p + i + 8, e2);
     _mm256_storeu_pd(p + i + 12, e3);
   }
-  for (; i + 4 <= n; i += 4) _mm256_storeu_pd(p + i, exp4(_mm256_loadu_pd(p + i)));
+  for (; i + 4 <= n; i += 4) _mm256_storeu_pd(p + i, exp4(load4(p + i)));
   if (i < n) {
     double tail[4] = {0.0, 0.0, 0.0, 0.0};
     std::memcpy(tail, p + i, (n - i) * sizeof(double));
