@@ -31,9 +31,11 @@ class FuzzyBasis {
 
   // Writes size() values into out (out.size() must be >= size()). Non-allocating. Returns false
   // if x is not finite (out then holds a uniform basis).
-  // The 8 n memberships go through one vectorised exp (Eigen arrays, with the four group
-  // scales), the normaliser is the sum over the pairs of products of per-input sums, and each
-  // pair's n x n rules are one outer product (docs/performance.md).
+  // Each input's memberships follow from its nearest centre by a ladder of ratios (20 values
+  // through one vectorised exp: vexp.hpp, AVX2 where the CPU has it), the normaliser is the sum
+  // over the pairs of products of per-input sums, and each pair's n x n rules are one outer
+  // product (docs/performance.md). No divisions; the 3- and 5-set bases are compiled for their
+  // size.
   bool evaluate(const StateVec& x, std::span<double> out) const noexcept;
   // The implementation before the above (scalar exp per membership, the rules one by one, the
   // normaliser summed over all rules): kept as the reference the fast path is tested against
