@@ -31,9 +31,11 @@ class FuzzyBasis {
 
   // Writes size() values into out (out.size() must be >= size()). Non-allocating. Returns false
   // if x is not finite (out then holds a uniform basis).
-  // The 8 n memberships go through one vectorised exp (Eigen arrays, with the four group
-  // scales), the normaliser is the sum over the pairs of products of per-input sums, and each
-  // pair's n x n rules are one outer product (docs/performance.md).
+  // Each input's memberships follow from its nearest centre by a ladder of ratios (20 values
+  // through one vectorised exp: vexp.hpp, AVX2 where the CPU has it), the normaliser is the sum
+  // over the pairs of products of per-input sums, and each pair's n x n rules are one outer
+  // product (docs/performance.md). No divisions; the 3- and 5-set bases are compiled for their
+  // size.
   bool evaluate(const StateVec& x, std::span<double> out) const noexcept;
   // The implementation before the above (scalar exp per membership, the rules one by one, the
   // normaliser summed over all rules): kept as the reference the fast path is tested against
@@ -41,15 +43,26 @@ class FuzzyBasis {
   bool evaluate_reference(const StateVec& x, std::span<double> out) const noexcept;
 
  private:
+  template <int kN>
+  bool evaluate_sets(const StateVec& x, std::span<double> out) const noexcept;
+
   int n_;
   std::array<InputRange, 8> ranges_;
   std::vector<double> centres_;  // 8 x n
   std::array<double, 8> sigma_{};
   std::array<double, 8> spacing_{};
+  // 1 / sigma, 1 / spacing, 1 / span and spacing / sigma^2 per input, for the fast path.
+  std::array<double, 8> inv_sigma_{};
+  std::array<double, 8> inv_spacing_{};
+  std::array<double, 8> inv_span_{};
+  std::array<double, 8> up_scale_{};
   // ladder_[i n + k] = exp(-(2k - 1) h^2 / (2 sigma^2)), k = 1..n-1: with Q = exp(d h / sigma^2)
   // (d the distance to the nearest centre), the membership of the set k steps up is the one of
   // the set k-1 steps up times Q ladder_[k] (down: 1/Q ladder_[k]).
   std::vector<double> ladder_;
+  // centre_eps_[i n + a]: (stored centre - (min + a spacing)) / sigma^2, exactly; 0 for periodic
+  // inputs (fuzzy.cpp).
+  std::vector<double> centre_eps_;
 };
 
 }  // namespace rigdrive::control
