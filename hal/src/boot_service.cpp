@@ -8,13 +8,8 @@
 namespace rigdrive::hal {
 
 namespace {
-std::string hex(uint64_t v, int width) {
-  char b[24];
-  std::snprintf(b, sizeof b, "0x%0*llX", width, static_cast<unsigned long long>(v));
-  return b;
-}
 std::string node_text(const NodeBootConfig& c) {
-  return std::string(to_string(c.role)) + " (node " + hex(c.node_id, 2) + "): ";
+  return std::string(to_string(c.role)) + " (node " + hex_text(c.node_id, 2) + "): ";
 }
 // A commissioning transfer holds the relay for at most a few of its own timeouts.
 constexpr int64_t kLeaseWaitNs = 3'000'000'000;

@@ -7,16 +7,17 @@
 
 namespace rigdrive::hal {
 
-namespace {
-
-std::string hex(uint64_t v, int width) {
+std::string hex_text(uint64_t value, int digits) {
   char b[24];
-  std::snprintf(b, sizeof b, "0x%0*llX", width, static_cast<unsigned long long>(v));
+  std::snprintf(b, sizeof b, "0x%0*llX", digits, static_cast<unsigned long long>(value));
   return b;
 }
+
 std::string object_text(uint16_t index, uint8_t sub) {
-  return hex(index, 4) + "sub" + std::to_string(sub);
+  return hex_text(index, 4) + "sub" + std::to_string(sub);
 }
+
+namespace {
 
 class Boot {
  public:
@@ -58,7 +59,7 @@ class Boot {
 
  private:
   std::string prefix() const {
-    return std::string(to_string(c_.role)) + " (node " + hex(c_.node_id, 2) + "): ";
+    return std::string(to_string(c_.role)) + " (node " + hex_text(c_.node_id, 2) + "): ";
   }
   BootResult& fail(uint16_t index, uint8_t sub, uint32_t code, const std::string& what) {
     r_.ok = false;
@@ -127,8 +128,8 @@ class Boot {
               const std::optional<uint32_t>& want, uint64_t got) {
     if (!want || *want == got) return true;
     fail(index, sub, 0,
-         object_text(index, sub) + " (" + what + "): expected " + hex(*want, 8) + ", device has " +
-             hex(got, 8));
+         object_text(index, sub) + " (" + what + "): expected " + hex_text(*want, 8) +
+             ", device has " + hex_text(got, 8));
     return false;
   }
   bool write(uint16_t index, uint8_t sub, const std::string& what, uint64_t value,
@@ -157,7 +158,7 @@ class Boot {
     if (!read(obj::kSupportedDriveModes, 0, "supported drive modes", modes)) return false;
     if ((modes & obj::kSupportsCst) == 0) {
       fail(obj::kSupportedDriveModes, 0, 0,
-           "0x6502sub0 (supported drive modes) " + hex(modes, 8) +
+           "0x6502sub0 (supported drive modes) " + hex_text(modes, 8) +
                ": cyclic synchronous torque (bit 9) not supported");
       return false;
     }

@@ -31,6 +31,20 @@ std::pair<int, std::string> rigdrive_cli(const std::string& dir, std::vector<std
   return {rc.value_or(-1), c.log_tail()};
 }
 
+// dir/drive.eds: the shipped drive EDS with 0x6076 rated torque rated_mnm (the shipped one: 10).
+bool write_drive_eds_rated(const std::string& dir, int rated_mnm) {
+  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const std::string from = "AccessType=ro\nDefaultValue=10\n";
+  const auto at = text.find(from, text.find("[6076]"));
+  if (at == std::string::npos) return false;
+  text.replace(at, from.size(), "AccessType=ro\nDefaultValue=" + std::to_string(rated_mnm) + "\n");
+  std::ofstream(dir + "/drive.eds") << text;
+  return true;
+}
+
 }  // namespace
 
 TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
@@ -94,15 +108,7 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   // A drive whose rated torque 0x6076 is 20 mN m: the boot reads it and the loop runs with it.
   const std::string dir = make_temp_dir("rigdrive-canopen-torque");
   ASSERT_FALSE(dir.empty());
-  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  std::string text = ss.str();
-  const std::string from = "AccessType=ro\nDefaultValue=10\n";
-  const auto at = text.find(from, text.find("[6076]"));
-  ASSERT_NE(at, std::string::npos);
-  text.replace(at, from.size(), "AccessType=ro\nDefaultValue=20\n");
-  std::ofstream(dir + "/drive.eds") << text;
+  ASSERT_TRUE(write_drive_eds_rated(dir, 20));
   json cfg = canopen_config(dir);
   cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
@@ -128,15 +134,7 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
 TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
   const std::string dir = make_temp_dir("rigdrive-canopen-limit");
   ASSERT_FALSE(dir.empty());
-  std::ifstream in(std::string(RIGDRIVE_EDS_DIR) + "/rig_drive.eds");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  std::string text = ss.str();
-  const std::string from = "AccessType=ro\nDefaultValue=10\n";
-  const auto at = text.find(from, text.find("[6076]"));
-  ASSERT_NE(at, std::string::npos);
-  text.replace(at, from.size(), "AccessType=ro\nDefaultValue=5\n");
-  std::ofstream(dir + "/drive.eds") << text;
+  ASSERT_TRUE(write_drive_eds_rated(dir, 5));
   json cfg = canopen_config(dir);
   cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
   cfg["limits"]["torque_max_nm"] = 0.1;

@@ -1,18 +1,9 @@
 #include "rigdrive/daemon/canopen_nodes.hpp"
 
-#include <cstdio>
-
+#include "rigdrive/hal/master.hpp"
 #include "rigdrive/hal/sdo.hpp"
 
 namespace rigdrive::daemon {
-
-namespace {
-std::string hex(uint64_t v, int width) {
-  char b[24];
-  std::snprintf(b, sizeof b, "0x%0*llX", width, static_cast<unsigned long long>(v));
-  return b;
-}
-}  // namespace
 
 nlohmann::json canopen_status_json(const hal::BootService& boots) {
   const auto states = boots.states();
@@ -22,7 +13,7 @@ nlohmann::json canopen_status_json(const hal::BootService& boots) {
     nlohmann::json n{{"booted", s.booted},     {"booting", s.booting}, {"boots", s.boots},
                      {"failures", s.failures}, {"retries", s.retries}, {"message", s.message},
                      {"abort_code", nullptr},  {"object", nullptr}};
-    if (s.index != 0) n["object"] = hex(s.index, 4) + "sub" + std::to_string(s.sub);
+    if (s.index != 0) n["object"] = hal::object_text(s.index, s.sub);
     if (s.abort_code != 0) n["abort_code"] = hal::describe_sdo_abort(s.abort_code);
     j[std::string(hal::to_string(r))] = n;
   }

@@ -5,20 +5,11 @@
 #include <cstdio>
 #include <variant>
 
+#include "rigdrive/hal/master.hpp"
+
 namespace rigdrive::daemon {
 
 namespace {
-
-std::string hex(uint64_t v, int width) {
-  char b[24];
-  std::snprintf(b, sizeof b, "0x%0*llX", width, static_cast<unsigned long long>(v));
-  return b;
-}
-
-// The boot's notation (hal/master.cpp), so that messages of both read alike.
-std::string object_text(uint16_t index, uint8_t sub) {
-  return hex(index, 4) + "sub" + std::to_string(sub);
-}
 
 SdoReply reply(SdoReplyKind kind, std::string message) {
   SdoReply r;
@@ -144,15 +135,16 @@ std::optional<SdoReply> SdoService::prepare(const nlohmann::json& params, bool w
   }
   if (!found) {
     return reply(SdoReplyKind::bad_params,
-                 "node: " + hex(static_cast<uint64_t>(sp.node.node_id), 2) +
-                     " is not one of this rig's nodes (drive " + hex(cfg_.ids.drive, 2) +
-                     ", encoder " + hex(cfg_.ids.encoder, 2) + ", displacement " +
-                     hex(cfg_.ids.displacement, 2) + ")");
+                 "node: " + hal::hex_text(static_cast<uint64_t>(sp.node.node_id), 2) +
+                     " is not one of this rig's nodes (drive " + hal::hex_text(cfg_.ids.drive, 2) +
+                     ", encoder " + hal::hex_text(cfg_.ids.encoder, 2) + ", displacement " +
+                     hal::hex_text(cfg_.ids.displacement, 2) + ")");
   }
   p.index = sp.index;
   p.sub = sp.sub;
-  p.prefix = std::string(hal::to_string(p.target.role)) + " (node " + hex(p.target.id, 2) + "): ";
-  p.object = object_text(p.index, p.sub);
+  p.prefix = std::string(hal::to_string(p.target.role)) + " (node " +
+             hal::hex_text(p.target.id, 2) + "): ";
+  p.object = hal::object_text(p.index, p.sub);
   if (p.target.eds) p.target.entry = p.target.eds->entry(p.index, p.sub);
   const auto eds_type =
       p.target.entry ? sdo_value_type_of(p.target.entry->data_type) : std::nullopt;
