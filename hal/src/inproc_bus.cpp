@@ -56,7 +56,11 @@ bool InProcessEnd::pop(CanFrame& out) noexcept {
 }
 
 void InProcessEnd::wake() noexcept {
-  wake_seq_.fetch_add(1, std::memory_order_release);
+  // seq_cst on both sides (here and in wait()): either the waiter's count is seen here, or the
+  // waiter's futex call sees the new word and does not sleep. A thread that only ran late (the
+  // simulator preempting the loop on its CPU) needs no system call.
+  wake_seq_.fetch_add(1, std::memory_order_seq_cst);
+  if (waiters_.load(std::memory_order_seq_cst) == 0) return;
   ::syscall(SYS_futex, futex_word(wake_seq_), FUTEX_WAKE_PRIVATE, INT_MAX, nullptr, nullptr, 0);
 }
 
@@ -67,8 +71,10 @@ void InProcessEnd::wait(uint32_t seen, int64_t until_ns) noexcept {
   ts.tv_nsec = static_cast<long>(until_ns % 1'000'000'000);
   // Absolute CLOCK_MONOTONIC timeout; returns at once if the word already moved on (EAGAIN),
   // on a wake, a signal (EINTR) or the timeout; the caller re-checks in every case.
+  waiters_.fetch_add(1, std::memory_order_seq_cst);
   ::syscall(SYS_futex, futex_word(wake_seq_), FUTEX_WAIT_BITSET_PRIVATE, seen, &ts, nullptr,
             FUTEX_BITSET_MATCH_ANY);
+  waiters_.fetch_sub(1, std::memory_order_relaxed);
 }
 
 bool InProcessEnd::peer_quiescent() const noexcept {

@@ -8,6 +8,8 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <thread>
@@ -260,4 +262,61 @@ TEST(RtLoopEmbedded, ALateCycleRunLateKeepsThePeriodASkipHoldsTheTorqueTwice) {
   EXPECT_EQ(skipped.late_starts, 0u);
   EXPECT_GE(skipped.missed, 4u);
   EXPECT_NE(skipped.end.sum_e_alpha_dot_sq, ref.end.sum_e_alpha_dot_sq);
+}
+
+// The simulator thread's CPU as the kernel has it ("Cpus_allowed_list" of the thread named
+// rd-sim), or "" when no such thread exists.
+static std::string sim_thread_cpus() {
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+    std::ifstream comm(task.path() / "comm");
+    std::string name;
+    std::getline(comm, name);
+    if (name != "rd-sim") continue;
+    std::ifstream status(task.path() / "status");
+    for (std::string line; std::getline(status, line);) {
+      if (line.starts_with("Cpus_allowed_list:")) {
+        const auto v = line.find_first_not_of(" \t", line.find(':') + 1);
+        return line.substr(v);
+      }
+    }
+  }
+  return "";
+}
+
+TEST(RigPlacement, InLockStepTheSimulatorSharesTheLoopsCpuOnePriorityAbove) {
+  rd::Config cfg;
+  cfg.bus.interface = "sim";
+  cfg.rt.fifo_priority = 80;
+  cfg.rt.cpu = 1;
+  ASSERT_TRUE(cfg.bus.sim.lockstep);
+  auto p = rd::rig_placement(cfg);
+  EXPECT_EQ(p.fifo_priority, 81);
+  EXPECT_EQ(p.cpu, 1);
+  cfg.rt.fifo_priority = 99;  // there is nothing above 99: the same priority
+  EXPECT_EQ(rd::rig_placement(cfg).fifo_priority, 99);
+  cfg.rt.fifo_priority = 0;  // no RT loop: no RT simulator either, but the same CPU
+  p = rd::rig_placement(cfg);
+  EXPECT_EQ(p.fifo_priority, 0);
+  EXPECT_EQ(p.cpu, 1);
+  cfg.rt.fifo_priority = 80;
+  cfg.bus.sim.lockstep = false;  // real time: the loop does not wait for it
+  p = rd::rig_placement(cfg);
+  EXPECT_EQ(p.fifo_priority, 0);
+  EXPECT_EQ(p.cpu, -1);
+}
+
+TEST(RigPlacement, TheSimulatorThreadIsPinnedWhereAsked) {
+  rp::BusSimConfig sc;
+  rd::Config cfg;
+  cfg.bus.interface = "sim";
+  ASSERT_FALSE(rd::sim_config_from(cfg, sc).has_value());
+  rp::EmbeddedRig rig(sc);
+  rp::EmbeddedRig::Placement where;
+  where.cpu = 0;  // every machine has CPU 0; pinning needs no privilege
+  const auto placed = rig.start(where);
+  EXPECT_TRUE(placed.cpu_applied);
+  EXPECT_FALSE(placed.fifo_applied);  // not asked
+  EXPECT_EQ(sim_thread_cpus(), "0");
+  rig.stop();
+  EXPECT_FALSE(rig.failed()) << rig.error();
 }

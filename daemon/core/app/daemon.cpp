@@ -315,13 +315,19 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
                                     DaemonBus& out) {
   if (cfg.bus.interface == kSimInterface) {
     out.rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
-    // In lock-step the loop waits for the simulator: with an RT loop, the simulator thread runs
-    // just below it (best effort; it is still not an RT thread in what it may do).
-    out.rig->start(sim_cfg.lockstep && cfg.rt.fifo_priority > 1 ? cfg.rt.fifo_priority - 1 : 0);
+    const plant::EmbeddedRig::Placement where = rig_placement(cfg);
+    const plant::EmbeddedRig::PlacementResult placed = out.rig->start(where);
     out.bus = &out.rig->master_bus();
     spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
                  sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
                  nlohmann::json(cfg.bus.sim.x0).dump(), sim_cfg.hold_until_enabled);
+    spdlog::info("embedded simulator thread: SCHED_FIFO {}, CPU {}",
+                 where.fifo_priority <= 0 ? "not asked"
+                 : placed.fifo_applied    ? std::to_string(where.fifo_priority)
+                                          : std::to_string(where.fifo_priority) + " refused",
+                 where.cpu < 0        ? "any"
+                 : placed.cpu_applied ? std::to_string(where.cpu)
+                                      : std::to_string(where.cpu) + " refused");
     return std::nullopt;
   }
   hal::SocketCanOptions bo;

@@ -51,4 +51,13 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   return std::nullopt;
 }
 
+plant::EmbeddedRig::Placement rig_placement(const Config& cfg) {
+  plant::EmbeddedRig::Placement p;
+  if (!cfg.bus.sim.lockstep) return p;
+  constexpr int kFifoMax = 99;  // sched_get_priority_max(SCHED_FIFO) on Linux
+  if (cfg.rt.fifo_priority > 0) p.fifo_priority = std::min(cfg.rt.fifo_priority + 1, kFifoMax);
+  p.cpu = cfg.rt.cpu;
+  return p;
+}
+
 }  // namespace rigdrive::daemon

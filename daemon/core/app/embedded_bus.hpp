@@ -15,4 +15,11 @@ namespace rigdrive::daemon {
 // or an error naming the key ("bus.sim.params.K_tor: ...").
 std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfig& out);
 
+// Where the simulator thread runs. In lock-step each SYNC waits for its answer, so with an RT loop
+// the simulator shares the loop's CPU (rt.cpu) one SCHED_FIFO priority above it (99 at most):
+// the SYNC the loop sends makes it run at once, it queues every sensor PDO and sleeps again
+// before the loop's send returns, so the loop takes its samples without sleeping and no wake-up
+// crosses CPUs (docs/performance.md §2). In real time the simulator is an ordinary thread.
+plant::EmbeddedRig::Placement rig_placement(const Config& cfg);
+
 }  // namespace rigdrive::daemon

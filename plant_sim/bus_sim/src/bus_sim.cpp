@@ -283,15 +283,10 @@ hal::CanBus& EmbeddedRig::master_bus() noexcept {
   return bus_->master();
 }
 
-void EmbeddedRig::start(int fifo_priority) {
-  if (thread_.joinable()) return;
-  thread_ = std::thread([this, fifo_priority] {
-    (void)pthread_setname_np(pthread_self(), "rd-sim");  // top -H, /proc/PID/task/*/comm
-    if (fifo_priority > 0) {
-      sched_param sp{};
-      sp.sched_priority = fifo_priority;
-      (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);  // best effort
-    }
+EmbeddedRig::PlacementResult EmbeddedRig::start(const Placement& placement) {
+  PlacementResult applied;
+  if (thread_.joinable()) return applied;
+  thread_ = std::thread([this] {
     Status st;
     try {
       st = sim_->run();
@@ -305,6 +300,22 @@ void EmbeddedRig::start(int fifo_priority) {
       failed_.store(true, std::memory_order_release);
     }
   });
+  // Placed from here so the caller knows the outcome; the thread's first moments (the nodes'
+  // boot-up) may still run unplaced, which only the start-up sees.
+  const pthread_t handle = thread_.native_handle();
+  (void)pthread_setname_np(handle, "rd-sim");  // top -H, /proc/PID/task/*/comm
+  if (placement.cpu >= 0 && placement.cpu < CPU_SETSIZE) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(static_cast<std::size_t>(placement.cpu), &set);
+    applied.cpu_applied = pthread_setaffinity_np(handle, sizeof set, &set) == 0;
+  }
+  if (placement.fifo_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = placement.fifo_priority;
+    applied.fifo_applied = pthread_setschedparam(handle, SCHED_FIFO, &sp) == 0;
+  }
+  return applied;
 }
 
 void EmbeddedRig::stop() noexcept {

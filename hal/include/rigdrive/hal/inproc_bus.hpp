@@ -4,7 +4,8 @@
 //
 // Each direction is a fixed-size single-producer/single-consumer ring (allocated in the
 // constructor); send() and receive() never allocate, lock, throw or log. A receiver that has to
-// wait sleeps on a futex with an absolute CLOCK_MONOTONIC deadline; a sender wakes it.
+// wait sleeps on a futex with an absolute CLOCK_MONOTONIC deadline; a sender wakes it (a system
+// call only when a receiver is waiting).
 //
 // Lock-step (Options::lockstep): receive() on the master end reports a timeout only once the
 // nodes end has taken every frame the master sent and come back to receive() with nothing left
@@ -55,6 +56,7 @@ class InProcessEnd final : public CanBus {
   alignas(64) std::atomic<uint64_t> tail_{0};
   alignas(64) std::atomic<uint64_t> head_{0};
   alignas(64) std::atomic<uint32_t> wake_seq_{0};  // futex word: bumped on every push / idle
+  std::atomic<uint32_t> waiters_{0};  // threads in (or entering) the futex wait on wake_seq_
   // Lock-step: frames this end pushed into the peer, and the number of frames this end had
   // taken when it last found its queue empty (both read by the peer).
   std::atomic<uint64_t> sent_{0};

@@ -144,10 +144,22 @@ class EmbeddedRig {
   EmbeddedRig& operator=(const EmbeddedRig&) = delete;
 
   hal::CanBus& master_bus() noexcept;
-  // Starts the simulator thread (the nodes power on and send their boot-up). fifo_priority > 0
-  // asks SCHED_FIFO for it (best effort, ignored when refused): in lock-step the master's cycle
-  // waits for this thread, so a starved simulator makes the loop skip periods.
-  void start(int fifo_priority = 0);
+  // Where the simulator thread runs. fifo_priority > 0 asks SCHED_FIFO for it, cpu >= 0 pins it
+  // to that CPU (both best effort: refused, the thread runs as it is). In lock-step the master's
+  // cycle waits for this thread, so a starved simulator makes the loop skip periods; on the
+  // loop's own CPU a SYNC is answered without a wake-up across CPUs (docs/performance.md §2).
+  struct Placement {
+    int fifo_priority = 0;
+    int cpu = -1;
+  };
+  // What start() obtained: false where it was asked and refused (or not asked).
+  struct PlacementResult {
+    bool fifo_applied = false;
+    bool cpu_applied = false;
+  };
+  // Starts the simulator thread (the nodes power on and send their boot-up) and places it.
+  PlacementResult start(const Placement& placement);
+  PlacementResult start() { return start(Placement{}); }
   // Stops and joins the simulator thread. Idempotent.
   void stop() noexcept;
   // The thread ended by itself (model or bus error); error() says why. Any thread.
