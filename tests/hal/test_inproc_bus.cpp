@@ -75,6 +75,33 @@ TEST(InProcessBus, ReceiveWaitsForAFrameFromTheOtherThread) {
   EXPECT_GE(monotonic_now_ns() - t1, 30 * kMs);  // the deadline is honoured
 }
 
+// The wake is a system call only while a receiver waits: a lost wake-up would leave one of these
+// round trips asleep until its 2 s deadline. 20 000 round trips, each side waiting for the other.
+TEST(InProcessBus, PingPongLosesNoWakeUp) {
+  InProcessBus bus;
+  constexpr int kTrips = 20000;
+  constexpr int64_t kDeadline = 2'000 * kMs;
+  std::thread echo([&] {
+    CanFrame f;
+    for (int i = 0; i < kTrips; ++i) {
+      if (bus.nodes().receive(f, monotonic_now_ns() + kDeadline) != ReceiveResult::frame) return;
+      (void)bus.nodes().send(f);
+    }
+  });
+  const int64_t t0 = monotonic_now_ns();
+  int answered = 0;
+  CanFrame f;
+  for (int i = 0; i < kTrips; ++i) {
+    (void)bus.master().send(frame(0x80, static_cast<uint8_t>(i)));
+    if (bus.master().receive(f, monotonic_now_ns() + kDeadline) != ReceiveResult::frame) break;
+    if (f.data[0] == static_cast<uint8_t>(i)) ++answered;
+  }
+  const int64_t took = monotonic_now_ns() - t0;
+  echo.join();
+  EXPECT_EQ(answered, kTrips);  // no round trip waited for its deadline
+  EXPECT_LT(took, 10 * kDeadline);
+}
+
 // A nodes thread that answers each frame 40 ms late, far beyond the master's 1 ms deadline.
 struct SlowNodes {
   explicit SlowNodes(InProcessBus& b) : bus(b), t([this] { run(); }) {}
