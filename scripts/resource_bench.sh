@@ -5,7 +5,8 @@
 #   simulator thread; per thread too: rd-rt the loop, rd-sim the simulator, rigdrived the
 #   non-RT main thread), heap allocations in the whole process (LD_PRELOAD counter
 #   build/bench/tools/librigdrive_malloc_count.so) in total and after the first second;
-#   the same with rt.lock_memory off; rigdrive-sim offline over SECONDS s of rig time: peak RSS.
+#   the same with rt.lock_memory off; cyclictest at the same period, priority and CPU (the CPU
+#   floor of a 1 kHz RT thread here); rigdrive-sim offline over SECONDS s of rig time: peak RSS.
 # usage: bash scripts/resource_bench.sh [--build DIR] [--seconds S] [--json FILE]
 set -euo pipefail
 build=build
@@ -67,6 +68,12 @@ CFG
 
 read -r rss user sys wall total late threads <<< "$(daemon_run true)"
 read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl threads_nl <<< "$(daemon_run false)"
+# The floor for any 1 kHz SCHED_FIFO thread on this kernel: cyclictest at the loop's period,
+# priority and CPU does nothing but sleep to an absolute deadline and read the clock.
+command -v cyclictest > /dev/null || { echo "resource_bench.sh: cyclictest missing (Debian rt-tests; scripts/setup.sh installs it)" >&2; exit 1; }
+/usr/bin/time -f "%U %S %e" -o "$tmp/time_ct" cyclictest -q -m -t 1 -l $((seconds * 1000)) \
+  -i 1000 -p 80 -a 1 > /dev/null
+read -r ct_user ct_sys ct_wall < "$tmp/time_ct"
 /usr/bin/time -f "%M %U %S %e" -o "$tmp/time_sim" "$build/plant_sim/rigdrive-sim" offline \
   --duration "$seconds" --controller afhinf-nominal > /dev/null
 read -r sim_rss sim_user sim_sys sim_wall < "$tmp/time_sim"
@@ -88,9 +95,18 @@ r = {
                          "sys_s": $sys_nl, "wall_s": $wall_nl, "cpu_share_of_one_core": cpu_nl,
                          "allocations_total": $total_nl, "allocations_after_1s": $late_nl,
                          "thread_cpu_share_of_one_core": shares("$threads_nl")},
+  "cyclictest": {"period_us": 1000, "fifo_priority": 80, "cpu": 1, "user_s": $ct_user,
+                 "sys_s": $ct_sys, "wall_s": $ct_wall,
+                 "cpu_share_of_one_core": ($ct_user + $ct_sys) / $ct_wall},
   "rigdrive_sim_offline": {"rig_s": $seconds, "peak_rss_kb": $sim_rss, "user_s": $sim_user,
                            "wall_s": $sim_wall},
 }
+# The daemon's own threads: everything but the embedded simulator (rd-sim), which stands in for
+# the rig and is not there on one.
+for k in ("rigdrived", "rigdrived_no_mlock"):
+    t = r[k]["thread_cpu_share_of_one_core"]
+    if t:
+        r[k]["daemon_threads_share_of_one_core"] = sum(v for n, v in t.items() if n != "rd-sim")
 json.dump(r, open(sys.argv[1], "w"), indent=1)
 print(json.dumps(r, indent=1))
 PY

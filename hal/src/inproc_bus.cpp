@@ -43,8 +43,23 @@ bool InProcessEnd::push(const CanFrame& f) noexcept {
   slot = f;
   slot.rx_timestamp_ns = monotonic_now_ns();
   tail_.store(tail + 1, std::memory_order_release);
-  wake();
+  if (!lazy(f.id)) wake();
   return true;
+}
+
+bool InProcessEnd::lazy(uint32_t id) const noexcept {
+  for (std::size_t i = 0; i < lazy_count_; ++i) {
+    if (lazy_ids_[i] == id) return true;
+  }
+  return false;
+}
+
+void InProcessEnd::set_lazy_ids(std::initializer_list<uint32_t> ids) noexcept {
+  lazy_count_ = 0;
+  for (const uint32_t id : ids) {
+    if (lazy_count_ == kMaxLazyIds) break;
+    lazy_ids_[lazy_count_++] = id;
+  }
 }
 
 bool InProcessEnd::pop(CanFrame& out) noexcept {
@@ -121,6 +136,7 @@ ReceiveResult InProcessEnd::receive(CanFrame& out, int64_t deadline_ns) noexcept
     }
     const int64_t give_up = deadline_ns + lockstep_timeout_ns_;
     if (now >= give_up) return ReceiveResult::timeout;
+    peer_->wake();  // its queue may hold only lazy frames, which did not wake it
     wait(seq, give_up);
   }
 }

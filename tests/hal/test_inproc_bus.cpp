@@ -175,3 +175,53 @@ TEST(InProcessBus, StuckOrClosedNodesEndNeverBlocksTheMaster) {
   EXPECT_EQ(bus.master().receive(f, t0), ReceiveResult::timeout);
   EXPECT_LT(monotonic_now_ns() - t0, 20 * kMs);
 }
+
+// A lazy id (the simulator's torque RPDO in lock-step) is queued without waking the receiver: it
+// is taken at the receiver's next wake-up, in order with the frame that wakes it.
+TEST(InProcessBus, ALazyFrameWaitsForTheNextWakeUp) {
+  InProcessBus bus;
+  bus.nodes().set_lazy_ids({0x210});
+  std::atomic<int64_t> got_lazy_ns{0};
+  std::atomic<int> order_ok{0};
+  const int64_t t0 = monotonic_now_ns();
+  std::thread rx([&] {
+    CanFrame f;
+    if (bus.nodes().receive(f, t0 + 5000 * kMs) != ReceiveResult::frame || f.id != 0x210) return;
+    got_lazy_ns = monotonic_now_ns();
+    if (bus.nodes().receive(f, t0 + 5000 * kMs) == ReceiveResult::frame && f.id == 0x80)
+      order_ok = 1;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_EQ(bus.master().send(frame(0x210)), SendResult::ok);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(got_lazy_ns.load(), 0) << "a lazy frame woke its receiver";
+  ASSERT_EQ(bus.master().send(frame(0x80)), SendResult::ok);  // not lazy: wakes it
+  rx.join();
+  EXPECT_GE(got_lazy_ns.load() - t0, 300 * kMs);
+  EXPECT_LT(got_lazy_ns.load() - t0, 4000 * kMs);  // woken by the SYNC, not its deadline
+  EXPECT_EQ(order_ok.load(), 1);
+}
+
+// A lock-step master waiting for the nodes end to catch up wakes it even if it holds only lazy
+// frames, so the wait ends when the nodes thread has taken them, not at the give-up.
+TEST(InProcessBus, LockStepMasterWakesANodesEndThatHoldsOnlyLazyFrames) {
+  InProcessBus::Options o;
+  o.lockstep = true;
+  o.lockstep_timeout_ns = 3000 * kMs;
+  InProcessBus bus(o);
+  bus.nodes().set_lazy_ids({0x210});
+  std::atomic<bool> stop{false};
+  std::thread nodes([&] {
+    CanFrame f;
+    while (!stop) (void)bus.nodes().receive(f, monotonic_now_ns() + 5000 * kMs);
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // the nodes thread is asleep
+  ASSERT_EQ(bus.master().send(frame(0x210)), SendResult::ok);
+  CanFrame f;
+  const int64_t t0 = monotonic_now_ns();
+  EXPECT_EQ(bus.master().receive(f, t0), ReceiveResult::timeout);
+  EXPECT_LT(monotonic_now_ns() - t0, 1000 * kMs);  // not the 3 s give-up
+  stop = true;
+  ASSERT_EQ(bus.master().send(frame(0x80)), SendResult::ok);  // wakes it to see stop
+  nodes.join();
+}

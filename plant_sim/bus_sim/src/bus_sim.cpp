@@ -272,6 +272,14 @@ EmbeddedRig::EmbeddedRig(const BusSimConfig& cfg) : cfg_(cfg) {
   hal::InProcessBus::Options o;
   o.lockstep = cfg.lockstep;
   bus_ = std::make_unique<hal::InProcessBus>(o);
+  // In lock-step the drive's torque RPDO and the master's heartbeat need no answer before the
+  // next SYNC, which the simulator takes after them anyway (the same rig time, the same torque):
+  // they wait for that SYNC instead of waking the simulator, two context switches fewer per
+  // period (docs/performance.md §2).
+  if (cfg.lockstep) {
+    bus_->nodes().set_lazy_ids(
+        {hal::cob_rpdo1(cfg.nodes.ids.drive), hal::cob_heartbeat(cfg.nodes.ids.master)});
+  }
   sim_ = std::make_unique<BusSimulator>(cfg_, bus_->nodes());
 }
 

@@ -15,9 +15,11 @@
 // extended.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <initializer_list>
 #include <memory>
 
 #include "rigdrive/hal/can_bus.hpp"
@@ -39,6 +41,12 @@ class InProcessEnd final : public CanBus {
   [[nodiscard]] bool closed() const noexcept { return closed_.load(std::memory_order_acquire); }
   // Frames waiting to be received at this end.
   [[nodiscard]] std::size_t pending() const noexcept;
+  // Frames with these ids (at most kMaxLazyIds) are queued at this end without waking its
+  // receiver: it takes them, in order, at its next wake-up (another frame, its deadline), as a
+  // CAN controller that raises no interrupt for them would. A lock-step master that waits for
+  // this end to catch up wakes it itself. Set before either thread uses the bus.
+  static constexpr std::size_t kMaxLazyIds = 8;
+  void set_lazy_ids(std::initializer_list<uint32_t> ids) noexcept;
 
  private:
   friend class InProcessBus;
@@ -62,6 +70,9 @@ class InProcessEnd final : public CanBus {
   std::atomic<uint64_t> sent_{0};
   std::atomic<uint64_t> idle_at_{0};
   std::atomic<bool> closed_{false};
+  std::array<uint32_t, kMaxLazyIds> lazy_ids_{};
+  std::size_t lazy_count_ = 0;
+  [[nodiscard]] bool lazy(uint32_t id) const noexcept;
   bool lockstep_master_;
   int64_t lockstep_timeout_ns_;
   // Counters (relaxed atomics: any thread may read them). dropped_ is written by the peer.
