@@ -63,11 +63,13 @@ CFG
       "$tmp/t0" "$tmp/t1")
   fi
   wait "$timer"
-  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count") ${shares:-none}"
+  local by_thread
+  by_thread=$(sed -n 's/^malloc_count_by_thread: *//p' "$tmp/count" | tr ' ' ',')
+  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count") ${shares:-none} ${by_thread:-none}"
 }
 
-read -r rss user sys wall total late threads <<< "$(daemon_run true)"
-read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl threads_nl <<< "$(daemon_run false)"
+read -r rss user sys wall total late threads late_by_thread <<< "$(daemon_run true)"
+read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl threads_nl late_by_thread_nl <<< "$(daemon_run false)"
 # The floor for any 1 kHz SCHED_FIFO thread on this kernel: cyclictest at the loop's period,
 # priority and CPU does nothing but sleep to an absolute deadline and read the clock.
 command -v cyclictest > /dev/null || { echo "resource_bench.sh: cyclictest missing (Debian rt-tests; scripts/setup.sh installs it)" >&2; exit 1; }
@@ -83,6 +85,11 @@ mkdir -p "$(dirname "$json")"
 import json, sys
 def shares(s):
     return {} if s == "none" else {k: float(v) for k, v in (kv.split("=") for kv in s.split(","))}
+def counts(s):
+    # Threads that allocated nothing after 1 s are not in the shim's list: the RT loop's is 0.
+    c = {} if s == "none" else {k: int(v) for k, v in (kv.split("=") for kv in s.split(","))}
+    c.setdefault("rd-rt", 0)
+    return c
 cpu = ($user + $sys) / $wall
 cpu_nl = ($user_nl + $sys_nl) / $wall_nl
 r = {
@@ -90,10 +97,12 @@ r = {
   "rigdrived": {"lock_memory": True, "peak_rss_kb": $rss, "user_s": $user, "sys_s": $sys,
                 "wall_s": $wall, "cpu_share_of_one_core": cpu,
                 "allocations_total": $total, "allocations_after_1s": $late,
+                "allocations_after_1s_by_thread": counts("$late_by_thread"),
                 "thread_cpu_share_of_one_core": shares("$threads")},
   "rigdrived_no_mlock": {"lock_memory": False, "peak_rss_kb": $rss_nolock, "user_s": $user_nl,
                          "sys_s": $sys_nl, "wall_s": $wall_nl, "cpu_share_of_one_core": cpu_nl,
                          "allocations_total": $total_nl, "allocations_after_1s": $late_nl,
+                         "allocations_after_1s_by_thread": counts("$late_by_thread_nl"),
                          "thread_cpu_share_of_one_core": shares("$threads_nl")},
   "cyclictest": {"period_us": 1000, "fifo_priority": 80, "cpu": 1, "user_s": $ct_user,
                  "sys_s": $ct_sys, "wall_s": $ct_wall,
