@@ -4,7 +4,9 @@
 #   CPU share of one core (user + sys over wall time; the process includes the embedded
 #   simulator thread; per thread too: rd-rt the loop, rd-sim the simulator, rigdrived the
 #   non-RT main thread), heap allocations in the whole process (LD_PRELOAD counter
-#   build/bench/tools/librigdrive_malloc_count.so) in total and after the first second;
+#   build/bench/tools/librigdrive_malloc_count.so) in total, after the first second, and in the
+#   steady run from 1 s to SECONDS - 1 s (no status client; start-up and shut-down left out) by
+#   thread;
 #   the same with rt.lock_memory off; cyclictest at the same period, priority and CPU (the CPU
 #   floor of a 1 kHz RT thread here); rigdrive-sim offline over SECONDS s of rig time: peak RSS.
 # usage: bash scripts/resource_bench.sh [--build DIR] [--seconds S] [--json FILE]
@@ -48,7 +50,8 @@ daemon_run() {  # $1 = lock_memory true|false; prints "rss_kb user_s sys_s wall_
 CFG
   rm -f "$tmp/count"
   /usr/bin/time -f "%M %U %S %e" -o "$tmp/time" env LD_PRELOAD="$shim" \
-    RIGDRIVE_MALLOC_COUNT_FILE="$tmp/count" "$build/daemon/core/rigdrived" --config "$tmp/cfg.json" \
+    RIGDRIVE_MALLOC_COUNT_FILE="$tmp/count" RIGDRIVE_MALLOC_COUNT_UNTIL_S=$((seconds > 2 ? seconds - 1 : seconds)) \
+    "$build/daemon/core/rigdrived" --config "$tmp/cfg.json" \
     --foreground --armed --latency-test $((seconds * 1000)) > /dev/null 2> "$tmp/log" &
   local timer=$! pid=""
   for _ in $(seq 50); do pid=$(pgrep -P "$timer" -x rigdrived || true); [ -n "$pid" ] && break; sleep 0.1; done
@@ -65,11 +68,11 @@ CFG
   wait "$timer"
   local by_thread
   by_thread=$(sed -n 's/^malloc_count_by_thread: *//p' "$tmp/count" | tr ' ' ',')
-  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\)/\1 \2/p' "$tmp/count") ${shares:-none} ${by_thread:-none}"
+  echo "$(cat "$tmp/time") $(sed -n 's/malloc_count: total \([0-9]*\), after 1 s \([0-9]*\), steady \([0-9]*\)/\1 \2 \3/p' "$tmp/count") ${shares:-none} ${by_thread:-none}"
 }
 
-read -r rss user sys wall total late threads late_by_thread <<< "$(daemon_run true)"
-read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl threads_nl late_by_thread_nl <<< "$(daemon_run false)"
+read -r rss user sys wall total late steady threads late_by_thread <<< "$(daemon_run true)"
+read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl steady_nl threads_nl late_by_thread_nl <<< "$(daemon_run false)"
 # The floor for any 1 kHz SCHED_FIFO thread on this kernel: cyclictest at the loop's period,
 # priority and CPU does nothing but sleep to an absolute deadline and read the clock.
 command -v cyclictest > /dev/null || { echo "resource_bench.sh: cyclictest missing (Debian rt-tests; scripts/setup.sh installs it)" >&2; exit 1; }
@@ -97,12 +100,14 @@ r = {
   "rigdrived": {"lock_memory": True, "peak_rss_kb": $rss, "user_s": $user, "sys_s": $sys,
                 "wall_s": $wall, "cpu_share_of_one_core": cpu,
                 "allocations_total": $total, "allocations_after_1s": $late,
-                "allocations_after_1s_by_thread": counts("$late_by_thread"),
+                "allocations_steady": $steady, "allocations_steady_window_s": [1, $seconds - 1],
+                "allocations_steady_by_thread": counts("$late_by_thread"),
                 "thread_cpu_share_of_one_core": shares("$threads")},
   "rigdrived_no_mlock": {"lock_memory": False, "peak_rss_kb": $rss_nolock, "user_s": $user_nl,
                          "sys_s": $sys_nl, "wall_s": $wall_nl, "cpu_share_of_one_core": cpu_nl,
                          "allocations_total": $total_nl, "allocations_after_1s": $late_nl,
-                         "allocations_after_1s_by_thread": counts("$late_by_thread_nl"),
+                         "allocations_steady": $steady_nl,
+                         "allocations_steady_by_thread": counts("$late_by_thread_nl"),
                          "thread_cpu_share_of_one_core": shares("$threads_nl")},
   "cyclictest": {"period_us": 1000, "fifo_priority": 80, "cpu": 1, "user_s": $ct_user,
                  "sys_s": $ct_sys, "wall_s": $ct_wall,

@@ -1,8 +1,10 @@
 // LD_PRELOAD shim: counts malloc/calloc/realloc/aligned allocations of a whole process and how
 // many of them came after its first second (scripts/resource_bench.sh, docs/performance.md).
 // At exit it appends two lines to $RIGDRIVE_MALLOC_COUNT_FILE (or stderr):
-//   malloc_count: total N, after 1 s M
-//   malloc_count_by_thread: NAME=K NAME=K ...   (the allocations after 1 s by thread name)
+//   malloc_count: total N, after 1 s M, steady K
+//   malloc_count_by_thread: NAME=K NAME=K ...   (the steady allocations by thread name)
+// "Steady": after the first second and before $RIGDRIVE_MALLOC_COUNT_UNTIL_S seconds (default:
+// to the end), so a bench can leave out what the process does when it shuts down.
 // The real allocator is glibc's (__libc_malloc & co.), so no dlsym recursion.
 #include <fcntl.h>
 #include <sys/prctl.h>
@@ -27,6 +29,8 @@ namespace {
 std::atomic<long> g_total{0};  // NOLINT: a preload shim's counters are process-wide by nature
 std::atomic<long> g_late{0};
 std::atomic<long> g_t0_ns{0};
+std::atomic<long> g_steady{0};
+long g_until_ns = 0;  // NOLINT: set once, in the constructor
 
 long now_ns() {
   timespec ts{};
@@ -63,21 +67,27 @@ void count_late_for_this_thread() {
 void count() {
   g_total.fetch_add(1, std::memory_order_relaxed);
   const long t0 = g_t0_ns.load(std::memory_order_relaxed);
-  if (t0 != 0 && now_ns() - t0 > 1'000'000'000L) {
-    g_late.fetch_add(1, std::memory_order_relaxed);
-    count_late_for_this_thread();
-  }
+  if (t0 == 0) return;
+  const long since = now_ns() - t0;
+  if (since <= 1'000'000'000L) return;
+  g_late.fetch_add(1, std::memory_order_relaxed);
+  if (g_until_ns > 0 && since >= g_until_ns) return;
+  g_steady.fetch_add(1, std::memory_order_relaxed);
+  count_late_for_this_thread();
 }
 
 [[gnu::constructor]] void start() {
+  if (const char* until = std::getenv("RIGDRIVE_MALLOC_COUNT_UNTIL_S"))
+    g_until_ns = std::atol(until) * 1'000'000'000L;
   g_t0_ns.store(now_ns(), std::memory_order_relaxed);
 }
 
 [[gnu::destructor]] void report() {
   char line[160 + kMaxThreads * 40];
-  int n = std::snprintf(line, sizeof line,
-                        "malloc_count: total %ld, after 1 s %ld\nmalloc_count_by_thread:",
-                        g_total.load(), g_late.load());
+  int n = std::snprintf(
+      line, sizeof line,
+      "malloc_count: total %ld, after 1 s %ld, steady %ld\nmalloc_count_by_thread:", g_total.load(),
+      g_late.load(), g_steady.load());
   while (g_threads_lock.test_and_set(std::memory_order_acquire)) {
   }
   for (int i = 0; i < g_thread_count && n > 0 && n < static_cast<int>(sizeof line) - 40; ++i)

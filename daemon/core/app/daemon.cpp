@@ -605,7 +605,7 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
       missed_at_ping = m;
       last_ping = now;
     }
-    if (now - last_status >= std::chrono::seconds(1)) {
+    if (notifier.enabled() && now - last_status >= std::chrono::seconds(1)) {
       notifier.notify("STATUS=" + status_line(loop.snapshot()));
       last_status = now;
     }
