@@ -575,7 +575,11 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
       spdlog::error("embedded simulator stopped: {}", rig->error());
       rig_failure_logged = true;
     }
-    server.poll_once(10);
+    // Clients wake it at once (poll on their sockets) and subscriptions shorten the wait; the
+    // rest (the loop's events, the record ring's 2 s, the watchdog) is fine at 20 Hz, and every
+    // wake-up of this thread costs a context switch on the rig's controller.
+    constexpr int kIdlePollMs = 50;
+    server.poll_once(kIdlePollMs);
     while (auto e = loop.pop_event()) {
       log_event(*e, loop);
       // A node's boot-up (it rebooted or came back): the boot service boots it again (CiA 302)
