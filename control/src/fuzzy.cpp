@@ -57,6 +57,15 @@ FuzzyBasis::FuzzyBasis(const std::array<InputRange, 8>& ranges, int sets_per_inp
           ((s - p) + (t - q)) * inv_sigma_[u] * inv_sigma_[u];
     }
   }
+  // The same, indexed by the offset from the nearest centre (zero outside the sets).
+  const auto w = static_cast<std::size_t>(3 * n_ - 2);
+  centre_eps_pad_.assign(8 * w, 0.0);
+  for (std::size_t i = 0; i < 8; ++i) {
+    for (std::size_t a = 0; a < static_cast<std::size_t>(n_); ++a) {
+      centre_eps_pad_[i * w + static_cast<std::size_t>(n_ - 1) + a] =
+          centre_eps_[i * static_cast<std::size_t>(n_) + a];
+    }
+  }
 }
 
 bool FuzzyBasis::evaluate_reference(const StateVec& x, std::span<double> out) const noexcept {
@@ -193,6 +202,9 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   std::array<Nearest, 8> near;  // every element written below (no zero fill: it was a rep stos)
   std::array<double, 8> log_max;
   std::array<double, 20> ex;
+  // Unrolled: log_max stays in registers for the group scales below (stored one by one and
+  // reloaded as vectors, they waited for the stores to retire).
+#pragma GCC unroll 8
   for (std::size_t i = 0; i < 8; ++i) {
     const double* c = &centres_[i * static_cast<std::size_t>(n)];
     near[i] = nearest(x(static_cast<Eigen::Index>(i)), ranges_[i], c, n, spacing_[i],
@@ -203,50 +215,104 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
     ex[i] = up;
     ex[8 + i] = -up;
   }
-  double glmax = -std::numeric_limits<double>::infinity();
-  for (std::size_t g = 0; g < 4; ++g) {
-    ex[16 + g] = log_max[static_cast<std::size_t>(kPairs[g][0])] +
-                 log_max[static_cast<std::size_t>(kPairs[g][1])];
-    glmax = std::max(glmax, ex[16 + g]);
-  }
-  for (std::size_t g = 0; g < 4; ++g) ex[16 + g] -= glmax;
+  // The group log scales in registers until they are final (stored one by one and reloaded as a
+  // vector, they waited for the stores to retire).
+  const double gl0 = log_max[0] + log_max[2], gl1 = log_max[1] + log_max[3];
+  const double gl2 = log_max[4] + log_max[6], gl3 = log_max[5] + log_max[7];
+  static_assert(kPairs[0] == std::array<int, 2>{0, 2} && kPairs[1] == std::array<int, 2>{1, 3} &&
+                kPairs[2] == std::array<int, 2>{4, 6} && kPairs[3] == std::array<int, 2>{5, 7});
+  const double glmax = std::max(std::max(gl0, gl1), std::max(gl2, gl3));
+  ex[16] = gl0 - glmax;
+  ex[17] = gl1 - glmax;
+  ex[18] = gl2 - glmax;
+  ex[19] = gl3 - glmax;
   exp_inplace(ex);
-  // Memberships relative to the nearest centre's, walked up and down the ladder (periodic
-  // inputs: around the circle, floor((n-1)/2) steps one way and the rest the other). Both walks
-  // go all n - 1 steps (fixed trip counts, no branch on the state), into r[n-1+m] for the set m
-  // steps from the nearest; the n sets the input has are then one contiguous run of r, copied
-  // (rotated when the circle wraps) into set order.
-  std::array<double, 8 * kMaxSets> mu;
+  std::array<const double*, 8> mp;  // mp[i][a]: the membership of input i in set a
   std::array<double, 8> msum;
-  std::array<double, 2 * kMaxSets> r;
-  double* r0 = &r[static_cast<std::size_t>(n - 1)];
-  r0[0] = 1.0;
-  for (std::size_t i = 0; i < 8; ++i) {
-    double* m = &mu[i * static_cast<std::size_t>(n)];
-    const double* lad = &ladder_[i * static_cast<std::size_t>(n)];
-    const int c = near[i].set;
-    int downs = c;
-    if (ranges_[i].periodic) downs = n - 1 - (near[i].d >= 0.0 ? n / 2 : (n - 1) / 2);
-    double vu = 1.0, vd = 1.0;
-    for (int k = 1; k < n; ++k) {
-      vu *= ex[i] * lad[k];
-      vd *= ex[8 + i] * lad[k];
-      r0[k] = vu;
-      r0[-k] = vd;
+  if constexpr (kN > 0 && kN % 2 == 1) {
+    // Memberships relative to the nearest centre's, walked up and down the ladder into a
+    // per-input run laid out so that the n sets are n consecutive values from a pointer: no copy
+    // into set order. Non-periodic: R0[k] (k = -(n-1)..n-1) is the set k steps from the nearest,
+    // with the centre's rounding correction (its eps read from a table padded with zeros, so
+    // offsets beyond the sets need no test); the sets are R0[-c..n-1-c]. Periodic (eps = 0): an
+    // odd n has (n-1)/2 sets each way around the circle, at slots k and n-k of a table of n
+    // written twice, so the n sets from the nearest one on are the table from slot n - c on.
+    constexpr int kHalf = (kN - 1) / 2;
+    constexpr auto kW = static_cast<std::size_t>(3 * kN - 2);
+    std::array<double, 8 * 2 * kN> runs;
+    for (std::size_t i = 0; i < 8; ++i) {
+      double* run = &runs[i * 2 * kN];
+      const double* lad = &ladder_[i * kN];
+      const int c = near[i].set;
+      const double q = ex[i], qi = ex[8 + i];
+      double vu = 1.0, vd = 1.0;
+      if (ranges_[i].periodic) {
+        run[0] = 1.0;
+        run[kN] = 1.0;
+        for (int k = 1; k <= kHalf; ++k) {
+          vu *= q * lad[k];
+          vd *= qi * lad[k];
+          run[k] = vu;
+          run[kN + k] = vu;
+          run[kN - k] = vd;
+          run[2 * kN - k] = vd;
+        }
+        mp[i] = run + kN - c;
+      } else {
+        const double* eps = &centre_eps_pad_[i * kW + kN - 1 + static_cast<std::size_t>(c)];
+        const double d = near[i].d, eps_c = eps[0];
+        double* r0 = run + kN - 1;
+        r0[0] = 1.0;
+        for (int k = 1; k < kN; ++k) {
+          vu *= q * lad[k];
+          vd *= qi * lad[k];
+          r0[k] = vu * (1.0 + d * (eps[k] - eps_c));
+          r0[-k] = vd * (1.0 + d * (eps[-k] - eps_c));
+        }
+        mp[i] = r0 - c;
+      }
+      double acc = 0.0;
+      for (int a = 0; a < kN; ++a) acc += mp[i][a];
+      msum[i] = acc;
     }
-    // r[n-1-downs+j] is the membership of set (c - downs + j) mod n, j = 0..n-1.
-    const double* run = r0 - downs;
-    const int first = c - downs < 0 ? c - downs + n : c - downs;  // 0 unless periodic
-    const double* eps = &centre_eps_[i * static_cast<std::size_t>(n)];
-    const double d = near[i].d, eps_c = eps[c];
-    double acc = 0.0;
-    for (int a = 0; a < n; ++a) {
-      const int j = a - first < 0 ? a - first + n : a - first;
-      const double v = run[j] * (1.0 + d * (eps[a] - eps_c));
-      m[a] = v;
-      acc += v;
+  } else {
+    // Memberships relative to the nearest centre's, walked up and down the ladder (periodic
+    // inputs: around the circle, floor((n-1)/2) steps one way and the rest the other). Both walks
+    // go all n - 1 steps (fixed trip counts, no branch on the state), into r[n-1+m] for the set m
+    // steps from the nearest; the n sets the input has are then one contiguous run of r, copied
+    // (rotated when the circle wraps) into set order.
+    std::array<double, 8 * kMaxSets> mu;
+    std::array<double, 2 * kMaxSets> r;
+    double* r0 = &r[static_cast<std::size_t>(n - 1)];
+    r0[0] = 1.0;
+    for (std::size_t i = 0; i < 8; ++i) {
+      double* m = &mu[i * static_cast<std::size_t>(n)];
+      const double* lad = &ladder_[i * static_cast<std::size_t>(n)];
+      const int c = near[i].set;
+      int downs = c;
+      if (ranges_[i].periodic) downs = n - 1 - (near[i].d >= 0.0 ? n / 2 : (n - 1) / 2);
+      double vu = 1.0, vd = 1.0;
+      for (int k = 1; k < n; ++k) {
+        vu *= ex[i] * lad[k];
+        vd *= ex[8 + i] * lad[k];
+        r0[k] = vu;
+        r0[-k] = vd;
+      }
+      // r[n-1-downs+j] is the membership of set (c - downs + j) mod n, j = 0..n-1.
+      const double* run = r0 - downs;
+      const int first = c - downs < 0 ? c - downs + n : c - downs;  // 0 unless periodic
+      const double* eps = &centre_eps_[i * static_cast<std::size_t>(n)];
+      const double d = near[i].d, eps_c = eps[c];
+      double acc = 0.0;
+      for (int a = 0; a < n; ++a) {
+        const int j = a - first < 0 ? a - first + n : a - first;
+        const double v = run[j] * (1.0 + d * (eps[a] - eps_c));
+        m[a] = v;
+        acc += v;
+      }
+      msum[i] = acc;
+      mp[i] = m;
     }
-    msum[i] = acc;
   }
   const double* scale = &ex[16];
   // Normaliser: sum over the pairs of scale * (sum of the first input's memberships) * (sum of
@@ -258,9 +324,27 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   const double inv = 1.0 / sum;
   // Rule (a, b) of pair g at g n^2 + a n + b: the outer product of (scale mi) and mj.
   double* w = out.data();
+  if constexpr (kN > 0) {
+    for (std::size_t g = 0; g < 4; ++g) {
+      const double* mi = mp[static_cast<std::size_t>(kPairs[g][0])];
+      const double* mj = mp[static_cast<std::size_t>(kPairs[g][1])];
+      const double sg = scale[g] * inv;
+      std::array<double, kN> bj;
+#pragma GCC unroll 8
+      for (int b = 0; b < kN; ++b) {
+        bj[static_cast<std::size_t>(b)] = mj[b];
+      }
+#pragma GCC unroll 8
+      for (int a = 0; a < kN; ++a) {
+        const double wa = sg * mi[a];
+        for (int b = 0; b < kN; ++b) *w++ = wa * bj[static_cast<std::size_t>(b)];
+      }
+    }
+    return true;
+  }
   for (std::size_t g = 0; g < 4; ++g) {
-    const double* mi = &mu[static_cast<std::size_t>(kPairs[g][0] * n)];
-    const double* mj = &mu[static_cast<std::size_t>(kPairs[g][1] * n)];
+    const double* mi = mp[static_cast<std::size_t>(kPairs[g][0])];
+    const double* mj = mp[static_cast<std::size_t>(kPairs[g][1])];
     const double sg = scale[g] * inv;
     for (int a = 0; a < n; ++a) {
       const double wa = sg * mi[a];

@@ -63,6 +63,9 @@ class FuzzyBasis {
   // centre_eps_[i n + a]: (stored centre - (min + a spacing)) / sigma^2, exactly; 0 for periodic
   // inputs (fuzzy.cpp).
   std::vector<double> centre_eps_;
+  // centre_eps_pad_[i (3n - 2) + n - 1 + a] = centre_eps_[i n + a], 0 for a outside [0, n): read
+  // at the offsets -(n-1)..n-1 from any nearest centre without a test.
+  std::vector<double> centre_eps_pad_;
 };
 
 }  // namespace rigdrive::control
