@@ -198,10 +198,11 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   }
   // Per input: the nearest centre (membership 1 after the per-input shift), its log membership,
   // and Q = exp(d h / sigma^2), 1/Q = exp(-d h / sigma^2) for the ladder; the four group log
-  // scales. One vectorised exp over these 20 values.
+  // scales. One vectorised exp over these 20 values (Q and 1/Q from one reduction: vexp.hpp).
   std::array<Nearest, 8> near;  // every element written below (no zero fill: it was a rep stos)
   std::array<double, 8> log_max;
-  std::array<double, 20> ex;
+  std::array<double, 12> ex;  // Q per input, then the group scales
+  std::array<double, 8> exn;  // 1/Q per input
   // Unrolled: log_max stays in registers for the group scales below (stored one by one and
   // reloaded as vectors, they waited for the stores to retire).
 #pragma GCC unroll 8
@@ -213,7 +214,6 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
     log_max[i] = -0.5 * z * z;
     const double up = near[i].d * up_scale_[i];
     ex[i] = up;
-    ex[8 + i] = -up;
   }
   // The group log scales in registers until they are final (stored one by one and reloaded as a
   // vector, they waited for the stores to retire).
@@ -222,11 +222,11 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   static_assert(kPairs[0] == std::array<int, 2>{0, 2} && kPairs[1] == std::array<int, 2>{1, 3} &&
                 kPairs[2] == std::array<int, 2>{4, 6} && kPairs[3] == std::array<int, 2>{5, 7});
   const double glmax = std::max(std::max(gl0, gl1), std::max(gl2, gl3));
-  ex[16] = gl0 - glmax;
-  ex[17] = gl1 - glmax;
-  ex[18] = gl2 - glmax;
-  ex[19] = gl3 - glmax;
-  exp_inplace(ex);
+  ex[8] = gl0 - glmax;
+  ex[9] = gl1 - glmax;
+  ex[10] = gl2 - glmax;
+  ex[11] = gl3 - glmax;
+  exp_inplace_pm(ex, exn);          // exn[i] = exp(-ex[i]) for i < 8, then ex = exp(ex)
   std::array<const double*, 8> mp;  // mp[i][a]: the membership of input i in set a
   std::array<double, 8> msum;
   if constexpr (kN > 0 && kN % 2 == 1) {
@@ -244,7 +244,7 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
       double* run = &runs[i * 2 * kN];
       const double* lad = &ladder_[i * kN];
       const int c = near[i].set;
-      const double q = ex[i], qi = ex[8 + i];
+      const double q = ex[i], qi = exn[i];
       double vu = 1.0, vd = 1.0;
       if (ranges_[i].periodic) {
         run[0] = 1.0;
@@ -294,7 +294,7 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
       double vu = 1.0, vd = 1.0;
       for (int k = 1; k < n; ++k) {
         vu *= ex[i] * lad[k];
-        vd *= ex[8 + i] * lad[k];
+        vd *= exn[i] * lad[k];
         r0[k] = vu;
         r0[-k] = vd;
       }
@@ -314,7 +314,7 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
       mp[i] = m;
     }
   }
-  const double* scale = &ex[16];
+  const double* scale = &ex[8];
   // Normaliser: sum over the pairs of scale * (sum of the first input's memberships) * (sum of
   // the second's); >= 1 (the best rule of the best group has weight exactly 1).
   double sum = 0.0;

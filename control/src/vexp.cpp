@@ -1,5 +1,6 @@
 #include "rigdrive/control/vexp.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -67,6 +68,41 @@ int64_t bits_of(double d) noexcept {
   return (below | above) ? zero_or_inf : out;
 }
 
+// |x| <= kSym: neither x nor -x reaches exp2's edges, and every step of exp2 on -x is the negation
+// of the same step on x (round half to even, the reduction and the odd numerator are symmetric):
+// exp(-x) follows from x's reduction and polynomials, bit for bit what exp2(-x) gives.
+constexpr double kSym = -kMin;
+
+// exp2(x) and, in neg, exp2(-x), bit for bit; one reduction and one pair of polynomials for
+// both where every lane has |x| <= kSym, else two calls of exp2.
+[[gnu::always_inline]] inline V2d exp2_pm(V2d x, V2d& neg) noexcept {
+  const V2l inside = (x <= splat(kSym)) & (x >= splat(-kSym));  // false for NaN
+  if (!(inside[0] & inside[1])) {
+    neg = exp2(-x);
+    return exp2(x);
+  }
+  const V2d t = x * splat(kLog2e) + splat(kRound);
+  const V2d k = t - splat(kRound);
+  const V2d r = (x - k * splat(kLn2Hi)) - k * splat(kLn2Lo);
+  const V2d rr = r * r;
+  const V2d px = r * ((splat(kP0) * rr + splat(kP1)) * rr + splat(kP2));
+  const V2d qx = ((splat(kQ0) * rr + splat(kQ1)) * rr + splat(kQ2)) * rr + splat(kQ3);
+  const V2d pxn = -px;
+  const V2d e = splat(1.0) + splat(2.0) * px / (qx - px);
+  const V2d en = splat(1.0) + splat(2.0) * pxn / (qx - pxn);
+  V2l t_bits;
+  std::memcpy(&t_bits, &t, sizeof t);
+  const int64_t round_bits = bits_of(kRound);
+  const V2l kk = t_bits - V2l{round_bits, round_bits};
+  const V2l scale_bits = (kk + 1023) << 52;
+  const V2l scale_bits_n = (1023 - kk) << 52;
+  V2d scale, scale_n;
+  std::memcpy(&scale, &scale_bits, sizeof scale);
+  std::memcpy(&scale_n, &scale_bits_n, sizeof scale_n);
+  neg = en * scale_n;
+  return e * scale;
+}
+
 #if RIGDRIVE_KERNEL_DISPATCH
 RIGDRIVE_TARGET_AVX2_FMA inline __m256d set4(double d) noexcept {
   return _mm256_set1_pd(d);
@@ -96,6 +132,36 @@ RIGDRIVE_TARGET_AVX2_FMA inline __m256d exp4(__m256d x) noexcept {
   const __m256d zero_or_inf = _mm256_blendv_pd(set4(0.0), set4(HUGE_VAL), above);
   return _mm256_blendv_pd(out, zero_or_inf, _mm256_or_pd(below, above));
 }
+
+// exp4(x) and, in neg, exp4(-x), bit for bit (as exp2_pm).
+RIGDRIVE_TARGET_AVX2_FMA inline __m256d exp4_pm(__m256d x, __m256d& neg) noexcept {
+  const __m256d ax = _mm256_andnot_pd(set4(-0.0), x);
+  if (_mm256_movemask_pd(_mm256_cmp_pd(ax, set4(kSym), _CMP_LE_OQ)) != 0xF) {  // NaN: not LE
+    neg = exp4(_mm256_xor_pd(x, set4(-0.0)));
+    return exp4(x);
+  }
+  const __m256d t = _mm256_fmadd_pd(x, set4(kLog2e), set4(kRound));
+  const __m256d k = _mm256_sub_pd(t, set4(kRound));
+  const __m256d r = _mm256_fnmadd_pd(k, set4(kLn2Lo), _mm256_fnmadd_pd(k, set4(kLn2Hi), x));
+  const __m256d rr = _mm256_mul_pd(r, r);
+  const __m256d px =
+      _mm256_mul_pd(r, _mm256_fmadd_pd(_mm256_fmadd_pd(set4(kP0), rr, set4(kP1)), rr, set4(kP2)));
+  const __m256d qx = _mm256_fmadd_pd(
+      _mm256_fmadd_pd(_mm256_fmadd_pd(set4(kQ0), rr, set4(kQ1)), rr, set4(kQ2)), rr, set4(kQ3));
+  const __m256d pxn = _mm256_xor_pd(px, set4(-0.0));
+  const __m256d e =
+      _mm256_add_pd(set4(1.0), _mm256_div_pd(_mm256_mul_pd(set4(2.0), px), _mm256_sub_pd(qx, px)));
+  const __m256d en = _mm256_add_pd(
+      set4(1.0), _mm256_div_pd(_mm256_mul_pd(set4(2.0), pxn), _mm256_sub_pd(qx, pxn)));
+  const __m256i k_bits =
+      _mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(bits_of(kRound)));
+  const __m256i scale_bits =
+      _mm256_slli_epi64(_mm256_add_epi64(k_bits, _mm256_set1_epi64x(1023)), 52);
+  const __m256i scale_bits_n =
+      _mm256_slli_epi64(_mm256_sub_epi64(_mm256_set1_epi64x(1023), k_bits), 52);
+  neg = _mm256_mul_pd(en, _mm256_castsi256_pd(scale_bits_n));
+  return _mm256_mul_pd(e, _mm256_castsi256_pd(scale_bits));
+}
 #endif
 
 }  // namespace
@@ -123,6 +189,26 @@ void exp_inplace_baseline(std::span<double> v) noexcept {
     x = exp2(x);
     v[i] = x[0];
   }
+}
+
+void exp_inplace_pm_baseline(std::span<double> v, std::span<double> neg) noexcept {
+  const std::size_t m = std::min(neg.size(), v.size());
+  std::size_t i = 0;
+  for (; i + 2 <= m; i += 2) {
+    V2d x, xn;
+    std::memcpy(&x, &v[i], sizeof x);
+    x = exp2_pm(x, xn);
+    std::memcpy(&v[i], &x, sizeof x);
+    std::memcpy(&neg[i], &xn, sizeof xn);
+  }
+  if (i < m) {
+    V2d x{v[i], 0.0}, xn;
+    x = exp2_pm(x, xn);
+    v[i] = x[0];
+    neg[i] = xn[0];
+    ++i;
+  }
+  exp_inplace_baseline(v.subspan(i));
 }
 
 #if RIGDRIVE_KERNEL_DISPATCH
@@ -158,10 +244,38 @@ RIGDRIVE_TARGET_AVX2_FMA void exp_inplace_avx2(std::span<double> v) noexcept {
   }
 }
 
+RIGDRIVE_TARGET_AVX2_FMA void exp_inplace_pm_avx2(std::span<double> v,
+                                                  std::span<double> neg) noexcept {
+  double* p = v.data();
+  double* q = neg.data();
+  const std::size_t m = std::min(neg.size(), v.size());
+  std::size_t i = 0;
+  for (; i + 4 <= m; i += 4) {
+    __m256d xn;
+    _mm256_storeu_pd(p + i, exp4_pm(load4(p + i), xn));
+    _mm256_storeu_pd(q + i, xn);
+  }
+  if (i < m) {
+    double tail[4] = {0.0, 0.0, 0.0, 0.0}, tail_n[4];
+    std::memcpy(tail, p + i, (m - i) * sizeof(double));
+    __m256d xn;
+    _mm256_storeu_pd(tail, exp4_pm(_mm256_loadu_pd(tail), xn));
+    _mm256_storeu_pd(tail_n, xn);
+    std::memcpy(p + i, tail, (m - i) * sizeof(double));
+    std::memcpy(q + i, tail_n, (m - i) * sizeof(double));
+    i = m;
+  }
+  exp_inplace_avx2(v.subspan(i));
+}
+
 #else
 
 void exp_inplace_avx2(std::span<double> v) noexcept {
   exp_inplace_baseline(v);
+}
+
+void exp_inplace_pm_avx2(std::span<double> v, std::span<double> neg) noexcept {
+  exp_inplace_pm_baseline(v, neg);
 }
 
 #endif
@@ -181,10 +295,25 @@ RIGDRIVE_IFUNC_RESOLVER ExpInplaceFn rigdrive_resolve_exp_inplace() noexcept {
 __attribute__((ifunc("rigdrive_resolve_exp_inplace"))) void exp_inplace(
     std::span<double> v) noexcept;
 
+using ExpInplacePmFn = decltype(&isa::exp_inplace_pm_baseline);
+
+extern "C" {
+RIGDRIVE_IFUNC_RESOLVER ExpInplacePmFn rigdrive_resolve_exp_inplace_pm() noexcept {
+  return detail::cpu_has_avx2_fma() ? &isa::exp_inplace_pm_avx2 : &isa::exp_inplace_pm_baseline;
+}
+}
+
+__attribute__((ifunc("rigdrive_resolve_exp_inplace_pm"))) void exp_inplace_pm(
+    std::span<double> v, std::span<double> neg) noexcept;
+
 #else
 
 void exp_inplace(std::span<double> v) noexcept {
   isa::exp_inplace_baseline(v);
+}
+
+void exp_inplace_pm(std::span<double> v, std::span<double> neg) noexcept {
+  isa::exp_inplace_pm_baseline(v, neg);
 }
 
 #endif

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <string>
@@ -73,6 +74,57 @@ TEST(VectorExp, EdgesZeroInfNan) {
   EXPECT_TRUE(std::isnan(v[4]));
   EXPECT_EQ(v[5], 1.0);
   EXPECT_EQ(v[6], 1.0);
+}
+
+// exp_inplace_pm (Q and 1/Q of the fuzzy basis from one reduction): bit for bit the values of
+// exp_inplace on -v and v, for each version by name, every tail length and every count of
+// negated values, over the whole range, its edges (where it takes two reductions) and NaN.
+TEST(VectorExp, PairEqualsTwoCallsBitForBit) {
+  struct Version {
+    const char* name;
+    decltype(&rc::isa::exp_inplace_baseline) exp;
+    decltype(&rc::isa::exp_inplace_pm_baseline) pm;
+  };
+  std::vector<Version> versions{
+      {"baseline", rc::isa::exp_inplace_baseline, rc::isa::exp_inplace_pm_baseline}};
+  if (rc::isa::avx2_fma())
+    versions.push_back({"avx2_fma", rc::isa::exp_inplace_avx2, rc::isa::exp_inplace_pm_avx2});
+  versions.push_back({"bound", rc::exp_inplace, rc::exp_inplace_pm});
+  std::vector<double> v;
+  for (double x = -712.0; x < 712.0; x += 0.0137) v.push_back(x);
+  // ties of the rounding to a multiple of ln 2, the symmetric bound and beyond, the edges
+  for (int k = -1030; k <= 1030; ++k) v.push_back((k + 0.5) * 0.6931471805599453);
+  for (double e : {708.3964185322641, 708.39641853226421, 708.3964185322640, 709.43, 709.44, 745.2,
+                   1e6, 0.0, -0.0, 1e-300, 2.0, 0.5, std::numeric_limits<double>::infinity(),
+                   std::numeric_limits<double>::quiet_NaN()}) {
+    v.push_back(e);
+    v.push_back(-e);
+  }
+  std::mt19937_64 gen(11);
+  std::shuffle(v.begin(), v.end(), gen);
+  const auto same = [](double a, double b) {
+    return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, sizeof a) == 0;
+  };
+  for (const Version& ver : versions) {
+    for (std::size_t len : {std::size_t{1}, std::size_t{2}, std::size_t{3}, std::size_t{5},
+                            std::size_t{8}, std::size_t{12}, std::size_t{13}, std::size_t{20}}) {
+      for (std::size_t m = 0; m <= len; ++m) {
+        int bad = 0;
+        for (std::size_t off = 0; off + len <= v.size(); off += len) {
+          std::vector<double> a(v.begin() + static_cast<long>(off),
+                                v.begin() + static_cast<long>(off + len));
+          std::vector<double> pos = a, neg(m), want_pos = a, want_neg(m);
+          for (std::size_t i = 0; i < m; ++i) want_neg[i] = -a[i];
+          ver.pm(pos, neg);
+          ver.exp(want_pos);
+          ver.exp(want_neg);
+          for (std::size_t i = 0; i < len; ++i) bad += !same(pos[i], want_pos[i]);
+          for (std::size_t i = 0; i < m; ++i) bad += !same(neg[i], want_neg[i]);
+        }
+        EXPECT_EQ(bad, 0) << ver.name << " length " << len << ", " << m << " negated";
+      }
+    }
+  }
 }
 
 TEST(Kernels, DotColumnsAndUpdateMatchPlainLoops) {

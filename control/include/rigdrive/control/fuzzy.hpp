@@ -32,8 +32,9 @@ class FuzzyBasis {
   // Writes size() values into out (out.size() must be >= size()). Non-allocating. Returns false
   // if x is not finite (out then holds a uniform basis).
   // Each input's memberships follow from its nearest centre by a ladder of ratios (20 values
-  // through one vectorised exp: vexp.hpp, AVX2 where the CPU has it), the normaliser is the sum
-  // over the pairs of products of per-input sums, and each pair's n x n rules are one outer
+  // through one vectorised exp, Q and 1/Q from one reduction: vexp.hpp, AVX2 where the CPU has
+  // it; the sets read in place from the ladder's run, not copied into set order), the normaliser is
+  // the sum over the pairs of products of per-input sums, and each pair's n x n rules are one outer
   // product (docs/performance.md). No divisions; the 3- and 5-set bases are compiled for their
   // size.
   bool evaluate(const StateVec& x, std::span<double> out) const noexcept;

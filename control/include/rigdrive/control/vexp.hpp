@@ -13,10 +13,17 @@ namespace rigdrive::control {
 // v[i] = exp(v[i]) for every element; no allocation, no errno, NaN stays NaN.
 void exp_inplace(std::span<double> v) noexcept;
 
+// neg[i] = exp(-v[i]) for i < neg.size() (<= v.size()), then v[i] = exp(v[i]) for every i: bit for
+// bit what exp_inplace gives on -v and v, with one range reduction and one pair of polynomials
+// for both values of a pair (the fuzzy basis' ladder ratios Q and 1/Q). No allocation.
+void exp_inplace_pm(std::span<double> v, std::span<double> neg) noexcept;
+
 // Each version by name, for the tests; isa::avx2_fma() (kernels.hpp) says which one runs.
 namespace isa {
 void exp_inplace_baseline(std::span<double> v) noexcept;
 void exp_inplace_avx2(std::span<double> v) noexcept;  // only where isa::avx2_fma()
+void exp_inplace_pm_baseline(std::span<double> v, std::span<double> neg) noexcept;
+void exp_inplace_pm_avx2(std::span<double> v, std::span<double> neg) noexcept;  // the same
 }  // namespace isa
 
 }  // namespace rigdrive::control
