@@ -57,13 +57,16 @@ FuzzyBasis::FuzzyBasis(const std::array<InputRange, 8>& ranges, int sets_per_inp
           ((s - p) + (t - q)) * inv_sigma_[u] * inv_sigma_[u];
     }
   }
-  // The same, indexed by the offset from the nearest centre (zero outside the sets).
+  // The same, indexed by the offset from the nearest centre (zero outside the sets); and which
+  // inputs' centres are all exact (e.g. [-1, 1] in 4 steps of 0.5: no correction to apply).
   const auto w = static_cast<std::size_t>(3 * n_ - 2);
   centre_eps_pad_.assign(8 * w, 0.0);
   for (std::size_t i = 0; i < 8; ++i) {
+    exact_centres_[i] = true;
     for (std::size_t a = 0; a < static_cast<std::size_t>(n_); ++a) {
-      centre_eps_pad_[i * w + static_cast<std::size_t>(n_ - 1) + a] =
-          centre_eps_[i * static_cast<std::size_t>(n_) + a];
+      const double e = centre_eps_[i * static_cast<std::size_t>(n_) + a];
+      centre_eps_pad_[i * w + static_cast<std::size_t>(n_ - 1) + a] = e;
+      if (e != 0.0) exact_centres_[i] = false;
     }
   }
 }
@@ -258,6 +261,17 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
           run[2 * kN - k] = vd;
         }
         mp[i] = run + kN - c;
+      } else if (exact_centres_[i]) {
+        // Every eps is 0: the correction below is exactly 1 (d is finite).
+        double* r0 = run + kN - 1;
+        r0[0] = 1.0;
+        for (int k = 1; k < kN; ++k) {
+          vu *= q * lad[k];
+          vd *= qi * lad[k];
+          r0[k] = vu;
+          r0[-k] = vd;
+        }
+        mp[i] = r0 - c;
       } else {
         const double* eps = &centre_eps_pad_[i * kW + kN - 1 + static_cast<std::size_t>(c)];
         const double d = near[i].d, eps_c = eps[0];

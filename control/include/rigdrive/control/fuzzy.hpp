@@ -67,6 +67,7 @@ class FuzzyBasis {
   // centre_eps_pad_[i (3n - 2) + n - 1 + a] = centre_eps_[i n + a], 0 for a outside [0, n): read
   // at the offsets -(n-1)..n-1 from any nearest centre without a test.
   std::vector<double> centre_eps_pad_;
+  std::array<bool, 8> exact_centres_{};  // every centre_eps_ of the input is 0
 };
 
 }  // namespace rigdrive::control
