@@ -231,6 +231,9 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   ex[11] = gl3 - glmax;
   exp_inplace_pm(ex, exn);          // exn[i] = exp(-ex[i]) for i < 8, then ex = exp(ex)
   std::array<const double*, 8> mp;  // mp[i][a]: the membership of input i in set a
+  // What mp points into (declared here: the outer products below read it).
+  constexpr std::size_t kStore = kN > 0 && kN % 2 == 1 ? 8 * 2 * kN : 8 * kMaxSets;
+  std::array<double, kStore> store;
   std::array<double, 8> msum;
   if constexpr (kN > 0 && kN % 2 == 1) {
     // Memberships relative to the nearest centre's, walked up and down the ladder into a
@@ -242,9 +245,8 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
     // written twice, so the n sets from the nearest one on are the table from slot n - c on.
     constexpr int kHalf = (kN - 1) / 2;
     constexpr auto kW = static_cast<std::size_t>(3 * kN - 2);
-    std::array<double, 8 * 2 * kN> runs;
     for (std::size_t i = 0; i < 8; ++i) {
-      double* run = &runs[i * 2 * kN];
+      double* run = &store[i * 2 * kN];
       const double* lad = &ladder_[i * kN];
       const int c = near[i].set;
       const double q = ex[i], qi = exn[i];
@@ -295,12 +297,11 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
     // go all n - 1 steps (fixed trip counts, no branch on the state), into r[n-1+m] for the set m
     // steps from the nearest; the n sets the input has are then one contiguous run of r, copied
     // (rotated when the circle wraps) into set order.
-    std::array<double, 8 * kMaxSets> mu;
     std::array<double, 2 * kMaxSets> r;
     double* r0 = &r[static_cast<std::size_t>(n - 1)];
     r0[0] = 1.0;
     for (std::size_t i = 0; i < 8; ++i) {
-      double* m = &mu[i * static_cast<std::size_t>(n)];
+      double* m = &store[i * static_cast<std::size_t>(n)];
       const double* lad = &ladder_[i * static_cast<std::size_t>(n)];
       const int c = near[i].set;
       int downs = c;
