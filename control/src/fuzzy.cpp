@@ -238,11 +238,12 @@ bool FuzzyBasis::evaluate_sets(const StateVec& x, std::span<double> out) const n
   if constexpr (kN > 0 && kN % 2 == 1) {
     // Memberships relative to the nearest centre's, walked up and down the ladder into a
     // per-input run laid out so that the n sets are n consecutive values from a pointer: no copy
-    // into set order. Non-periodic: R0[k] (k = -(n-1)..n-1) is the set k steps from the nearest,
+    // into set order. Non-periodic: r0[k] (k = -(n-1)..n-1) is the set k steps from the nearest,
     // with the centre's rounding correction (its eps read from a table padded with zeros, so
-    // offsets beyond the sets need no test); the sets are R0[-c..n-1-c]. Periodic (eps = 0): an
-    // odd n has (n-1)/2 sets each way around the circle, at slots k and n-k of a table of n
-    // written twice, so the n sets from the nearest one on are the table from slot n - c on.
+    // offsets beyond the sets need no test; none where every centre is exact); the sets are
+    // r0[-c..n-1-c]. Periodic (eps = 0): an odd n has (n-1)/2 sets each way around the circle,
+    // at slots k and n-k of a table of n written twice, so the n sets from the nearest one on
+    // are the table from slot n - c on.
     constexpr int kHalf = (kN - 1) / 2;
     constexpr auto kW = static_cast<std::size_t>(3 * kN - 2);
     for (std::size_t i = 0; i < 8; ++i) {
