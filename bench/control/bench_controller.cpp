@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "dense_law.hpp"
+#include "rigdrive/control/aligned_vector.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/fuzzy.hpp"
 #include "rigdrive/control/kernels.hpp"
@@ -104,8 +105,9 @@ template <bool kReference>
 void rule_base_rigdrive(benchmark::State& state) {
   const auto s = plain_ranges();
   const rc::FuzzyBasis b(s.ranges, s.fuzzy_sets, s.fuzzy_width);
-  std::vector<double> xi(static_cast<std::size_t>(b.size()));
-  std::vector<double> theta(static_cast<std::size_t>(b.size()) * 8);
+  // On cache lines, as the controller keeps them.
+  rc::detail::AlignedDoubles xi(static_cast<std::size_t>(b.size()));
+  rc::detail::AlignedDoubles theta(static_cast<std::size_t>(b.size()) * 8);
   for (std::size_t i = 0; i < theta.size(); ++i) theta[i] = 0.01 * static_cast<double>(i % 37);
   long k = 0;
   for (auto _ : state) {

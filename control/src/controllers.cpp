@@ -133,7 +133,7 @@ void AfHinf::init_theta() noexcept {
 
 namespace {
 // Squared norms of the four columns of a rules x 4 column-major Theta.
-std::array<double, 4> column_squares(const std::vector<double>& theta, int rules) noexcept {
+std::array<double, 4> column_squares(std::span<const double> theta, int rules) noexcept {
   std::array<double, 4> out{};
   for (std::size_t j = 0; j < 4; ++j)
     out[j] = Eigen::Map<const Eigen::VectorXd>(&theta[j * static_cast<std::size_t>(rules)], rules)
@@ -168,7 +168,7 @@ bool AfHinf::theta_in_bound() const noexcept {
 }
 
 namespace {
-bool copy_checked(std::span<const double> v, std::vector<double>& dst) noexcept {
+bool copy_checked(std::span<const double> v, detail::AlignedDoubles& dst) noexcept {
   if (v.size() != dst.size()) return false;
   for (double d : v) {
     if (!std::isfinite(d)) return false;
@@ -308,7 +308,7 @@ void AfHinf::rule_outputs_reference(Vec4& f_hat, Vec4& g_hat) const noexcept {
 }
 
 // Scales Theta back onto the ball of radius norm_max when outside it.
-void AfHinf::project(double norm_max, std::vector<double>& theta, double& norm,
+void AfHinf::project(double norm_max, detail::AlignedDoubles& theta, double& norm,
                      std::array<double, 4>& col_sq) noexcept {
   if (!(norm > norm_max)) return;
   const double c = norm_max / norm;
@@ -326,7 +326,7 @@ void AfHinf::adapt(double dt, double u) noexcept {
   const double sig_g = s_.theta_bound == ThetaBound::sigma ? s_.sigma_mod * s_.gamma_g : 0.0;
   const double keep_f = 1.0 - dt * sig_f;
   const double keep_g = 1.0 - dt * sig_g;
-  const auto update = [&](std::vector<double>& theta, std::size_t j, double keep, double c,
+  const auto update = [&](detail::AlignedDoubles& theta, std::size_t j, double keep, double c,
                           std::array<double, 4>& col_sq) {
     if (keep == 1.0 && c == 0.0) return;
     const std::size_t nr = static_cast<std::size_t>(rules_);

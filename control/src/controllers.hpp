@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "rigdrive/control/aligned_vector.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/control/design.hpp"
 #include "rigdrive/control/fuzzy.hpp"
@@ -106,7 +107,7 @@ class AfHinf final : public Controller {
   // norm; reference: every column every step, norms in one pass.
   void adapt(double dt, double u) noexcept;
   void adapt_reference(double dt, double u) noexcept;
-  void project(double norm_max, std::vector<double>& theta, double& norm,
+  void project(double norm_max, detail::AlignedDoubles& theta, double& norm,
                std::array<double, 4>& col_sq) noexcept;
   ControlOutput fault_output(ControlOutput out, double t_s) noexcept;
 
@@ -124,9 +125,9 @@ class AfHinf final : public Controller {
   double feedforward_inertia_kgm2_;  // I1 + 1/g4: the whole drive follows x_r''
   double prev_feedback_nm_ = 0.0;    // delay state of the sampled design
   Vec4 sliding_ = Vec4::Zero();      // s = B^T P e (or its sampled analogue) of the last step
-  std::vector<double> xi_;           // basis values (rules)
-  std::vector<double> theta_f_;      // rules x 4, column-major
-  std::vector<double> theta_g_;
+  detail::AlignedDoubles xi_;        // basis values (rules)
+  detail::AlignedDoubles theta_f_;   // rules x 4, column-major
+  detail::AlignedDoubles theta_g_;
   double norm_f_ = 0.0, norm_g_ = 0.0;
   std::array<double, 4> col_sq_f_{}, col_sq_g_{};  // squared norms of the Theta columns (fast)
 };
