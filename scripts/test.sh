@@ -81,11 +81,14 @@ if [ "$flavour" = sanitize ]; then
   # The same holds for the three fault tests whose assertion is the loop's timing: a 20 % drop
   # ridden through needs no gap of 15 cycles (CI's ASan guest stalled 300 ms: compute p50 13 ms
   # of the 20 ms period, 45 overruns in 108 cycles), a flood "keeps the period", clock steps
-  # "go unnoticed". Their code paths (drop, flood, clock) still run here through the other tests.
+  # "go unnoticed", and a frozen sensor must be the first cause, found in 25 samples before any
+  # 15-cycle PDO gap (session 8's CI: all three nodes missing 15 cycles in the ASan guest, twice
+  # in a row, so the fault was pdo_missing; 3 of 3 passed alone in the same guest). Their code
+  # paths (drop, flood, clock, the stuck detector) still run here through the other tests.
   # The interop test's harness (node.js playing the drive) is already short of CPU in the guest
   # with a Release rigdrived (docs/interop.md); the boot path it exercises runs under ASan in
   # CanopenVcan.
-  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps)|Interop[.]'
+  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps|FrozenSensorIsDetectedByPlausibility)|Interop[.]'
   echo "test.sh: [vcan] sanitize build: timing tests run by the normal pass, not here: $sanitize_timing_tests"
   ctest_vcan+=(-E "$sanitize_timing_tests")
   vcan_count=$(ctest --test-dir "$build" -N -L vcan -E "$sanitize_timing_tests" 2>/dev/null | sed -n 's/^Total Tests: *//p')
