@@ -16,3 +16,11 @@ add_library(rigdrive_unix_listener STATIC src/unix_listener.cpp)
 add_library(rigdrive::unix_listener ALIAS rigdrive_unix_listener)
 target_include_directories(rigdrive_unix_listener PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_unix_listener PRIVATE rigdrive_flags)
+
+# rigdrive_rig: the rig file (rig.hpp) and the model's parameter table (rig_params.hpp): the one
+# description of a rig that the simulator, the controllers' design and the daemon read.
+add_library(rigdrive_rig STATIC src/rig_params.cpp src/rig.cpp)
+add_library(rigdrive::rig ALIAS rigdrive_rig)
+target_include_directories(rigdrive_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(rigdrive_rig PUBLIC nlohmann_json::nlohmann_json PRIVATE rigdrive_flags)
+set_target_properties(rigdrive_rig PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -9,10 +9,12 @@ add_library(rigdrive_control
   src/sampled.cpp
   src/settings.cpp
   src/whirl.cpp
-  src/torsion.cpp)
+  src/torsion.cpp
+  src/rig_defaults.cpp)
 add_library(rigdrive::control ALIAS rigdrive_control)
 target_include_directories(rigdrive_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_control PUBLIC Eigen3::Eigen rigdrive::state rigdrive::rig
+  PRIVATE rigdrive_flags)
 set_target_properties(rigdrive_control PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # estimator: the controller's state from what the rig's sensors send (probes, encoder, drive), as

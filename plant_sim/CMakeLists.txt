@@ -5,7 +5,6 @@
 
 # The model (rigdrive::plant): dynamics, adaptive-step integrator, contact, metrics, offline runner.
 add_library(rigdrive_plant
-  src/params.cpp
   src/dynamics.cpp
   src/cartesian.cpp
   src/bit_rock.cpp
@@ -14,7 +13,8 @@ add_library(rigdrive_plant
   src/runner.cpp)
 add_library(rigdrive::plant ALIAS rigdrive_plant)
 target_include_directories(rigdrive_plant PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen rigdrive::state PRIVATE rigdrive_flags)
+target_link_libraries(rigdrive_plant PUBLIC Eigen3::Eigen rigdrive::state rigdrive::rig
+  PRIVATE rigdrive_flags)
 
 # The rig's CAN nodes over hal::CanBus (drive, encoder, displacement probes; injected faults).
 add_library(rigdrive_plant_nodes STATIC nodes/src/rig_nodes.cpp nodes/src/faults.cpp)

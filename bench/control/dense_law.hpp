@@ -69,7 +69,7 @@ class DenseLaw {
     Eigen::VectorXd sl = Eigen::VectorXd::Zero(4);
     sl(3) = sampled_.s_row.dot(z.transpose());
     Eigen::VectorXd v = -f + r.xdd_r;
-    v(3) += g4_ * (u_fb + s_.nominal_I1_kgm2 * r.xdd_r(3));
+    v(3) += g4_ * (u_fb + s_.rig.model.I1_kgm2 * r.xdd_r(3));
     const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v(3));
     const double layer = sampled_.boundary_layer;
     const double sw = layer > 0 ? std::clamp(sl(3) / layer, -1.0, 1.0)
@@ -78,14 +78,14 @@ class DenseLaw {
     const double u_raw = g_star.dot(v);
     // actuator
     const double dt = has_last_ ? std::clamp(t_s - last_t_, 0.0, 10 * s_.period_s) : s_.period_s;
-    double u = std::clamp(u_raw, -s_.torque_limit_nm, s_.torque_limit_nm);
-    if (s_.slew_limit_nm_per_s > 0)
-      u = std::clamp(u, last_u_ - s_.slew_limit_nm_per_s * dt,
-                     last_u_ + s_.slew_limit_nm_per_s * dt);
+    double u = std::clamp(u_raw, -s_.rig.torque_limit_nm, s_.rig.torque_limit_nm);
+    if (s_.rig.slew_limit_nm_per_s > 0)
+      u = std::clamp(u, last_u_ - s_.rig.slew_limit_nm_per_s * dt,
+                     last_u_ + s_.rig.slew_limit_nm_per_s * dt);
     has_last_ = true;
     last_t_ = t_s;
     last_u_ = u;
-    prev_fb_ = u - (s_.nominal_I1_kgm2 + 1.0 / g4_) * r.xdd_r(3);
+    prev_fb_ = u - (s_.rig.model.I1_kgm2 + 1.0 / g4_) * r.xdd_r(3);
     // adaptation (one sample of the nominal period), projection
     theta_f_ += (s_.period_s * s_.gamma_f) * xi * sl.transpose();
     theta_g_ += (s_.period_s * s_.gamma_g * u) * xi * sl.transpose();

@@ -39,7 +39,7 @@ void BM_SimSpeed(benchmark::State& state) {
       state.SkipWithError("controller refused");
       return;
     }
-    rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.torque_limit_nm, cs.period_s);
+    rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.rig.torque_limit_nm, cs.period_s);
     rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished(), io);
     state.ResumeTiming();
     const rp::RunResult r = rp::run_offline(plant, {kRigSeconds, 1e-3}, loop.torque_source());

@@ -109,7 +109,7 @@ AfHinf::AfHinf(const ControllerSettings& s, const Mat8& p, const SampledDesign& 
       btp_(b_matrix().transpose() * p),
       sampled_(sampled),
       g4_nominal_(nominal_g4(s)),
-      feedforward_inertia_kgm2_(s.nominal_I1_kgm2 + 1.0 / g4_nominal_),
+      feedforward_inertia_kgm2_(s.rig.model.I1_kgm2 + 1.0 / g4_nominal_),
       xi_(static_cast<std::size_t>(rules_)),
       theta_f_(static_cast<std::size_t>(rules_) * 4),
       theta_g_(static_cast<std::size_t>(rules_) * 4) {
@@ -220,7 +220,7 @@ double AfHinf::sampled_command(const StateVec& e, const Reference& r, const Vec4
   sliding_ = Vec4::Zero();
   sliding_(state::kAlpha) = sampled_.s_row.dot(z);
   Vec4 v0 = -f_hat + r.xdd_r;
-  v0(state::kAlpha) += g4 * (u_fb + s_.nominal_I1_kgm2 * r.xdd_r(state::kAlpha));
+  v0(state::kAlpha) += g4 * (u_fb + s_.rig.model.I1_kgm2 * r.xdd_r(state::kAlpha));
   const double inv1k = 1.0 / (1.0 - s_.kappa_g);
   const double m_e = s_.kappa_f + s_.kappa_g * std::abs(v0(state::kAlpha));
   Vec4 v = v0;

@@ -19,7 +19,7 @@ namespace rigdrive::control::detail {
 class Actuator {
  public:
   explicit Actuator(const ControllerSettings& s) noexcept
-      : limit_nm_(s.torque_limit_nm), slew_nm_s_(s.slew_limit_nm_per_s), period_s_(s.period_s) {}
+      : limit_nm_(s.rig.torque_limit_nm), slew_nm_s_(s.rig.slew_limit_nm_per_s), period_s_(s.period_s) {}
   // Time since the previous step, clamped to [0, 10 periods]; the nominal period on the first.
   [[nodiscard]] double dt(double t_s) const noexcept;
   // Applies the limits and remembers the command; returns the limited torque.

@@ -54,9 +54,7 @@ Mat8 paper_p(const ControllerSettings& s) {
 }
 
 double nominal_g4(const ControllerSettings& s) {
-  const double mt = s.nominal_m_kg + s.nominal_m_b_kg;
-  return mt / (s.nominal_e_m * s.nominal_e_m * s.nominal_m_kg * s.nominal_m_b_kg +
-               s.nominal_I2_kgm2 * mt);
+  return 1.0 / rig::rotor_inertia_kgm2(s.rig);
 }
 
 Mat8 riccati_lhs(const Mat8& p, const Mat8& a, const ControllerSettings& s) {
@@ -162,7 +160,7 @@ PResult design_p(const ControllerSettings& s) {
 
 ReferenceGenerator::ReferenceGenerator(const ControllerSettings& s) : rho_m_(s.ref_rho_m) {
   std::vector<SpeedSetpoint> targets;
-  targets.push_back({0.0, s.ref_speed_rad_s});
+  targets.push_back({0.0, s.rig.ref_speed_rad_s});
   for (const auto& sp : s.setpoints) targets.push_back(sp);
   std::stable_sort(targets.begin(), targets.end(),
                    [](const SpeedSetpoint& x, const SpeedSetpoint& y) { return x.t_s < y.t_s; });

@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "rigdrive/control/design.hpp"
-#include "rigdrive/control/torsion.hpp"
 
 namespace rigdrive::control {
 namespace {
@@ -51,7 +50,7 @@ Eigen::Vector4d initial_g_star(const ControllerSettings& s) {
 
 double max_switching_gain(const ControllerSettings& s) {
   // M_e = kappa_f + kappa_g |v0| with |v0| at most what the torque limit can accelerate.
-  return s.kappa_f + s.kappa_g * nominal_g4(s) * s.torque_limit_nm;
+  return s.kappa_f + s.kappa_g * nominal_g4(s) * s.rig.torque_limit_nm;
 }
 
 // Sampled afhinf with its switching layer and Theta_f adaptation, linearised for the check.
@@ -115,7 +114,7 @@ LinearController paper_linear(const ControllerSettings& s) {
 }
 
 // PI on the rotor speed error, D on the measured rotor speed.
-LinearController pid_linear(const ControllerSettings& s) {
+LinearController pid_linear_impl(const ControllerSettings& s) {
   const double t = s.period_s;
   LinearController c;
   c.a = Mat::Zero(2, 2);
@@ -129,14 +128,6 @@ LinearController pid_linear(const ControllerSettings& s) {
   c.d = Mat::Zero(1, 4);
   c.d(0, 3) = -s.pid_kp - s.pid_kd / t;
   return c;
-}
-
-std::string_view inner_name(std::string_view name) {
-  constexpr std::string_view kWhirl = "-whirl";
-  if (name.size() > kWhirl.size() && name.ends_with(kWhirl)) {
-    return name.substr(0, name.size() - kWhirl.size());
-  }
-  return name;
 }
 
 // Closed loop with the actuator gain k: plant [x_p], controller [c].
@@ -256,7 +247,7 @@ std::string describe(const LoopMargins& m) {
 }  // namespace
 
 TorsionModel nominal_torsion(const ControllerSettings& s) {
-  return {s.nominal_I1_kgm2, 1.0 / nominal_g4(s), s.nominal_K_tor_nm_per_rad};
+  return {s.rig.model.I1_kgm2, rig::rotor_inertia_kgm2(s.rig), s.rig.model.K_tor_nm_per_rad};
 }
 
 SampledPlant sample_torsion(const TorsionModel& m, double period_s, double delay_s) {
@@ -359,7 +350,8 @@ double design_delay_s(const ControllerSettings& s) noexcept {
   return std::clamp(s.delay_s + s.delay_periods * s.period_s, 0.0, s.period_s);
 }
 
-SampledDesign design_sampled(const ControllerSettings& s) {
+SampledDesign design_sampled(const ControllerSettings& in) {
+  const ControllerSettings s = with_rig_defaults(in);
   SampledDesign d;
   const TorsionModel m = nominal_torsion(s);
   const double t = s.period_s;
@@ -374,8 +366,11 @@ SampledDesign design_sampled(const ControllerSettings& s) {
   Mat qa = Mat::Zero(5, 5);
   qa.diagonal() << s.lq_q_angle * t, s.lq_q_angle * t, s.lq_q_speed * t, s.lq_q_speed * t, 0.0;
   const double g_star4_nominal = 1.0 / nominal_g4(s);
-  double r = s.lq_r_torque;
-  for (int dbl = 0; dbl <= kMaxDoublings; ++dbl, r *= 2.0) {
+  // The margin search goes both ways: up from lq_r_torque first (less gain, as before), then
+  // down from it (a weight too large for the rig leaves too little gain to hold the margins).
+  for (int step = 0; step <= 2 * kMaxDoublings; ++step) {
+    const int dbl = step <= kMaxDoublings ? step : kMaxDoublings - step;
+    const double r = std::ldexp(s.lq_r_torque, dbl);
     const Mat rr = Mat::Constant(1, 1, r * t);
     const auto x = solve_dare(aa, ba, qa, rr);
     if (!x) {
@@ -416,58 +411,43 @@ SampledDesign design_sampled(const ControllerSettings& s) {
       if (holds(d)) return d;
     }
   }
-  d.error = "sampled design: no torque weight up to lq_r_torque * 2^" +
-            std::to_string(kMaxDoublings) + " keeps the margins at T = " + fmt("%g", t) + " s";
+  d.error = "sampled design: no torque weight from lq_r_torque * 2^-" +
+            std::to_string(kMaxDoublings) + " to * 2^" + std::to_string(kMaxDoublings) +
+            " keeps the margins at T = " + fmt("%g", t) + " s";
   return d;
 }
 
-std::optional<LinearController> linearise(std::string_view name, const ControllerSettings& s) {
-  constexpr std::string_view kTorsion = "-torsion";
-  if (name.size() > kTorsion.size() && name.ends_with(kTorsion)) {
-    // Twist damping u_t = -c (e_alpha_dot - e_theta_dot) (the references' speeds are equal).
-    auto c = linearise(name.substr(0, name.size() - kTorsion.size()), s);
-    if (c) {
-      c->d(0, 2) += s.torsion_gain_nms;
-      c->d(0, 3) -= s.torsion_gain_nms;
-    }
-    return c;
-  }
-  const std::string_view base = inner_name(name);
-  if (base == "none") return std::nullopt;
-  if (base == "pid") return pid_linear(s);
-  if (base == "pid-softspeed") return pid_linear(softspeed_pid_settings(s));
-  // afhinf family: the variants' fixed settings as the factory sets them.
-  ControllerSettings c = s;
-  if (base == "afhinf-literal") {
-    c.law = LawVariant::literal;
-    c.design = Design::paper;
-    c.boundary_layer = 0.0;
-  } else if (base == "afhinf-nominal") {
-    c.theta_g_init = {0.0, 0.0, 0.0, nominal_g4(s)};
-  }
-  if (c.design == Design::paper) return paper_linear(c);
-  const SampledDesign d = design_sampled(c);
+LinearController pid_linear(const ControllerSettings& s) {
+  return pid_linear_impl(s);
+}
+
+std::optional<LinearController> afhinf_linear(const ControllerSettings& s) {
+  if (s.design == Design::paper) return paper_linear(s);
+  const SampledDesign d = design_sampled(s);
   if (d.error) return std::nullopt;
-  return sampled_linear(c, d, initial_g_star(c)(3));
+  return sampled_linear(s, d, initial_g_star(s)(3));
 }
 
 LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool find_longest) {
   LoopCheck out;
   out.period_s = s.period_s;
   out.delay_s = design_delay_s(s);
-  const std::string_view base = inner_name(name);
-  if (base == "none") {
+  const auto traits = controller_traits(name);
+  if (!traits) {
+    out.ok = false;
+    out.message = "unknown controller '" + std::string(name) + "'";
+    return out;
+  }
+  if (!traits->feedback) {
     out.message = "open loop: no feedback to check";
     return out;
   }
   out.applicable = true;
-  const TorsionModel m = nominal_torsion(s);
-  const bool sampled = s.design == Design::sampled && base != "afhinf-literal" && base != "pid";
+  const ControllerSettings prepared = prepared_settings(name, s);
+  const TorsionModel m = nominal_torsion(prepared);
   std::optional<std::string> design_error;
-  if (sampled) {
-    ControllerSettings c = s;
-    if (base == "afhinf-nominal") c.theta_g_init = {0.0, 0.0, 0.0, nominal_g4(s)};
-    design_error = design_sampled(c).error;
+  if (traits->sampled_design && prepared.design == Design::sampled) {
+    design_error = design_sampled(prepared).error;
   }
   const auto lin = design_error ? std::nullopt : linearise(name, s);
   if (lin) {
@@ -513,6 +493,12 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
     verdict = "holds: " + describe(out.margins);
   }
   out.message = where + ": " + verdict;
+  if (!out.ok) {
+    // What limits the period: the string's torsion mode against the sample rate.
+    const double w_t = std::sqrt(m.k_tor_nm_per_rad * (1.0 / m.i1_kgm2 + 1.0 / m.j_kgm2));
+    out.message += "; limited by the rig's torsion mode w_t = sqrt(K_tor (1/I1 + 1/J)) = " +
+                   fmt("%.4g", w_t) + " rad/s (w_t T = " + fmt("%.3g", w_t * s.period_s) + ")";
+  }
   if (find_longest && lin) {
     auto brief = [](const LoopMargins& lm) {
       return lm.stable() ? describe(lm)

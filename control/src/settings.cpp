@@ -220,28 +220,19 @@ const std::vector<Entry>& table() {
         {"theta_f_max", &S::theta_f_max},
         {"theta_g_max", &S::theta_g_max},
         {"sigma_mod", &S::sigma_mod},
-        {"torque_limit_nm", &S::torque_limit_nm},
-        {"slew_limit_nm_per_s", &S::slew_limit_nm_per_s},
         {"period_s", &S::period_s},
         {"delay_s", &S::delay_s},
         {"delay_periods", &S::delay_periods},
         {"lq_q_angle", &S::lq_q_angle},
         {"lq_q_speed", &S::lq_q_speed},
         {"lq_r_torque", &S::lq_r_torque},
-        {"nominal_I1_kgm2", &S::nominal_I1_kgm2},
-        {"nominal_K_tor_nm_per_rad", &S::nominal_K_tor_nm_per_rad},
         {"pid_kp", &S::pid_kp},
         {"pid_ki", &S::pid_ki},
         {"pid_kd", &S::pid_kd},
         {"pid_integral_limit_nm", &S::pid_integral_limit_nm},
         {"pid_inertia_ff", &S::pid_inertia_ff},
         {"open_loop_torque_nm", &S::open_loop_torque_nm},
-        {"nominal_m_kg", &S::nominal_m_kg},
-        {"nominal_m_b_kg", &S::nominal_m_b_kg},
-        {"nominal_I2_kgm2", &S::nominal_I2_kgm2},
-        {"nominal_e_m", &S::nominal_e_m},
         {"ref_rho_m", &S::ref_rho_m},
-        {"ref_speed_rad_s", &S::ref_speed_rad_s},
         {"ref_accel_rad_s2", &S::ref_accel_rad_s2},
         {"whirl_gain_ns", &S::whirl_gain_ns},
         {"whirl_torque_max_nm", &S::whirl_torque_max_nm},
@@ -267,8 +258,34 @@ std::vector<std::string> setting_names() {
   return out;
 }
 
+namespace {
+// Settings that became the rig's (issue 21): the key in the rig file that replaces each.
+struct MovedSetting {
+  std::string_view setting, rig_key;
+};
+constexpr MovedSetting kMovedToRig[] = {
+    {"nominal_I1_kgm2", "I1"},          {"nominal_I2_kgm2", "I2"},
+    {"nominal_K_tor_nm_per_rad", "K_tor"}, {"nominal_m_kg", "m"},
+    {"nominal_m_b_kg", "m_b"},          {"nominal_e_m", "e"},
+    {"torque_limit_nm", "torque_limit_nm"}, {"slew_limit_nm_per_s", "slew_limit_nm_per_s"},
+    {"ref_speed_rad_s", "ref_speed_rad_s"},
+};
+}  // namespace
+
+std::optional<std::string> moved_to_rig(std::string_view name) {
+  for (const auto& m : kMovedToRig) {
+    if (m.setting == name) {
+      return "'" + std::string(name) + "' is no longer a controller setting: the controller " +
+             "designs from the rig, so set '" + std::string(m.rig_key) +
+             "' in the rig file instead (docs/rigs.md)";
+    }
+  }
+  return std::nullopt;
+}
+
 std::optional<std::string> apply_setting(ControllerSettings& s, std::string_view name,
                                          std::string_view value) {
+  if (auto moved = moved_to_rig(name)) return moved;
   // NAME.i (i = 1..4) sets one element of a 4-vector, e.g. k1.4=70.
   std::string_view base = name;
   int index = -1;
@@ -303,7 +320,9 @@ std::optional<std::string> apply_setting(ControllerSettings& s, std::string_view
   return apply_setting(s, assignment.substr(0, eq), assignment.substr(eq + 1));
 }
 
-std::optional<std::string> validate(const ControllerSettings& s) {
+std::optional<std::string> validate(const ControllerSettings& in) {
+  if (auto e = rig::validate(in.rig)) return "rig: " + *e;
+  const ControllerSettings s = with_rig_defaults(in);
   auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
   auto nonneg = [](double v) { return std::isfinite(v) && v >= 0.0; };
   if (!(s.rho_att > 0.0 && s.rho_att < 1.0)) return "rho_att must be in (0, 1)";
@@ -332,8 +351,6 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   if (!positive(s.theta_f_max) || !positive(s.theta_g_max))
     return "theta_f_max and theta_g_max must be > 0";
   if (!nonneg(s.sigma_mod)) return "sigma_mod must be >= 0";
-  if (!positive(s.torque_limit_nm)) return "torque_limit_nm must be > 0";
-  if (!nonneg(s.slew_limit_nm_per_s)) return "slew_limit_nm_per_s must be >= 0 (0 = unlimited)";
   if (!positive(s.period_s) || s.period_s > 1.0) return "period_s must be in (0, 1] s";
   if (!(std::isfinite(s.delay_s) && s.delay_s >= 0.0 && s.delay_s <= s.period_s)) {
     return "delay_s must be in [0, period_s] (sample to torque applied, at most one period)";
@@ -347,21 +364,12 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   if (!positive(s.lq_q_angle) || !positive(s.lq_q_speed) || !positive(s.lq_r_torque)) {
     return "lq_q_angle, lq_q_speed and lq_r_torque must be > 0";
   }
-  if (!positive(s.nominal_I1_kgm2) || !positive(s.nominal_K_tor_nm_per_rad)) {
-    return "nominal_I1_kgm2 and nominal_K_tor_nm_per_rad must be > 0";
-  }
   if (!nonneg(s.pid_kp) || !nonneg(s.pid_ki) || !nonneg(s.pid_kd) || !nonneg(s.pid_inertia_ff)) {
     return "pid_kp, pid_ki, pid_kd and pid_inertia_ff must be >= 0";
   }
   if (!nonneg(s.pid_integral_limit_nm)) return "pid_integral_limit_nm must be >= 0";
   if (!std::isfinite(s.open_loop_torque_nm)) return "open_loop_torque_nm must be finite";
-  if (!positive(s.nominal_m_kg) || !positive(s.nominal_m_b_kg) || !positive(s.nominal_I2_kgm2) ||
-      !nonneg(s.nominal_e_m)) {
-    return "nominal_m_kg, nominal_m_b_kg, nominal_I2_kgm2 must be > 0 and nominal_e_m >= 0";
-  }
-  if (!std::isfinite(s.ref_rho_m) || !std::isfinite(s.ref_speed_rad_s)) {
-    return "ref_rho_m and ref_speed_rad_s must be finite";
-  }
+  if (!std::isfinite(s.ref_rho_m)) return "ref_rho_m must be finite";
   if (!nonneg(s.ref_accel_rad_s2)) return "ref_accel_rad_s2 must be >= 0 (0 = step)";
   for (const auto& sp : s.setpoints) {
     if (!(sp.t_s > 0.0) || !std::isfinite(sp.t_s) || !std::isfinite(sp.speed_rad_s)) {
@@ -375,8 +383,21 @@ std::optional<std::string> validate(const ControllerSettings& s) {
   return std::nullopt;
 }
 
-std::optional<std::string> validate(std::string_view name, const ControllerSettings& s) {
-  if (auto err = validate(s)) return err;
+std::optional<std::string> validate(std::string_view name, const ControllerSettings& in) {
+  if (auto err = validate(in)) return err;
+  const ControllerSettings s = with_rig_defaults(in);
+  const auto traits = controller_traits(name);
+  if (!traits) return "unknown controller '" + std::string(name) + "'";
+  if (traits->needs_lateral && !s.rig.lateral) {
+    return std::string(name) + " damps the rotor's lateral whirl (rho), and the rig has " +
+           "lateral: false (no lateral motion, no displacement probes): choose a controller " +
+           "without -whirl";
+  }
+  if (traits->needs_lateral && !(s.whirl_gain_ns > 0.0) && std::isnan(in.whirl_gain_ns)) {
+    return std::string(name) + ": the rig has no unbalance (m_b e = 0), so the whirl damping " +
+           "has no lever to derive its gain from; set whirl_gain_ns or choose a controller " +
+           "without -whirl";
+  }
   if (!s.loop_check) return std::nullopt;
   if (check_loop(name, s, false).ok) return std::nullopt;
   return check_loop(name, s, true).message;  // again, with the longest period for the message

@@ -13,8 +13,8 @@ double string_impedance_nms(double k_tor_nm_per_rad, double i1_kgm2) noexcept {
 }
 
 PiGains softspeed_gains(const ControllerSettings& s) noexcept {
-  const double k = s.nominal_K_tor_nm_per_rad;
-  const double i1 = s.nominal_I1_kgm2;
+  const double k = s.rig.model.K_tor_nm_per_rad;
+  const double i1 = s.rig.model.I1_kgm2;
   // The stick-slip frequency of a lumped string: the bit mode with the drive end held.
   const double w_s = s.softspeed_freq_rad_s > 0.0 ? s.softspeed_freq_rad_s : std::sqrt(k / i1);
   const double j_drive = 1.0 / nominal_g4(s);
@@ -39,7 +39,7 @@ std::optional<std::string> validate_torsion(const ControllerSettings& s) {
   auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
   if (!positive(s.softspeed_impedance_scale)) return "softspeed_impedance_scale must be > 0";
   if (!nonneg(s.softspeed_freq_rad_s)) {
-    return "softspeed_freq_rad_s must be >= 0 (0 = sqrt(K_tor / I1) from the nominal_* settings)";
+    return "softspeed_freq_rad_s must be >= 0 (0 = sqrt(K_tor / I1) of the rig)";
   }
   if (!nonneg(s.torsion_gain_nms)) return "torsion_gain_nms must be >= 0";
   if (!positive(s.torsion_torque_max_nm)) return "torsion_torque_max_nm must be > 0";

@@ -21,6 +21,7 @@
 #include "offline_control.hpp"
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/progress.hpp"
+#include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/plant/params.hpp"
 #include "rigdrive/plant/plant.hpp"
@@ -31,11 +32,13 @@ namespace rigdrive::plant::app {
 namespace {
 
 struct OfflineConfig {
-  Params params;
-  State x0 = (State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished();  // the paper's: rest at 19 mm
+  rig::Rig rig;              // --rig (or the scenario's): the truth, before --set and params
+  Params params;             // the simulated truth
+  std::optional<State> x0;   // default: the rig's initial state (rest at ref rho)
+  std::optional<rig::Rig> controller_rig;  // --controller-rig: what the controller believes
   RunOptions run;
   std::vector<TimedParam> param_changes;  // --set-at
-  double torque_nm = 1.02e-2;             // Table I
+  std::optional<double> torque_nm;        // default: Table I's 1.02e-2 scaled to the rig
   std::string csv_path;
   std::string metrics_json_path;
   OfflineControl control;  // --controller, --controller-set
@@ -63,7 +66,7 @@ Error parse_x0(std::string_view text, State& x0) {
     text.remove_prefix(comma + 1);
   }
   if (n != 8) return "--x0: expected 8 comma-separated values, got " + std::to_string(n);
-  if (!(x[kRho] > 0.0)) return std::string("--x0: rho (first value) must be > 0");
+  if (!(x[kRho] >= 0.0)) return std::string("--x0: rho (first value) must be >= 0");
   x0 = x;
   return std::nullopt;
 }
@@ -78,9 +81,25 @@ const std::vector<Option>& options() {
          if (!(c.run.duration_s > 0.0)) return std::string("--duration: must be > 0");
          return std::nullopt;
        }},
-      {"--torque", "NM", "constant motor torque [N*m] (default 1.02e-2, Table I)",
-       [](OfflineConfig& c, std::string_view v) {
-         return parse_finite(v, "--torque", c.torque_nm);
+      {"--rig", "FILE",
+       "the rig file (config/rigs/, docs/rigs.md): the simulated rig and, unless "
+       "--controller-rig, the one the controller designs from (default: the paper's); read "
+       "first, --set and a scenario's params change the simulated rig on top of it",
+       [](OfflineConfig&, std::string_view) -> Error { return std::nullopt; }},
+      {"--controller-rig", "FILE",
+       "the rig the controller believes in, when it differs from the simulated one on purpose",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         rig::Rig r;
+         if (auto e = rig::load_rig_file(std::string(v), r)) return "--controller-rig: " + *e;
+         c.controller_rig = r;
+         return std::nullopt;
+       }},
+      {"--torque", "NM", "constant motor torque [N*m] (default 0.102 x the rig's torque limit)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         double t = 0.0;
+         if (auto e = parse_finite(v, "--torque", t)) return e;
+         c.torque_nm = t;
+         return std::nullopt;
        }},
       {"--set", "NAME=VALUE", "set a model parameter (repeatable; names: see below)",
        [](OfflineConfig& c, std::string_view v) -> Error {
@@ -97,9 +116,14 @@ const std::vector<Option>& options() {
          return std::nullopt;
        }},
       {"--x0", "v1,...,v8",
-       "initial state rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot (default "
-       "0.019,0,0,0,0,0,0,0)",
-       [](OfflineConfig& c, std::string_view v) { return parse_x0(v, c.x0); }},
+       "initial state rho,theta,phi,alpha,rho_dot,theta_dot,phi_dot,alpha_dot (default: at "
+       "rest, rho at the rig's reference, 0.019 on the paper's rig, 0 without lateral motion)",
+       [](OfflineConfig& c, std::string_view v) -> Error {
+         State x;
+         if (auto e = parse_x0(v, x)) return e;
+         c.x0 = x;
+         return std::nullopt;
+       }},
       {"--dt-control", "S", "control period [s], torque held over it (default 0.001)",
        [](OfflineConfig& c, std::string_view v) -> Error {
          if (auto e = parse_finite(v, "--dt-control", c.run.dt_control_s)) return e;
@@ -153,12 +177,19 @@ const std::vector<Option>& options() {
 
 // Accepts "--name value" and "--name=value".
 Error parse(Args args, OfflineConfig& cfg) {
-  // Pass 1: the scenario file, so that the command line overrides it.
+  // Pass 0: the rig file; pass 1: the scenario file, so that the command line overrides it.
+  const auto rig_path = option_value_of(args, "--rig");
+  if (!rig_path) return std::string("option --rig needs a value (FILE)");
+  if (!rig_path->empty()) {
+    if (auto e = rig::load_rig_file(*rig_path, cfg.rig)) return "--rig: " + *e;
+  }
+  cfg.params = rig::plant_params(cfg.rig);
   const auto scenario_path = scenario_path_of(args);
   if (!scenario_path) return std::string("option --scenario needs a value (FILE)");
   if (!scenario_path->empty()) {
     Scenario sc;
-    if (auto e = read_scenario(*scenario_path, cfg.params, sc)) return e;
+    if (auto e = read_scenario(*scenario_path, !rig_path->empty(), cfg.params, sc)) return e;
+    if (sc.rig && rig_path->empty()) cfg.rig = *sc.rig;
     if (sc.duration_s) cfg.run.duration_s = *sc.duration_s;
     if (sc.dt_control_s) cfg.run.dt_control_s = *sc.dt_control_s;
     if (sc.torque_nm) cfg.torque_nm = *sc.torque_nm;
@@ -179,7 +210,19 @@ Error parse(Args args, OfflineConfig& cfg) {
   if (cfg.run.dt_control_s > cfg.run.duration_s) {
     return std::string("--dt-control must not exceed --duration");
   }
-  return cfg.control.build(cfg.torque_nm, cfg.run.dt_control_s);
+  if (!cfg.x0) cfg.x0 = initial_state(cfg.rig);
+  if (!cfg.rig.lateral && (*cfg.x0)[kRho] != 0.0) {
+    return std::string("--x0: the rig has lateral: false, so rho (first value) must be 0");
+  }
+  if (cfg.rig.lateral && !((*cfg.x0)[kRho] > 0.0)) {
+    return std::string("--x0: rho (first value) must be > 0 on a rig with lateral motion");
+  }
+  if (cfg.params.polar() && !((*cfg.x0)[kRho] > 0.0)) {
+    return std::string("--x0: rho (first value) must be > 0 in the polar model");
+  }
+  if (!cfg.torque_nm) cfg.torque_nm = 0.102 * cfg.rig.torque_limit_nm;
+  return cfg.control.build(cfg.controller_rig.value_or(cfg.rig), *cfg.torque_nm,
+                           cfg.run.dt_control_s);
 }
 
 }  // namespace
@@ -202,7 +245,7 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   if (auto e = parse(args, cfg)) return usage_error("offline", *e, &offline_usage, err);
   std::ofstream csv;
   if (!cfg.csv_path.empty() && !open_csv(csv, cfg.csv_path, 12, "offline", err)) return 2;
-  Plant plant(cfg.params, cfg.x0);
+  Plant plant(cfg.params, *cfg.x0);
   // A progress bar on a terminal (long runs); nothing in pipes and CI logs.
   common::ProgressBar progress("rigdrive-sim offline");
   uint64_t n_samples = 0;
@@ -212,7 +255,7 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
   };
   const RunResult r = run_offline(
       plant, cfg.run,
-      cfg.control.active() ? cfg.control.torque_source() : constant_torque(cfg.torque_nm), sink,
+      cfg.control.active() ? cfg.control.torque_source() : constant_torque(*cfg.torque_nm), sink,
       cfg.param_changes);
   progress.finish();
 

@@ -22,17 +22,19 @@ std::optional<std::string> OfflineControl::set(std::string_view assignment) {
   return std::nullopt;
 }
 
-std::optional<std::string> OfflineControl::build(double open_loop_torque_nm, double dt_control_s) {
+std::optional<std::string> OfflineControl::build(const rig::Rig& believed,
+                                                 double open_loop_torque_nm, double dt_control_s) {
   if (!active()) {
     if (settings_touched_) return std::string("--controller-set needs --controller");
     return std::nullopt;
   }
+  settings_.rig = believed;
   settings_.open_loop_torque_nm = open_loop_torque_nm;
   settings_.period_s = dt_control_s;
   std::string err;
   auto ctl = control::make_controller(name_, settings_, &err);
   if (!ctl) return "--controller " + name_ + ": " + err;
-  loop_ = std::make_unique<closed_loop::ClosedLoop>(std::move(ctl), settings_.torque_limit_nm,
+  loop_ = std::make_unique<closed_loop::ClosedLoop>(std::move(ctl), settings_.rig.torque_limit_nm,
                                                     dt_control_s);
   loop_->set_skips(skip_p_, skip_seed_);
   return std::nullopt;

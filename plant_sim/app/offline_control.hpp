@@ -24,7 +24,9 @@ class OfflineControl {
   [[nodiscard]] const std::string& name() const { return name_; }
   // Builds the controller once all options are parsed. The open-loop controller "none" uses
   // open_loop_torque_nm (from --torque); period_s is set to the control period.
-  [[nodiscard]] std::optional<std::string> build(double open_loop_torque_nm, double dt_control_s);
+  // The controller designs from `believed` (the rig file, or --controller-rig).
+  [[nodiscard]] std::optional<std::string> build(const rig::Rig& believed,
+                                                 double open_loop_torque_nm, double dt_control_s);
   // Periods skipped with probability p (0 <= p < 1) from the sequence of `seed`
   // (ClosedLoop::set_skips).
   [[nodiscard]] std::optional<std::string> set_skip_probability(double p);

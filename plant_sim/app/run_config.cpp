@@ -16,6 +16,7 @@
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/strict_json.hpp"
+#include "rigdrive/common/rig_file.hpp"
 #include "scenario.hpp"
 
 namespace rigdrive::plant::app {
@@ -95,7 +96,7 @@ void read_plant(const json& j, RunConfig& c) {
       }
       c.x0[i] = v.get<double>();
     }
-    if (!(c.x0[0] > 0)) throw SimConfigError("plant.x0[0] (rho)", "must be > 0");
+    if (!(c.x0[0] >= 0)) throw SimConfigError("plant.x0[0] (rho)", "must be >= 0");
   }
   s.number("disturbance_nm", c.initial_disturbance_nm, -1, 1);
   s.finish();
@@ -177,6 +178,10 @@ const std::vector<Option>& options() {
          c.nodes.rpdo_timeout_ns = ms * 1'000'000;
          return std::nullopt;
        }},
+      {"--rig", "FILE",
+       "the rig file (config/rigs/, docs/rigs.md): the simulated rig (default: the paper's); "
+       "read first, --config, --scenario and --set change it on top",
+       [](RunConfig&, std::string_view) -> Error { return std::nullopt; }},
       {"--set", "NAME=VALUE", "set a model parameter (as offline --set)",
        [](RunConfig& c, std::string_view v) -> Error {
          if (auto e = set_param_assignment(c.params, v)) return "--set: " + *e;
@@ -282,7 +287,8 @@ Error apply_scenario_args(Args args, RunConfig& cfg) {
   if (!path) return std::string("option --scenario needs a value (FILE)");
   if (path->empty()) return std::nullopt;
   Scenario sc;
-  if (auto e = read_scenario(*path, cfg.params, sc)) return e;
+  if (auto e = read_scenario(*path, cfg.rig_given, cfg.params, sc)) return e;
+  if (sc.rig && !cfg.rig_given) cfg.x0 = initial_state(*sc.rig);
   if (sc.x0) cfg.x0 = *sc.x0;
   if (sc.duration_s) cfg.duration_s = *sc.duration_s;
   if (sc.dt_control_s) {
@@ -299,6 +305,16 @@ Error apply_scenario_args(Args args, RunConfig& cfg) {
 }  // namespace
 
 Error parse_run_args(Args args, RunConfig& cfg) {
+  // Pass 0: the rig file, the truth that everything else changes on top of.
+  const auto rig_path = option_value_of(args, "--rig");
+  if (!rig_path) return std::string("option --rig needs a value (FILE)");
+  if (!rig_path->empty()) {
+    rig::Rig r;
+    if (auto e = rig::load_rig_file(*rig_path, r)) return "--rig: " + *e;
+    cfg.params = rig::plant_params(r);
+    cfg.x0 = initial_state(r);
+    cfg.rig_given = true;
+  }
   // Pass 1: the config file, so that command-line options override it.
   for (std::size_t i = 0; i < args.size(); ++i) {
     std::string_view a = args[i];

@@ -18,6 +18,7 @@ namespace rigdrive::plant::app {
 
 // The bus simulator's settings (rigdrive/plant/bus_sim.hpp) plus what only the process has.
 struct RunConfig : BusSimConfig {
+  bool rig_given = false;  // --rig: the scenario's own rig is not used
   std::string interface;  // --bus or bus.interface
   std::string csv_path;
   std::string control_path;  // run-time fault socket (empty = none)

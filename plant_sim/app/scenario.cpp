@@ -37,7 +37,7 @@ Error read_x0(const json& v, Scenario& s) {
     if (auto e = number(v[i], "x0[" + std::to_string(i) + "]", x)) return e;
     x0[static_cast<int>(i)] = x;
   }
-  if (!(x0[kRho] > 0)) return std::string("x0[0] (rho): must be > 0");
+  if (!(x0[kRho] >= 0)) return std::string("x0[0] (rho): must be >= 0");
   s.x0 = x0;
   return std::nullopt;
 }
@@ -85,11 +85,22 @@ Error read_controllers(const json& v, Scenario& s) {
 
 }  // namespace
 
-Error parse_scenario(const std::string& text, Params& params, Scenario& out) {
+Error parse_scenario(const std::string& text, const std::string& base_dir, bool keep_rig,
+                     Params& params, Scenario& out) {
   json j;
   if (auto err = common::parse_json_strict(text, j)) return err->text();
   if (!j.is_object()) return std::string("top level must be an object");
   Scenario s;
+  // The rig first: the parameters go on top of it.
+  if (const auto it = j.find("rig"); it != j.end()) {
+    if (!it->is_string()) return std::string("rig: must be a rig file's path (a string)");
+    const std::string rel = it->get<std::string>();
+    const std::string path = rel.starts_with('/') || base_dir.empty() ? rel : base_dir + "/" + rel;
+    rig::Rig r;
+    if (auto e = rig::load_rig_file(path, r)) return "rig: " + *e;
+    if (!keep_rig) params = rig::plant_params(r);
+    s.rig = r;
+  }
   // The parameters first: set_at is checked against them.
   if (const auto it = j.find("params"); it != j.end()) {
     if (auto e = read_params(*it, params)) return e;
@@ -108,7 +119,7 @@ Error parse_scenario(const std::string& text, Params& params, Scenario& out) {
       s.torque_nm = x;
     } else if (key == "x0") {
       e = read_x0(v, s);
-    } else if (key == "params") {
+    } else if (key == "params" || key == "rig") {
       continue;
     } else if (key == "set_at") {
       e = read_set_at(v, params, s);
@@ -116,8 +127,8 @@ Error parse_scenario(const std::string& text, Params& params, Scenario& out) {
       e = read_controllers(v, s);
     } else {
       e = "unknown key '" + key +
-          "' (valid: description, duration_s, dt_control_s, torque_nm, x0, params, set_at, "
-          "controllers)";
+          "' (valid: description, rig, duration_s, dt_control_s, torque_nm, x0, params, "
+          "set_at, controllers)";
     }
     if (e) return e;
   }
@@ -125,25 +136,33 @@ Error parse_scenario(const std::string& text, Params& params, Scenario& out) {
   return std::nullopt;
 }
 
-Error read_scenario(const std::string& path, Params& params, Scenario& out) {
+Error read_scenario(const std::string& path, bool keep_rig, Params& params, Scenario& out) {
   std::string text;
   if (auto e = common::read_text_file(path, 1 << 20, text)) return "--scenario: " + *e;
-  if (auto e = parse_scenario(text, params, out)) return "--scenario " + path + ": " + *e;
+  const auto slash = path.rfind('/');
+  const std::string dir = slash == std::string::npos ? "." : path.substr(0, slash);
+  if (auto e = parse_scenario(text, dir, keep_rig, params, out))
+    return "--scenario " + path + ": " + *e;
   return std::nullopt;
 }
 
-std::optional<std::string> scenario_path_of(Args args) {
-  std::string path;
+std::optional<std::string> option_value_of(Args args, std::string_view name) {
+  std::string value;
+  const std::string with_eq = std::string(name) + "=";
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string_view a = args[i];
-    if (a == "--scenario") {
+    if (a == name) {
       if (i + 1 >= args.size()) return std::nullopt;
-      path = args[i + 1];
-    } else if (a.starts_with("--scenario=")) {
-      path = a.substr(11);
+      value = args[i + 1];
+    } else if (a.starts_with(with_eq)) {
+      value = a.substr(with_eq.size());
     }
   }
-  return path;
+  return value;
+}
+
+std::optional<std::string> scenario_path_of(Args args) {
+  return option_value_of(args, "--scenario");
 }
 
 }  // namespace rigdrive::plant::app

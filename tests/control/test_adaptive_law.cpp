@@ -125,7 +125,7 @@ Trace simulate(rc::ControllerSettings s, const Fit& fit, double duration_s) {
 }
 
 rc::ControllerSettings assumption_settings(const Fit& fit) {
-  rc::ControllerSettings s;  // the paper's K, P, rho, R, Q, gamma_f, gamma_g, kappa_g
+  rc::ControllerSettings s = rc::with_rig_defaults({});  // the paper's K, P, rho, R, Q, gamma_f, gamma_g, kappa_g
   s.design = rc::Design::paper;  // the continuous-time law the proof is about
   s.loop_check = false;          // this plant is not the rig's torsion channel
   s.theta_f_init = {0.0, 0.0, 0.0, 0.03};
@@ -133,17 +133,17 @@ rc::ControllerSettings assumption_settings(const Fit& fit) {
   s.kappa_f = 1.2 * fit.max_err;          // |Delta F| <= kappa_f holds on the fitted region
   s.theta_bound = rc::ThetaBound::none;   // the paper's law, unmodified
   s.boundary_layer = 0.0;
-  s.torque_limit_nm = 1e6;  // no actuator limit: the proof has none
-  s.slew_limit_nm_per_s = 0.0;
+  s.rig.torque_limit_nm = 1e6;  // no actuator limit: the proof has none
+  s.rig.slew_limit_nm_per_s = 0.0;
   s.period_s = kDt;
-  s.ref_speed_rad_s = kOmega;
+  s.rig.ref_speed_rad_s = kOmega;
   return s;
 }
 
 }  // namespace
 
 TEST(AdaptiveLaw, ProofSignsDriveErrorIntoBound48WithVDecreasingOutside) {
-  const rc::ControllerSettings base;
+  const rc::ControllerSettings base = rc::with_rig_defaults({});
   const rc::FuzzyBasis basis(base.ranges, base.fuzzy_sets, base.fuzzy_width);
   const Fit fit = fit_f(basis);
   const rc::ControllerSettings s = assumption_settings(fit);
@@ -189,7 +189,7 @@ TEST(AdaptiveLaw, ProofSignsDriveErrorIntoBound48WithVDecreasingOutside) {
 }
 
 TEST(AdaptiveLaw, LiteralSignsDoNotConverge) {
-  const rc::ControllerSettings base;
+  const rc::ControllerSettings base = rc::with_rig_defaults({});
   const rc::FuzzyBasis basis(base.ranges, base.fuzzy_sets, base.fuzzy_width);
   const Fit fit = fit_f(basis);
   rc::ControllerSettings s = assumption_settings(fit);

@@ -71,8 +71,8 @@ TEST(Faults, NonFiniteInputGivesZeroTorqueAndAFlag) {
 
 TEST(Limits, TorqueAndSlewAreRespectedForArbitraryStates) {
   rc::ControllerSettings s = unchecked();
-  s.torque_limit_nm = 0.05;
-  s.slew_limit_nm_per_s = 10.0;
+  s.rig.torque_limit_nm = 0.05;
+  s.rig.slew_limit_nm_per_s = 10.0;
   for (const auto& name : rc::controller_names()) {
     auto c = rc::make_controller(name, s);
     double prev = 0.0;
@@ -173,7 +173,7 @@ TEST(Settings, ValidateNamesTheFailedCondition) {
     const char* assignment;
     const char* expect;
   };
-  for (const Case& c : {Case{"kappa_g=1.0", "kappa_g"}, Case{"torque_limit_nm=0", "torque_limit"},
+  for (const Case& c : {Case{"kappa_g=1.0", "kappa_g"}, Case{"gamma_f=-1", "gamma_f"},
                         Case{"k1.3=-2", "Hurwitz"}, Case{"p1=0.001", "positive definite"},
                         Case{"p2=-1.2026,-1.0846,-0.9781,-1.5049", "(38)"},
                         Case{"range.phi.max=-2", "range.phi"}, Case{"q_weight=0", "q_weight"}}) {
@@ -182,6 +182,18 @@ TEST(Settings, ValidateNamesTheFailedCondition) {
     const auto err = rc::validate(s);
     ASSERT_TRUE(err.has_value()) << c.assignment;
     EXPECT_NE(err->find(c.expect), std::string::npos) << c.assignment << " -> " << *err;
+  }
+}
+
+TEST(Settings, TheRigsNumbersAreNotControllerSettingsAndSayWhereTheyWent) {
+  for (const char* moved : {"torque_limit_nm=0.2", "slew_limit_nm_per_s=10", "ref_speed_rad_s=1",
+                            "nominal_I1_kgm2=0.01", "nominal_K_tor_nm_per_rad=2",
+                            "nominal_I2_kgm2=0.002", "nominal_m_kg=1", "nominal_m_b_kg=0.01",
+                            "nominal_e_m=0.01"}) {
+    rc::ControllerSettings s;
+    const auto err = rc::apply_setting(s, moved);
+    ASSERT_TRUE(err.has_value()) << moved;
+    EXPECT_NE(err->find("rig file"), std::string::npos) << *err;
   }
 }
 
@@ -214,6 +226,6 @@ TEST(Faults, NonFiniteAfterTheAdaptationGivesZeroTorqueByItself) {
     EXPECT_TRUE(std::isfinite(c->theta_f_norm())) << name;  // restarted from Theta(0)
     const auto next = c->step({2e-3, rest()});
     EXPECT_EQ(next.fault, rc::Fault::none) << name;
-    EXPECT_LE(std::abs(next.torque_nm), s.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
+    EXPECT_LE(std::abs(next.torque_nm), s.rig.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
   }
 }

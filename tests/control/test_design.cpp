@@ -48,12 +48,12 @@ TEST(Riccati, LyapunovSolutionSatisfiesItsEquation) {
 }
 
 TEST(Design, PaperGainsGiveHurwitzA) {
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   EXPECT_TRUE(rc::is_hurwitz(rc::closed_loop_a(s)));
 }
 
 TEST(Design, PaperPSatisfiesRiccatiInequalityStrictly) {
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   const rc::Mat8 p = rc::paper_p(s);
   Eigen::SelfAdjointEigenSolver<rc::Mat8> es(p);
   EXPECT_GT(es.eigenvalues().minCoeff(), 0.0) << "P must be positive definite";
@@ -63,7 +63,7 @@ TEST(Design, PaperPSatisfiesRiccatiInequalityStrictly) {
 
 TEST(Design, TooSmallPFailsRiccatiInequality) {
   // P -> 0 leaves PA + A^T P + ... ~ Q > 0: (38) must fail, and validate() must say so.
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   for (auto* arr : {&s.p1, &s.p2, &s.p4}) {
     for (double& v : *arr) v *= 1e-3;
   }
@@ -76,7 +76,7 @@ TEST(Design, TooSmallPFailsRiccatiInequality) {
 TEST(Design, PerturbedPaperPFails) {
   // Flip the sign of the cross blocks p2 = p3: P stays positive definite (|p2| < sqrt(p1 p4))
   // but P A + A^T P is no longer negative: (38) fails.
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   for (double& v : s.p2) v = -v;
   const rc::Mat8 p = rc::paper_p(s);
   Eigen::SelfAdjointEigenSolver<rc::Mat8> es(p);
@@ -86,7 +86,7 @@ TEST(Design, PerturbedPaperPFails) {
 }
 
 TEST(Design, SolvedPSatisfiesRiccatiEquationAndInequality) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   s.solve_p = true;
   const rc::PResult r = rc::design_p(s);
   ASSERT_FALSE(r.error.has_value()) << *r.error;
@@ -96,7 +96,7 @@ TEST(Design, SolvedPSatisfiesRiccatiEquationAndInequality) {
 }
 
 TEST(Design, NonHurwitzGainIsRejectedByName) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   s.k2[2] = -1.0;
   EXPECT_FALSE(rc::is_hurwitz(rc::closed_loop_a(s)));
   const auto err = rc::validate(s);
@@ -105,7 +105,7 @@ TEST(Design, NonHurwitzGainIsRejectedByName) {
 }
 
 TEST(Reference, PaperReferenceIsFiveRpmFromZero) {
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   const rc::ReferenceGenerator g(s);
   const auto r = g.at(3.0);
   EXPECT_DOUBLE_EQ(r.x_r(0), 0.019);
@@ -119,7 +119,7 @@ TEST(Reference, PaperReferenceIsFiveRpmFromZero) {
 TEST(Reference, RampedProfileIsConsistentAngleSpeedAcceleration) {
   // The angle must be the integral of the speed and the speed the integral of the acceleration
   // (checked by finite differences), and the speed never jumps.
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   s.ref_accel_rad_s2 = 0.2;
   s.setpoints = {{4.0, 1.5}, {6.0, 0.3}, {9.0, -0.5}};
   const rc::ReferenceGenerator g(s);

@@ -243,7 +243,7 @@ TEST(Kernels, EachVersionMatchesPlainLoopsAndStdExp) {
 
 TEST(FastBasis, EqualsReferenceOverRandomStates) {
   for (int sets : {2, 3, 4, 5, 8}) {
-    rc::ControllerSettings s;
+    rc::ControllerSettings s = rc::with_rig_defaults({});
     const rc::FuzzyBasis b(s.ranges, sets, s.fuzzy_width);
     std::vector<double> fast(static_cast<std::size_t>(b.size())), ref(fast.size());
     std::mt19937_64 gen(2026 + sets);
@@ -267,7 +267,7 @@ TEST(FastBasis, EqualsReferenceOverRandomStates) {
 }
 
 TEST(FastBasis, NonFiniteGivesUniformLikeReference) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   const rc::FuzzyBasis b(s.ranges, s.fuzzy_sets, s.fuzzy_width);
   std::vector<double> fast(static_cast<std::size_t>(b.size()));
   rc::StateVec x = rc::StateVec::Zero();
@@ -282,7 +282,7 @@ class FastStep : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(FastStep, EqualsReferenceOverRandomStates) {
   const std::string variant = GetParam();
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   s.loop_check = false;
   std::string name = "afhinf-nominal";
   if (variant == "paper") s.design = rc::Design::paper;
@@ -357,7 +357,7 @@ INSTANTIATE_TEST_SUITE_P(Variants, FastStep,
                                            "projection-active"));
 
 TEST(FastStep, KernelSettingParsesAndNamesBadValues) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   EXPECT_FALSE(rc::apply_setting(s, "kernel", "reference"));
   EXPECT_EQ(s.kernel, rc::Kernel::reference);
   EXPECT_FALSE(rc::apply_setting(s, "kernel", "fast"));

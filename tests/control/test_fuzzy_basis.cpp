@@ -12,12 +12,12 @@ namespace rc = rigdrive::control;
 
 namespace {
 rc::FuzzyBasis paper_basis() {
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   return rc::FuzzyBasis(s.ranges, s.fuzzy_sets, s.fuzzy_width);
 }
 
 rc::StateVec random_state(std::mt19937& gen, double spread) {
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   rc::StateVec x;
   for (int i = 0; i < 8; ++i) {
     const auto& r = s.ranges[static_cast<std::size_t>(i)];
@@ -116,7 +116,7 @@ TEST(FuzzyBasis, AnglesAreWrappedContinuously) {
 
 TEST(FuzzyBasis, CentresAreEvenlySpreadOverTheRanges) {
   const auto b = paper_basis();
-  const rc::ControllerSettings s;
+  const rc::ControllerSettings s = rc::with_rig_defaults({});
   EXPECT_DOUBLE_EQ(b.centre(0, 0), s.ranges[0].min);
   EXPECT_NEAR(b.centre(0, 4), s.ranges[0].max, 1e-15);
   // periodic: spacing 2 pi / 5, the last centre below 2 pi

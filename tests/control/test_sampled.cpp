@@ -18,7 +18,7 @@ namespace rc = rigdrive::control;
 namespace {
 
 rc::ControllerSettings at_period(double t_s, double delay_s = 0.0) {
-  rc::ControllerSettings s;
+  rc::ControllerSettings s = rc::with_rig_defaults({});
   s.period_s = t_s;
   s.delay_s = delay_s;
   return s;
@@ -291,6 +291,6 @@ TEST(SampledLaw, LateCyclesAdaptOneSampleAndKeepTheTorqueBounded) {
   }
   EXPECT_GT(d_on, 0.0);
   EXPECT_NEAR(d_late, d_on, 1e-12 + 0.05 * d_on);
-  EXPECT_LE(std::abs(out_late.torque_nm), s.torque_limit_nm);
-  EXPECT_LE(std::abs(out_on.torque_nm), s.torque_limit_nm);
+  EXPECT_LE(std::abs(out_late.torque_nm), s.rig.torque_limit_nm);
+  EXPECT_LE(std::abs(out_on.torque_nm), s.rig.torque_limit_nm);
 }

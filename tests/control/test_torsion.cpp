@@ -15,7 +15,7 @@ namespace rc = rigdrive::control;
 namespace {
 rc::ControllerSettings scenario_settings(double period_s) {
   rc::ControllerSettings s;
-  s.nominal_K_tor_nm_per_rad = 1.0;  // config/scenarios/stick-slip.json
+  s.rig.model.K_tor_nm_per_rad = 1.0;  // config/scenarios/stick-slip.json
   s.period_s = period_s;
   return s;
 }
@@ -122,8 +122,8 @@ TEST(Torsion, RespectTheTorqueAndSlewLimitsOnTheirDesign) {
       rc::StateVec x = state(std::sin(k * 0.2) * 20.0, std::cos(k * 0.13) * 30.0);
       x(3) = std::sin(k * 0.37) * 50.0;
       const auto o = c->step({k * 1e-3, x});
-      ASSERT_LE(std::abs(o.torque_nm), s.torque_limit_nm + 1e-15) << name;
-      ASSERT_LE(std::abs(o.torque_nm - prev), s.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
+      ASSERT_LE(std::abs(o.torque_nm), s.rig.torque_limit_nm + 1e-15) << name;
+      ASSERT_LE(std::abs(o.torque_nm - prev), s.rig.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
       prev = o.torque_nm;
     }
   }

@@ -137,7 +137,7 @@ TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
   ASSERT_TRUE(write_drive_eds_rated(dir, 5));
   json cfg = canopen_config(dir);
   cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
-  cfg["limits"]["torque_max_nm"] = 0.1;
+  cfg["rig"] = {{"torque_limit_nm", 0.1}};
   std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   const std::string sock = dir + "/rigdrive.sock";
   Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
@@ -152,7 +152,7 @@ TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
   const json& drv = s["canopen"]["drive"];
   EXPECT_FALSE(drv["booted"].get<bool>()) << drv.dump();
   EXPECT_NE(drv["message"].get<std::string>().find(
-                "drive (node 0x10): limits.torque_max_nm 0.100000 N m exceeds what the drive "
+                "drive (node 0x10): rig torque_limit_nm 0.100000 N m exceeds what the drive "
                 "takes (0x6076 5 mN m x 0x6072 10000 per mille = 0.050000 N m)"),
             std::string::npos)
       << drv.dump();

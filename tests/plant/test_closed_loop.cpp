@@ -35,7 +35,7 @@ Outcome run(const std::string& name, double duration_s) {
   auto ctl = rc::make_controller(name, cs, &err);
   EXPECT_TRUE(ctl) << name << ": " << err;
   if (!ctl) return {};
-  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.torque_limit_nm, cs.period_s);
+  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.rig.torque_limit_nm, cs.period_s);
   rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished());
   Outcome o;
   double prev_u = 0.0;
@@ -62,8 +62,8 @@ TEST_P(ClosedLoop, TwentySecondsFiniteAndWithinActuatorLimits) {
   const Outcome o = run(GetParam(), 20.0);
   EXPECT_TRUE(o.ok) << GetParam();
   EXPECT_TRUE(o.finite) << GetParam();
-  EXPECT_LE(o.max_abs_u, s.torque_limit_nm + 1e-15) << GetParam();
-  EXPECT_LE(o.max_du, s.slew_limit_nm_per_s * 1e-3 + 1e-12) << GetParam();
+  EXPECT_LE(o.max_abs_u, s.rig.torque_limit_nm + 1e-15) << GetParam();
+  EXPECT_LE(o.max_du, s.rig.slew_limit_nm_per_s * 1e-3 + 1e-12) << GetParam();
 }
 
 INSTANTIATE_TEST_SUITE_P(AllControllers, ClosedLoop,

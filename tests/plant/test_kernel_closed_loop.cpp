@@ -36,7 +36,7 @@ Trace run(const std::string& name, rc::Kernel kernel, double duration_s) {
   cs.period_s = 1e-3;
   auto ctl = rc::make_controller(name, cs);
   EXPECT_TRUE(ctl);
-  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.torque_limit_nm, cs.period_s);
+  rigdrive::closed_loop::ClosedLoop loop(std::move(ctl), cs.rig.torque_limit_nm, cs.period_s);
   rp::Plant plant(rp::Params{}, (rp::State() << 0.019, 0, 0, 0, 0, 0, 0, 0).finished());
   Trace out;
   const rp::RunResult r = rp::run_offline(plant, {duration_s, 1e-3}, loop.torque_source(),

@@ -190,9 +190,9 @@ TEST(WhirlController, LimitsFaultsAndNoAllocation) {
   rigdrive::test::CountAllocations count;
   for (int k = 0; k < 2000; ++k) {
     const auto out = c->step({1e-3 * k, to_control(random_state(rng))});
-    ASSERT_LE(std::abs(out.torque_nm), s.torque_limit_nm + 1e-15);
+    ASSERT_LE(std::abs(out.torque_nm), s.rig.torque_limit_nm + 1e-15);
     if (k > 0) {
-      ASSERT_LE(std::abs(out.torque_nm - last), s.slew_limit_nm_per_s * 1e-3 + 1e-12);
+      ASSERT_LE(std::abs(out.torque_nm - last), s.rig.slew_limit_nm_per_s * 1e-3 + 1e-12);
     }
     last = out.torque_nm;
   }

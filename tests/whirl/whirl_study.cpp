@@ -100,7 +100,7 @@ nlohmann::json run_one(const RunConfig& c) {
     csv << "t,rho,phi,theta_dot,alpha_dot,u,u_w_share,E_w\n";
   }
   const long periods = std::lround(c.duration_s / c.dt_s);
-  const double lim = c.cs.torque_limit_nm;
+  const double lim = c.cs.rig.torque_limit_nm;
   double sum_rho2 = 0, max_u = 0, e_th2 = 0, e_al2 = 0, max_rho = 0;
   long n = 0, n_after = 0, n_lim = 0;
   rigdrive::whirl::WhirlPowers acc;  // integrated [J]

@@ -178,6 +178,7 @@ struct Persist {
 
 std::optional<std::string> controller_settings_from(const Config& cfg,
                                                     control::ControllerSettings& s) {
+  s.rig = cfg.rig;
   for (const auto& [name, value] : cfg.controller.settings) {
     if (auto err = control::apply_setting(s, name, value)) return "settings." + name + ": " + *err;
   }
@@ -320,7 +321,8 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
     out.bus = &out.rig->master_bus();
     spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
                  sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
-                 nlohmann::json(cfg.bus.sim.x0).dump(), sim_cfg.hold_until_enabled);
+                 nlohmann::json(std::vector<double>(sim_cfg.x0.data(), sim_cfg.x0.data() + 8)).dump(),
+                 sim_cfg.hold_until_enabled);
     spdlog::info("embedded simulator thread: SCHED_FIFO {}, CPU {}",
                  where.fifo_priority <= 0 ? "not asked"
                  : placed.fifo_applied    ? std::to_string(where.fifo_priority)
@@ -379,7 +381,7 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
 // bus.canopen.boot: the drive's torque unit as each of its boots reads it (0x6076 rated torque,
 // 0x6072 max torque; hal::BootService::LoopSide::accept_drive, on the boot service's thread).
 // The loop converts torque with it from its next cycle on: the unit follows the drive, also a
-// drive swapped for another model. A unit under which limits.torque_max_nm is more than the drive
+// drive swapped for another model. A unit under which the rig's torque_limit_nm is more than the drive
 // takes is refused: that boot fails with the message, and the drive gets no torque.
 std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
                                              const hal::BootResult& res, hal::BootResult& last) {
@@ -388,7 +390,7 @@ std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
   const int max_permille = std::min<int>(res.max_torque_permille, 32767);
   const double drive_max_nm = rated_nm * max_permille / 1000.0;
   if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
-    return "limits.torque_max_nm " + std::to_string(cfg.limits.torque_max_nm) +
+    return "rig torque_limit_nm " + std::to_string(cfg.limits.torque_max_nm) +
            " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
            " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
            " per mille = " + std::to_string(drive_max_nm) + " N m): lower the limit";

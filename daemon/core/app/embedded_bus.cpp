@@ -15,7 +15,17 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   b.period_ns = cfg.loop.period_ns;
   b.realtime_step_ns = int64_t{s.realtime_step_us} * 1000;
   b.hold_until_enabled = s.hold_until_enabled;
-  for (int i = 0; i < 8; ++i) b.x0[i] = s.x0[static_cast<std::size_t>(i)];
+  // The simulated rig: bus.sim.rig, else the one the controller designs from.
+  const rig::Rig& truth = s.rig ? *s.rig : cfg.rig;
+  b.params = rig::plant_params(truth);
+  b.x0 = plant::initial_state(truth);
+  if (s.x0) {
+    for (int i = 0; i < 8; ++i) b.x0[i] = (*s.x0)[static_cast<std::size_t>(i)];
+    if (truth.lateral && !((*s.x0)[0] > 0.0))
+      return "bus.sim.x0: rho (element 0) must be > 0 on a rig with lateral motion";
+    if (!truth.lateral && (*s.x0)[0] != 0.0)
+      return "bus.sim.x0: rho (element 0) must be 0 on a rig with lateral: false";
+  }
   for (const auto& [name, value] : s.params) {
     if (auto e = plant::set_param(b.params, name, value))
       return "bus.sim.params." + name + ": " + *e;

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "rigdrive/common/json_section.hpp"
+#include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/hal/eds.hpp"
 #include "rigdrive/hal/master.hpp"
@@ -92,14 +93,36 @@ std::vector<std::pair<std::string, double>> number_map(const json& obj, const st
   return out;
 }
 
-void parse_sim(const json& j, SimConfig& sim) {
+// "rig": a path (relative to base_dir) or an inline rig object; the error names `key`.
+rig::Rig read_rig(const json& v, const std::string& key, const std::string& base_dir,
+                  std::string* file) {
+  rig::Rig r;
+  if (v.is_string()) {
+    const std::string rel = v.get<std::string>();
+    if (rel.empty()) throw ConfigError(key, "must not be empty");
+    const std::string path = rel.front() == '/' || base_dir.empty()
+                                 ? rel
+                                 : (std::filesystem::path(base_dir) / rel).string();
+    if (auto e = rig::load_rig_file(path, r)) throw ConfigError(key, *e);
+    if (file != nullptr) *file = rel;
+  } else if (v.is_object()) {
+    if (auto e = rig::apply_rig_json(v, key, r)) throw ConfigError(key, *e);
+  } else {
+    throw ConfigError(key, "must be a rig file's path or a rig object, got " + json_type_name(v));
+  }
+  return r;
+}
+
+void parse_sim(const json& j, SimConfig& sim, const std::string& base_dir) {
   Section s(j, "bus.sim");
+  if (const json* r = s.find_value("rig")) sim.rig = read_rig(*r, "bus.sim.rig", base_dir, nullptr);
   std::string mode = sim.lockstep ? "lockstep" : "realtime";
   s.string("mode", mode);
   if (mode != "lockstep" && mode != "realtime")
     throw ConfigError("bus.sim.mode", "must be \"lockstep\" or \"realtime\", got '" + mode + "'");
   sim.lockstep = mode == "lockstep";
   if (const json* x = s.find_value("x0")) {
+    std::array<double, 8> x0{};
     if (!x->is_array() || x->size() != 8)
       throw ConfigError("bus.sim.x0",
                         "must be an array of 8 numbers (rho, theta, phi, alpha and their rates)");
@@ -108,9 +131,10 @@ void parse_sim(const json& j, SimConfig& sim) {
       if (!e.is_number() || !std::isfinite(e.get<double>()))
         throw ConfigError("bus.sim.x0",
                           "element " + std::to_string(i) + " must be a finite number");
-      sim.x0[i] = e.get<double>();
+      x0[i] = e.get<double>();
     }
-    if (!(sim.x0[0] > 0.0)) throw ConfigError("bus.sim.x0", "rho (element 0) must be > 0");
+    if (!(x0[0] >= 0.0)) throw ConfigError("bus.sim.x0", "rho (element 0) must be >= 0");
+    sim.x0 = x0;
   }
   s.boolean("hold_until_enabled", sim.hold_until_enabled);
   s.integer("seed", sim.seed, 0, std::numeric_limits<int64_t>::max());
@@ -160,9 +184,10 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
     throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
   const double bus_max_nm =
       hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm / 1000.0;
-  if (cfg.limits.torque_max_nm > bus_max_nm)
-    throw ConfigError("limits.torque_max_nm",
-                      "exceeds the largest torque the drive RPDO can carry (" +
+  if (cfg.rig.torque_limit_nm > bus_max_nm)
+    throw ConfigError("rig.torque_limit_nm",
+                      std::to_string(cfg.rig.torque_limit_nm) +
+                          " N m exceeds the largest torque the drive RPDO can carry (" +
                           std::to_string(bus_max_nm) + " N m)");
   if (cfg.metrics.window_s > 0.0 && cfg.metrics.settle_s >= cfg.metrics.window_s)
     throw ConfigError("metrics.settle_s", "must be shorter than metrics.window_s");
@@ -233,9 +258,11 @@ void check_canopen_eds(const Config& cfg) {
   }
 }
 
-Config parse_config(const json& doc, const ControllerValidator& validate_controller) {
+Config parse_config(const json& doc, const ControllerValidator& validate_controller,
+                    const std::string& base_dir) {
   Config c;
   Section top(doc, "");
+  if (const json* r = top.find_value("rig")) c.rig = read_rig(*r, "rig", base_dir, &c.rig_file);
   if (const json* j = top.object("bus")) {
     Section s(*j, "bus");
     s.string("interface", c.bus.interface);
@@ -243,7 +270,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("encoder_node", c.bus.encoder_node, 1, 127);
     s.integer("displacement_node", c.bus.displacement_node, 1, 127);
     s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
-    if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim);
+    if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim, base_dir);
     if (const json* cj = s.object("canopen")) parse_canopen(*cj, c.bus.canopen);
     s.finish();
   }
@@ -276,7 +303,10 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
   }
   if (const json* j = top.object("limits")) {
     Section s(*j, "limits");
-    s.number("torque_max_nm", c.limits.torque_max_nm, 0.0, 1e6);
+    if (s.find_value("torque_max_nm") != nullptr)
+      throw ConfigError("limits.torque_max_nm",
+                        "the torque limit is the rig's: set torque_limit_nm in the rig file "
+                        "(\"rig\", docs/rigs.md) instead");
     s.number("stop_ramp_nm_per_s", c.limits.stop_ramp_nm_per_s, 1e-6, 1e9);
     s.number("rho_max_m", c.limits.rho_max_m, 1e-6, 10.0);
     s.finish();
@@ -336,12 +366,14 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     c.log_level = level;
   }
   top.finish();
+  c.limits.torque_max_nm = c.rig.torque_limit_nm;
   check_config(c, validate_controller);
   return c;
 }
 
 Config parse_config_text(std::string_view text, const std::string& origin,
-                         const ControllerValidator& validate_controller) {
+                         const ControllerValidator& validate_controller,
+                         const std::string& base_dir) {
   json doc;
   if (auto err = common::parse_json_strict(text, doc, /*allow_comments=*/true)) {
     if (err->message == "duplicate key")
@@ -349,14 +381,16 @@ Config parse_config_text(std::string_view text, const std::string& origin,
     if (!err->path.empty()) throw ConfigError(err->path, err->message);
     throw ConfigError("", "'" + origin + "' is " + err->message);
   }
-  return parse_config(doc, validate_controller);
+  return parse_config(doc, validate_controller, base_dir);
 }
 
 Config load_config_file(const std::string& path, const ControllerValidator& validate_controller) {
   std::string text;
   if (auto err = common::read_text_file(path, kMaxConfigBytes, text))
     throw ConfigError("", "config file: " + *err);
-  Config c = parse_config_text(text, path, validate_controller);
+  std::string dir = std::filesystem::path(path).parent_path().string();
+  if (dir.empty()) dir = ".";
+  Config c = parse_config_text(text, path, validate_controller, dir);
   // EDS paths are relative to the config file's directory.
   c.bus.canopen.base_dir = std::filesystem::path(path).parent_path().string();
   if (c.bus.canopen.base_dir.empty()) c.bus.canopen.base_dir = ".";
@@ -370,13 +404,15 @@ json sim_json(const SimConfig& sim) {
   for (const auto& [k, v] : sim.params) params[k] = v;
   json sensors = json::object();
   for (const auto& [k, v] : sim.sensors) sensors[k] = v;
-  return {{"mode", sim.lockstep ? "lockstep" : "realtime"},
-          {"x0", sim.x0},
-          {"hold_until_enabled", sim.hold_until_enabled},
-          {"seed", sim.seed},
-          {"realtime_step_us", sim.realtime_step_us},
-          {"params", params},
-          {"sensors", sensors}};
+  json out = {{"mode", sim.lockstep ? "lockstep" : "realtime"},
+              {"hold_until_enabled", sim.hold_until_enabled},
+              {"seed", sim.seed},
+              {"realtime_step_us", sim.realtime_step_us},
+              {"params", params},
+              {"sensors", sensors}};
+  if (sim.rig) out["rig"] = rig::to_json(*sim.rig);
+  if (sim.x0) out["x0"] = *sim.x0;
+  return out;
 }
 json canopen_json(const CanopenConfig& c) {
   json nodes = json::object();
@@ -403,7 +439,8 @@ json canopen_json(const CanopenConfig& c) {
 json to_json(const Config& c) {
   json settings = json::object();
   for (const auto& [k, v] : c.controller.settings) settings[k] = setting_json(v);
-  return json{
+  json out = json{
+      {"rig", rig::to_json(c.rig)},
       {"bus",
        {{"interface", c.bus.interface},
         {"drive_node", c.bus.drive_node},
@@ -423,8 +460,7 @@ json to_json(const Config& c) {
         {"lock_memory", c.rt.lock_memory}}},
       {"controller", {{"name", c.controller.name}, {"settings", settings}}},
       {"limits",
-       {{"torque_max_nm", c.limits.torque_max_nm},
-        {"stop_ramp_nm_per_s", c.limits.stop_ramp_nm_per_s},
+       {{"stop_ramp_nm_per_s", c.limits.stop_ramp_nm_per_s},
         {"rho_max_m", c.limits.rho_max_m}}},
       {"faults",
        {{"pdo_missing_cycles", c.faults.pdo_missing_cycles},
@@ -451,6 +487,7 @@ json to_json(const Config& c) {
       {"metrics", {{"settle_s", c.metrics.settle_s}, {"window_s", c.metrics.window_s}}},
       {"log_level", c.log_level},
   };
+  return out;
 }
 
 }  // namespace rigdrive::daemon

@@ -24,7 +24,9 @@ nodes::PlantSample sample_of(const State& x) {
 std::optional<std::string> validate(const BusSimConfig& c) {
   if (auto e = validate(c.params)) return "plant parameters: " + *e;
   if (auto e = nodes::validate(c.nodes); !e.empty()) return std::string("nodes: ") + std::string(e);
-  if (!(c.x0[kRho] > 0.0)) return std::string("x0: rho (first value) must be > 0");
+  if (!(c.x0[kRho] >= 0.0)) return std::string("x0: rho (first value) must be >= 0");
+  if (c.params.polar() && !(c.x0[kRho] > 0.0))
+    return std::string("x0: rho (first value) must be > 0 in the polar model");
   for (int i = 0; i < 8; ++i) {
     if (!std::isfinite(c.x0[i])) return std::string("x0: values must be finite");
   }

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <limits>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -15,6 +16,7 @@
 #include <string_view>
 #include <vector>
 
+#include "rigdrive/common/rig.hpp"
 #include "rigdrive/common/state_index.hpp"
 
 namespace rigdrive::control {
@@ -86,15 +88,23 @@ struct SpeedSetpoint {
   double speed_rad_s = 0.0;  // target rotation speed of stator and rotor
 };
 
+// A setting left at kFromRig is derived from the rig (with_rig_defaults, docs/control.md
+// "Defaults from the rig"): the designs scale with the rig they are given.
+inline constexpr double kFromRig = std::numeric_limits<double>::quiet_NaN();
+
 // Every parameter of the controllers. Plain data; validate() says whether it is usable.
 struct ControllerSettings {
+  // What the controller believes the rig is (the rig file): every design and every default
+  // marked kFromRig derive from it, and its torque and slew limits are the actuator's.
+  rig::Rig rig;
   // --- adaptive fuzzy H-infinity law (paper section III/IV) ---
   LawVariant law = LawVariant::proof;
   Design design = Design::sampled;
   // sampled design: LQ weights of the torsion channel, per second of the sampled cost
-  double lq_q_angle = 1000.0;  // on e_theta^2 and e_alpha^2 [1/rad^2]
-  double lq_q_speed = 1.0;     // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
-  double lq_r_torque = 25.0;   // on u^2 [1/(N m)^2]; doubled until the margins hold
+  // (Bryson's rule on the rig's scales unless set; docs/control.md)
+  double lq_q_angle = kFromRig;   // on e_theta^2 and e_alpha^2 [1/rad^2]
+  double lq_q_speed = kFromRig;   // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
+  double lq_r_torque = kFromRig;  // on u^2 [1/(N m)^2]; doubled (or halved) until margins hold
   bool loop_check = true;      // make_controller refuses a design whose sampled loop fails
   Kernel kernel = Kernel::fast;
   std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
@@ -106,72 +116,66 @@ struct ControllerSettings {
   double rho_att = 0.1;    // H-infinity attenuation level rho (0 < rho < 1)
   double r_scale = 0.1;    // R = r_scale * rho^2 * I
   double q_weight = 0.01;  // Q = q_weight * I
-  double gamma_f = 9.0;
-  double gamma_g = 0.1;
-  double kappa_f = 0.04;
+  double gamma_f = kFromRig;  // [1/s]; the paper's 9 on its rig
+  double gamma_g = kFromRig;  // the paper's 0.1 on its rig
+  double kappa_f = kFromRig;  // [rad/s^2]; the paper's 0.04 on its rig
   double kappa_g = 0.03;
   double boundary_layer = 0.0;  // 0: sgn() as printed; > 0: sat(s / boundary_layer)
-  double g_reg = 1e-6;          // damped pseudo-inverse: G^T / (G^T G + g_reg^2)
+  double g_reg = kFromRig;      // damped pseudo-inverse: G^T / (G^T G + g_reg^2)
   // fuzzy basis
   int fuzzy_sets = 5;        // membership functions per input
   double fuzzy_width = 0.5;  // Gaussian sigma as a fraction of the centre spacing
-  std::array<InputRange, 8> ranges{{{0.0185, 0.0195, false},
+  // (rho around ref_rho, the speeds relative to the reference speed unless set)
+  std::array<InputRange, 8> ranges{{{kFromRig, kFromRig, false},
                                     {0.0, 6.283185307179586, true},
                                     {-1.0, 1.0, false},
                                     {0.0, 6.283185307179586, true},
-                                    {-0.5, 0.5, false},
-                                    {-1.0, 1.0, false},
-                                    {-0.5, 0.5, false},
-                                    {-1.0, 1.0, false}}};
+                                    {kFromRig, kFromRig, false},
+                                    {kFromRig, kFromRig, false},
+                                    {kFromRig, kFromRig, false},
+                                    {kFromRig, kFromRig, false}}};
   // adaptive parameters
-  std::array<double, 4> theta_f_init{0.03, 0.03, 0.03, 0.03};  // per output (all rules)
-  std::array<double, 4> theta_g_init{0.01, 0.01, 0.01, 0.01};
+  std::array<double, 4> theta_f_init{kFromRig, kFromRig, kFromRig, kFromRig};  // per output
+  std::array<double, 4> theta_g_init{kFromRig, kFromRig, kFromRig, kFromRig};
   ThetaBound theta_bound = ThetaBound::projection;
-  double theta_f_max = 1.0e3;  // ||Theta_f|| bound (projection) / reference for sigma
-  double theta_g_max = 1.0e4;  // ||Theta_g|| bound
+  double theta_f_max = kFromRig;  // ||Theta_f|| bound (projection) / reference for sigma
+  double theta_g_max = kFromRig;  // ||Theta_g|| bound
   double sigma_mod = 1e-3;
-  // --- actuator (applies to every controller) ---
-  double torque_limit_nm = 0.1;
-  double slew_limit_nm_per_s = 20.0;  // |du/dt| bound; 0 = unlimited
+  // --- actuator (applies to every controller; the limits are the rig's) ---
   double period_s = 0.001;            // nominal control period (first step, dt clamp, design)
   double delay_s = 0.0;  // sample at SYNC -> torque applied, in [0, period_s] (design and check)
   // The same delay as a fraction of period_s, added to delay_s: a design that follows the period
   // (0.5 = the middle of the 0..T a real loop has; docs/control.md, "Delay").
   double delay_periods = 0.0;
   // --- PID rotor-speed baseline (paper ref. [9] class) ---
-  double pid_kp = 0.05;                // N m per rad/s of rotor speed error
-  double pid_ki = 0.2;                 // N m per rad
-  double pid_kd = 0.0;                 // N m per rad/s^2 (derivative of the measurement)
-  double pid_integral_limit_nm = 0.1;  // anti-windup clamp on the integral term
+  // (kp, ki from the drive inertia and a bandwidth relative to the torsion mode unless set)
+  double pid_kp = kFromRig;                 // N m per rad/s of rotor speed error
+  double pid_ki = kFromRig;                 // N m per rad
+  double pid_kd = 0.0;                      // N m per rad/s^2 (derivative of the measurement)
+  double pid_integral_limit_nm = kFromRig;  // anti-windup clamp (the torque limit)
   double pid_inertia_ff = 0.0;         // kg m^2, reference-acceleration feed-forward
   // --- whirl damping (afhinf-whirl, pid-whirl; docs/whirl-damping.md) ---
-  double whirl_gain_ns = 0.7;          // u_w = gain * s_w [N*m per m/s]
-  double whirl_torque_max_nm = 0.1;    // bound of the damping share alone
-  double whirl_filter_s = 0.0;         // low-pass on s_w; 0 = none
-  double whirl_decouple_s = 1.0;       // inner law shown x minus the damping's effect; 0 = off
-  double whirl_inertia_kgm2 = 7.8e-3;  // drive inertia of that prediction (I1 + I2)
+  double whirl_gain_ns = kFromRig;        // u_w = gain * s_w [N*m per m/s]
+  double whirl_torque_max_nm = kFromRig;  // bound of the damping share alone
+  double whirl_filter_s = 0.0;            // low-pass on s_w; 0 = none
+  double whirl_decouple_s = kFromRig;     // inner law shown x minus the damping's effect; 0 = off
+  double whirl_inertia_kgm2 = kFromRig;   // drive inertia of that prediction (I1 + J)
   // --- torsional (stick-slip) damping (pid-softspeed, *-torsion; docs/stick-slip.md) ---
   double softspeed_impedance_scale = 1.0;  // pid-softspeed kp = scale * sqrt(K_tor I1)
   double softspeed_freq_rad_s = 0.0;       // tuned frequency; 0 = sqrt(K_tor / I1) (bit mode)
-  double torsion_gain_nms = 0.02;          // u_t = -gain (alpha_dot - theta_dot) [N*m per rad/s]
-  double torsion_torque_max_nm = 0.05;     // bound of the twist damping share alone
+  double torsion_gain_nms = kFromRig;       // u_t = -gain (alpha_dot - theta_dot) [N*m per rad/s]
+  double torsion_torque_max_nm = kFromRig;  // bound of the twist damping share alone
   // --- open loop ---
-  double open_loop_torque_nm = 1.02e-2;  // Table I
-  // --- nominal rotor model: only afhinf-nominal uses it, to start Theta_g at the input gain
-  // g4 = (m + m_b) / (e^2 m m_b + I2 (m + m_b)) instead of 0.01 (docs/control.md) ---
-  double nominal_m_kg = 0.708;
-  double nominal_m_b_kg = 7e-3;
-  double nominal_I2_kgm2 = 1.9e-3;
-  double nominal_e_m = 0.02;
-  // torsion channel of the sampled design and of the loop check (Table I)
-  double nominal_I1_kgm2 = 5.9e-3;
-  double nominal_K_tor_nm_per_rad = 4.69;
-  // --- reference generator ---
-  double ref_rho_m = 0.019;
-  double ref_speed_rad_s = 0.5235987755982988;  // 5 rpm = pi/6 rad/s
+  double open_loop_torque_nm = kFromRig;  // Table I's 1.02e-2 on its rig
+  // --- reference generator (the speed is the rig's ref_speed_rad_s) ---
+  double ref_rho_m = kFromRig;  // the paper's 19 mm on its rig; 0 without lateral motion
   double ref_accel_rad_s2 = 0.0;         // ramp rate between set-points; 0 = step (the paper)
   std::vector<SpeedSetpoint> setpoints;  // optional later set-points (sorted by time)
 };
+
+// The settings with every kFromRig value derived from s.rig (others as they are). Idempotent;
+// make_controller, validate and check_loop apply it themselves.
+[[nodiscard]] ControllerSettings with_rig_defaults(const ControllerSettings& s);
 
 // Parse and apply one NAME=VALUE pair (names as in docs/control.md, e.g. "gamma_f", "k1",
 // "k1.2", "law", "theta_bound", "setpoints"). Returns an error text on an unknown name or a bad
@@ -181,6 +185,9 @@ struct ControllerSettings {
 // Convenience: "NAME=VALUE".
 [[nodiscard]] std::optional<std::string> apply_setting(ControllerSettings& s,
                                                        std::string_view assignment);
+// For a setting that moved into the rig file (nominal_*, torque_limit_nm, slew_limit_nm_per_s,
+// ref_speed_rad_s): the error that says which rig key replaces it; nullopt for any other name.
+[[nodiscard]] std::optional<std::string> moved_to_rig(std::string_view name);
 // Names accepted by apply_setting (for usage text).
 [[nodiscard]] std::vector<std::string> setting_names();
 

@@ -21,8 +21,8 @@ using Mat4x8 = Eigen::Matrix<double, 4, 8>;
 // P = [diag(p1) diag(p2); diag(p2) diag(p4)] (the paper prints p2 = p3).
 [[nodiscard]] Mat8 paper_p(const ControllerSettings& s);
 
-// Input gain of the alpha channel, g4 = (m + m_b) / (e^2 m m_b + I2 (m + m_b)), from the
-// nominal_* settings [rad/s^2 per N m].
+// Input gain of the alpha channel, g4 = (m + m_b) / (e^2 m m_b + I2 (m + m_b)) (1 / I2 without
+// lateral motion), of the rig the controller believes in [rad/s^2 per N m].
 [[nodiscard]] double nominal_g4(const ControllerSettings& s);
 
 // Left side of (38): P A + A^T P + Q + P B (rho^-2 I - R^-1) B^T P. (38) holds iff it is <= 0.

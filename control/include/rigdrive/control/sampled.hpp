@@ -26,7 +26,7 @@ struct TorsionModel {
   double j_kgm2 = 0.0;            // rotor inertia seen by the torque, 1 / g4
   double k_tor_nm_per_rad = 0.0;  // torsion spring
 };
-// From the nominal_* settings.
+// From the rig the controller believes in (s.rig).
 [[nodiscard]] TorsionModel nominal_torsion(const ControllerSettings& s);
 
 struct SampledPlant {
@@ -51,7 +51,7 @@ struct SampledDesign {
   Vec4Row s_row = Vec4Row::Zero();    // s = s_row z: B^T P z, the analogue of the paper's B^T P e
   double boundary_layer = 0.0;        // of the switching term, sized so it cannot chatter
   double r_torque = 0.0;              // the torque weight that met the margins
-  int r_doublings = 0;                // how often lq_r_torque had to be doubled for them
+  int r_doublings = 0;  // r_torque = lq_r_torque * 2^r_doublings (negative: halved)
   std::optional<std::string> error;
 };
 [[nodiscard]] SampledDesign design_sampled(const ControllerSettings& s);
@@ -60,10 +60,29 @@ struct SampledDesign {
 struct LinearController {
   Eigen::MatrixXd a, b, c_out, d;
 };
-// nullopt for a controller without feedback ("none"). Whirl variants: their inner law (the whirl
-// path acts on the lateral states, outside this model: docs/control.md).
+// nullopt for a controller without feedback ("none") or an unknown name. Whirl variants: their
+// inner law (the whirl path acts on the lateral states, outside this model: docs/control.md).
+// Defined with the controller registry (factory.cpp): one entry per controller says how it is
+// built and how it is linearised.
 [[nodiscard]] std::optional<LinearController> linearise(std::string_view name,
                                                         const ControllerSettings& s);
+
+// What the check needs to know of a controller, from its registry entry.
+struct ControllerTraits {
+  bool feedback = false;        // false: open loop, nothing to check
+  bool sampled_design = false;  // its base law's gains come from design_sampled()
+  bool needs_lateral = false;   // it acts on the rotor's lateral motion (rho)
+};
+[[nodiscard]] std::optional<ControllerTraits> controller_traits(std::string_view name);
+// s with the rig's defaults and the named variant's fixed settings (those of its base law).
+[[nodiscard]] ControllerSettings prepared_settings(std::string_view name,
+                                                   const ControllerSettings& s);
+
+// The laws' linearisations, from resolved and prepared settings: PI on the rotor speed with D on
+// the measurement; the afhinf family (paper gains held over the period, or the sampled design
+// with its switching layer and Theta_f adaptation; nullopt if the sampled design fails).
+[[nodiscard]] LinearController pid_linear(const ControllerSettings& s);
+[[nodiscard]] std::optional<LinearController> afhinf_linear(const ControllerSettings& s);
 
 // Margins required by check_loop (and a little more targeted by the sampled design).
 inline constexpr double kMinGainMarginDb = 6.0;

@@ -32,7 +32,7 @@ struct PiGains {
 // Characteristic impedance of the lumped string, sqrt(K_tor I1) [N*m*s/rad].
 [[nodiscard]] double string_impedance_nms(double k_tor_nm_per_rad, double i1_kgm2) noexcept;
 
-// SoftSpeed gains from the nominal_* settings and softspeed_* (freq 0 = sqrt(K_tor / I1)).
+// SoftSpeed gains from the rig and softspeed_* (freq 0 = sqrt(K_tor / I1)).
 [[nodiscard]] PiGains softspeed_gains(const ControllerSettings& s) noexcept;
 
 // pid settings with pid_kp / pid_ki replaced by softspeed_gains(s) (pid_kd, ff as configured).

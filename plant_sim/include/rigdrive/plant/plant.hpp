@@ -8,6 +8,7 @@
 #include <string>
 
 #include "rigdrive/plant/dynamics.hpp"
+#include "rigdrive/common/rig.hpp"
 #include "rigdrive/plant/params.hpp"
 
 namespace rigdrive::plant {
@@ -66,6 +67,14 @@ struct IntegratorStats {
   double min_rho_m = 0.0;     // smallest rho seen at a sub-step boundary
   long bit_stick_events = 0;  // bit slip -> stick (theta_dot reversal removed by an impulse)
 };
+
+// A rig's initial state: at rest, the rotor centre at its reference radius (the paper's
+// 0.019 m; on the axis without lateral motion).
+[[nodiscard]] inline State initial_state(const rig::Rig& r) {
+  State x = State::Zero();
+  x[kRho] = rig::reference_rho_m(r);
+  return x;
+}
 
 class Plant {
  public:

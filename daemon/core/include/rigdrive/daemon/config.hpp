@@ -13,6 +13,7 @@
 #include <utility>
 #include <vector>
 
+#include "rigdrive/common/rig.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
 
 namespace rigdrive::daemon {
@@ -22,7 +23,11 @@ namespace rigdrive::daemon {
 // rigdrived against the plant library (SimValidator).
 struct SimConfig {
   bool lockstep = true;  // "mode": "lockstep" (one period of rig time per SYNC) or "realtime"
-  std::array<double, 8> x0{0.019, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  // the paper's state
+  // The simulated rig ("rig": a rig file's path or an inline rig, as the top-level "rig"); none:
+  // the controller's rig. "params" change it on top.
+  std::optional<rig::Rig> rig;
+  // Initial state; none: the simulated rig's (at rest, rho at its reference).
+  std::optional<std::array<double, 8>> x0;
   bool hold_until_enabled = true;  // rig held at x0 until the drive is first enabled
   int64_t seed = 1;                // sensor noise / frame drop seed
   int realtime_step_us = 1000;     // realtime: plant integration tick
@@ -81,7 +86,9 @@ struct ControllerConfig {
 };
 
 struct LimitsConfig {
-  double torque_max_nm = 0.1;       // last clamp before the RPDO, independent of the controller
+  // Last clamp before the RPDO, independent of the controller: the rig's torque_limit_nm (one
+  // name for one limit; the key limits.torque_max_nm is refused and says so).
+  double torque_max_nm = 0.1;
   double stop_ramp_nm_per_s = 1.0;  // SIGTERM/SIGINT: torque ramps to 0 at this rate
   double rho_max_m = 0.05;          // a displacement beyond this is a sensor fault
 };
@@ -125,6 +132,10 @@ struct MetricsConfig {
 };
 
 struct Config {
+  // "rig": the rig file (a path relative to the config file's folder) or an inline rig object
+  // (docs/rigs.md); the controller designs from it and the limits are its. Default: the paper's.
+  rig::Rig rig;
+  std::string rig_file;  // the path as given ("" = inline or default)
   BusConfig bus;
   LoopConfig loop;
   RtConfig rt;
@@ -177,12 +188,15 @@ using ControllerValidator = std::function<std::optional<std::string>(const Confi
 
 // Parses and validates a JSON document. Missing keys keep their defaults; unknown keys, wrong
 // types and out-of-range values throw ConfigError.
-Config parse_config(const nlohmann::json& doc, const ControllerValidator& validate_controller = {});
+// base_dir: the folder a relative "rig" path is read from ("" = the working directory).
+Config parse_config(const nlohmann::json& doc, const ControllerValidator& validate_controller = {},
+                    const std::string& base_dir = {});
 // Parses the text of a config file (origin names it in messages): strict JSON (comments allowed,
 // duplicate keys rejected naming the key, numbers beyond a double rejected naming the key), then
 // parse_config. Throws only ConfigError (and std::bad_alloc).
 Config parse_config_text(std::string_view text, const std::string& origin,
-                         const ControllerValidator& validate_controller = {});
+                         const ControllerValidator& validate_controller = {},
+                         const std::string& base_dir = {});
 // A config file larger than this is refused (it cannot be a config file).
 inline constexpr std::size_t kMaxConfigBytes = 1 << 20;
 // Reads FILE (ConfigError with key "" naming the file on I/O or JSON syntax errors).

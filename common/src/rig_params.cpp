@@ -1,11 +1,11 @@
-#include "rigdrive/plant/params.hpp"
+#include "rigdrive/common/rig_params.hpp"
 
 #include <array>
 #include <charconv>
 #include <cmath>
 #include <string>
 
-namespace rigdrive::plant {
+namespace rigdrive::rig {
 namespace {
 
 struct Field {
@@ -147,4 +147,4 @@ std::optional<std::string> validate(const Params& p) {
   return std::nullopt;
 }
 
-}  // namespace rigdrive::plant
+}  // namespace rigdrive::rig
