@@ -1,5 +1,4 @@
 #include "rigdrive/common/rig.hpp"
-#include "rigdrive/common/rig_file.hpp"
 
 #include <algorithm>
 #include <array>
@@ -7,6 +6,7 @@
 #include <sstream>
 
 #include "rigdrive/common/json_section.hpp"
+#include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
 
 namespace rigdrive::rig {
@@ -17,9 +17,8 @@ constexpr std::array<std::string_view, 5> kRigKeys{"torque_limit_nm", "slew_limi
 
 // Model keys that describe the rotor's lateral motion (meaningless on a rig with lateral: false).
 constexpr std::array<std::string_view, 14> kLateralKeys{
-    "m",    "m_b",           "e",           "K_r",       "K_t",       "K_p",     "D",
-    "d",    "rho0",          "mu",          "damping_r", "damping_t", "lateral_polar",
-    "bending_chord"};
+    "m", "m_b",  "e",  "K_r",       "K_t",       "K_p",           "D",
+    "d", "rho0", "mu", "damping_r", "damping_t", "lateral_polar", "bending_chord"};
 
 std::string num(double v) {
   std::ostringstream s;
@@ -71,8 +70,8 @@ std::optional<std::string> apply_rig_json(const nlohmann::json& obj, std::string
   // lateral first: it decides which model keys are allowed.
   if (const auto it = obj.find("lateral"); it != obj.end()) {
     if (!it->is_boolean())
-      return key_error(where, "lateral", std::string("must be true or false, got ") +
-                                             common::json_type_name(*it));
+      return key_error(where, "lateral",
+                       std::string("must be true or false, got ") + common::json_type_name(*it));
     r.lateral = it->get<bool>();
   }
   for (const auto& [key, v] : obj.items()) {
@@ -114,8 +113,7 @@ std::optional<std::string> apply_rig_json(const nlohmann::json& obj, std::string
   return std::nullopt;
 }
 
-std::optional<std::string> parse_rig_text(std::string_view text, std::string_view where,
-                                          Rig& out) {
+std::optional<std::string> parse_rig_text(std::string_view text, std::string_view where, Rig& out) {
   nlohmann::json doc;
   if (auto e = common::parse_json_strict(text, doc)) return std::string(where) + ": " + e->text();
   return apply_rig_json(doc, where, out);
@@ -133,8 +131,7 @@ nlohmann::json to_json(const Rig& r) {
   j["lateral"] = r.lateral;
   for (auto n : param_names()) {
     if (n == "damping") continue;
-    if (!r.lateral &&
-        std::find(kLateralKeys.begin(), kLateralKeys.end(), n) != kLateralKeys.end())
+    if (!r.lateral && std::find(kLateralKeys.begin(), kLateralKeys.end(), n) != kLateralKeys.end())
       continue;
     j[std::string(n)] = *get_param(r.model, n);
   }
@@ -171,7 +168,8 @@ double drive_inertia_kgm2(const Rig& r) {
 }
 
 double torsion_mode_rad_s(const Rig& r) {
-  return std::sqrt(r.model.K_tor_nm_per_rad * (1.0 / r.model.I1_kgm2 + 1.0 / rotor_inertia_kgm2(r)));
+  return std::sqrt(r.model.K_tor_nm_per_rad *
+                   (1.0 / r.model.I1_kgm2 + 1.0 / rotor_inertia_kgm2(r)));
 }
 
 double bit_mode_rad_s(const Rig& r) {

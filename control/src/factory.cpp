@@ -50,13 +50,13 @@ std::unique_ptr<Controller> make_afhinf_named(const ControllerSettings& s, std::
 // linearisation and adds its own share.
 struct Entry {
   const char* name;
-  const char* inner;         // damped variants: the inner law's entry
-  Prepare prepare;           // base laws: the variant's fixed settings (nullptr: none)
-  Maker make;                // from resolved, prepared settings
-  Linear linear;             // base laws: nullptr = no feedback
-  AddLinear add_linear;      // damped variants: nullptr = the inner's alone
-  bool sampled_design;       // base laws: gains from design_sampled() when design = sampled
-  bool needs_lateral;        // acts on the rotor's lateral motion
+  const char* inner;     // damped variants: the inner law's entry
+  Prepare prepare;       // base laws: the variant's fixed settings (nullptr: none)
+  Maker make;            // from resolved, prepared settings
+  Linear linear;         // base laws: nullptr = no feedback
+  AddLinear add_linear;  // damped variants: nullptr = the inner's alone
+  bool sampled_design;   // base laws: gains from design_sampled() when design = sampled
+  bool needs_lateral;    // acts on the rotor's lateral motion
 };
 
 std::optional<LinearController> no_feedback(const ControllerSettings&) {
@@ -117,10 +117,10 @@ const Entry kRegistry[] = {
      },
      pid_linear_of, nullptr, false, false},
     {kAfhinf, nullptr, prepare_proof, make_afhinf<kAfhinf>, afhinf_linear, nullptr, true, false},
-    {kAfhinfLiteral, nullptr, prepare_literal, make_afhinf<kAfhinfLiteral>, afhinf_linear,
-     nullptr, true, false},
-    {kAfhinfNominal, nullptr, prepare_nominal, make_afhinf<kAfhinfNominal>, afhinf_linear,
-     nullptr, true, false},
+    {kAfhinfLiteral, nullptr, prepare_literal, make_afhinf<kAfhinfLiteral>, afhinf_linear, nullptr,
+     true, false},
+    {kAfhinfNominal, nullptr, prepare_nominal, make_afhinf<kAfhinfNominal>, afhinf_linear, nullptr,
+     true, false},
     // Whirl damping acts on the lateral states, outside the torsion model of the check: the
     // check is the inner law's (docs/control.md).
     {"afhinf-whirl", "afhinf", nullptr,

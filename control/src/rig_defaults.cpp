@@ -86,7 +86,7 @@ ControllerSettings with_rig_defaults(const ControllerSettings& in) {
   derive(s.whirl_gain_ns, 0.7 * k.unbalance_lever / p.unbalance_lever);
   derive(s.whirl_torque_max_nm, 0.1 * torque);
   derive(s.whirl_decouple_s, 1.0 / speed);
-  derive(s.whirl_inertia_kgm2, k.inertia);
+  derive(s.whirl_inertia_kgm2, 7.8e-3 * inertia);  // I1 + I2 on the paper's rig
   // Twist damping: 0.12 of the string's impedance, its share half the torque limit.
   derive(s.torsion_gain_nms, 0.02 * k.impedance / p.impedance);
   derive(s.torsion_torque_max_nm, 0.05 * torque);

@@ -496,8 +496,9 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   if (!out.ok) {
     // What limits the period: the string's torsion mode against the sample rate.
     const double w_t = std::sqrt(m.k_tor_nm_per_rad * (1.0 / m.i1_kgm2 + 1.0 / m.j_kgm2));
-    out.message += "; limited by the rig's torsion mode w_t = sqrt(K_tor (1/I1 + 1/J)) = " +
-                   fmt("%.4g", w_t) + " rad/s (w_t T = " + fmt("%.3g", w_t * s.period_s) + ")";
+    out.message +=
+        "; limited by the rig's torsion mode w_t = sqrt(K_tor (1/I1 + 1/J)) = " + fmt("%.4g", w_t) +
+        " rad/s (w_t T = " + fmt("%.3g", w_t * s.period_s) + ")";
   }
   if (find_longest && lin) {
     auto brief = [](const LoopMargins& lm) {

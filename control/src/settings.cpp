@@ -264,10 +264,14 @@ struct MovedSetting {
   std::string_view setting, rig_key;
 };
 constexpr MovedSetting kMovedToRig[] = {
-    {"nominal_I1_kgm2", "I1"},          {"nominal_I2_kgm2", "I2"},
-    {"nominal_K_tor_nm_per_rad", "K_tor"}, {"nominal_m_kg", "m"},
-    {"nominal_m_b_kg", "m_b"},          {"nominal_e_m", "e"},
-    {"torque_limit_nm", "torque_limit_nm"}, {"slew_limit_nm_per_s", "slew_limit_nm_per_s"},
+    {"nominal_I1_kgm2", "I1"},
+    {"nominal_I2_kgm2", "I2"},
+    {"nominal_K_tor_nm_per_rad", "K_tor"},
+    {"nominal_m_kg", "m"},
+    {"nominal_m_b_kg", "m_b"},
+    {"nominal_e_m", "e"},
+    {"torque_limit_nm", "torque_limit_nm"},
+    {"slew_limit_nm_per_s", "slew_limit_nm_per_s"},
     {"ref_speed_rad_s", "ref_speed_rad_s"},
 };
 }  // namespace

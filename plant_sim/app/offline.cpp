@@ -32,9 +32,9 @@ namespace rigdrive::plant::app {
 namespace {
 
 struct OfflineConfig {
-  rig::Rig rig;              // --rig (or the scenario's): the truth, before --set and params
-  Params params;             // the simulated truth
-  std::optional<State> x0;   // default: the rig's initial state (rest at ref rho)
+  rig::Rig rig;             // --rig (or the scenario's): the truth, before --set and params
+  Params params;            // the simulated truth
+  std::optional<State> x0;  // default: the rig's initial state (rest at ref rho)
   std::optional<rig::Rig> controller_rig;  // --controller-rig: what the controller believes
   RunOptions run;
   std::vector<TimedParam> param_changes;  // --set-at

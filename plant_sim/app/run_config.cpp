@@ -15,8 +15,8 @@
 
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/json_section.hpp"
-#include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/common/rig_file.hpp"
+#include "rigdrive/common/strict_json.hpp"
 #include "scenario.hpp"
 
 namespace rigdrive::plant::app {

@@ -40,7 +40,7 @@ rigdrive_add_gtest(NAME test_kernel_closed_loop SOURCES test_kernel_closed_loop.
 rigdrive_add_gtest(NAME test_plant_cartesian SOURCES test_plant_cartesian.cpp LIBS rigdrive::plant
   TIMEOUT 120)
 rigdrive_add_gtest(NAME test_plant_bit SOURCES test_plant_bit.cpp LIBS rigdrive::plant TIMEOUT 120)
-rigdrive_add_gtest(NAME test_stick_slip SOURCES test_stick_slip.cpp LIBS rigdrive_sim_cli
+rigdrive_add_gtest(NAME test_stick_slip SOURCES test_stick_slip.cpp LIBS rigdrive_sim_cli rigdrive_common
   TIMEOUT 120)
 target_compile_definitions(test_stick_slip PRIVATE
   RIGDRIVE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/config/scenarios")
@@ -49,3 +49,17 @@ target_compile_definitions(test_plant_cli PRIVATE
 # Timed and run-time model changes (a WOB step) in the bus simulator, and the CSV's T_bit.
 rigdrive_add_gtest(NAME test_bus_sim_scenario SOURCES test_bus_sim_scenario.cpp
   LIBS rigdrive_bus_sim TIMEOUT 60)
+
+# Any rig (issue 21, docs/rigs.md): the shipped controller with its defaults on every shipped rig
+# file at the rig's periods, a family of 100 drawn rigs, 30 % model error, bad rig files.
+rigdrive_add_gtest(NAME test_rigs SOURCES test_rigs.cpp LIBS rigdrive_sim_cli rigdrive_common
+  TIMEOUT 900)
+target_compile_definitions(test_rigs PRIVATE
+  RIGDRIVE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+target_include_directories(test_rigs PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+# The family study of issue 21 (not a test while its criteria are missed; docs/rigs.md).
+add_executable(study_rigs study_rigs.cpp)
+target_link_libraries(study_rigs PRIVATE rigdrive_sim_cli rigdrive_common rigdrive_flags)
+target_compile_definitions(study_rigs PRIVATE RIGDRIVE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+target_include_directories(study_rigs PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_include_directories(test_stick_slip PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)

@@ -1,5 +1,6 @@
 // The stick-slip claims of docs/stick-slip.md on the shipped scenario (issue 14, item 5): the
-// stiff pid stalls the bit; the recommended controller keeps it turning at 1 ms and 20 ms.
+// stiff pid stalls the bit; the shipped controller (config/rigdrive.json with its defaults,
+// designed from the scenario's rig file) keeps it turning at 1 ms and 20 ms.
 
 #include <gtest/gtest.h>
 
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "shipped_controller.hpp"
 
 namespace rp = rigdrive::plant;
 
@@ -30,8 +32,16 @@ SimRun scenario(const std::string& controller, const std::string& dt_s,
   const std::string file = std::string(RIGDRIVE_SCENARIO_DIR) + "/stick-slip.json";
   std::ostringstream out, err;
   SimRun r;
-  std::vector<std::string> args{"--scenario", file,           "--controller",
-                                controller,   "--dt-control", dt_s};
+  std::vector<std::string> args{"--scenario", file, "--dt-control", dt_s,
+                                "--controller-set", "period_s=" + dt_s};
+  if (controller == "shipped") {
+    // The controller config/rigdrive.json selects, with its settings and nothing else.
+    const auto c = rigdrive::test::shipped_controller(std::string(RIGDRIVE_SCENARIO_DIR) +
+                                                      "/../rigdrive.json");
+    args.insert(args.end(), c.args.begin(), c.args.end());
+  } else {
+    args.insert(args.end(), {"--controller", controller});
+  }
   args.insert(args.end(), extra.begin(), extra.end());
   r.code = rp::app::offline_command(args, out, err);
   r.err = err.str();
@@ -56,7 +66,7 @@ TEST(StickSlipScenario, StiffPidStallsTheBitAt1ms) {
 
 TEST(StickSlipScenario, RecommendedControllerKeepsTheBitTurningAt1And20ms) {
   for (const char* dt : {"0.001", "0.02"}) {
-    const SimRun r = scenario("afhinf-nominal-torsion", dt);
+    const SimRun r = scenario("shipped", dt);
     ASSERT_EQ(r.code, 0) << dt << ": " << r.err;
     EXPECT_LE(r.metrics.at("stick_slip_severity"), 0.2) << dt;
     EXPECT_EQ(r.metrics.at("stuck_fraction"), 0.0) << dt;
@@ -89,7 +99,7 @@ TEST(StickSlipScenario, RecommendedControllerHoldsOverAMonteCarloOfTheBitParamet
                                         "--set-at", num("10:bit_wob_n", 6.5 * wob)};
     for (int p = 0; p < 2; ++p) {
       const char* dt = p == 0 ? "0.001" : "0.02";
-      const SimRun r = scenario("afhinf-nominal-torsion", dt, sets);
+      const SimRun r = scenario("shipped", dt, sets);
       ASSERT_EQ(r.code, 0) << dt << ": " << r.err;
       const double sev = r.metrics.at("stick_slip_severity");
       worst[p] = std::max(worst[p], sev);

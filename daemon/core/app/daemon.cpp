@@ -319,10 +319,11 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
     const plant::EmbeddedRig::Placement where = rig_placement(cfg);
     const plant::EmbeddedRig::PlacementResult placed = out.rig->start(where);
     out.bus = &out.rig->master_bus();
-    spdlog::info("embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
-                 sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
-                 nlohmann::json(std::vector<double>(sim_cfg.x0.data(), sim_cfg.x0.data() + 8)).dump(),
-                 sim_cfg.hold_until_enabled);
+    spdlog::info(
+        "embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
+        sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
+        nlohmann::json(std::vector<double>(sim_cfg.x0.data(), sim_cfg.x0.data() + 8)).dump(),
+        sim_cfg.hold_until_enabled);
     spdlog::info("embedded simulator thread: SCHED_FIFO {}, CPU {}",
                  where.fifo_priority <= 0 ? "not asked"
                  : placed.fifo_applied    ? std::to_string(where.fifo_priority)
@@ -381,8 +382,8 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
 // bus.canopen.boot: the drive's torque unit as each of its boots reads it (0x6076 rated torque,
 // 0x6072 max torque; hal::BootService::LoopSide::accept_drive, on the boot service's thread).
 // The loop converts torque with it from its next cycle on: the unit follows the drive, also a
-// drive swapped for another model. A unit under which the rig's torque_limit_nm is more than the drive
-// takes is refused: that boot fails with the message, and the drive gets no torque.
+// drive swapped for another model. A unit under which the rig's torque_limit_nm is more than the
+// drive takes is refused: that boot fails with the message, and the drive gets no torque.
 std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
                                              const hal::BootResult& res, hal::BootResult& last) {
   if (res.max_torque_permille == 0) return "0x6072 max torque is 0";

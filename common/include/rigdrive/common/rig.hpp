@@ -18,9 +18,9 @@
 namespace rigdrive::rig {
 
 struct Rig {
-  Params model;                        // the model's parameters (paper Table I by default)
-  double torque_limit_nm = 0.1;        // |torque| the drive may apply to the string [N*m]
-  double slew_limit_nm_per_s = 20.0;   // |d torque / dt| [N*m/s]; 0 = unlimited
+  Params model;                       // the model's parameters (paper Table I by default)
+  double torque_limit_nm = 0.1;       // |torque| the drive may apply to the string [N*m]
+  double slew_limit_nm_per_s = 20.0;  // |d torque / dt| [N*m/s]; 0 = unlimited
   double ref_speed_rad_s = std::numbers::pi / 6.0;  // operating speed (5 rpm on the paper's rig)
   // false: no lateral motion to model or measure (a field string: no displacement probes). The
   // plant is then the torsional pair (theta, alpha) alone: plant_params() removes the rotor's

@@ -7,8 +7,8 @@
 
 #include <Eigen/Core>
 #include <array>
-#include <limits>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <span>
@@ -105,7 +105,7 @@ struct ControllerSettings {
   double lq_q_angle = kFromRig;   // on e_theta^2 and e_alpha^2 [1/rad^2]
   double lq_q_speed = kFromRig;   // on e_theta_dot^2 and e_alpha_dot^2 [1/(rad/s)^2]
   double lq_r_torque = kFromRig;  // on u^2 [1/(N m)^2]; doubled (or halved) until margins hold
-  bool loop_check = true;      // make_controller refuses a design whose sampled loop fails
+  bool loop_check = true;         // make_controller refuses a design whose sampled loop fails
   Kernel kernel = Kernel::fast;
   std::array<double, 4> k1{50.5, 45.3, 40.7, 65.3};  // K = [diag(k1) diag(k2)]
   std::array<double, 4> k2{10.1, 9.0, 8.1, 13.1};
@@ -113,9 +113,9 @@ struct ControllerSettings {
   std::array<double, 4> p1{4.1447, 3.7940, 3.4977, 5.2817};
   std::array<double, 4> p2{1.2026, 1.0846, 0.9781, 1.5049};  // off-diagonal block (= p3)
   std::array<double, 4> p4{2.2219, 2.1914, 2.1610, 1.2659};
-  double rho_att = 0.1;    // H-infinity attenuation level rho (0 < rho < 1)
-  double r_scale = 0.1;    // R = r_scale * rho^2 * I
-  double q_weight = 0.01;  // Q = q_weight * I
+  double rho_att = 0.1;       // H-infinity attenuation level rho (0 < rho < 1)
+  double r_scale = 0.1;       // R = r_scale * rho^2 * I
+  double q_weight = 0.01;     // Q = q_weight * I
   double gamma_f = kFromRig;  // [1/s]; the paper's 9 on its rig
   double gamma_g = kFromRig;  // the paper's 0.1 on its rig
   double kappa_f = kFromRig;  // [rad/s^2]; the paper's 0.04 on its rig
@@ -142,8 +142,8 @@ struct ControllerSettings {
   double theta_g_max = kFromRig;  // ||Theta_g|| bound
   double sigma_mod = 1e-3;
   // --- actuator (applies to every controller; the limits are the rig's) ---
-  double period_s = 0.001;            // nominal control period (first step, dt clamp, design)
-  double delay_s = 0.0;  // sample at SYNC -> torque applied, in [0, period_s] (design and check)
+  double period_s = 0.001;  // nominal control period (first step, dt clamp, design)
+  double delay_s = 0.0;     // sample at SYNC -> torque applied, in [0, period_s] (design and check)
   // The same delay as a fraction of period_s, added to delay_s: a design that follows the period
   // (0.5 = the middle of the 0..T a real loop has; docs/control.md, "Delay").
   double delay_periods = 0.0;
@@ -153,7 +153,7 @@ struct ControllerSettings {
   double pid_ki = kFromRig;                 // N m per rad
   double pid_kd = 0.0;                      // N m per rad/s^2 (derivative of the measurement)
   double pid_integral_limit_nm = kFromRig;  // anti-windup clamp (the torque limit)
-  double pid_inertia_ff = 0.0;         // kg m^2, reference-acceleration feed-forward
+  double pid_inertia_ff = 0.0;              // kg m^2, reference-acceleration feed-forward
   // --- whirl damping (afhinf-whirl, pid-whirl; docs/whirl-damping.md) ---
   double whirl_gain_ns = kFromRig;        // u_w = gain * s_w [N*m per m/s]
   double whirl_torque_max_nm = kFromRig;  // bound of the damping share alone
@@ -161,14 +161,14 @@ struct ControllerSettings {
   double whirl_decouple_s = kFromRig;     // inner law shown x minus the damping's effect; 0 = off
   double whirl_inertia_kgm2 = kFromRig;   // drive inertia of that prediction (I1 + J)
   // --- torsional (stick-slip) damping (pid-softspeed, *-torsion; docs/stick-slip.md) ---
-  double softspeed_impedance_scale = 1.0;  // pid-softspeed kp = scale * sqrt(K_tor I1)
-  double softspeed_freq_rad_s = 0.0;       // tuned frequency; 0 = sqrt(K_tor / I1) (bit mode)
+  double softspeed_impedance_scale = 1.0;   // pid-softspeed kp = scale * sqrt(K_tor I1)
+  double softspeed_freq_rad_s = 0.0;        // tuned frequency; 0 = sqrt(K_tor / I1) (bit mode)
   double torsion_gain_nms = kFromRig;       // u_t = -gain (alpha_dot - theta_dot) [N*m per rad/s]
   double torsion_torque_max_nm = kFromRig;  // bound of the twist damping share alone
   // --- open loop ---
   double open_loop_torque_nm = kFromRig;  // Table I's 1.02e-2 on its rig
   // --- reference generator (the speed is the rig's ref_speed_rad_s) ---
-  double ref_rho_m = kFromRig;  // the paper's 19 mm on its rig; 0 without lateral motion
+  double ref_rho_m = kFromRig;           // the paper's 19 mm on its rig; 0 without lateral motion
   double ref_accel_rad_s2 = 0.0;         // ramp rate between set-points; 0 = step (the paper)
   std::vector<SpeedSetpoint> setpoints;  // optional later set-points (sorted by time)
 };

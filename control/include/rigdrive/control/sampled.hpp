@@ -51,7 +51,7 @@ struct SampledDesign {
   Vec4Row s_row = Vec4Row::Zero();    // s = s_row z: B^T P z, the analogue of the paper's B^T P e
   double boundary_layer = 0.0;        // of the switching term, sized so it cannot chatter
   double r_torque = 0.0;              // the torque weight that met the margins
-  int r_doublings = 0;  // r_torque = lq_r_torque * 2^r_doublings (negative: halved)
+  int r_doublings = 0;                // r_torque = lq_r_torque * 2^r_doublings (negative: halved)
   std::optional<std::string> error;
 };
 [[nodiscard]] SampledDesign design_sampled(const ControllerSettings& s);
