@@ -79,7 +79,6 @@ std::optional<std::string> apply_rig_json(const nlohmann::json& obj, std::string
     if (key == "description") {
       if (!v.is_string())
         return key_error(where, key, std::string("must be a string, got ") + v.type_name());
-      r.description = v.get<std::string>();
       continue;
     }
     const bool rig_key = std::find(kRigKeys.begin(), kRigKeys.end(), key) != kRigKeys.end();
@@ -127,7 +126,6 @@ std::optional<std::string> load_rig_file(const std::string& path, Rig& out) {
 
 nlohmann::json to_json(const Rig& r) {
   nlohmann::json j = nlohmann::json::object();
-  if (!r.description.empty()) j["description"] = r.description;
   j["lateral"] = r.lateral;
   for (auto n : param_names()) {
     if (n == "damping") continue;

@@ -238,6 +238,13 @@ std::string fmt(const char* f, double v) {
   return buf;
 }
 
+// x rounded down to three significant digits (a period printed so must still hold).
+double floor_3_digits(double x) {
+  if (!(x > 0.0)) return x;
+  const double scale = std::pow(10.0, std::floor(std::log10(x)) - 2.0);
+  return std::floor(x / scale * (1.0 + 1e-12)) * scale;
+}
+
 std::string describe(const LoopMargins& m) {
   return "spectral radius " + fmt("%.4f", m.spectral_radius) + ", gain margin +" +
          fmt("%.1f", m.gain_margin_up_db) + "/-" + fmt("%.1f", m.gain_margin_down_db) +
@@ -452,12 +459,13 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   const auto lin = design_error ? std::nullopt : linearise(name, s);
   if (lin) {
     out.margins = loop_margins(m, s.period_s, out.delay_s, *lin);
-    if (find_longest) {
-      out.margins_no_delay = loop_margins(m, s.period_s, 0.0, *lin);
-      out.margins_period_delay = loop_margins(m, s.period_s, s.period_s, *lin);
-    }
+    // A real loop's delay is anywhere from 0 (the torque applied at once: offline, lock-step, a
+    // drive that acts on receipt) to about the design delay; at w_t T >> 1 a design that holds
+    // at its delay can be unstable at 0, so stability there is required too (margins are not).
+    out.margins_no_delay = loop_margins(m, s.period_s, 0.0, *lin, find_longest ? -1e300 : 1e300);
+    if (find_longest) out.margins_period_delay = loop_margins(m, s.period_s, s.period_s, *lin);
   }
-  out.ok = lin.has_value() && out.margins.holds();
+  out.ok = lin.has_value() && out.margins.holds() && out.margins_no_delay.stable();
 
   if (find_longest) {
     // Grid 0.1 ms * 1.25^i up to 1 s, searched from the top: the first that holds is the
@@ -471,7 +479,8 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
       c.delay_s = delay_fraction * *it;
       c.delay_periods = 0.0;
       const auto l = linearise(name, c);
-      if (l && loop_margins(m, *it, c.delay_s, *l, kMinGainMarginDb).holds()) {
+      if (l && loop_margins(m, *it, c.delay_s, *l, kMinGainMarginDb).holds() &&
+          loop_margins(m, *it, 0.0, *l, 1e300).stable()) {
         out.longest_period_s = *it;
         break;
       }
@@ -485,6 +494,11 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   } else if (!out.margins.stable()) {
     verdict = "the sampled loop is unstable (spectral radius " +
               fmt("%.4f", out.margins.spectral_radius) + " >= 1)";
+  } else if (out.margins.holds() && !out.margins_no_delay.stable()) {
+    verdict = "holds at the design delay (" + describe(out.margins) +
+              ") but is unstable if the real delay is 0 (spectral radius " +
+              fmt("%.4f", out.margins_no_delay.spectral_radius) +
+              " >= 1: the torque applied at once, as offline and in lock-step)";
   } else if (!out.ok) {
     verdict = "too little margin (need gain margin >= " + fmt("%g", kMinGainMarginDb) +
               " dB and phase margin >= " + fmt("%g", kMinPhaseMarginDeg) +
@@ -511,7 +525,9 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   if (find_longest) {
     out.message +=
         out.longest_period_s > 0.0
-            ? "; this design holds up to T = " + fmt("%.3g", out.longest_period_s * 1e3) + " ms"
+            // rounded down, so that the period named is one that holds
+            ? "; this design holds up to T = " +
+                  fmt("%.3g", floor_3_digits(out.longest_period_s * 1e3)) + " ms"
             : "; this design holds at no period from 0.1 ms to 1 s";
   }
   return out;

@@ -3,7 +3,10 @@
 // check the daemon's start would make is made by validation.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <string>
+#include <vector>
 
 #include "rigdrive/common/strict_json.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
@@ -127,4 +130,70 @@ TEST(ConfigLoader, ControlCharactersInKeysDoNotHideTheProblem) {
   EXPECT_STREQ(e.what(), "lo\\x00op: unknown key");
   EXPECT_STREQ(error_of(R"({"log_level":"a\u001b[31m"})").what(),
                "log_level: must be one of trace, debug, info, warn, error; got 'a\\x1b[31m'");
+}
+
+// The rig (issue 21): a file relative to the config's folder or an inline object; its limit is
+// the daemon's; the keys it replaced are refused saying where they went; bad rigs name the
+// file, the key and the value.
+TEST(ConfigLoader, TheRigIsReadFromItsFileOrInlineAndItsLimitIsTheDaemons) {
+  const std::string dir = ::testing::TempDir() + "rigdrive-config-rig";
+  std::filesystem::create_directories(dir + "/rigs");
+  {
+    std::ofstream f(dir + "/rigs/r.json");
+    f << R"({"I1": 0.059, "K_tor": 14.07, "torque_limit_nm": 0.05, "slew_limit_nm_per_s": 10})";
+  }
+  const rd::Config c = rd::parse_config_text(R"({"rig": "rigs/r.json"})", "t.json", {}, dir);
+  EXPECT_DOUBLE_EQ(c.rig.model.I1_kgm2, 0.059);
+  EXPECT_DOUBLE_EQ(c.rig.model.K_tor_nm_per_rad, 14.07);
+  EXPECT_DOUBLE_EQ(c.rig.model.I2_kgm2, 1.9e-3);  // left out: the paper's
+  EXPECT_DOUBLE_EQ(c.limits.torque_max_nm, 0.05);
+  EXPECT_EQ(c.rig_file, "rigs/r.json");
+  const rd::Config inl = rd::parse_config_text(R"({"rig": {"torque_limit_nm": 0.08}})", "t.json");
+  EXPECT_DOUBLE_EQ(inl.limits.torque_max_nm, 0.08);
+  // The effective config carries the rig inline, and reads back to the same rig.
+  const rd::Config back = rd::parse_config(rd::to_json(c));
+  EXPECT_DOUBLE_EQ(back.rig.model.I1_kgm2, 0.059);
+  EXPECT_DOUBLE_EQ(back.limits.torque_max_nm, 0.05);
+  EXPECT_EQ(rd::to_json(back), rd::to_json(c));
+  // bus.sim.rig: the simulated rig may differ from the one the controller designs from.
+  const rd::Config sim = rd::parse_config_text(
+      R"({"rig": "rigs/r.json", "bus": {"sim": {"rig": {"K_tor": 10}}}})", "t.json", {}, dir);
+  ASSERT_TRUE(sim.bus.sim.rig.has_value());
+  EXPECT_DOUBLE_EQ(sim.bus.sim.rig->model.K_tor_nm_per_rad, 10.0);
+  EXPECT_DOUBLE_EQ(sim.rig.model.K_tor_nm_per_rad, 14.07);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ConfigLoader, BadRigsAndMovedKeysNameTheFileTheKeyAndTheValue) {
+  const std::string dir = ::testing::TempDir() + "rigdrive-config-badrig";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/neg.json") << R"({"I2": -0.002})";
+  std::ofstream(dir + "/unknown.json") << R"({"K_torsion": 4})";
+  std::ofstream(dir + "/text.json") << R"({"K_tor": "stiff"})";
+  struct Case {
+    std::string text, key;
+    std::vector<std::string> needles;
+  };
+  const std::vector<Case> cases{
+      {R"({"rig": "missing.json"})", "rig", {"missing.json"}},
+      {R"({"rig": "neg.json"})", "rig", {"neg.json", "I2", "-0.002"}},
+      {R"({"rig": "unknown.json"})", "rig", {"unknown.json", "K_torsion", "unknown"}},
+      {R"({"rig": "text.json"})", "rig", {"text.json", "K_tor", "number"}},
+      {R"({"rig": {"I1": 0}})", "rig", {"I1", "0"}},
+      {R"({"rig": 5})", "rig", {"rig file's path or a rig object"}},
+      {R"({"rig": {"torque_limit_nm": 5}})", "rig.torque_limit_nm", {"5", "RPDO"}},
+      {R"({"limits": {"torque_max_nm": 0.1}})", "limits.torque_max_nm", {"rig file"}},
+      {R"({"bus": {"sim": {"rig": {"lateral": false, "e": 0.01}}}})", "bus.sim.rig", {"e", "lateral: false"}},
+  };
+  for (const auto& c : cases) {
+    try {
+      (void)rd::parse_config_text(c.text, "t.json", {}, dir);
+      ADD_FAILURE() << "accepted: " << c.text;
+    } catch (const rd::ConfigError& e) {
+      EXPECT_EQ(e.key(), c.key) << c.text << " -> " << e.what();
+      for (const auto& n : c.needles)
+        EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << c.text << " -> " << e.what();
+    }
+  }
+  std::filesystem::remove_all(dir);
 }

@@ -26,7 +26,8 @@ struct Rig {
   // plant is then the torsional pair (theta, alpha) alone: plant_params() removes the rotor's
   // lateral terms, and no lateral key may be given.
   bool lateral = true;
-  std::string description;  // free text (where the numbers come from)
+  // (A rig file's "description", free text on where the numbers come from, is read and checked
+  // but not kept: a rig is its numbers.)
 };
 
 // Whole-rig consistency beyond each parameter's own range: positive inertias and stiffness,

@@ -119,7 +119,7 @@ struct LoopCheck {
   double delay_s = 0.0;
   LoopMargins margins;
   // The same controller when the real delay is 0 or a whole period (the range a loop has):
-  // reported, not required.
+  // stability at 0 is required (ok), the margins there and the whole period are reported.
   LoopMargins margins_no_delay, margins_period_delay;
   double longest_period_s = 0.0;  // longest period (same delay fraction) that holds; 0 = none
   bool ok = true;
