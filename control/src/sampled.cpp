@@ -472,7 +472,9 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
     // longest.
     const double delay_fraction = s.period_s > 0.0 ? out.delay_s / s.period_s : 0.0;
     std::vector<double> grid;
-    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) grid.push_back(t);
+    // Each point rounded down to three significant digits of ms, so that the period the
+    // message names is the very one checked (margins need not be monotonic in T).
+    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) grid.push_back(floor_3_digits(t * 1e3) * 1e-3);
     for (auto it = grid.rbegin(); it != grid.rend(); ++it) {
       ControllerSettings c = s;
       c.period_s = *it;

@@ -88,7 +88,8 @@ int main() {
     const double longest_ms = std::stod(c.err.substr(at + 16));
     const Tracking again = track(file, shipped(), longest_ms * 1e-3, duration);
     if (again.code != 0) {
-      std::printf("rig %d: refused at its own longest period %g ms\n", i, longest_ms);
+      std::printf("rig %d: refused at its own longest period %g ms: %s\n", i, longest_ms,
+                  again.err.c_str());
       ++failed;
       continue;
     }
