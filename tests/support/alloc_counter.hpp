@@ -5,6 +5,12 @@
 // rigdrive_test_support); it replaces the global operator new/delete of that binary.
 #pragma once
 
+// clang's mm_malloc.h (pulled in by Eigen's SSE code) redeclares posix_memalign without noexcept,
+// which clang accepts only as a redeclaration of glibc's own: it must come before the definition
+// below, not after it (clang 14: "'posix_memalign' is missing exception specification").
+#if __has_include(<mm_malloc.h>)
+#include <mm_malloc.h>
+#endif
 #include <stdlib.h>
 
 #include <atomic>
