@@ -158,6 +158,22 @@ double spectral_radius(const Mat& m) {
   return es.eigenvalues().cwiseAbs().maxCoeff();
 }
 
+// The least damping ratio of the eigenvalues z of m as continuous poles s = ln(z) / T: a pole
+// at z = 0 or z = 1 counts as fully damped (1).
+double min_damping_ratio(const Mat& m, double period_s) {
+  if (m.rows() == 0) return 1.0;
+  Eigen::EigenSolver<Mat> es(m, false);
+  if (es.info() != Eigen::Success) return 0.0;
+  double zeta = 1.0;
+  for (const std::complex<double> z : es.eigenvalues()) {
+    if (std::abs(z) < 1e-12) continue;
+    const std::complex<double> sp = std::log(z) / period_s;
+    if (std::abs(sp) < 1e-12) continue;
+    zeta = std::min(zeta, -sp.real() / std::abs(sp));
+  }
+  return zeta;
+}
+
 // L(e^{jw}) = -C(z) P(z) at the actuator.
 std::complex<double> loop_gain(const LoopMatrices& l, double w) {
   const std::complex<double> z = std::polar(1.0, w);
@@ -344,7 +360,9 @@ LoopMargins loop_margins(const TorsionModel& m, double period_s, double delay_s,
   l.c_d = d_w.rightCols(ny);
 
   LoopMargins out;
-  out.spectral_radius = spectral_radius(closed_loop(l, 1.0));
+  const Mat cl = closed_loop(l, 1.0);
+  out.spectral_radius = spectral_radius(cl);
+  out.min_damping_ratio = min_damping_ratio(cl, period_s);
   if (!out.stable()) return out;
   out.gain_margin_up_db = mag_db(gain_limit(l, true));
   out.gain_margin_down_db = -mag_db(gain_limit(l, false));
@@ -465,25 +483,35 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
     out.margins_no_delay = loop_margins(m, s.period_s, 0.0, *lin, find_longest ? -1e300 : 1e300);
     if (find_longest) out.margins_period_delay = loop_margins(m, s.period_s, s.period_s, *lin);
   }
-  out.ok = lin.has_value() && out.margins.holds() && out.margins_no_delay.stable();
+  // The sampling rule (kMaxTorsionRadPerPeriod): where the torsion mode is sampled more
+  // coarsely, designs the linear check accepts run away or ring offline (docs/rigs.md).
+  const double w_t = std::sqrt(m.k_tor_nm_per_rad * (1.0 / m.i1_kgm2 + 1.0 / m.j_kgm2));
+  const bool sampled_enough = w_t * s.period_s <= kMaxTorsionRadPerPeriod;
+  out.ok =
+      sampled_enough && lin.has_value() && out.margins.holds() && out.margins_no_delay.stable();
 
   if (find_longest) {
-    // Grid 0.1 ms * 1.25^i up to 1 s, searched from the top: the first that holds is the
-    // longest.
+    // Grid 0.1 ms * 1.25^i up to 1 s and the sampling rule, searched from the bottom: the
+    // longest period up to which every grid point (and T itself, if it fails) holds; margins
+    // need not be monotonic in T, and a period that holds above one that fails is no promise.
     const double delay_fraction = s.period_s > 0.0 ? out.delay_s / s.period_s : 0.0;
-    std::vector<double> grid;
     // Each point rounded down to three significant digits of ms, so that the period the
-    // message names is the very one checked (margins need not be monotonic in T).
-    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) grid.push_back(floor_3_digits(t * 1e3) * 1e-3);
-    for (auto it = grid.rbegin(); it != grid.rend(); ++it) {
+    // message names is the very one checked.
+    for (double t = 1e-4; t <= 1.0 + 1e-12; t *= 1.25) {
+      const double p = floor_3_digits(t * 1e3) * 1e-3;
+      if (w_t * p > kMaxTorsionRadPerPeriod) break;
+      // A period that does not hold bounds the answer: "every period up to" stays below it.
+      if (!out.ok && p >= s.period_s) break;
       ControllerSettings c = s;
-      c.period_s = *it;
-      c.delay_s = delay_fraction * *it;
+      c.period_s = p;
+      c.delay_s = delay_fraction * p;
       c.delay_periods = 0.0;
       const auto l = linearise(name, c);
-      if (l && loop_margins(m, *it, c.delay_s, *l, kMinGainMarginDb).holds() &&
-          loop_margins(m, *it, 0.0, *l, 1e300).stable()) {
-        out.longest_period_s = *it;
+      const bool holds = l && loop_margins(m, p, c.delay_s, *l, kMinGainMarginDb).holds() &&
+                         loop_margins(m, p, 0.0, *l, 1e300).stable();
+      if (holds) {
+        out.longest_period_s = p;
+      } else if (out.longest_period_s > 0.0) {
         break;
       }
     }
@@ -491,7 +519,12 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   const std::string where = std::string(name) + " at T = " + fmt("%g", s.period_s * 1e3) +
                             " ms, delay " + fmt("%g", out.delay_s * 1e3) + " ms";
   std::string verdict;
-  if (design_error) {
+  if (!sampled_enough) {
+    verdict = "the torsion mode is sampled too coarsely (w_t T = " + fmt("%.3g", w_t * s.period_s) +
+              " > " + fmt("%g", kMaxTorsionRadPerPeriod) + ": fewer than " +
+              fmt("%.2g", 2.0 * std::numbers::pi / kMaxTorsionRadPerPeriod) +
+              " samples per torsion cycle)";
+  } else if (design_error) {
     verdict = *design_error;
   } else if (!out.margins.stable()) {
     verdict = "the sampled loop is unstable (spectral radius " +
@@ -511,7 +544,6 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
   out.message = where + ": " + verdict;
   if (!out.ok) {
     // What limits the period: the string's torsion mode against the sample rate.
-    const double w_t = std::sqrt(m.k_tor_nm_per_rad * (1.0 / m.i1_kgm2 + 1.0 / m.j_kgm2));
     out.message +=
         "; limited by the rig's torsion mode w_t = sqrt(K_tor (1/I1 + 1/J)) = " + fmt("%.4g", w_t) +
         " rad/s (w_t T = " + fmt("%.3g", w_t * s.period_s) + ")";
@@ -525,12 +557,11 @@ LoopCheck check_loop(std::string_view name, const ControllerSettings& s, bool fi
                    "; if it is a whole period: " + brief(out.margins_period_delay);
   }
   if (find_longest) {
-    out.message +=
-        out.longest_period_s > 0.0
-            // rounded down, so that the period named is one that holds
-            ? "; this design holds up to T = " +
-                  fmt("%.3g", floor_3_digits(out.longest_period_s * 1e3)) + " ms"
-            : "; this design holds at no period from 0.1 ms to 1 s";
+    out.message += out.longest_period_s > 0.0
+                       // rounded down, so that the period named is one that holds
+                       ? "; this design holds at every period up to T = " +
+                             fmt("%.3g", floor_3_digits(out.longest_period_s * 1e3)) + " ms"
+                       : "; this design holds at no period from 0.1 ms to 1 s";
   }
   return out;
 }

@@ -207,6 +207,17 @@ const std::vector<Option>& options() {
          c.canopen_eds_dir = v;
          return std::nullopt;
        }},
+      {"--drive-rated-torque-nm", "NM",
+       "with --canopen-eds: the emulated drive rated for NM (its 0x6076), for a rig whose torque "
+       "limit is beyond the EDS's drive (0x6076 x 0x6072)",
+       [](RunConfig& c, std::string_view v) -> Error {
+         double nm = 0.0;
+         if (auto e = common::parse_finite(v, "--drive-rated-torque-nm", nm)) return e;
+         if (!(nm >= 1e-3 && nm <= 4.29e6))
+           return "--drive-rated-torque-nm: " + std::string(v) + " is outside 0.001..4.29e6 N m";
+         c.drive_rated_torque_nm = nm;
+         return std::nullopt;
+       }},
       {"--external-drive", "IFACE",
        "the drive node is another device (not emulated); the motor shaft: its torque in (0x100), "
        "the rotor angle and rate out (0x101) on IFACE, a bus other than --bus",
@@ -230,7 +241,11 @@ const std::vector<Option>& options() {
 }  // namespace
 
 Error load_canopen_eds(RunConfig& cfg) {
-  if (cfg.canopen_eds_dir.empty()) return std::nullopt;
+  if (cfg.canopen_eds_dir.empty()) {
+    if (cfg.drive_rated_torque_nm > 0.0)
+      return std::string("--drive-rated-torque-nm needs --canopen-eds (the drive's 0x6076)");
+    return std::nullopt;
+  }
   std::array<hal::Eds, hal::kNodeRoleCount> eds;
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const std::string path =
@@ -238,6 +253,11 @@ Error load_canopen_eds(RunConfig& cfg) {
     hal::EdsResult res = hal::load_eds(path, hal::node_id(cfg.nodes.ids, r));
     if (const auto* e = std::get_if<hal::EdsError>(&res)) return "--canopen-eds: " + e->describe();
     eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
+  }
+  if (cfg.drive_rated_torque_nm > 0.0) {
+    if (auto e =
+            nodes::rate_drive(eds[hal::index(hal::NodeRole::drive)], cfg.drive_rated_torque_nm))
+      return "--drive-rated-torque-nm: " + *e;
   }
   cfg.nodes.eds = std::move(eds);
   return std::nullopt;

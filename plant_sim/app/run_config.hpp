@@ -19,12 +19,14 @@ namespace rigdrive::plant::app {
 // The bus simulator's settings (rigdrive/plant/bus_sim.hpp) plus what only the process has.
 struct RunConfig : BusSimConfig {
   bool rig_given = false;  // --rig: the scenario's own rig is not used
-  std::string interface;  // --bus or bus.interface
+  std::string interface;   // --bus or bus.interface
   std::string csv_path;
   std::string control_path;  // run-time fault socket (empty = none)
   // --canopen-eds DIR: the nodes are CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds
   // (loaded by load_canopen_eds once the node ids are known).
   std::string canopen_eds_dir;
+  // --drive-rated-torque-nm: the emulated drive's 0x6076 (0: the EDS's own); needs the EDS.
+  double drive_rated_torque_nm = 0.0;
   // --external-drive IFACE: the drive is another device on the rig bus; its motor shaft frames
   // (rig_nodes.hpp kShaftTorqueId/kShaftStateId) go over IFACE. Empty: the simulator's own drive.
   std::string shaft_interface;

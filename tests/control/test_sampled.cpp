@@ -186,7 +186,7 @@ TEST(LoopCheck, PaperGainsRefusedAtTwentyMsWithAMessageNamingEverything) {
   const rc::LoopCheck c = rc::check_loop("afhinf-nominal", s, true);
   EXPECT_FALSE(c.ok);
   EXPECT_LT(c.longest_period_s, 0.02);
-  for (const char* part : {"T = 20 ms", "spectral radius", "holds up to T ="}) {
+  for (const char* part : {"T = 20 ms", "spectral radius", "holds at every period up to T ="}) {
     EXPECT_NE(c.message.find(part), std::string::npos) << part << " in: " << c.message;
   }
   auto err = rc::validate("afhinf-nominal", s);

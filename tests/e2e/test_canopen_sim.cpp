@@ -128,6 +128,55 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   fs::remove_all(dir);
 }
 
+// A rig whose torque limit is beyond the lab drive's fixed layout (heavy-lab: 1 N m, the fixed
+// RPDO scaling carries 0.1 N m): with the CANopen boot the unit is the drive's own (0x6076 x
+// 0x6072, here a simulated drive rated 0.1 N m x 10000 per mille = 1 N m), so the config is
+// accepted, the loop runs and commands torque beyond the lab drive's whole range. Without the
+// boot the same rig is refused by --check-config, naming the key.
+TEST(CanopenSim, AHeavyRigRunsOnADriveRatedForIt) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-heavy");
+  ASSERT_FALSE(dir.empty());
+  const std::string heavy = std::string(RIGDRIVE_EDS_DIR) + "/../rigs/heavy-lab.json";
+  json fixed = daemon_config({"pid"}, 2000, "sim", dir, kPaperX0);
+  fixed["rig"] = heavy;
+  std::ofstream(dir + "/fixed.json") << fixed.dump(2);
+  {
+    Child c({RIGDRIVED_BIN, "--check-config", dir + "/fixed.json"}, dir + "/check-fixed.log");
+    const auto rc = c.wait_for(20000);
+    ASSERT_TRUE(rc.has_value());
+    EXPECT_EQ(*rc, 2) << c.log_tail();
+    EXPECT_NE(c.log_tail().find("rig.torque_limit_nm"), std::string::npos) << c.log_tail();
+    EXPECT_NE(c.log_tail().find("exceeds the largest torque the drive RPDO can carry"),
+              std::string::npos)
+        << c.log_tail();
+  }
+
+  json cfg = canopen_config(dir);
+  cfg["rig"] = heavy;
+  cfg["loop"]["start_armed"] = true;
+  cfg["bus"]["sim"]["drive_rated_torque_nm"] = 0.1;
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const json s = wait_status(
+      sock,
+      [](const json& j) {
+        return j.value("state", "") == "RUNNING" && j.contains("metrics") &&
+               j["metrics"].value("running_s", 0.0) >= 2.0;
+      },
+      40000);
+  ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
+  EXPECT_GT(s["metrics"]["max_abs_u"].get<double>(), 0.1) << s["metrics"].dump();
+  EXPECT_LE(s["metrics"]["max_abs_u"].get<double>(), 1.0 + 1e-9) << s["metrics"].dump();
+  EXPECT_NE(d.log_tail().find("0x6076 = 100 mN m"), std::string::npos) << d.log_tail();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  fs::remove_all(dir);
+}
+
 // A torque limit beyond what the booted drive takes (a drive rated 5 mN m: 0x6076 x 0x6072 =
 // 0.05 N m, the configured limit 0.1 N m): the drive's boot is refused by name, the daemon stays
 // up without torque.

@@ -57,7 +57,7 @@ rigdrive_add_gtest(NAME test_rigs SOURCES test_rigs.cpp LIBS rigdrive_sim_cli ri
 target_compile_definitions(test_rigs PRIVATE
   RIGDRIVE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 target_include_directories(test_rigs PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
-# The family study of issue 21 (not a test while its criteria are missed; docs/rigs.md).
+# The soft rig's tracking of issue 21 (not a test while it misses; docs/rigs.md).
 add_executable(study_rigs study_rigs.cpp)
 target_link_libraries(study_rigs PRIVATE rigdrive_sim_cli rigdrive_common rigdrive_flags)
 target_compile_definitions(study_rigs PRIVATE RIGDRIVE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

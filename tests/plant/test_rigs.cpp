@@ -70,6 +70,69 @@ TEST(Rigs, TheShippedControllerTracksOnEveryShippedRigFile) {
   }
 }
 
+// Item 5: 100 rigs drawn log-uniformly over three decades of I1, I2 and K_tor around the paper's
+// (torsion only, the torque limit scaled with the rig's torque scale (I1 + J) w_r w_t, the slew
+// with w_t once more), the shipped controller at T = 20 ms. Each is either designed and tracks as
+// in item 4, or refused naming the torsion mode and the longest period up to which it holds, and
+// then designed at that period and tracks there. None is accepted and then fails.
+TEST(Rigs, AFamilyOfAHundredRigsIsDesignedAndTracksOrIsRefusedByName) {
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> decade(-1.5, 1.5);
+  const std::string dir =
+      fs::temp_directory_path() / ("rigdrive-family-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const rigdrive::rig::Rig paper;
+  const double w_paper = rigdrive::rig::torsion_mode_rad_s(paper);
+  int held = 0, refused = 0;
+  for (int i = 0; i < 100; ++i) {
+    rigdrive::rig::Rig r;
+    r.lateral = false;
+    r.model.I1_kgm2 = paper.model.I1_kgm2 * std::pow(10.0, decade(rng));
+    r.model.I2_kgm2 = paper.model.I2_kgm2 * std::pow(10.0, decade(rng));
+    r.model.K_tor_nm_per_rad = paper.model.K_tor_nm_per_rad * std::pow(10.0, decade(rng));
+    const double w = rigdrive::rig::torsion_mode_rad_s(r);
+    const double inertia =
+        rigdrive::rig::drive_inertia_kgm2(r) / rigdrive::rig::drive_inertia_kgm2(paper);
+    r.torque_limit_nm = paper.torque_limit_nm * inertia * (w / w_paper);
+    r.slew_limit_nm_per_s = paper.slew_limit_nm_per_s * inertia * (w / w_paper) * (w / w_paper);
+    const std::string file = dir + "/rig" + std::to_string(i) + ".json";
+    std::ofstream(file) << rigdrive::rig::to_json(r).dump(2);
+    // 20 s of the paper's rig in this rig's own time: at least 20 s, more for a slow string.
+    const double duration = 20.0 * std::max(1.0, w_paper / w);
+    const std::string what = "rig " + std::to_string(i) + " (w_t " + num(w) + " rad/s, I1 " +
+                             num(r.model.I1_kgm2) + ", I2 " + num(r.model.I2_kgm2) + ", K_tor " +
+                             num(r.model.K_tor_nm_per_rad) + ")";
+    auto tracks = [&](const Tracking& c, double period_s) {
+      EXPECT_LE(c.alpha_err, 0.03) << what << " at " << period_s << " s";
+      EXPECT_LE(c.theta_err, 0.03) << what << " at " << period_s << " s";
+      EXPECT_LE(c.at_limit, 0.02) << what << " at " << period_s << " s";
+    };
+    const Tracking c = track(file, shipped(), 0.02, duration);
+    if (c.code == 0) {
+      ++held;
+      tracks(c, 0.02);
+      continue;
+    }
+    ++refused;
+    ASSERT_EQ(c.code, 2) << what << ": " << c.err;
+    EXPECT_NE(c.err.find("torsion mode w_t"), std::string::npos) << what << ": " << c.err;
+    const std::string key = "every period up to T = ";
+    const auto at = c.err.find(key);
+    ASSERT_NE(at, std::string::npos) << what << ": no longest period named: " << c.err;
+    const double longest_s = std::stod(c.err.substr(at + key.size())) * 1e-3;
+    ASSERT_GT(longest_s, 0.0) << what << ": " << c.err;
+    ASSERT_LT(longest_s, 0.02) << what << ": " << c.err;
+    const Tracking again = track(file, shipped(), longest_s, duration);
+    ASSERT_EQ(again.code, 0) << what << " refused at its own longest period: " << again.err;
+    tracks(again, longest_s);
+  }
+  std::printf("[ figures  ] 100 drawn rigs at 20 ms: %d designed, %d refused\n", held, refused);
+  // The draw spans rigs on both sides of the sampling rule at 20 ms: both paths are exercised.
+  EXPECT_GT(held, 10);
+  EXPECT_GT(refused, 10);
+  fs::remove_all(dir);
+}
+
 // Item 6: the shipped controller designed from a rig file whose I1, I2, K_tor are each 30 % off
 // the truth (all 8 sign combinations), on the paper and the field preset: it must hold (accepted,
 // the run finishes); the errors with the adaptation and with it frozen are reported

@@ -55,6 +55,11 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
       }
       eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
     }
+    if (s.drive_rated_torque_nm > 0.0) {
+      if (auto e = plant::nodes::rate_drive(eds[hal::index(hal::NodeRole::drive)],
+                                            s.drive_rated_torque_nm))
+        return "bus.sim.drive_rated_torque_nm: " + *e;
+    }
     b.nodes.eds = std::move(eds);
   }
   if (auto e = plant::validate(b)) return "bus.sim: " + *e;

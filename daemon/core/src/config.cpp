@@ -139,6 +139,7 @@ void parse_sim(const json& j, SimConfig& sim, const std::string& base_dir) {
   s.boolean("hold_until_enabled", sim.hold_until_enabled);
   s.integer("seed", sim.seed, 0, std::numeric_limits<int64_t>::max());
   s.integer("realtime_step_us", sim.realtime_step_us, 100, 100'000);
+  s.number("drive_rated_torque_nm", sim.drive_rated_torque_nm, 1e-3, 4.29e6);
   if (const json* p = s.object("params")) sim.params = number_map(*p, "bus.sim.params");
   if (const json* p = s.object("sensors")) sim.sensors = number_map(*p, "bus.sim.sensors");
   s.finish();
@@ -182,13 +183,19 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
       cfg.estimator.velocity_cutoff_hz * 2.0 * 1e-9 * static_cast<double>(cfg.loop.period_ns) >=
           1.0)
     throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
+  // Without the CANopen boot the drive's torque unit is the fixed layout's; with it the unit is
+  // read from the drive (0x6076, 0x6072) and the boot refuses a limit beyond it.
   const double bus_max_nm =
       hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm / 1000.0;
-  if (cfg.rig.torque_limit_nm > bus_max_nm)
+  if (!cfg.bus.canopen.boot && cfg.rig.torque_limit_nm > bus_max_nm)
     throw ConfigError("rig.torque_limit_nm",
                       std::to_string(cfg.rig.torque_limit_nm) +
                           " N m exceeds the largest torque the drive RPDO can carry (" +
-                          std::to_string(bus_max_nm) + " N m)");
+                          std::to_string(bus_max_nm) +
+                          " N m in the fixed layout; bus.canopen.boot reads the drive's own)");
+  if (cfg.bus.sim.drive_rated_torque_nm > 0.0 && !cfg.bus.canopen.boot)
+    throw ConfigError("bus.sim.drive_rated_torque_nm",
+                      "needs bus.canopen.boot (the fixed layout's drive has no 0x6076)");
   if (cfg.metrics.window_s > 0.0 && cfg.metrics.settle_s >= cfg.metrics.window_s)
     throw ConfigError("metrics.settle_s", "must be shorter than metrics.window_s");
   if (validate_controller) {
@@ -412,6 +419,7 @@ json sim_json(const SimConfig& sim) {
               {"sensors", sensors}};
   if (sim.rig) out["rig"] = rig::to_json(*sim.rig);
   if (sim.x0) out["x0"] = *sim.x0;
+  if (sim.drive_rated_torque_nm > 0.0) out["drive_rated_torque_nm"] = sim.drive_rated_torque_nm;
   return out;
 }
 json canopen_json(const CanopenConfig& c) {

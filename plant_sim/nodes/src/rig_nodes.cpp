@@ -465,4 +465,18 @@ double RigNodes::applied_torque_nm() const noexcept {
   return scaling::permille_to_torque_nm(drive_.torque_permille());
 }
 
+std::optional<std::string> rate_drive(hal::Eds& drive, double rated_torque_nm) {
+  const double mnm = std::round(rated_torque_nm * 1e3);
+  if (!std::isfinite(rated_torque_nm) || mnm < 1.0 || mnm > 4294967295.0) {
+    return "drive rated torque " + std::to_string(rated_torque_nm) +
+           " N m is out of range (0.001 .. 4.29e6 N m, 0x6076 holds mN m as UNSIGNED32)";
+  }
+  const auto it = drive.entries.find({hal::obj::kRatedTorque, 0});
+  if (it == drive.entries.end()) return drive.file + ": no 0x6076sub0 (motor rated torque)";
+  const auto v = static_cast<uint32_t>(mnm);
+  it->second.value = {static_cast<uint8_t>(v), static_cast<uint8_t>(v >> 8),
+                      static_cast<uint8_t>(v >> 16), static_cast<uint8_t>(v >> 24)};
+  return std::nullopt;
+}
+
 }  // namespace rigdrive::plant::nodes

@@ -88,8 +88,15 @@ struct ControllerTraits {
 inline constexpr double kMinGainMarginDb = 6.0;
 inline constexpr double kMinPhaseMarginDeg = 30.0;
 
+// The sampling rule: a loop is checked only where the torsion mode w_t is sampled at least
+// 2 pi / 2 = 3.1 times per cycle (w_t T <= 2 rad per period). Beyond it the ZOH and the half
+// period of delay lag the mode by w_t T rad (> 115 deg), and the family study (docs/rigs.md)
+// found designs the linear check accepts that ring or run away offline from w_t T = 2.46 up.
+inline constexpr double kMaxTorsionRadPerPeriod = 2.0;
+
 struct LoopMargins {
   double spectral_radius = 0.0;
+  double min_damping_ratio = 0.0;    // least zeta of the closed-loop poles (s = ln z / T)
   double gain_margin_up_db = 0.0;    // gain increase at the actuator that keeps it stable
   double gain_margin_down_db = 0.0;  // gain decrease that keeps it stable
   double phase_margin_deg = 0.0;     // at the loop break at the actuator (180 if |L| never 1)

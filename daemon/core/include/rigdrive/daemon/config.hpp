@@ -31,6 +31,9 @@ struct SimConfig {
   bool hold_until_enabled = true;  // rig held at x0 until the drive is first enabled
   int64_t seed = 1;                // sensor noise / frame drop seed
   int realtime_step_us = 1000;     // realtime: plant integration tick
+  // With bus.canopen.boot: the simulated drive rated for this torque (its 0x6076, so that the
+  // boot reads a drive big enough for the rig); 0: the drive EDS's own.
+  double drive_rated_torque_nm = 0.0;
   std::vector<std::pair<std::string, double>> params;   // plant parameter NAME -> value
   std::vector<std::pair<std::string, double>> sensors;  // sensor setting NAME -> value
 };

@@ -97,6 +97,12 @@ hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_
 // nullopt for any other frame (id, DLC, flags): the caller counts it as rejected.
 std::optional<ShaftTorque> decode_shaft_torque(const hal::CanFrame& f) noexcept;
 
+// The simulated drive rated for another rig (a heavier string needs a bigger drive than the
+// lab's EDS describes): its 0x6076 motor rated torque set to rated_torque_nm (in mN m, as the
+// object holds it), so that a master's boot reads the unit of that drive. The error names the
+// value or the missing object.
+std::optional<std::string> rate_drive(hal::Eds& drive, double rated_torque_nm);
+
 // Everything the fault injection can change at run time.
 // A CANopen slave's SDO server misbehaving (fault commands `sdo`, `sdo-abort`, `identity`).
 struct SdoFault {
