@@ -13,6 +13,7 @@ int64_t monotonic_now(void*) {
 
 Master::Master(const MasterParams& p, CanBus& bus, MasterHooks hooks) noexcept
     : ids_(p.ids),
+      present_(p.nodes),
       heartbeat_timeout_ns_(p.heartbeat_timeout_ns),
       master_hb_ns_(p.master_heartbeat_ns),
       bus_(bus),
@@ -74,8 +75,9 @@ void Master::write(cia402::Goal goal, double torque_nm, int64_t t_ns) noexcept {
 }
 
 bool Master::any_not_operational() const noexcept {
-  return std::any_of(nodes_.begin(), nodes_.end(), [](const NodeStatus& n) {
-    return n.nmt_state != static_cast<uint8_t>(NmtState::operational);
+  return std::any_of(kNodeRoles.begin(), kNodeRoles.end(), [this](NodeRole r) {
+    return present_.has(r) &&
+           nodes_[index(r)].nmt_state != static_cast<uint8_t>(NmtState::operational);
   });
 }
 
@@ -95,8 +97,9 @@ void Master::maintain_nmt(bool start_now, bool retry, uint64_t cycle, int64_t t_
 
 bool Master::samples_complete() const noexcept {
   const DriveSignals& d = drive_.signals();
-  return d.status_fresh && d.motion_fresh && encoder_.signals().fresh &&
-         displacement_.signals().fresh;
+  return d.status_fresh && d.motion_fresh &&
+         (!present_.has(NodeRole::encoder) || encoder_.signals().fresh) &&
+         (!present_.has(NodeRole::displacement) || displacement_.signals().fresh);
 }
 
 bool Master::read(int64_t until_ns, int64_t t_ns) noexcept {
@@ -124,7 +127,7 @@ bool Master::read(int64_t until_ns, int64_t t_ns) noexcept {
 
 int Master::role_of(uint8_t id) const noexcept {
   for (const NodeRole r : kNodeRoles) {
-    if (id == node_id(ids_, r)) return static_cast<int>(index(r));
+    if (present_.has(r) && id == node_id(ids_, r)) return static_cast<int>(index(r));
   }
   return -1;
 }
@@ -182,6 +185,7 @@ void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
   // Each PDO to its node's driver.
   auto to_driver = [&](const auto* pdo, auto& driver, NodeRole role) {
     if (pdo == nullptr) return false;
+    if (!present_.has(role)) return true;  // a role the rig does not have: not ours to take
     driver.on_pdo(*pdo, now_ns);
     mark_operational(role);
     return true;
@@ -195,6 +199,7 @@ void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
 bool Master::update_health(int64_t t_ns) noexcept {
   bool all = true;
   for (const NodeRole r : kNodeRoles) {
+    if (!present_.has(r)) continue;
     NodeStatus& n = nodes_[index(r)];
     n.alive =
         n.last_heartbeat_ns != 0 && t_ns - n.last_heartbeat_ns <= heartbeat_timeout_ns_[index(r)];
@@ -205,7 +210,7 @@ bool Master::update_health(int64_t t_ns) noexcept {
 
 void Master::set_node_booted(NodeRole role, bool booted) noexcept {
   const auto bit = static_cast<uint8_t>(1u << index(role));
-  if (booted) {
+  if (booted || !present_.has(role)) {
     unbooted_mask_.fetch_and(static_cast<uint8_t>(~bit), std::memory_order_release);
   } else {
     unbooted_mask_.fetch_or(bit, std::memory_order_release);

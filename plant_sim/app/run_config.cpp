@@ -248,6 +248,7 @@ Error load_canopen_eds(RunConfig& cfg) {
   }
   std::array<hal::Eds, hal::kNodeRoleCount> eds;
   for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (!cfg.nodes.nodes.has(r)) continue;  // the rig has no such node
     const std::string path =
         cfg.canopen_eds_dir + "/rig_" + std::string(hal::to_string(r)) + ".eds";
     hal::EdsResult res = hal::load_eds(path, hal::node_id(cfg.nodes.ids, r));
@@ -308,7 +309,10 @@ Error apply_scenario_args(Args args, RunConfig& cfg) {
   if (path->empty()) return std::nullopt;
   Scenario sc;
   if (auto e = read_scenario(*path, cfg.rig_given, cfg.params, sc)) return e;
-  if (sc.rig && !cfg.rig_given) cfg.x0 = initial_state(*sc.rig);
+  if (sc.rig && !cfg.rig_given) {
+    cfg.x0 = initial_state(*sc.rig);
+    cfg.nodes.nodes = hal::NodeSet::for_rig(sc.rig->lateral);
+  }
   if (sc.x0) cfg.x0 = *sc.x0;
   if (sc.duration_s) cfg.duration_s = *sc.duration_s;
   if (sc.dt_control_s) {
@@ -334,6 +338,7 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     cfg.params = rig::plant_params(r);
     cfg.x0 = initial_state(r);
     cfg.rig_given = true;
+    cfg.nodes.nodes = hal::NodeSet::for_rig(r.lateral);  // no probes without lateral motion
   }
   // Pass 1: the config file, so that command-line options override it.
   for (std::size_t i = 0; i < args.size(); ++i) {

@@ -111,3 +111,27 @@ TEST(Estimator, NotValidUntilEverySourceWasSeen) {
   e.update(s, 0);
   EXPECT_FALSE(e.valid());
 }
+
+// A rig without lateral motion (EstimatorSettings::lateral = false) has no probes: the estimate is
+// valid from the encoder and the drive alone, rho, phi and their rates stay 0, and the missing
+// displacement is not counted as missing.
+TEST(Estimator, WithoutLateralMotionNoProbesAreNeeded) {
+  for (const bool lateral : {true, false}) {
+    SCOPED_TRACE(lateral ? "lateral" : "torsion only");
+    rigdrive::estimator::EstimatorSettings s;
+    s.lateral = lateral;
+    rigdrive::estimator::Estimator est(s);
+    rigdrive::estimator::SensorSample in;
+    in.encoder_pos_vel = std::array<double, 2>{0.1, 0.5};
+    in.drive_pos_vel = std::array<double, 2>{0.2, 0.6};
+    for (int k = 0; k < 5; ++k) {
+      const auto x = est.update(in, int64_t{k} * 1'000'000);
+      EXPECT_DOUBLE_EQ(x[5], 0.5);
+      EXPECT_DOUBLE_EQ(x[7], 0.6);
+      EXPECT_EQ(x[0], 0.0);
+      EXPECT_EQ(x[4], 0.0);
+    }
+    EXPECT_EQ(est.valid(), !lateral);
+    EXPECT_EQ(est.counters().displacement_missing, lateral ? 5u : 0u);
+  }
+}

@@ -177,6 +177,76 @@ TEST(CanopenSim, AHeavyRigRunsOnADriveRatedForIt) {
   fs::remove_all(dir);
 }
 
+// The field string (lateral: false, 40 kN m, T = 20 ms) through the daemon over the embedded
+// simulator, its nodes booted by SDO: no displacement node anywhere (none booted, emulated,
+// awaited or supervised), the status shows no rho (null lateral entries, no rho metrics, no
+// displacement node), and the loop runs the shipped controller at the field's period on a drive
+// rated for it (0x6076 4 kN m x 0x6072 10000 per mille). A displacement EDS named for such a rig
+// is refused by --check-config, naming the key.
+TEST(CanopenSim, AFieldStringRunsWithNoDisplacementNode) {
+  const std::string dir = make_temp_dir("rigdrive-canopen-field");
+  ASSERT_FALSE(dir.empty());
+  const std::string field = std::string(RIGDRIVE_EDS_DIR) + "/../rigs/field-3km.json";
+  json cfg = daemon_config(
+      {"afhinf-nominal",
+       {{"design", "sampled"}, {"delay_periods", 0.5}, {"theta_bound", "projection"}}},
+      20000, "sim", dir, {0, 0, 0, 0, 0, 0, 0, 0});
+  cfg["rig"] = field;
+  cfg["bus"]["canopen"] = canopen_bus(RIGDRIVE_EDS_DIR, 500);
+  cfg["bus"]["sim"]["drive_rated_torque_nm"] = 4000.0;
+  cfg["metrics"] = {{"settle_s", 2.0}, {"window_s", 0.0}};
+
+  json with_probes = cfg;
+  std::ofstream(dir + "/probes.json") << with_probes.dump(2);
+  {
+    Child c({RIGDRIVED_BIN, "--check-config", dir + "/probes.json"}, dir + "/check-probes.log");
+    const auto rc = c.wait_for(20000);
+    ASSERT_TRUE(rc.has_value());
+    EXPECT_EQ(*rc, 2) << c.log_tail();
+    EXPECT_NE(c.log_tail().find("bus.canopen.nodes.displacement.eds"), std::string::npos)
+        << c.log_tail();
+    EXPECT_NE(c.log_tail().find("the rig has no displacement node"), std::string::npos)
+        << c.log_tail();
+  }
+
+  cfg["bus"]["canopen"]["nodes"].erase("displacement");
+  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
+  const std::string sock = dir + "/rigdrive.sock";
+  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
+          dir + "/rigdrived.log");
+  const json s = wait_status(
+      sock,
+      [](const json& j) {
+        return j.value("state", "") == "RUNNING" && j.contains("metrics") &&
+               j["metrics"].value("running_s", 0.0) >= 3.0;
+      },
+      60000);
+  ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
+  EXPECT_FALSE(s["nodes"].contains("displacement")) << s["nodes"].dump();
+  EXPECT_TRUE(s["nodes"].contains("drive") && s["nodes"].contains("encoder"));
+  EXPECT_FALSE(s["canopen"].contains("displacement")) << s["canopen"].dump();
+  EXPECT_TRUE(s["canopen"]["drive"]["booted"].get<bool>()) << s["canopen"].dump();
+  EXPECT_TRUE(s["canopen"]["encoder"]["booted"].get<bool>()) << s["canopen"].dump();
+  for (const char* v : {"x", "x_r", "e"}) {
+    for (const int i : {0, 2, 4, 6}) EXPECT_TRUE(s[v][i].is_null()) << v << " " << s[v].dump();
+    for (const int i : {1, 3, 5, 7}) EXPECT_TRUE(s[v][i].is_number()) << v << " " << s[v].dump();
+  }
+  for (const char* k : {"rms_rho_m", "rms_radial_dev_m", "max_rho_m"})
+    EXPECT_FALSE(s["metrics"].contains(k)) << k;
+  EXPECT_FALSE(s["estimator"].contains("displacement_missing"));
+  // The string turns: the drive's speed moves towards the field's 100 rpm reference with a
+  // torque beyond anything the lab drive could take.
+  EXPECT_GT(s["x"][7].get<double>(), 0.0) << s["x"].dump();
+  EXPECT_GT(s["metrics"]["max_abs_u"].get<double>(), 1000.0) << s["metrics"].dump();
+  EXPECT_EQ(s["metrics"]["fault_periods"].get<int>(), 0) << s["metrics"].dump();
+  d.signal(SIGTERM);
+  const auto rc = d.wait_for(20000);
+  ASSERT_TRUE(rc.has_value()) << d.log_tail();
+  EXPECT_EQ(*rc, 0) << d.log_tail();
+  EXPECT_EQ(d.log_tail().find("rho="), std::string::npos) << d.log_tail();
+  fs::remove_all(dir);
+}
+
 // A torque limit beyond what the booted drive takes (a drive rated 5 mN m: 0x6076 x 0x6072 =
 // 0.05 N m, the configured limit 0.1 N m): the drive's boot is refused by name, the daemon stays
 // up without torque.

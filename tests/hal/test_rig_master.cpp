@@ -396,3 +396,46 @@ TEST(Master, APostedTorqueUnitIsTakenOverAtTheNextRpdo) {
   m.send_sync(1, h.t_ns);
   EXPECT_DOUBLE_EQ(m.drive().torque_scale().rated_nm, 0.005);
 }
+
+// A rig without lateral motion has no displacement node (NodeSet::for_rig(false)): the cycle's
+// samples are complete without its PDO, the heartbeat consumer does not wait for it, nothing of
+// it counts (its PDO, heartbeat and boot-up are not taken), and being told it is not booted does
+// not hold the NMT start. With all three roles the same traffic is incomplete.
+TEST(Master, AnAbsentRoleIsNeitherAwaitedNorSupervised) {
+  const rh::NodeIds ids;
+  for (const bool lateral : {false, true}) {
+    SCOPED_TRACE(lateral ? "all three roles" : "no displacement node");
+    rh::InProcessBus bus;
+    Harness h;
+    rh::MasterParams p = params();
+    p.nodes = rh::NodeSet::for_rig(lateral);
+    EXPECT_EQ(p.nodes.has(rh::NodeRole::displacement), lateral);
+    rh::Master m(p, bus.master(), h.hooks());
+    m.set_node_booted(rh::NodeRole::displacement, false);
+    EXPECT_EQ(m.all_booted(), !lateral);
+    m.set_node_booted(rh::NodeRole::displacement, true);
+
+    for (const rh::NodeRole r : {rh::NodeRole::drive, rh::NodeRole::encoder})
+      m.handle(heartbeat(rh::node_id(ids, r), rh::NmtState::operational), h.t_ns);
+    EXPECT_EQ(m.update_health(h.t_ns), !lateral);
+    EXPECT_EQ(m.any_not_operational(), lateral);
+
+    ASSERT_EQ(bus.nodes().send(rh::encode(
+                  rh::DriveTpdo1{cia::statusword_for(cia::State::operation_enabled), 0}, ids)),
+              rh::SendResult::ok);
+    ASSERT_EQ(bus.nodes().send(rh::encode(rh::DriveTpdo2{0, 0}, ids)), rh::SendResult::ok);
+    ASSERT_EQ(bus.nodes().send(rh::encode(rh::EncoderTpdo{0, 0}, ids)), rh::SendResult::ok);
+    m.send_sync(1, h.t_ns);
+    h.t_ns += 3 * kMs;
+    EXPECT_TRUE(m.read(h.t_ns + 2 * kMs, h.t_ns));
+    EXPECT_EQ(m.samples_complete(), !lateral);
+
+    // The absent node's own traffic is not taken: its PDO changes no signal, its boot-up is no
+    // event.
+    const std::size_t events = h.events.size();
+    m.handle(rh::encode(rh::DisplacementTpdo{19'000'000, 0}, ids), h.t_ns);
+    m.handle(heartbeat(ids.displacement, rh::NmtState::boot_up), h.t_ns);
+    EXPECT_EQ(m.displacement().signals().fresh, lateral);
+    EXPECT_EQ(h.events.size(), events + (lateral ? 1u : 0u));
+  }
+}

@@ -218,5 +218,29 @@ TEST(SimRunCli, HelpExitsZero) {
   EXPECT_NE(out.str().find("error-frame"), std::string::npos);
 }
 
+// --rig with lateral: false: the emulated rig has no displacement node (none booted, no PDO, no
+// heartbeat; its EDS is not even read from --canopen-eds), and the emulated drive can be rated
+// for the rig's torque limit (--drive-rated-torque-nm sets its 0x6076).
+TEST(SimRunCli, AFieldRigHasNoDisplacementNodeAndADriveRatedForIt) {
+  const std::string rig = std::string(RIGDRIVE_SCENARIO_DIR) + "/../rigs/field-3km.json";
+  RunConfig c;
+  const std::vector<std::string> args = {
+      "--bus", "vcan0", "--rig", rig, "--canopen-eds", RIGDRIVE_EDS_DIR, "--drive-rated-torque-nm",
+      "4000"};
+  ASSERT_FALSE(parse_run_args(Args(args), c).has_value());
+  ASSERT_FALSE(load_canopen_eds(c).has_value());
+  EXPECT_FALSE(c.nodes.nodes.has(rigdrive::hal::NodeRole::displacement));
+  EXPECT_TRUE(c.nodes.nodes.has(rigdrive::hal::NodeRole::encoder));
+  ASSERT_TRUE(c.nodes.eds.has_value());
+  const auto& drive = (*c.nodes.eds)[rigdrive::hal::index(rigdrive::hal::NodeRole::drive)];
+  EXPECT_EQ(drive.unsigned_value(0x6076, 0), 4'000'000u);  // mN m
+  EXPECT_TRUE(
+      (*c.nodes.eds)[rigdrive::hal::index(rigdrive::hal::NodeRole::displacement)].entries.empty());
+
+  RunConfig lab;
+  ASSERT_FALSE(parse_run_args(Args(std::vector<std::string>{"--bus", "vcan0"}), lab).has_value());
+  EXPECT_TRUE(lab.nodes.nodes.has(rigdrive::hal::NodeRole::displacement));
+}
+
 }  // namespace
 }  // namespace rigdrive::plant::app

@@ -194,7 +194,7 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
     x_[2] = phi;
     have_disp_ = true;
     disp_age_ = 0;
-  } else {
+  } else if (settings_.lateral) {
     ++counters_.displacement_missing;
     ++disp_age_;
     if (obs_ && have_obs_) {

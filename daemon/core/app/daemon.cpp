@@ -613,7 +613,7 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
       last_ping = now;
     }
     if (notifier.enabled() && now - last_status >= std::chrono::seconds(1)) {
-      notifier.notify("STATUS=" + status_line(loop.snapshot()));
+      notifier.notify("STATUS=" + status_line(loop.snapshot(), cfg.rig.lateral));
       last_status = now;
     }
     if (cfg.persistence.save_interval_s > 0 &&
@@ -678,7 +678,7 @@ int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
     spdlog::info("Θ saved to {}/{} (‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g})", persist.dir, kThetaFileName,
                  controller.theta_f_norm(), controller.theta_g_norm());
   }
-  spdlog::info("stopped: {}; metrics {}", status_line(last),
+  spdlog::info("stopped: {}; metrics {}", status_line(last, st.cfg.rig.lateral),
                run_metrics(last, st.cfg.loop.period_ns).dump());
   return rc;
 }
@@ -724,7 +724,9 @@ int run_daemon(std::span<const char* const> argv) {
   RtLoop loop(loop_params, *bus.bus, *controller);
   // Not booted until the boot service has booted them: no NMT start, no torque before.
   if (canopen) {
-    for (const hal::NodeRole r : hal::kNodeRoles) loop.set_node_booted(r, false);
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      if (node_roles(cfg).has(r)) loop.set_node_booted(r, false);
+    }
   }
   Recording recording;
   if (st.args.record) {
@@ -756,7 +758,8 @@ int run_daemon(std::span<const char* const> argv) {
     c.now_ns = hal::monotonic_now_ns();
     c.rt = rt_report_to_json(cfg.rt, loop.rt_report());
     c.persistence = persist.to_json();
-    if (canopen) c.canopen = canopen_status_json(*canopen);
+    if (canopen) c.canopen = canopen_status_json(*canopen, node_roles(cfg));
+    c.nodes = node_roles(cfg);
     return c;
   };
   server.set_status_provider(
@@ -808,7 +811,9 @@ int run_daemon(std::span<const char* const> argv) {
       return accept_drive_unit(cfg, loop, r, drive_unit);
     };
     canopen->start(std::move(side));
-    for (const hal::NodeRole r : hal::kNodeRoles) canopen->request_boot(r);
+    for (const hal::NodeRole r : hal::kNodeRoles) {
+      if (node_roles(cfg).has(r)) canopen->request_boot(r);  // an absent role is never booted
+    }
   }
 
   supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),

@@ -38,6 +38,12 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   b.nodes.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
   b.nodes.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
   b.nodes.seed = static_cast<uint64_t>(s.seed);
+  // The simulator's nodes are the simulated rig's: the daemon's rig must expect the same.
+  if (truth.lateral != cfg.rig.lateral)
+    return std::string("bus.sim.rig: lateral is ") + (truth.lateral ? "true" : "false") +
+           " but the rig's is " + (cfg.rig.lateral ? "true" : "false") +
+           ": the simulator would have other nodes than the daemon expects";
+  b.nodes.nodes = hal::NodeSet::for_rig(truth.lateral);
   // The emulated drive's RPDO watchdog (wall clock) must allow for the loop period; in lock-step
   // rig time stands still while the loop is held up, so a loaded host must not trip it (1 s, as
   // the vcan tests give `rigdrive-sim run --rpdo-timeout-ms`).
@@ -48,6 +54,7 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
   if (cfg.bus.canopen.boot) {
     std::array<hal::Eds, hal::kNodeRoleCount> eds;
     for (const hal::NodeRole r : hal::kNodeRoles) {
+      if (!b.nodes.nodes.has(r)) continue;
       hal::EdsResult res =
           hal::load_eds(eds_path(cfg.bus.canopen, hal::index(r)), hal::node_id(b.nodes.ids, r));
       if (const auto* err = std::get_if<hal::EdsError>(&res)) {

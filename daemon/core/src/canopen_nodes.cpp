@@ -5,10 +5,11 @@
 
 namespace rigdrive::daemon {
 
-nlohmann::json canopen_status_json(const hal::BootService& boots) {
+nlohmann::json canopen_status_json(const hal::BootService& boots, hal::NodeSet roles) {
   const auto states = boots.states();
   nlohmann::json j = nlohmann::json::object();
   for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (!roles.has(r)) continue;
     const NodeBootState& s = states[hal::index(r)];
     nlohmann::json n{{"booted", s.booted},     {"booting", s.booting}, {"boots", s.boots},
                      {"failures", s.failures}, {"retries", s.retries}, {"message", s.message},

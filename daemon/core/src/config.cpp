@@ -196,6 +196,18 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (cfg.bus.sim.drive_rated_torque_nm > 0.0 && !cfg.bus.canopen.boot)
     throw ConfigError("bus.sim.drive_rated_torque_nm",
                       "needs bus.canopen.boot (the fixed layout's drive has no 0x6076)");
+  // The rig's node roles: every one needs its EDS to be booted; one the rig does not have is a
+  // mistake in the config.
+  const hal::NodeSet roles = node_roles(cfg);
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const std::string key = "bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds";
+    const bool named = !cfg.bus.canopen.nodes[hal::index(r)].eds.empty();
+    if (roles.has(r) && cfg.bus.canopen.boot && !named)
+      throw ConfigError(key, "required when bus.canopen.boot is true");
+    if (!roles.has(r) && named)
+      throw ConfigError(key, "the rig has no " + std::string(hal::to_string(r)) +
+                                 " node (lateral: false: no lateral motion, no probes)");
+  }
   if (cfg.metrics.window_s > 0.0 && cfg.metrics.settle_s >= cfg.metrics.window_s)
     throw ConfigError("metrics.settle_s", "must be shorter than metrics.window_s");
   if (validate_controller) {
@@ -232,16 +244,12 @@ void parse_canopen(const json& j, CanopenConfig& c) {
     ns.finish();
   }
   s.finish();
-  if (c.boot) {
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      if (c.nodes[hal::index(r)].eds.empty()) {
-        throw ConfigError("bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds",
-                          "required when bus.canopen.boot is true");
-      }
-    }
-  }
 }
 }  // namespace
+
+hal::NodeSet node_roles(const Config& cfg) {
+  return hal::NodeSet::for_rig(cfg.rig.lateral);
+}
 
 std::string eds_path(const CanopenConfig& c, std::size_t role) {
   const std::string& p = c.nodes.at(role).eds;
@@ -374,8 +382,20 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
   }
   top.finish();
   c.limits.torque_max_nm = c.rig.torque_limit_nm;
+  resolve_rig_limits(c);
   check_config(c, validate_controller);
   return c;
+}
+
+void resolve_rig_limits(Config& c) {
+  // Paper: 0.1 N m to 0 in 0.1 s; 50 mm against the paper's clearance of 19.5 mm.
+  constexpr double kStopRampPerS = 10.0;
+  if (std::isnan(c.limits.stop_ramp_nm_per_s))
+    c.limits.stop_ramp_nm_per_s = kStopRampPerS * c.rig.torque_limit_nm;
+  if (std::isnan(c.limits.rho_max_m)) {
+    const rig::Rig paper;
+    c.limits.rho_max_m = 0.05 * rig::clearance_m(c.rig) / rig::clearance_m(paper);
+  }
 }
 
 Config parse_config_text(std::string_view text, const std::string& origin,
@@ -444,7 +464,9 @@ json canopen_json(const CanopenConfig& c) {
 }
 }  // namespace
 
-json to_json(const Config& c) {
+json to_json(const Config& in) {
+  Config c = in;  // the limits the rig decides, as numbers (a Config built in code has them open)
+  resolve_rig_limits(c);
   json settings = json::object();
   for (const auto& [k, v] : c.controller.settings) settings[k] = setting_json(v);
   json out = json{

@@ -55,6 +55,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       ctl_(controller),
       clock_(clock),
       master_({p.ids,
+               p.nodes,
                p.torque_scale,
                {p.heartbeat_timeout_ns, p.heartbeat_timeout_ns, p.heartbeat_timeout_ns},
                p.master_heartbeat_ns},
@@ -108,6 +109,14 @@ void RtLoop::on_master_event(void* self, const hal::MasterEvent& e) noexcept {
       {kKind[static_cast<std::size_t>(e.kind)], e.t_ns, e.a, e.b, 0});
 }
 
+// The drive's status, and each other sensor node of the rig, fresh this cycle.
+bool RtLoop::sensors_fresh() const noexcept {
+  const hal::NodeSet n = master_.present();
+  return master_.drive().signals().status_fresh &&
+         (!n.has(hal::NodeRole::encoder) || master_.encoder().signals().fresh) &&
+         (!n.has(hal::NodeRole::displacement) || master_.displacement().signals().fresh);
+}
+
 // The master's per-node status into the loop's node health (its sample supervision stays).
 void RtLoop::sync_nodes() noexcept {
   for (const hal::NodeRole r : hal::kNodeRoles)
@@ -122,6 +131,7 @@ FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {
                                     master_.encoder().signals().fresh,
                                     master_.displacement().signals().fresh};
   for (int i = 0; i < kNodeCount; ++i) {
+    if (!master_.present().has(hal::kNodeRoles[static_cast<std::size_t>(i)])) continue;
     auto& n = nodes_[static_cast<std::size_t>(i)];
     if (present[i]) {
       n.missing_run = 0;
@@ -434,8 +444,7 @@ void RtLoop::estimate(Cycle& c) noexcept {
   (void)plausibility_.update(s.drive_pos_vel ? &*s.drive_pos_vel : nullptr,
                              s.encoder_pos_vel ? &*s.encoder_pos_vel : nullptr,
                              s.displacement_xy_m ? &*s.displacement_xy_m : nullptr);
-  if (drive.status_fresh && enc.fresh && disp.fresh)
-    last_complete_cycle_ = static_cast<int64_t>(cycle_);
+  if (sensors_fresh()) last_complete_cycle_ = static_cast<int64_t>(cycle_);
 }
 
 // 5. Faults. In RUNNING the controller steps first so that its own faults (non-finite,
@@ -452,13 +461,14 @@ void RtLoop::supervise(Cycle& c) noexcept {
 
   SafetyInputs si;
   si.now_ns = deadline_ns;
-  si.all_heartbeats =
-      std::all_of(nodes_.begin(), nodes_.end(), [](const NodeHealth& n) { return n.alive; });
+  si.all_heartbeats = std::all_of(hal::kNodeRoles.begin(), hal::kNodeRoles.end(),
+                                  [this](hal::NodeRole r) {
+                                    return !master_.present().has(r) || nodes_[hal::index(r)].alive;
+                                  });
   // A node not (re)booted by SDO keeps the loop in WAIT_NODES.
   si.all_heartbeats = si.all_heartbeats && master_.all_booted();
   const hal::DriveSignals& drive = master_.drive().signals();
-  si.all_pdos = drive.status_fresh && master_.encoder().signals().fresh &&
-                master_.displacement().signals().fresh;
+  si.all_pdos = sensors_fresh();
   si.drive = drive.state();
   si.faults = faults;
   si.torque_ramp_done = torque_nm_ == 0.0;

@@ -23,15 +23,26 @@ estimator::EstimatorSettings estimator_settings(const Config& cfg) {
   e.velocity_cutoff_hz = cfg.estimator.velocity_cutoff_hz;
   e.accel_noise_density = cfg.estimator.accel_noise_density;
   e.position_noise_m = cfg.estimator.position_noise_m;
+  // The observer's lateral model is the rig's (docs/rigs.md).
+  const rig::Params& m = cfg.rig.model;
+  e.lateral = cfg.rig.lateral;
+  e.model.mass_kg = m.m_kg + m.m_b_kg;
+  e.model.k_r_n_per_m = m.K_r_n_per_m;
+  e.model.k_t_n_per_m = m.K_t_n_per_m;
+  e.model.rho0_m = m.rho0_m;
+  e.model.unbalance_kg_m = m.m_b_kg * m.e_m;
   return e;
 }
 }  // namespace
 
-RtLoopParams rt_loop_params(const Config& cfg) {
+RtLoopParams rt_loop_params(const Config& parsed) {
+  Config cfg = parsed;  // a Config built in code has its rig-derived limits still open
+  resolve_rig_limits(cfg);
   const int64_t period_ns = cfg.loop.period_ns;
   const double period_s = static_cast<double>(period_ns) * 1e-9;
   RtLoopParams p;
   p.ids = node_ids(cfg.bus);
+  p.nodes = hal::NodeSet::for_rig(cfg.rig.lateral);
   p.period_ns = period_ns;
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
   p.late_start_ns =

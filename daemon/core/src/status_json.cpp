@@ -136,6 +136,7 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
   nlohmann::json nodes = nlohmann::json::object();
   nlohmann::json fault_nodes = nlohmann::json::object();
   for (int i = 0; i < kNodeCount; ++i) {
+    if (!ctx.nodes.has(static_cast<hal::NodeRole>(i))) continue;
     const std::string name(hal::to_string(static_cast<hal::NodeRole>(i)));
     nodes[name] = node_json(s.nodes[static_cast<std::size_t>(i)], ctx.now_ns);
     if (in_fault)
@@ -153,7 +154,7 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
   drive["state"] = s.drive_state == 0xFF ? nlohmann::json(nullptr)
                                          : nlohmann::json(std::string(hal::cia402::to_string(
                                                static_cast<hal::cia402::State>(s.drive_state))));
-  return {
+  nlohmann::json out = {
       {"state", std::string(state_name(s.state))},
       {"armed", s.armed},
       {"fault",
@@ -203,12 +204,24 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
       {"events_dropped", s.events_dropped},
       {"uptime_s", s.start_ns == 0 ? 0.0 : static_cast<double>(ctx.now_ns - s.start_ns) * 1e-9},
   };
+  if (!ctx.nodes.has(hal::NodeRole::displacement)) {
+    // No lateral motion is measured: nothing of rho is shown as if it were.
+    for (const char* v : {"x", "x_r", "e"}) {
+      for (const int i : std::array<int, 4>{state::kRho, state::kPhi, state::kRhoDot, state::kPhiDot})
+        out[v][static_cast<std::size_t>(i)] = nullptr;
+    }
+    for (const char* k : {"rms_rho_m", "rms_radial_dev_m", "max_rho_m"}) out["metrics"].erase(k);
+    out["estimator"].erase("displacement_missing");
+  }
+  return out;
 }
 
-std::string status_line(const Snapshot& s) {
+std::string status_line(const Snapshot& s, bool lateral) {
+  char rho[32] = "";
+  if (lateral) std::snprintf(rho, sizeof rho, " rho=%.5f m", s.x[state::kRho]);
   char buf[192];
-  std::snprintf(buf, sizeof buf, "%s%s rho=%.5f m theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
-                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", s.x[state::kRho],
+  std::snprintf(buf, sizeof buf, "%s%s%s theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
+                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", rho,
                 s.x[state::kThetaDot], s.x[state::kAlphaDot], s.torque_nm);
   std::string out = buf;
   if (s.state == State::fault) out += " fault=" + fault_names(s.latched);

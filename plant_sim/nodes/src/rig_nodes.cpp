@@ -88,6 +88,7 @@ RigNodes::RigNodes(const RigNodesConfig& config, hal::CanBus& bus)
       rng_(config.seed) {
   if (cfg_.eds) {
     for (const NodeKind k : kNodeKinds) {
+      if (!cfg_.nodes.has(k)) continue;  // no dictionary for a node the rig does not have
       hal::Eds e = (*cfg_.eds)[index(k)];
       e.node_id = hal::node_id(cfg_.ids, k);
       // $NODEID was expanded with the id the EDS was parsed for; the dictionary serves this id.

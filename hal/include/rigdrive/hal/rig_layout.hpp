@@ -28,6 +28,21 @@ std::optional<NodeRole> node_role_from_string(std::string_view s) noexcept;
   return r == NodeRole::drive ? ids.drive : r == NodeRole::encoder ? ids.encoder : ids.displacement;
 }
 
+// The roles a rig has, a bit per NodeRole: a rig without lateral motion (rig file
+// `lateral: false`) has no displacement node. An absent role is never booted, started, awaited
+// or supervised.
+struct NodeSet {
+  uint8_t mask = 0b111;
+  [[nodiscard]] constexpr bool has(NodeRole r) const noexcept { return ((mask >> index(r)) & 1u) != 0; }
+  [[nodiscard]] static constexpr NodeSet without(NodeRole r) noexcept {
+    return {static_cast<uint8_t>(0b111u & ~(1u << index(r)))};
+  }
+  // The rig's roles: the displacement probes only where the rig has lateral motion.
+  [[nodiscard]] static constexpr NodeSet for_rig(bool lateral) noexcept {
+    return lateral ? NodeSet{} : without(NodeRole::displacement);
+  }
+};
+
 struct PdoEntry {
   uint16_t index = 0;
   uint8_t sub = 0;

@@ -38,6 +38,7 @@ namespace rigdrive::hal {
 
 struct MasterParams {
   NodeIds ids;
+  NodeSet nodes{};  // the roles present: an absent one is not awaited, supervised or started
   scaling::TorqueScale torque_scale{};  // the drive's torque unit
   // Heartbeat consumer time per node (by NodeRole, as a CiA 301 0x1016 entry per node): a node
   // whose last heartbeat is older than its time is not alive.
@@ -105,9 +106,10 @@ class Master {
   bool read(int64_t until_ns, int64_t t_ns) noexcept;
   // One received frame at now_ns (read() calls it; tests feed frames directly).
   void handle(const CanFrame& f, int64_t now_ns) noexcept;
-  // Every sensor PDO of this cycle is in (drive TPDO1 and 2, encoder, displacement).
+  // Every sensor PDO of this cycle is in (drive TPDO1 and 2, encoder, displacement; of the
+  // roles present).
   [[nodiscard]] bool samples_complete() const noexcept;
-  // Heartbeat consumer: each node's alive flag at t_ns. True when every node is alive.
+  // Heartbeat consumer: each present node's alive flag at t_ns. True when every one is alive.
   bool update_health(int64_t t_ns) noexcept;
   // 0x0000 "error reset" clears it; so does clear_emcy() (a restart of the nodes).
   [[nodiscard]] bool emcy_active() const noexcept { return emcy_active_; }
@@ -120,12 +122,14 @@ class Master {
   [[nodiscard]] const std::array<NodeStatus, kNodeRoleCount>& nodes() const noexcept {
     return nodes_;
   }
-  [[nodiscard]] bool any_not_operational() const noexcept;
+  [[nodiscard]] bool any_not_operational() const noexcept;  // of the roles present
+  [[nodiscard]] NodeSet present() const noexcept { return present_; }
 
   // ---- SDO (non-RT clients: the boot service, commissioning) ----
   [[nodiscard]] SdoRelay& sdo_relay() noexcept { return relay_; }
   [[nodiscard]] const SdoRelay& sdo_relay() const noexcept { return relay_; }
   // ---- SDO boot hand-off (any thread) ----
+  // An absent role counts as booted whatever it is told.
   void set_node_booted(NodeRole role, bool booted) noexcept;
   // The drive's torque unit as its boot read it (0x6076 rated torque in mN m, 0x6072 max torque
   // in per mille): taken over by the RT thread at its next SYNC or RPDO. Post it before marking
@@ -157,6 +161,7 @@ class Master {
   void take_torque_unit() noexcept;  // RT: a posted unit, if any
 
   NodeIds ids_;
+  NodeSet present_;
   std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns_;
   int64_t master_hb_ns_;
   CanBus& bus_;

@@ -63,6 +63,9 @@ struct EstimatorSettings {
   double velocity_cutoff_hz = 30.0;  // derivative method
   double accel_noise_density = 0.1;  // observer: unmodelled acceleration [m/s^2 per sqrt(Hz)]
   double position_noise_m = 1e-6;    // observer: std of a probe reading
+  // false: a rig without lateral motion and without probes; rho, phi and their rates stay 0 and
+  // valid() needs no displacement sample.
+  bool lateral = true;
   LateralModel model;
 };
 
@@ -85,7 +88,9 @@ class Estimator {
   // One cycle at time t_ns. Returns the state; valid() says whether every source has been seen
   // at least once (before that the missing parts are 0).
   std::array<double, 8> update(const SensorSample& s, int64_t t_ns) noexcept;
-  [[nodiscard]] bool valid() const noexcept { return have_disp_ && have_enc_ && have_drive_; }
+  [[nodiscard]] bool valid() const noexcept {
+    return (have_disp_ || !settings_.lateral) && have_enc_ && have_drive_;
+  }
   [[nodiscard]] const EstimatorCounters& counters() const noexcept { return counters_; }
   [[nodiscard]] const std::array<double, 8>& state() const noexcept { return x_; }
   // Cycles since each source last delivered (0 = this cycle).

@@ -15,7 +15,9 @@ using hal::NodeBootState;
 
 // status "canopen": per node booted, booting, boots, failures, retries, message, object, abort
 // code (text).
-[[nodiscard]] nlohmann::json canopen_status_json(const hal::BootService& boots);
+// Each of the rig's roles (an absent one is left out).
+[[nodiscard]] nlohmann::json canopen_status_json(const hal::BootService& boots,
+                                                 hal::NodeSet roles = {});
 
 // The boot service's view of the running loop (its relay, its booted flags, the relay's two
 // periods of latency). on_result runs on the service's thread after each boot.

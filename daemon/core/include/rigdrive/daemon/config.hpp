@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <stdexcept>
@@ -15,6 +16,7 @@
 
 #include "rigdrive/common/rig.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/hal/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
@@ -92,8 +94,12 @@ struct LimitsConfig {
   // Last clamp before the RPDO, independent of the controller: the rig's torque_limit_nm (one
   // name for one limit; the key limits.torque_max_nm is refused and says so).
   double torque_max_nm = 0.1;
-  double stop_ramp_nm_per_s = 1.0;  // SIGTERM/SIGINT: torque ramps to 0 at this rate
-  double rho_max_m = 0.05;          // a displacement beyond this is a sensor fault
+  // SIGTERM/SIGINT: torque ramps to 0 at this rate. Default from the rig (NaN until parsed):
+  // the whole torque limit in 0.1 s (1.0 N m/s on the paper's rig).
+  double stop_ramp_nm_per_s = std::numeric_limits<double>::quiet_NaN();
+  // A displacement beyond this is a sensor fault. Default from the rig: the paper's 50 mm scaled
+  // with the rig's clearance (D - d) / 2 (2.56 clearances).
+  double rho_max_m = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct FaultConfig {
@@ -207,6 +213,13 @@ Config load_config_file(const std::string& path,
                         const ControllerValidator& validate_controller = {});
 // Structural checks across sections (called by parse_config, and again after CLI overrides).
 void check_config(const Config& cfg, const ControllerValidator& validate_controller = {});
+
+// The limits left to the rig (NaN): limits.stop_ramp_nm_per_s and rho_max_m from the rig's
+// torque limit and clearance. parse_config calls it.
+void resolve_rig_limits(Config& cfg);
+
+// The rig's node roles: all three, or no displacement node on a rig with lateral: false.
+hal::NodeSet node_roles(const Config& cfg);
 
 // The EDS path of a node, resolved against the config file's directory.
 std::string eds_path(const CanopenConfig& c, std::size_t role);

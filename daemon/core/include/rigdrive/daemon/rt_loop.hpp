@@ -136,6 +136,7 @@ struct LoopEvent {
 // constructor. rt_loop_params() (rt_loop_config.hpp) builds them from rigdrived's Config.
 struct RtLoopParams {
   hal::NodeIds ids;
+  hal::NodeSet nodes{};  // the rig's roles (no displacement node on a rig without lateral motion)
   int64_t period_ns = 1'000'000;
   int64_t collect_ns = 500'000;     // sensor PDOs count for this cycle until SYNC + collect_ns
   int64_t late_start_ns = 500'000;  // an overrun past the next deadline by less than this: late
@@ -250,6 +251,7 @@ class RtLoop {
   // The master's hooks: its clock, its events into the event ring.
   static int64_t master_now(void* self) noexcept;
   static void on_master_event(void* self, const hal::MasterEvent& e) noexcept;
+  [[nodiscard]] bool sensors_fresh() const noexcept;
   void sync_nodes() noexcept;
   FaultMask detect_faults(int64_t t_ns) noexcept;
   void push_event(const LoopEvent& e) noexcept;

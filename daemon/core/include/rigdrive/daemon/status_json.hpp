@@ -16,6 +16,9 @@ struct StatusContext {
   nlohmann::json rt;           // rt_report_to_json
   nlohmann::json persistence;  // restore result, last save
   nlohmann::json canopen;      // bus.canopen.boot: each node's boot state (null when off)
+  // The rig's node roles; without lateral motion (no displacement node) the status shows no rho:
+  // the lateral entries of x, x_r and e are null, and the rho metrics and node are left out.
+  hal::NodeSet nodes{};
 };
 
 // Summary of the loop timing: min/mean/max/p50/p99/p99.9 of each histogram, counters.
@@ -28,6 +31,6 @@ nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& report);
 nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns);
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx);
 // One line for sd_notify STATUS= and the log.
-std::string status_line(const Snapshot& s);
+std::string status_line(const Snapshot& s, bool lateral = true);
 
 }  // namespace rigdrive::daemon

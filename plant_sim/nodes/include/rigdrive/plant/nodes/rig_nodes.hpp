@@ -79,6 +79,8 @@ struct RigNodesConfig {
   // simulator does not emulate it (no boot-up, heartbeat, SDO, PDO, EMCY for its id) and takes
   // the torque it applies from set_external_torque() (the "motor shaft" frames below).
   bool external_drive = false;
+  // The rig's nodes: a rig without lateral motion has no displacement node (none is emulated).
+  hal::NodeSet nodes{};
 };
 
 // The motor shaft of an external drive (docs/can-protocol.md, "The motor shaft"): two frames on
@@ -201,9 +203,9 @@ class RigNodes {
   // A product-code fault survives the node's resets (it is another device).
   void apply_identity_fault(NodeKind k) noexcept;
   bool drive_in_cst() const noexcept;
-  // The simulator plays this node (all of them, except the drive when it is external).
+  // The simulator plays this node (the rig's, except the drive when it is external).
   bool emulated(NodeKind k) const noexcept {
-    return !(cfg_.external_drive && k == NodeKind::drive);
+    return cfg_.nodes.has(k) && !(cfg_.external_drive && k == NodeKind::drive);
   }
 
   RigNodesConfig cfg_;
