@@ -253,6 +253,7 @@ int offline_command(Args args, std::ostream& out, std::ostream& err) {
     if (csv.is_open()) write_csv_row(csv, s);
     if ((++n_samples & 255U) == 0) progress.update(s.t_s / cfg.run.duration_s);
   };
+  cfg.run.ref_rho_m = rig::reference_rho_m(cfg.rig);
   const RunResult r = run_offline(
       plant, cfg.run,
       cfg.control.active() ? cfg.control.torque_source() : constant_torque(*cfg.torque_nm), sink,

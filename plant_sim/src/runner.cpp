@@ -57,6 +57,7 @@ RunResult run_offline(Plant& plant, const RunOptions& options, const TorqueSourc
   std::stable_sort(changes.begin(), changes.end(),
                    [](const TimedParam& a, const TimedParam& b) { return a.t_s < b.t_s; });
   std::size_t next_change = 0;
+  r.metrics = RunMetrics(options.ref_rho_m);
   r.metrics.sample(plant);
   for (long k = 0; k < periods; ++k) {
     // (half a period of slack: T on a period boundary applies at that boundary)

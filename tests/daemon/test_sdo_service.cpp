@@ -284,14 +284,10 @@ TEST(SdoServiceTimeout, ANodeThatNeverAnswersTimesOutAfterOneRetry) {
 
 namespace {
 
-std::array<rh::NodeBootConfig, rd::kNodeCount> boot_configs(const rd::Config& cfg) {
-  std::array<rh::NodeBootConfig, rd::kNodeCount> b{};
-  const auto ids = rd::rt_loop_params(cfg).ids;
-  for (const rh::NodeRole r : rh::kNodeRoles) {
-    auto& c = b[rh::index(r)];
-    c.role = r;
-    c.node_id = rh::node_id(ids, r);
-    c.loop_period_ns = cfg.loop.period_ns;
+// rigdrived's own boot configs with the test's SDO and boot-up timeouts.
+std::array<rh::NodeBootConfig, rd::kNodeCount> test_boot_configs(const rd::Config& cfg) {
+  std::array<rh::NodeBootConfig, rd::kNodeCount> b = rd::boot_configs(cfg);
+  for (auto& c : b) {
     c.sdo.timeout_ns = kSdoTimeoutNs;
     c.boot_up_timeout_ns = 1'000'000'000;
   }
@@ -357,7 +353,7 @@ class CanopenReboot : public ::testing::Test {
 }  // namespace
 
 TEST_F(CanopenReboot, ANodeThatRebootsIsBootedAgainThroughTheLoop) {
-  start(boot_configs(base_config(false)));
+  start(test_boot_configs(base_config(false)));
   ASSERT_TRUE(nodes_->all_booted()) << status().dump();
   ASSERT_TRUE(supervise_until([&] { return state() == rd::State::disarmed; }, 20000));
   // The encoder reboots: back to its vendor mapping (no loop PDO), boot-up frame.
@@ -377,7 +373,7 @@ TEST_F(CanopenReboot, ANodeThatRebootsIsBootedAgainThroughTheLoop) {
 TEST_F(CanopenReboot, TheSimulatorsRebootFaultWhileRunningFaultsThenTheNodeIsBootedAgain) {
   // rigdrive-sim's fault command `reboot encoder` (plant_sim/nodes/src/faults.cpp), 0.5 s of rig
   // time after the first SYNC, while the loop is RUNNING.
-  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+  start(test_boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
     sc.hold_until_enabled = false;
     rigdrive::plant::nodes::TimedFault f;
     ASSERT_FALSE(rigdrive::plant::nodes::parse_timed_fault("0.5:reboot encoder", f));
@@ -399,7 +395,7 @@ TEST_F(CanopenReboot, TheSimulatorsRebootFaultWhileRunningFaultsThenTheNodeIsBoo
 }
 
 TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndAbort) {
-  auto boots = boot_configs(base_config(false));
+  auto boots = test_boot_configs(base_config(false));
   boots[rh::index(rh::NodeRole::displacement)].product_code = 0x999;  // the wrong device
   start(boots);
   const auto s = [&] { return node(rh::NodeRole::displacement); };
@@ -421,7 +417,7 @@ TEST_F(CanopenReboot, AFailedBootKeepsTheLoopOutOfEnablingAndNamesNodeObjectAndA
 
 TEST_F(CanopenReboot, AnAbortDuringTheBootIsNamedWithItsCode) {
   // The simulated drive lacks 0x6502 (supported drive modes): its SDO server aborts the read.
-  start(boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
+  start(test_boot_configs(base_config(false)), [](rp::BusSimConfig& sc) {
     auto& eds = (*sc.nodes.eds)[rh::index(rh::NodeRole::drive)];
     eds.entries.erase({0x6502, 0});
     eds.objects.erase(0x6502);
@@ -446,7 +442,7 @@ TEST_F(CanopenReboot, AnAbortDuringTheBootIsNamedWithItsCode) {
 // the status; the node stays not booted (no NMT start, no torque); once the fault is gone the
 // periodic retry boots it again although it sends no further boot-up.
 TEST_F(CanopenReboot, RunTimeSdoFaultsFailTheReBootAndThePeriodicRetryRecovers) {
-  auto boots = boot_configs(base_config(false));
+  auto boots = test_boot_configs(base_config(false));
   boots[rh::index(rh::NodeRole::drive)].product_code = 0x402;  // the drive's EDS identity
   retry_ns_ = 300'000'000;
   start(boots, [](rp::BusSimConfig& sc) {
@@ -505,7 +501,7 @@ TEST_F(CanopenReboot, RunTimeSdoFaultsFailTheReBootAndThePeriodicRetryRecovers) 
 // it runs, and a commissioning transfer asked for meanwhile is refused as busy instead of
 // interleaving its frames with the boot's.
 TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
-  auto boots = boot_configs(base_config(false));
+  auto boots = test_boot_configs(base_config(false));
   // A generous request timeout: a late answer must never race a retry on a loaded host.
   boots[rh::index(rh::NodeRole::encoder)].sdo.timeout_ns = 1'000'000'000;
   start(boots, [](rp::BusSimConfig& sc) {
@@ -560,7 +556,7 @@ TEST_F(CanopenReboot, AReBootRunsBesideTheSupervisionAndHoldsTheSdoChannel) {
 // it): the mapping written before the reboot is gone, so that boot must not count. It fails
 // naming the reboot and the node is booted again; afterwards its PDOs flow.
 TEST_F(CanopenReboot, ANodeThatRebootsDuringItsBootIsBootedAgain) {
-  auto boots = boot_configs(base_config(false));
+  auto boots = test_boot_configs(base_config(false));
   // A generous request timeout: a late answer must never race a retry on a loaded host.
   boots[rh::index(rh::NodeRole::encoder)].sdo.timeout_ns = 1'000'000'000;
   start(boots, [](rp::BusSimConfig& sc) {

@@ -20,7 +20,11 @@
 #include <thread>
 #include <variant>
 
+#include "command_handler.hpp"
+#include "daemon_log.hpp"
 #include "embedded_bus.hpp"
+#include "persist.hpp"
+#include "recording.hpp"
 #include "rigdrive/control/sampled.hpp"
 #include "rigdrive/daemon/canopen_nodes.hpp"
 #include "rigdrive/daemon/cli_args.hpp"
@@ -54,137 +58,7 @@ std::string join_names(const std::vector<std::string>& v) {
   return s;
 }
 
-// Under systemd stderr is the journal stream (JOURNAL_STREAM set): a "<N>" prefix gives each
-// line its priority, journald adds the time and the unit.
-class JournalStderrSink final : public spdlog::sinks::base_sink<std::mutex> {
- protected:
-  void sink_it_(const spdlog::details::log_msg& msg) override {
-    spdlog::memory_buf_t line;
-    formatter_->format(msg, line);
-    std::fprintf(stderr, "<%d>%.*s", syslog_priority_of_spdlog_level(static_cast<int>(msg.level)),
-                 static_cast<int>(line.size()), line.data());
-  }
-  void flush_() override { std::fflush(stderr); }
-};
-
-void setup_logging(bool foreground, const std::string& level) {
-  std::shared_ptr<spdlog::logger> logger;
-  if (!foreground && std::getenv("JOURNAL_STREAM") != nullptr) {
-    logger = std::make_shared<spdlog::logger>("rigdrived", std::make_shared<JournalStderrSink>());
-    logger->set_pattern("%v");
-  } else {
-    logger = spdlog::stderr_color_mt("rigdrived");
-  }
-  logger->set_level(spdlog::level::from_str(level));
-  spdlog::set_default_logger(logger);
-}
-
-// A node role index of a loop event ("?" for anything else).
-std::string_view node_name(uint32_t role_index) {
-  return role_index < hal::kNodeRoleCount ? hal::to_string(static_cast<hal::NodeRole>(role_index))
-                                          : std::string_view("?");
-}
-
-void log_event(const LoopEvent& e, const RtLoop& loop) {
-  switch (e.kind) {
-    case LoopEventKind::state_changed: {
-      const auto from = state_name(static_cast<State>(e.a));
-      const auto to = static_cast<State>(e.b);
-      if (to == State::fault) {
-        spdlog::error("state {} -> FAULT: {} (torque 0, quick stop)", from, fault_names(e.c));
-      } else {
-        spdlog::info("state {} -> {}", from, state_name(to));
-      }
-      break;
-    }
-    case LoopEventKind::command:
-      spdlog::info("command {} handled: {}", command_name(static_cast<CommandKind>(e.a)),
-                   reply_text(static_cast<CommandReply>(e.b)));
-      break;
-    case LoopEventKind::emcy:
-      spdlog::warn("EMCY from {} node: code 0x{:04x}", node_name(e.a), e.b);
-      break;
-    case LoopEventKind::boot_up:
-      spdlog::warn("{} node sent boot-up (it (re)started)", node_name(e.a));
-      break;
-    case LoopEventKind::send_failed:
-      spdlog::warn("CAN send of 0x{:03x} failed: {}", e.b,
-                   hal::to_string(static_cast<hal::SendResult>(e.a)));
-      break;
-    case LoopEventKind::receive_error:
-      spdlog::error("CAN receive error: {}", std::strerror(static_cast<int>(e.a)));
-      break;
-  }
-  (void)loop;
-}
-
-struct Persist {
-  std::string dir;
-  std::string controller;
-  control::ThetaShape shape;
-  nlohmann::json restore = nlohmann::json::object();
-  int64_t last_save_unix_s = 0;
-  std::string last_error;
-  uint64_t saves = 0;
-  uint64_t failures = 0;         // failed saves since start
-  std::string logged_error;      // the periodic-save error last logged ("" = none outstanding)
-  uint64_t failures_logged = 0;  // `failures` at the first failure of the current outage
-
-  nlohmann::json to_json() const {
-    return {{"state_dir", dir},        {"file", dir + "/" + kThetaFileName},
-            {"restore", restore},      {"saves", saves},
-            {"failures", failures},    {"last_save_unix_s", last_save_unix_s},
-            {"last_error", last_error}};
-  }
-
-  // Saves what the loop hands over. Returns an error text or nullopt.
-  std::optional<std::string> save(RtLoop& loop) {
-    if (shape.size() == 0) return std::nullopt;  // nothing learned by this controller
-    ThetaRecord rec{controller, shape.rules, shape.outputs, {}, {}};
-    if (!loop.copy_theta(rec.theta_f, rec.theta_g, 2'000'000'000)) {
-      last_error = "the RT loop did not hand over Θ in time";
-      ++failures;
-      return last_error;
-    }
-    if (auto err = save_theta(dir, rec)) {
-      last_error = *err;
-      ++failures;
-      return err;
-    }
-    last_error.clear();
-    ++saves;
-    last_save_unix_s = static_cast<int64_t>(std::time(nullptr));
-    return std::nullopt;
-  }
-
-  // A periodic save's outcome for the log: each distinct error once (a full or read-only disk
-  // at a short save_interval_s must not flood the journal; status counts every failure), and
-  // the recovery once.
-  void log_periodic(const std::optional<std::string>& err) {
-    if (err) {
-      if (*err != logged_error) {
-        spdlog::error("saving Θ: {} (repeats are counted in status persistence.failures)", *err);
-        if (logged_error.empty()) failures_logged = failures;  // the outage's first failure
-        logged_error = *err;
-      }
-    } else if (!logged_error.empty()) {
-      spdlog::info("saving Θ works again after {} failed saves", failures - failures_logged + 1);
-      logged_error.clear();
-    }
-  }
-};
-
 }  // namespace
-
-std::optional<std::string> controller_settings_from(const Config& cfg,
-                                                    control::ControllerSettings& s) {
-  s.rig = cfg.rig;
-  for (const auto& [name, value] : cfg.controller.settings) {
-    if (auto err = control::apply_setting(s, name, value)) return "settings." + name + ": " + *err;
-  }
-  s.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
-  return std::nullopt;
-}
 
 std::optional<std::string> validate_controller_config(const Config& cfg) {
   const auto names = control::controller_names();
@@ -261,48 +135,6 @@ std::optional<int> read_startup(std::span<const char* const> argv, Startup& st) 
   return std::nullopt;
 }
 
-// Θ restore: the saved values if they fit this controller, else its initial values (said in
-// the log and in status persistence.restore).
-Persist restore_theta(const Config& cfg, control::Controller& controller) {
-  Persist persist;
-  persist.dir = cfg.persistence.state_dir;
-  persist.controller = cfg.controller.name;
-  persist.shape = controller.theta_shape();
-  {
-    std::error_code ec;
-    std::filesystem::create_directories(persist.dir, ec);
-    if (ec) spdlog::error("state directory {}: {}", persist.dir, ec.message());
-  }
-  if (persist.shape.size() == 0) return persist;
-  const LoadResult lr =
-      load_theta(persist.dir, cfg.controller.name, persist.shape.rules, persist.shape.outputs);
-  const char* const kStatus[] = {"loaded", "missing", "incompatible", "corrupt"};
-  persist.restore = {{"status", kStatus[static_cast<int>(lr.status)]},
-                     {"message", lr.message},
-                     {"set_aside", lr.set_aside}};
-  if (lr.status == LoadStatus::loaded) {
-    const bool ok =
-        controller.set_theta_f(lr.record.theta_f) && controller.set_theta_g(lr.record.theta_g);
-    if (ok) {
-      persist.restore["theta_f_norm"] = controller.theta_f_norm();
-      persist.restore["theta_g_norm"] = controller.theta_g_norm();
-      spdlog::info("restored Θ from {}/{}: ‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g}", persist.dir, kThetaFileName,
-                   controller.theta_f_norm(), controller.theta_g_norm());
-    } else {
-      controller.reset();
-      persist.restore["status"] = "incompatible";
-      persist.restore["message"] = "the controller refused the saved values";
-      spdlog::warn("saved Θ refused by the controller; starting from the initial values");
-    }
-  } else if (lr.status == LoadStatus::missing) {
-    spdlog::info("no saved Θ in {}: starting from the initial values", persist.dir);
-  } else {
-    spdlog::warn("saved Θ not used: {}{}; starting from the initial values", lr.message,
-                 lr.set_aside.empty() ? "" : " (moved to " + lr.set_aside + ")");
-  }
-  return persist;
-}
-
 // The bus the loop talks over: SocketCAN, or the embedded simulator (its thread started here,
 // before the loop).
 struct DaemonBus {
@@ -335,10 +167,7 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   }
   hal::SocketCanOptions bo;
   bo.interface = cfg.bus.interface;
-  hal::NodeIds ids;
-  ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
-  ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
-  ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  const hal::NodeIds ids = node_ids(cfg);
   uint32_t accept[16];
   const std::size_t n = hal::master_receive_ids(ids, accept);
   bo.accept_ids.assign(accept, accept + n);
@@ -353,32 +182,6 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   return std::nullopt;
 }
 
-// The boot of each node as bus.canopen configures it (hal/master.hpp).
-std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
-  const CanopenConfig& co = cfg.bus.canopen;
-  const int ids[3] = {cfg.bus.drive_node, cfg.bus.encoder_node, cfg.bus.displacement_node};
-  std::array<hal::NodeBootConfig, kNodeCount> out{};
-  auto u32 = [](const std::optional<int64_t>& v) {
-    return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
-  };
-  for (const hal::NodeRole r : hal::kNodeRoles) {
-    const CanopenNodeConfig& n = co.nodes[hal::index(r)];
-    hal::NodeBootConfig& b = out[hal::index(r)];
-    b.role = r;
-    b.node_id = static_cast<uint8_t>(ids[hal::index(r)]);
-    b.device_type = u32(n.device_type);
-    b.vendor_id = u32(n.vendor_id);
-    b.product_code = u32(n.product_code);
-    b.revision = u32(n.revision);
-    b.heartbeat_producer_ms = static_cast<uint16_t>(co.heartbeat_producer_ms);
-    b.heartbeat_consumer_ms = static_cast<uint16_t>(co.heartbeat_consumer_ms);
-    b.loop_period_ns = cfg.loop.period_ns;
-    b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
-    b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
-  }
-  return out;
-}
-
 // bus.canopen.boot: the drive's torque unit as each of its boots reads it (0x6076 rated torque,
 // 0x6072 max torque; hal::BootService::LoopSide::accept_drive, on the boot service's thread).
 // The loop converts torque with it from its next cycle on: the unit follows the drive, also a
@@ -386,17 +189,9 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
 // drive takes is refused: that boot fails with the message, and the drive gets no torque.
 std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
                                              const hal::BootResult& res, hal::BootResult& last) {
-  if (res.max_torque_permille == 0) return "0x6072 max torque is 0";
-  const double rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
-  const int max_permille = std::min<int>(res.max_torque_permille, 32767);
-  const double drive_max_nm = rated_nm * max_permille / 1000.0;
-  if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
-    return "rig torque_limit_nm " + std::to_string(cfg.limits.torque_max_nm) +
-           " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
-           " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
-           " per mille = " + std::to_string(drive_max_nm) + " N m): lower the limit";
-  }
-  loop.post_drive_torque_unit(res.rated_torque_mnm, static_cast<uint16_t>(max_permille));
+  if (auto problem = drive_unit_problem(cfg, res)) return problem;
+  loop.post_drive_torque_unit(res.rated_torque_mnm,
+                              static_cast<uint16_t>(std::min<int>(res.max_torque_permille, 32767)));
   if (res.rated_torque_mnm != last.rated_torque_mnm ||
       res.max_torque_permille != last.max_torque_permille) {
     spdlog::info("drive torque unit: 0x6076 = {} mN m, 0x6072 = {} per mille", res.rated_torque_mnm,
@@ -410,9 +205,7 @@ std::optional<std::string> accept_drive_unit(const Config& cfg, RtLoop& loop,
 // again here, --check-config and the start already checked them) and the request timeout.
 SdoServiceConfig sdo_service_config(const Config& cfg) {
   SdoServiceConfig c;
-  c.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
-  c.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
-  c.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  c.ids = node_ids(cfg);
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const std::string path = eds_path(cfg.bus.canopen, hal::index(r));
     if (path.empty()) continue;
@@ -427,133 +220,6 @@ SdoServiceConfig sdo_service_config(const Config& cfg) {
   c.request_timeout_ns =
       int64_t{cfg.bus.canopen.sdo_timeout_ms} * 1'000'000 + 2 * cfg.loop.period_ns;
   return c;
-}
-
-// The status socket's control methods: `save` on this thread, arm/disarm/reset posted to the
-// RT loop and answered with its acknowledgement, sdo_read/sdo_write through the loop's SDO relay.
-class CommandHandler {
- public:
-  CommandHandler(RtLoop& loop, Persist& persist, SdoService& sdo, int64_t period_ns)
-      : loop_(loop),
-        persist_(persist),
-        sdo_(sdo),
-        ack_timeout_ns_(std::max<int64_t>(1'000'000'000, 50 * period_ns)) {}
-
-  CommandResult operator()(std::string_view method, const nlohmann::json& params,
-                           const PeerCredentials& peer) {
-    spdlog::info("command {} from pid {} uid {}", method, peer.pid, peer.uid);
-    if (method == "save") return save();
-    if (method == "sdo_read") return sdo(method, sdo_.read(params));
-    if (method == "sdo_write") return sdo(method, sdo_.write(params));
-    const std::optional<CommandKind> kind = command_kind(method);
-    if (!kind) return CommandResult::fail(status_error::kMethodNotFound, "unknown command");
-    return post_and_wait(*kind);
-  }
-
-  // SIGTERM/SIGINT: the stop ramp. False when the command ring is full (try again).
-  bool post_stop() { return loop_.post(CommandKind::stop, next_seq_++); }
-
- private:
-  static std::optional<CommandKind> command_kind(std::string_view method) {
-    if (method == "arm") return CommandKind::arm;
-    if (method == "disarm") return CommandKind::disarm;
-    if (method == "reset") return CommandKind::reset;
-    return std::nullopt;
-  }
-
-  static CommandResult sdo(std::string_view method, const SdoReply& r) {
-    if (r.kind == SdoReplyKind::ok) {
-      spdlog::info("{}: {} {} = {}", method, r.result.value("node", ""),
-                   r.result.value("object", ""), r.result.value("hex", ""));
-      return CommandResult::ok(r.result);
-    }
-    spdlog::warn("{}: {}", method, r.message);
-    const int code = r.kind == SdoReplyKind::bad_params ? status_error::kInvalidParams
-                                                        : status_error::kCommandFailed;
-    return CommandResult::fail(code, r.message);
-  }
-
-  CommandResult save() {
-    if (auto e = persist_.save(loop_)) return CommandResult::fail(status_error::kCommandFailed, *e);
-    return CommandResult::ok(
-        {{"file", persist_.dir + "/" + kThetaFileName}, {"saves", persist_.saves}});
-  }
-
-  CommandResult post_and_wait(CommandKind kind) {
-    const uint64_t seq = next_seq_++;
-    if (!loop_.post(kind, seq))
-      return CommandResult::fail(status_error::kCommandFailed, "command queue full");
-    const int64_t until = hal::monotonic_now_ns() + ack_timeout_ns_;
-    while (loop_.acked_seq() < seq) {
-      if (hal::monotonic_now_ns() > until || loop_.finished())
-        return CommandResult::fail(status_error::kCommandFailed, "the RT loop did not answer");
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
-    }
-    const Snapshot s = loop_.snapshot();
-    if (loop_.ack_result() == CommandReply::rejected_cause_active)
-      return CommandResult::fail(
-          status_error::kCommandFailed,
-          "reset refused: cause still active (" + fault_names(s.latched) + ")");
-    if (loop_.ack_result() == CommandReply::rejected_not_in_fault)
-      return CommandResult::fail(status_error::kCommandFailed,
-                                 std::string("reset refused: not in FAULT (state ") +
-                                     std::string(state_name(s.state)) + ")");
-    return CommandResult::ok({{"state", std::string(state_name(s.state))}, {"armed", s.armed}});
-  }
-
-  RtLoop& loop_;
-  Persist& persist_;
-  SdoService& sdo_;
-  int64_t ack_timeout_ns_;
-  uint64_t next_seq_ = 1;
-};
-
-// --record: the ring the RT thread fills and the file the non-RT thread writes.
-struct Recording {
-  std::unique_ptr<RecordRing> ring;
-  RecordWriter writer;
-  bool error_logged = false;
-
-  void drain() {
-    if (!ring) return;
-    (void)writer.drain(*ring);
-    if (writer.failed() && !error_logged) {
-      spdlog::error("--record: {} (recording stopped, the loop goes on)", writer.error());
-      error_logged = true;
-    }
-  }
-};
-
-// A boot by the boot service (its thread): what the operator reads in the journal.
-void log_boot(const Config& cfg, hal::BootCause cause, const NodeBootState& st) {
-  const int retry_ms = cfg.bus.canopen.boot_retry_ms;
-  const std::string retry_note = retry_ms > 0 ? ", or in " + std::to_string(retry_ms) + " ms" : "";
-  switch (cause) {
-    case hal::BootCause::first:
-      if (st.booted) {
-        spdlog::info("CANopen {} ({} SDO transfers, {} retries)", st.message, st.sdo_transfers,
-                     st.sdo_retries);
-      } else {
-        spdlog::error("CANopen boot failed: {} (no torque; booted again on its boot-up{})",
-                      st.message, retry_note);
-      }
-      return;
-    case hal::BootCause::boot_up:
-      if (st.booted) {
-        spdlog::info("CANopen re-boot: {}", st.message);
-      } else {
-        spdlog::error("CANopen re-boot failed: {} (no torque; booted again on its next boot-up{})",
-                      st.message, retry_note);
-      }
-      return;
-    case hal::BootCause::retry:
-      if (st.booted) {
-        spdlog::info("CANopen boot retry: {}", st.message);
-      } else {
-        spdlog::warn("CANopen boot retry failed: {} (next in {} ms)", st.message, retry_ms);
-      }
-      return;
-  }
 }
 
 // Supervision on the non-RT thread until the loop finishes: the status socket, the loop's

@@ -15,10 +15,6 @@ namespace rigdrive::daemon {
 
 int run_daemon(std::span<const char* const> argv);
 
-// Controller settings from the config (apply_setting for each pair; period_s follows the loop
-// period). Error text names the setting.
-std::optional<std::string> controller_settings_from(const Config& cfg,
-                                                    control::ControllerSettings& out);
 // The validator rigdrived gives parse_config: known controller, settings accepted, validate().
 std::optional<std::string> validate_controller_config(const Config& cfg);
 

@@ -4,6 +4,7 @@
 #include <array>
 #include <variant>
 
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/hal/eds.hpp"
 #include "rigdrive/hal/rig_layout.hpp"
 
@@ -34,9 +35,7 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
     if (auto e = plant::set_sensor(b.nodes.sensors, name, value))
       return "bus.sim.sensors." + name + ": " + *e;
   }
-  b.nodes.ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
-  b.nodes.ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
-  b.nodes.ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  b.nodes.ids = node_ids(cfg);
   b.nodes.seed = static_cast<uint64_t>(s.seed);
   // The simulator's nodes are the simulated rig's: the daemon's rig must expect the same.
   if (truth.lateral != cfg.rig.lateral)

@@ -180,8 +180,7 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (cfg.faults.heartbeat_timeout_ms * 1'000'000LL < 2 * cfg.loop.period_ns)
     throw ConfigError("faults.heartbeat_timeout_ms", "must be at least two loop periods");
   if (cfg.estimator.velocity_method == "derivative" &&
-      cfg.estimator.velocity_cutoff_hz * 2.0 * 1e-9 * static_cast<double>(cfg.loop.period_ns) >=
-          1.0)
+      cfg.estimator.velocity_cutoff_hz * 2.0 * cfg.loop.period_s() >= 1.0)
     throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
   // Without the CANopen boot the drive's torque unit is the fixed layout's; with it the unit is
   // read from the drive (0x6076, 0x6072) and the boot refuses a limit beyond it.

@@ -44,6 +44,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       pdo_missing_cycles_(p.pdo_missing_cycles),
       overrun_limit_(p.overrun_limit),
       torque_max_nm_(p.torque_max_nm),
+      ref_rho_m_(p.ref_rho_m),
       stop_ramp_nm_per_cycle_(p.stop_ramp_nm_per_cycle),
       rho_max_m_(p.rho_max_m),
       publish_every_(p.publish_every),
@@ -236,7 +237,7 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
   const uint64_t k = snap_.running_cycles++;
   const bool in_window = window_cycles_ == 0 || k < window_cycles_;
   auto sample_rho = [&] {
-    const double rho = x[state::kRho], dev = rho - 0.019;
+    const double rho = x[state::kRho], dev = rho - ref_rho_m_;
     ++snap_.n_rho;
     snap_.sum_rho_sq += rho * rho;
     snap_.sum_rho_dev_sq += dev * dev;

@@ -5,21 +5,22 @@
 
 namespace rigdrive::daemon {
 
-namespace {
-hal::NodeIds node_ids(const BusConfig& b) {
+hal::NodeIds node_ids(const Config& cfg) {
   hal::NodeIds ids;
-  ids.drive = static_cast<uint8_t>(b.drive_node);
-  ids.encoder = static_cast<uint8_t>(b.encoder_node);
-  ids.displacement = static_cast<uint8_t>(b.displacement_node);
+  ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
+  ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
+  ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
   return ids;
 }
+
+namespace {
 
 estimator::EstimatorSettings estimator_settings(const Config& cfg) {
   using estimator::VelocityMethod;
   estimator::EstimatorSettings e;
   e.method = cfg.estimator.velocity_method == "derivative" ? VelocityMethod::derivative
                                                            : VelocityMethod::observer;
-  e.period_s = static_cast<double>(cfg.loop.period_ns) * 1e-9;
+  e.period_s = cfg.loop.period_s();
   e.velocity_cutoff_hz = cfg.estimator.velocity_cutoff_hz;
   e.accel_noise_density = cfg.estimator.accel_noise_density;
   e.position_noise_m = cfg.estimator.position_noise_m;
@@ -39,9 +40,9 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   Config cfg = parsed;  // a Config built in code has its rig-derived limits still open
   resolve_rig_limits(cfg);
   const int64_t period_ns = cfg.loop.period_ns;
-  const double period_s = static_cast<double>(period_ns) * 1e-9;
+  const double period_s = cfg.loop.period_s();
   RtLoopParams p;
-  p.ids = node_ids(cfg.bus);
+  p.ids = node_ids(cfg);
   p.nodes = hal::NodeSet::for_rig(cfg.rig.lateral);
   p.period_ns = period_ns;
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
@@ -55,6 +56,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   p.torque_max_nm = cfg.limits.torque_max_nm;
   p.stop_ramp_nm_per_cycle = cfg.limits.stop_ramp_nm_per_s * 1e-9 * static_cast<double>(period_ns);
   p.rho_max_m = cfg.limits.rho_max_m;
+  p.ref_rho_m = rig::reference_rho_m(cfg.rig);
   p.publish_every = std::max<uint64_t>(
       1, static_cast<uint64_t>(1e9 / (cfg.status.publish_hz * static_cast<double>(period_ns))));
   p.rt = cfg.rt;
@@ -69,6 +71,56 @@ RtLoopParams rt_loop_params(const Config& parsed) {
                             int64_t{cfg.faults.wait_nodes_timeout_ms} * 1'000'000,
                             std::max<int64_t>(200'000'000, 5 * period_ns)};
   return p;
+}
+
+// The boot of each node as bus.canopen configures it (hal/master.hpp).
+std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
+  const CanopenConfig& co = cfg.bus.canopen;
+  const hal::NodeIds ids = node_ids(cfg);
+  std::array<hal::NodeBootConfig, kNodeCount> out{};
+  auto u32 = [](const std::optional<int64_t>& v) {
+    return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
+  };
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    const CanopenNodeConfig& n = co.nodes[hal::index(r)];
+    hal::NodeBootConfig& b = out[hal::index(r)];
+    b.role = r;
+    b.node_id = hal::node_id(ids, r);
+    b.device_type = u32(n.device_type);
+    b.vendor_id = u32(n.vendor_id);
+    b.product_code = u32(n.product_code);
+    b.revision = u32(n.revision);
+    b.heartbeat_producer_ms = static_cast<uint16_t>(co.heartbeat_producer_ms);
+    b.heartbeat_consumer_ms = static_cast<uint16_t>(co.heartbeat_consumer_ms);
+    b.loop_period_ns = cfg.loop.period_ns;
+    b.boot_up_timeout_ns = int64_t{co.boot_timeout_ms} * 1'000'000;
+    b.sdo.timeout_ns = int64_t{co.sdo_timeout_ms} * 1'000'000;
+  }
+  return out;
+}
+
+std::optional<std::string> drive_unit_problem(const Config& cfg, const hal::BootResult& res) {
+  if (res.max_torque_permille == 0) return "0x6072 max torque is 0";
+  const double rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
+  const int max_permille = std::min<int>(res.max_torque_permille, 32767);
+  const double drive_max_nm = rated_nm * max_permille / 1000.0;
+  if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
+    return "rig torque_limit_nm " + std::to_string(cfg.limits.torque_max_nm) +
+           " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
+           " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
+           " per mille = " + std::to_string(drive_max_nm) + " N m): lower the limit";
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> controller_settings_from(const Config& cfg,
+                                                    control::ControllerSettings& s) {
+  s.rig = cfg.rig;
+  for (const auto& [name, value] : cfg.controller.settings) {
+    if (auto err = control::apply_setting(s, name, value)) return "settings." + name + ": " + *err;
+  }
+  s.period_s = cfg.loop.period_s();
+  return std::nullopt;
 }
 
 }  // namespace rigdrive::daemon

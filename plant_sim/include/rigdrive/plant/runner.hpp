@@ -33,6 +33,7 @@ struct TimedParam {
 struct RunOptions {
   double duration_s = 20.0;
   double dt_control_s = 1e-3;
+  double ref_rho_m = 0.019;  // the rig's reference radius (rms_radial_dev_m; 0 without lateral)
 };
 
 // One control period: state and contact at its start t_s, and the torque held over it.

@@ -73,7 +73,8 @@ struct BusConfig {
 inline constexpr const char* kSimInterface = "sim";
 
 struct LoopConfig {
-  int64_t period_ns = 1'000'000;
+  int64_t period_ns = 1'000'000;  // loop.period_us, converted once here
+  [[nodiscard]] double period_s() const noexcept { return static_cast<double>(period_ns) * 1e-9; }
   // Sensor PDOs are collected until this fraction of the period after the SYNC; what has not
   // arrived by then counts as missing for this cycle.
   double collect_fraction = 0.5;

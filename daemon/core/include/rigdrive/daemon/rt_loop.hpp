@@ -101,7 +101,7 @@ struct Snapshot {
   double sum_du_dt_sq = 0.0;
   uint64_t n_rho = 0;  // rho samples: one per step plus the one at the end of the window
   double sum_rho_sq = 0.0;
-  double sum_rho_dev_sq = 0.0;  // (rho - 19 mm)^2, as RunMetrics
+  double sum_rho_dev_sq = 0.0;  // (rho - the rig's reference rho)^2, as RunMetrics
   double max_rho_m = 0.0;
   uint64_t fault_periods = 0;
   uint64_t n_after_1s = 0;  // steps from 1 s on, and those at the torque limit
@@ -149,6 +149,7 @@ struct RtLoopParams {
   hal::scaling::TorqueScale torque_scale{};    // the drive's torque unit (CANopen boot: its own)
   double stop_ramp_nm_per_cycle = 1e-3;        // STOPPING: torque ramp to 0
   double rho_max_m = 0.05;                     // a displacement beyond this is a sensor fault
+  double ref_rho_m = 0.019;                    // the rig's reference radius (rms_radial_dev_m)
   uint64_t publish_every = 20;                 // snapshot every this many cycles
   RtConfig rt;
   uint64_t settle_cycles = 2000;      // speed errors count from this many steps after start
@@ -271,6 +272,7 @@ class RtLoop {
   uint32_t pdo_missing_cycles_;
   uint64_t overrun_limit_;
   double torque_max_nm_;
+  double ref_rho_m_;
   double stop_ramp_nm_per_cycle_;
   double rho_max_m_;
   uint64_t publish_every_;
