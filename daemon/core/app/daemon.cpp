@@ -349,62 +349,26 @@ int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
   return rc;
 }
 
-}  // namespace
-
-int run_daemon(std::span<const char* const> argv) {
-  // Before any thread exists (docs/performance.md: most of the locked RSS was 8 MiB stacks).
-  if (const int rc = set_default_thread_stack(kThreadStackBytes); rc != 0)
-    std::cerr << "rigdrived: cannot set the threads' stack size: " << std::strerror(rc) << "\n";
-  Startup st;
-  if (const auto rc = read_startup(argv, st)) return *rc;
-  const Config& cfg = st.cfg;
-
-  setup_logging(st.args.foreground, cfg.log_level);
-  spdlog::info("rigdrived starting: bus {}, period {} us, controller {}, state dir {}",
-               cfg.bus.interface, cfg.loop.period_ns / 1000, cfg.controller.name,
-               cfg.persistence.state_dir);
-
-  // ---- controller and restored Θ ----
-  control::ControllerSettings settings;
-  (void)controller_settings_from(cfg, settings);  // validated above
-  std::string err;
-  auto controller = control::make_controller(cfg.controller.name, settings, &err);
-  if (!controller) {
-    spdlog::critical("controller: {}", err);
-    return 2;
+// Not booted until the boot service has booted them: no NMT start, no torque before.
+void mark_unbooted(const Config& cfg, RtLoop& loop) {
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (node_roles(cfg).has(r)) loop.set_node_booted(r, false);
   }
-  Persist persist = restore_theta(cfg, *controller);
+}
 
-  // ---- bus ----
-  DaemonBus bus;
-  if (auto e = open_bus(cfg, st.sim, bus)) {
-    spdlog::critical("CAN bus: {}", *e);
-    return 1;
+// --record FILE: the ring the loop fills and the file it is written to.
+bool open_recording(const CliArgs& args, RtLoop& loop, Recording& recording) {
+  if (!args.record) return true;
+  recording.ring = std::make_unique<RecordRing>();
+  if (!recording.writer.open(*args.record)) {
+    spdlog::critical("--record: {}", recording.writer.error());
+    return false;
   }
-  RtLoopParams loop_params = rt_loop_params(cfg);
-  // bus.canopen.boot: the nodes are booted by the boot service once the loop runs (below).
-  std::unique_ptr<hal::BootService> canopen;
-  if (cfg.bus.canopen.boot) canopen = std::make_unique<hal::BootService>(boot_configs(cfg));
+  loop.set_record_ring(recording.ring.get());
+  return true;
+}
 
-  // ---- RT settings (process part), loop, status socket ----
-  RtLoop loop(loop_params, *bus.bus, *controller);
-  // Not booted until the boot service has booted them: no NMT start, no torque before.
-  if (canopen) {
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      if (node_roles(cfg).has(r)) loop.set_node_booted(r, false);
-    }
-  }
-  Recording recording;
-  if (st.args.record) {
-    recording.ring = std::make_unique<RecordRing>();
-    if (!recording.writer.open(*st.args.record)) {
-      spdlog::critical("--record: {}", recording.writer.error());
-      return 2;
-    }
-    loop.set_record_ring(recording.ring.get());
-  }
-  apply_memory_settings(cfg.rt, loop.rt_report_mut());
-
+StatusServerOptions status_options(const Config& cfg) {
   StatusServerOptions so;
   so.socket_path = cfg.status.socket_path;
   so.max_clients = static_cast<std::size_t>(cfg.status.max_clients);
@@ -414,9 +378,14 @@ int run_daemon(std::span<const char* const> argv) {
   } else {
     spdlog::warn("control {}: only root may arm/disarm/reset/save", group_error);
   }
-  StatusServer server(so);
-  const nlohmann::json config_json = to_json(cfg);
-  auto context = [&] {
+  return so;
+}
+
+// The status socket: what it reports (status, config) and its control methods. False (logged)
+// when the socket cannot be bound.
+bool serve_status(StatusServer& server, const Config& cfg, RtLoop& loop, const Persist& persist,
+                  const hal::BootService* canopen, CommandHandler& commands) {
+  auto context = [&cfg, &loop, &persist, canopen] {
     StatusContext c;
     c.interface = cfg.bus.interface;
     c.controller = cfg.controller.name;
@@ -429,10 +398,8 @@ int run_daemon(std::span<const char* const> argv) {
     return c;
   };
   server.set_status_provider(
-      [&] { return status_json(loop.snapshot(), loop.timing(), context()); });
-  server.set_config_provider([&] { return config_json; });
-  SdoService sdo(loop, sdo_service_config(cfg));
-  CommandHandler commands(loop, persist, sdo, cfg.loop.period_ns);
+      [&loop, context] { return status_json(loop.snapshot(), loop.timing(), context()); });
+  server.set_config_provider([config_json = to_json(cfg)] { return config_json; });
   server.set_command_handler(
       [&commands](std::string_view method, const nlohmann::json& params,
                   const PeerCredentials& peer) { return commands(method, params, peer); });
@@ -440,19 +407,14 @@ int run_daemon(std::span<const char* const> argv) {
     server.start();
   } catch (const std::exception& e) {
     spdlog::critical("status socket: {}", e.what());
-    return 1;
+    return false;
   }
   spdlog::info("status socket {}", cfg.status.socket_path);
+  return true;
+}
 
-  std::signal(SIGTERM, on_stop_signal);
-  std::signal(SIGINT, on_stop_signal);
-  std::signal(SIGPIPE, SIG_IGN);
-
-  std::thread rt([&] {
-    (void)pthread_setname_np(pthread_self(), "rd-rt");  // top -H, /proc/PID/task/*/comm
-    loop.run();
-  });
-  // READY=1 once the loop has run its first cycles.
+// Waits for the loop's first cycles, reports the RT settings, and says READY=1.
+ServiceNotifier announce_ready(const Config& cfg, const RtLoop& loop) {
   for (int i = 0; i < 2000 && loop.timing().cycles.load() < 2; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   const std::string rt_fail = describe_failures(cfg.rt, loop.rt_report());
@@ -460,28 +422,87 @@ int run_daemon(std::span<const char* const> argv) {
     spdlog::warn("real-time settings: {}", rt_fail);
   else
     spdlog::info("real-time settings applied");
-  const ServiceNotifier notifier = ServiceNotifier::from_environment();
+  ServiceNotifier notifier = ServiceNotifier::from_environment();
   if (!notifier.setup_error().empty()) spdlog::warn("{}", notifier.setup_error());
   notifier.notify("READY=1");
   spdlog::info("loop running");
-  // The first boot of every node, through the running loop (it waits in WAIT_NODES, no torque),
-  // on the boot service's thread: the status socket answers meanwhile (status "canopen").
-  hal::BootResult drive_unit{};
-  if (canopen) {
-    hal::BootService::LoopSide side =
-        loop_side(loop, int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000,
-                  [&cfg](hal::NodeRole, hal::BootCause cause, const NodeBootState& node) {
-                    log_boot(cfg, cause, node);
-                  });
-    side.accept_drive = [&cfg, &loop, &drive_unit](const hal::BootResult& r) {
-      return accept_drive_unit(cfg, loop, r, drive_unit);
-    };
-    canopen->start(std::move(side));
-    for (const hal::NodeRole r : hal::kNodeRoles) {
-      if (node_roles(cfg).has(r)) canopen->request_boot(r);  // an absent role is never booted
-    }
-  }
+  return notifier;
+}
 
+// The first boot of every node of the rig, through the running loop (it waits in WAIT_NODES, no
+// torque), on the boot service's thread: the status socket answers meanwhile (status "canopen").
+// drive_unit: the drive's unit as its last boot read it (outlives the service).
+void start_boots(const Config& cfg, RtLoop& loop, hal::BootService& canopen,
+                 hal::BootResult& drive_unit) {
+  hal::BootService::LoopSide side =
+      loop_side(loop, int64_t{cfg.bus.canopen.boot_retry_ms} * 1'000'000,
+                [&cfg](hal::NodeRole, hal::BootCause cause, const NodeBootState& node) {
+                  log_boot(cfg, cause, node);
+                });
+  side.accept_drive = [&cfg, &loop, &drive_unit](const hal::BootResult& r) {
+    return accept_drive_unit(cfg, loop, r, drive_unit);
+  };
+  canopen.start(std::move(side));
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (node_roles(cfg).has(r)) canopen.request_boot(r);  // an absent role is never booted
+  }
+}
+
+}  // namespace
+
+int run_daemon(std::span<const char* const> argv) {
+  // Before any thread exists (docs/performance.md: most of the locked RSS was 8 MiB stacks).
+  if (const int rc = set_default_thread_stack(kThreadStackBytes); rc != 0)
+    std::cerr << "rigdrived: cannot set the threads' stack size: " << std::strerror(rc) << "\n";
+  Startup st;
+  if (const auto rc = read_startup(argv, st)) return *rc;
+  const Config& cfg = st.cfg;
+  setup_logging(st.args.foreground, cfg.log_level);
+  spdlog::info("rigdrived starting: bus {}, period {} us, controller {}, state dir {}",
+               cfg.bus.interface, cfg.loop.period_ns / 1000, cfg.controller.name,
+               cfg.persistence.state_dir);
+
+  // ---- controller and restored Θ, bus, boot service ----
+  control::ControllerSettings settings;
+  (void)controller_settings_from(cfg, settings);  // validated above
+  std::string err;
+  auto controller = control::make_controller(cfg.controller.name, settings, &err);
+  if (!controller) {
+    spdlog::critical("controller: {}", err);
+    return 2;
+  }
+  Persist persist = restore_theta(cfg, *controller);
+  DaemonBus bus;
+  if (auto e = open_bus(cfg, st.sim, bus)) {
+    spdlog::critical("CAN bus: {}", *e);
+    return 1;
+  }
+  // bus.canopen.boot: the nodes are booted by the boot service once the loop runs (below).
+  std::unique_ptr<hal::BootService> canopen;
+  if (cfg.bus.canopen.boot) canopen = std::make_unique<hal::BootService>(boot_configs(cfg));
+
+  // ---- loop, recording, RT settings (process part), status socket ----
+  RtLoop loop(rt_loop_params(cfg), *bus.bus, *controller);
+  if (canopen) mark_unbooted(cfg, loop);
+  Recording recording;
+  if (!open_recording(st.args, loop, recording)) return 2;
+  apply_memory_settings(cfg.rt, loop.rt_report_mut());
+  StatusServer server(status_options(cfg));
+  SdoService sdo(loop, sdo_service_config(cfg));
+  CommandHandler commands(loop, persist, sdo, cfg.loop.period_ns);
+  if (!serve_status(server, cfg, loop, persist, canopen.get(), commands)) return 1;
+
+  // ---- run: the RT thread, READY, the boots, supervision until the loop stops ----
+  std::signal(SIGTERM, on_stop_signal);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGPIPE, SIG_IGN);
+  std::thread rt([&loop] {
+    (void)pthread_setname_np(pthread_self(), "rd-rt");  // top -H, /proc/PID/task/*/comm
+    loop.run();
+  });
+  const ServiceNotifier notifier = announce_ready(cfg, loop);
+  hal::BootResult drive_unit{};
+  if (canopen) start_boots(cfg, loop, *canopen, drive_unit);
   supervise(cfg, notifier, loop, server, commands, persist, bus.rig.get(), recording, canopen.get(),
             static_cast<uint64_t>(st.args.latency_test_cycles.value_or(0)));
   rt.join();
