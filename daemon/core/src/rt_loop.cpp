@@ -118,22 +118,26 @@ bool RtLoop::sensors_fresh() const noexcept {
          (!n.has(hal::NodeRole::displacement) || master_.displacement().signals().fresh);
 }
 
-// The master's per-node status into the loop's node health (its sample supervision stays).
-void RtLoop::sync_nodes() noexcept {
-  for (const hal::NodeRole r : hal::kNodeRoles)
-    static_cast<hal::NodeStatus&>(nodes_[hal::index(r)]) = master_.node(r);
+std::array<NodeHealth, kNodeCount> RtLoop::node_health() const noexcept {
+  std::array<NodeHealth, kNodeCount> out{};
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    static_cast<hal::NodeStatus&>(out[hal::index(r)]) = master_.node(r);
+    static_cast<SampleSupervision&>(out[hal::index(r)]) = supervision_[hal::index(r)];
+  }
+  return out;
 }
 
 FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {
   FaultMask f = 0;
   (void)master_.update_health(t_ns);
-  sync_nodes();
   const bool present[kNodeCount] = {master_.drive().signals().status_fresh,
                                     master_.encoder().signals().fresh,
                                     master_.displacement().signals().fresh};
   for (int i = 0; i < kNodeCount; ++i) {
-    if (!master_.present().has(hal::kNodeRoles[static_cast<std::size_t>(i)])) continue;
-    auto& n = nodes_[static_cast<std::size_t>(i)];
+    const hal::NodeRole role = hal::kNodeRoles[static_cast<std::size_t>(i)];
+    if (!master_.present().has(role)) continue;
+    SampleSupervision& n = supervision_[static_cast<std::size_t>(i)];
+    const hal::NodeStatus& node = master_.node(role);
     if (present[i]) {
       n.missing_run = 0;
     } else {
@@ -144,8 +148,8 @@ FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {
     if (n.missing_run >= pdo_missing_cycles_) f |= kFaultPdoMissing;
     n.unchanged_run = plausibility_.unchanged_run(i);
     n.stuck = (plausibility_.stuck_mask() >> i) & 1u;
-    if (!n.alive) f |= kFaultHeartbeat;
-    if (n.nmt_state != static_cast<uint8_t>(hal::NmtState::operational)) f |= kFaultNodeState;
+    if (!node.alive) f |= kFaultHeartbeat;
+    if (node.nmt_state != static_cast<uint8_t>(hal::NmtState::operational)) f |= kFaultNodeState;
   }
   if (master_.drive().signals().faulted()) f |= kFaultDriveStatus;
   if (master_.emcy_active()) f |= kFaultEmcy;
@@ -281,15 +285,15 @@ void RtLoop::on_enter(State from, State to, int64_t t_ns) noexcept {
   if (to == State::fault) {
     snap_.fault_t_ns = t_ns;
     snap_.fault_after_cycles = static_cast<int64_t>(cycle_) - last_complete_cycle_;
-    snap_.fault_nodes = nodes_;
+    snap_.fault_nodes = node_health();
   }
   if (to == State::enabling) master_.clear_emcy();  // stale EMCYs from before the (re)start
   if (to == State::running) {
     prepare_controller(t_ns);
-    for (auto& n : nodes_) n.missing_run_max = n.missing_run;  // gaps of this run
+    for (auto& n : supervision_) n.missing_run_max = n.missing_run;  // gaps of this run
   }
   if (from == State::fault && to == State::wait_nodes) {
-    for (auto& n : nodes_) n.missing_run = n.missing_run_max = 0;
+    for (auto& n : supervision_) n.missing_run = n.missing_run_max = 0;
     plausibility_.reset();
     master_.clear_emcy();
     // A Θ that left its bound is not worth keeping: start from the configured values.
@@ -357,7 +361,7 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   const auto st = drive.state();
   snap_.drive_state = st ? static_cast<uint8_t>(*st) : 0xFF;
   snap_.drive_torque_actual_nm = drive.torque_actual_nm;
-  snap_.nodes = nodes_;
+  snap_.nodes = node_health();
   snap_.estimator = est_.counters();
   snap_.bus = master_.bus_counters();
   snap_.bus_state = master_.bus_state();
@@ -464,7 +468,7 @@ void RtLoop::supervise(Cycle& c) noexcept {
   si.now_ns = deadline_ns;
   si.all_heartbeats = std::all_of(hal::kNodeRoles.begin(), hal::kNodeRoles.end(),
                                   [this](hal::NodeRole r) {
-                                    return !master_.present().has(r) || nodes_[hal::index(r)].alive;
+                                    return !master_.present().has(r) || master_.node(r).alive;
                                   });
   // A node not (re)booted by SDO keeps the loop in WAIT_NODES.
   si.all_heartbeats = si.all_heartbeats && master_.all_booted();

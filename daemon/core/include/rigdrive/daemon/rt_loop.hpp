@@ -39,15 +39,19 @@ namespace rigdrive::daemon {
 // Node tables are indexed by the project's one node-role type, hal::NodeRole (rig_layout.hpp).
 inline constexpr int kNodeCount = static_cast<int>(hal::kNodeRoleCount);
 
-// The master's view of a node (heartbeat within faults.heartbeat_timeout_ms, NMT state, boot-ups,
-// EMCY: hal::NodeStatus) and the loop's supervision of its samples.
-struct NodeHealth : hal::NodeStatus {
+// The loop's supervision of one node's samples (the loop owns it; the master owns the rest).
+struct SampleSupervision {
   uint32_t missing_run = 0;      // consecutive cycles without this node's TPDO (sensors)
   uint32_t missing_run_max = 0;  // longest such run since the last start of RUNNING / reset
   uint64_t missing_total = 0;
   uint32_t unchanged_run = 0;  // fresh samples in a row with a bit-identical reading
   bool stuck = false;          // that reading is stuck (StuckSensorMonitor)
 };
+
+// A node as the status shows it, composed when a snapshot is published: the master's view
+// (heartbeat within faults.heartbeat_timeout_ms, NMT state, boot-ups, EMCY: hal::NodeStatus,
+// owned by hal::Master) and the loop's supervision of its samples.
+struct NodeHealth : hal::NodeStatus, SampleSupervision {};
 
 // What the status thread sees. Plain data, published through a seqlock.
 struct Snapshot {
@@ -253,7 +257,8 @@ class RtLoop {
   static int64_t master_now(void* self) noexcept;
   static void on_master_event(void* self, const hal::MasterEvent& e) noexcept;
   [[nodiscard]] bool sensors_fresh() const noexcept;
-  void sync_nodes() noexcept;
+  // The master's status and the loop's supervision of every node, as one (for the snapshot).
+  [[nodiscard]] std::array<NodeHealth, kNodeCount> node_health() const noexcept;
   FaultMask detect_faults(int64_t t_ns) noexcept;
   void push_event(const LoopEvent& e) noexcept;
   void on_enter(State from, State to, int64_t t_ns) noexcept;
@@ -290,7 +295,7 @@ class RtLoop {
   SafetyMachine safety_;
 
   // nodes: the master's status plus the loop's sample supervision
-  std::array<NodeHealth, kNodeCount> nodes_{};
+  std::array<SampleSupervision, kNodeCount> supervision_{};
   int64_t last_complete_cycle_ = 0;  // cycle number of the last complete PDO set
 
   // control
