@@ -189,6 +189,99 @@ void SafetyMachine::enter(State s, int64_t now_ns) noexcept {
   }
 }
 
+namespace {
+
+// ---- Events: what each state watches for, one row per state (a fault of the state's relevant
+// set, a stop and a reset in FAULT are handled for every state before its row) ----
+
+struct EventContext {
+  const SafetyInputs& in;
+  const SafetyMachine::Params& p;
+  int64_t in_state_ns;
+  bool armed;
+  bool disable_sent;
+};
+struct Detected {
+  Event event = Event::none;
+  FaultMask fault = 0;  // the cause, with Event::fault
+};
+using EventRow = Detected (*)(const EventContext&) noexcept;
+
+Detected init_events(const EventContext&) noexcept {
+  return {Event::started};
+}
+Detected wait_nodes_events(const EventContext& c) noexcept {
+  if (c.in.all_heartbeats) return {Event::nodes_up};
+  if (c.p.wait_nodes_timeout_ns > 0 && c.in_state_ns > c.p.wait_nodes_timeout_ns)
+    return {Event::fault, kFaultWaitNodesTimeout};
+  return {};
+}
+Detected enabling_events(const EventContext& c) noexcept {
+  const auto& d = c.in.drive;
+  if (c.in.all_pdos && d && c.armed && *d == cia::State::operation_enabled)
+    return {Event::ready_armed};
+  if (c.in.all_pdos && d && !c.armed && *d == cia::State::switched_on)
+    return {Event::ready_disarmed};
+  if (c.in_state_ns > c.p.enable_timeout_ns)
+    return {Event::fault, kFaultEnableTimeout | (drive_faulted(d) ? kFaultDriveStatus : 0u)};
+  return {};
+}
+Detected disarmed_events(const EventContext& c) noexcept {
+  return {c.armed ? Event::arm : Event::none};
+}
+Detected running_events(const EventContext& c) noexcept {
+  return {c.armed ? Event::none : Event::disarm};
+}
+Detected stopping_events(const EventContext& c) noexcept {
+  const auto& d = c.in.drive;
+  const bool disabled =
+      !d || *d == cia::State::switch_on_disabled || *d == cia::State::not_ready_to_switch_on;
+  return {c.disable_sent && (disabled || c.in_state_ns > c.p.disable_timeout_ns) ? Event::stopped
+                                                                                 : Event::none};
+}
+Detected no_events(const EventContext&) noexcept {
+  return {};
+}
+
+// ---- Outputs: what each state sends, one row per state; the drive goal of ENABLING and
+// STOPPING depends on more than the state (resolved in step) ----
+
+struct OutputRow {
+  bool send_rpdo;
+  bool rpdo_needs_drive;  // only once the drive's status is known
+  cia::Goal goal;
+  bool apply_control;
+};
+
+struct StateRow {
+  State state;
+  EventRow events;
+  OutputRow outputs;
+};
+constexpr std::array<StateRow, 8> kStates{{
+    {State::init, init_events, {false, false, cia::Goal::disabled, false}},
+    {State::wait_nodes, wait_nodes_events, {false, false, cia::Goal::disabled, false}},
+    {State::enabling, enabling_events, {true, false, cia::Goal::switched_on, false}},
+    {State::disarmed, disarmed_events, {true, false, cia::Goal::switched_on, false}},
+    {State::running, running_events, {true, false, cia::Goal::operation_enabled, true}},
+    {State::fault, no_events, {true, false, cia::Goal::quick_stop, false}},
+    {State::stopping, stopping_events, {true, true, cia::Goal::disabled, false}},
+    {State::stopped, no_events, {true, true, cia::Goal::disabled, false}},
+}};
+constexpr bool rows_in_state_order() {
+  for (std::size_t i = 0; i < kStates.size(); ++i) {
+    if (static_cast<std::size_t>(kStates[i].state) != i) return false;
+  }
+  return true;
+}
+static_assert(rows_in_state_order(), "kStates is indexed by State");
+
+const StateRow& row(State s) noexcept {
+  return kStates[static_cast<std::size_t>(s)];
+}
+
+}  // namespace
+
 SafetyOutputs SafetyMachine::step(const SafetyInputs& in) noexcept {
   if (!entered_valid_) {
     entered_ns_ = in.now_ns;
@@ -199,75 +292,31 @@ SafetyOutputs SafetyMachine::step(const SafetyInputs& in) noexcept {
   if (in.cmd_disarm) armed_ = false;
 
   const FaultMask active = in.faults & relevant_faults(state_);
-  const int64_t in_state_ns = in.now_ns - entered_ns_;
   const State before = state_;
   const bool was_running = state_ == State::running;
-  FaultMask new_fault = 0;
-  Event ev = Event::none;
-
+  Detected d;
   if (in.cmd_stop && state_ != State::stopping && state_ != State::stopped) {
-    ev = Event::stop;
+    d.event = Event::stop;
   } else if (state_ == State::fault) {
     latched_ |= active;  // later causes are shown too; first_cause_ keeps the original
     if (in.cmd_reset) {
-      if (in.faults & kFaultsBlockingReset) {
-        out.reset_reply = CommandReply::rejected_cause_active;
-      } else {
-        out.reset_reply = CommandReply::accepted;
-        ev = Event::reset;
-      }
+      const bool blocked = (in.faults & kFaultsBlockingReset) != 0;
+      out.reset_reply = blocked ? CommandReply::rejected_cause_active : CommandReply::accepted;
+      if (!blocked) d.event = Event::reset;
     }
   } else if (active != 0) {
-    ev = Event::fault;
-    new_fault = active;
+    d = {Event::fault, active};
   } else {
-    switch (state_) {
-      case State::init:
-        ev = Event::started;
-        break;
-      case State::wait_nodes:
-        if (in.all_heartbeats) {
-          ev = Event::nodes_up;
-        } else if (p_.wait_nodes_timeout_ns > 0 && in_state_ns > p_.wait_nodes_timeout_ns) {
-          ev = Event::fault;
-          new_fault = kFaultWaitNodesTimeout;
-        }
-        break;
-      case State::enabling:
-        if (in.all_pdos && in.drive && armed_ && *in.drive == cia::State::operation_enabled) {
-          ev = Event::ready_armed;
-        } else if (in.all_pdos && in.drive && !armed_ && *in.drive == cia::State::switched_on) {
-          ev = Event::ready_disarmed;
-        } else if (in_state_ns > p_.enable_timeout_ns) {
-          ev = Event::fault;
-          new_fault = kFaultEnableTimeout | (drive_faulted(in.drive) ? kFaultDriveStatus : 0u);
-        }
-        break;
-      case State::disarmed:
-        if (armed_) ev = Event::arm;
-        break;
-      case State::running:
-        if (!armed_) ev = Event::disarm;
-        break;
-      case State::stopping: {
-        const bool disabled = !in.drive || *in.drive == cia::State::switch_on_disabled ||
-                              *in.drive == cia::State::not_ready_to_switch_on;
-        if (disable_sent_ && (disabled || in_state_ns > p_.disable_timeout_ns)) ev = Event::stopped;
-        break;
-      }
-      case State::fault:
-      case State::stopped:
-        break;
-    }
+    d = row(state_).events({in, p_, in.now_ns - entered_ns_, armed_, disable_sent_});
   }
   if (in.cmd_reset && before != State::fault) out.reset_reply = CommandReply::rejected_not_in_fault;
 
-  if (ev != Event::none) {
-    if (const auto to = find_transition(state_, ev)) {
+  if (d.event != Event::none) {
+    if (const auto to = find_transition(state_, d.event)) {
       enter(*to, in.now_ns);
       if (*to == State::fault) {
-        latched_ = new_fault;
-        first_cause_ = new_fault;
+        latched_ = d.fault;
+        first_cause_ = d.fault;
       }
       if (*to == State::stopping) stop_ramp_ = was_running;
     }
@@ -277,47 +326,23 @@ SafetyOutputs SafetyMachine::step(const SafetyInputs& in) noexcept {
   out.entered = state_ != before;
   out.latched = latched_;
   out.first_cause = first_cause_;
-  switch (state_) {
-    case State::init:
-    case State::wait_nodes:
-      out.send_rpdo = false;
-      out.drive_goal = cia::Goal::disabled;
-      break;
-    case State::enabling:
-      out.nmt_start_all = out.entered;
-      out.send_rpdo = true;
-      out.drive_goal = drive_faulted(in.drive) ? cia::Goal::fault_reset
-                       : armed_                ? cia::Goal::operation_enabled
-                                               : cia::Goal::switched_on;
-      break;
-    case State::disarmed:
-      out.send_rpdo = true;
-      out.drive_goal = cia::Goal::switched_on;
-      break;
-    case State::running:
-      out.send_rpdo = true;
+  const OutputRow& o = row(state_).outputs;
+  out.send_rpdo = o.send_rpdo && (!o.rpdo_needs_drive || in.drive.has_value());
+  out.drive_goal = o.goal;
+  out.apply_control = o.apply_control;
+  if (state_ == State::enabling) {
+    out.nmt_start_all = out.entered;
+    out.drive_goal = drive_faulted(in.drive) ? cia::Goal::fault_reset
+                     : armed_                ? cia::Goal::operation_enabled
+                                             : cia::Goal::switched_on;
+  } else if (state_ == State::stopping) {
+    if (stop_ramp_ && !in.torque_ramp_done) {
       out.drive_goal = cia::Goal::operation_enabled;
-      out.apply_control = true;
-      break;
-    case State::fault:
-      out.send_rpdo = true;
-      out.drive_goal = cia::Goal::quick_stop;
-      break;
-    case State::stopping:
-      out.send_rpdo = in.drive.has_value();
-      if (stop_ramp_ && !in.torque_ramp_done) {
-        out.drive_goal = cia::Goal::operation_enabled;
-        out.ramp_torque = true;
-      } else {
-        out.drive_goal = cia::Goal::disabled;
-        if (!disable_sent_) entered_ns_ = in.now_ns;  // disable timeout counts from here
-        disable_sent_ = true;
-      }
-      break;
-    case State::stopped:
-      out.send_rpdo = in.drive.has_value();
-      out.drive_goal = cia::Goal::disabled;
-      break;
+      out.ramp_torque = true;
+    } else {
+      if (!disable_sent_) entered_ns_ = in.now_ns;  // disable timeout counts from here
+      disable_sent_ = true;
+    }
   }
   return out;
 }
