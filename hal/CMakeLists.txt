@@ -1,21 +1,21 @@
 # hal: CAN bus boundary (SocketCAN + fake bus), CANopen/CiA 402 subset, the rig bus protocol.
 add_library(rigdrive_hal STATIC
-  src/boot_service.cpp
-  src/can_bus.cpp
-  src/canopen.cpp
-  src/cia402.cpp
-  src/eds.cpp
-  src/fake_bus.cpp
-  src/inproc_bus.cpp
-  src/master.cpp
-  src/node_drivers.cpp
-  src/object_dictionary.cpp
-  src/protocol.cpp
-  src/rig_layout.cpp
-  src/rig_master.cpp
-  src/sdo.cpp
-  src/sdo_relay.cpp
-  src/socketcan_bus.cpp)
+  src/canopen/cia402.cpp
+  src/canopen/eds.cpp
+  src/canopen/nmt.cpp
+  src/canopen/sdo.cpp
+  src/canopen/sdo_relay.cpp
+  src/codec/protocol.cpp
+  src/codec/rig_layout.cpp
+  src/master/boot_service.cpp
+  src/master/master.cpp
+  src/master/node_boot.cpp
+  src/master/node_drivers.cpp
+  src/slave/object_dictionary.cpp
+  src/transport/can_bus.cpp
+  src/transport/fake_bus.cpp
+  src/transport/inproc_bus.cpp
+  src/transport/socketcan_bus.cpp)
 add_library(rigdrive::hal ALIAS rigdrive_hal)
 target_include_directories(rigdrive_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_hal PUBLIC Threads::Threads PRIVATE rigdrive_flags)

@@ -2,8 +2,8 @@
 // the codec alone, a FakeBus send+receive, and the emulated nodes answering a SYNC.
 #include <benchmark/benchmark.h>
 
-#include "rigdrive/hal/fake_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 
 namespace {

@@ -11,8 +11,8 @@
 #include <memory>
 
 #include "commands.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 #include "rigdrive/plant/plant.hpp"

@@ -11,9 +11,9 @@
 #include <cmath>
 #include <cstdint>
 
-#include "rigdrive/hal/can_bus.hpp"
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 
 namespace rigdrive::test {
 

@@ -18,7 +18,7 @@
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/sdo_service.hpp"
-#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
 #include "scripted_rig.hpp"

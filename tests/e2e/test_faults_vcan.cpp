@@ -30,7 +30,7 @@
 
 #include "process.hpp"
 #include "rigdrive/daemon/status_client.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;

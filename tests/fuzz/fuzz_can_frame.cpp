@@ -1,10 +1,10 @@
-// CAN frame decoder (hal/src/protocol.cpp): any frame decodes without UB to a message or an
+// CAN frame decoder (hal/src/codec/protocol.cpp): any frame decodes without UB to a message or an
 // error; a decoded frame re-encodes to the same id, length and payload bytes (the codec's
 // promise: decode is exact on the wire); the Codec's counters account for every frame.
 #include <variant>
 
 #include "fuzz_check.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 
 using namespace rigdrive;
 

@@ -1,11 +1,11 @@
-// CiA 402 (hal/src/cia402.cpp): the drive-side state machine under any sequence of
+// CiA 402 (hal/src/canopen/cia402.cpp): the drive-side state machine under any sequence of
 // controlwords, torques, ticks and faults, and the master's next_controlword driving it.
 // Properties: the statusword always decodes back to the drive's state; torque only in
 // operation enabled and within the clamp; every state change by a controlword is a row of the
 // transition table; from any state the master reaches its goal within a few cycles (or the drive
 // stays in fault when the goal does not clear faults).
 #include "fuzz_check.hpp"
-#include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
 
 using namespace rigdrive::hal::cia402;
 

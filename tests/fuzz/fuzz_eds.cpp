@@ -1,16 +1,16 @@
-// EDS/DCF reader (hal/src/eds.cpp) and the object dictionary / SDO server built from what it
-// accepts. Any text either parses or gives an EdsError with a message and a line inside the text;
-// every accepted fixed-size entry has a value of its type's size; the dictionary then serves any
-// request frame from the rest of the input with an 8-byte answer on 0x580 + id, and
+// EDS/DCF reader (hal/src/canopen/eds.cpp) and the object dictionary / SDO server built from what
+// it accepts. Any text either parses or gives an EdsError with a message and a line inside the
+// text; every accepted fixed-size entry has a value of its type's size; the dictionary then serves
+// any request frame from the rest of the input with an 8-byte answer on 0x580 + id, and
 // check_eds_for_role never fails without naming an object.
 #include <string>
 #include <string_view>
 
 #include "fuzz_check.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/object_dictionary.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
+#include "rigdrive/hal/slave/object_dictionary.hpp"
 
 using namespace rigdrive::hal;
 

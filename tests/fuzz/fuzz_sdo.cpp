@@ -1,9 +1,9 @@
-// SDO client (hal/src/sdo.cpp): a transfer fed any sequence of server frames and times.
+// SDO client (hal/src/canopen/sdo.cpp): a transfer fed any sequence of server frames and times.
 // Properties: whatever comes, a request it sends is an 8-byte frame on 0x600 + id; once finished
 // it sends nothing more; an uploaded value never exceeds the client's limit; a transfer always
 // finishes within two timeouts of silence (one retry, then abort 0x05040000).
 #include "fuzz_check.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
 
 using namespace rigdrive::hal;
 

@@ -32,3 +32,12 @@ target_compile_definitions(test_hal_eds_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIV
 
 # The RT-path CANopen master and its per-node drivers, on the in-process bus.
 rigdrive_add_gtest(NAME test_hal_rig_master SOURCES test_rig_master.cpp LIBS rigdrive_hal TIMEOUT 60)
+
+# hal's layers depend one way (scripts/check_hal_layers.py, docs/can-protocol.md): the tree as it
+# is, and a copy with one include the wrong way that the check must find.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME HalLayers.IncludesGoOneWay
+  COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_hal_layers.py
+    ${PROJECT_SOURCE_DIR}/hal)
+add_test(NAME HalLayers.AnIncludeTheWrongWayIsFound
+  COMMAND sh -c "d=$(mktemp -d) && cp -r '${PROJECT_SOURCE_DIR}/hal' \"$d/\" && echo '#include \"rigdrive/hal/master/master.hpp\"' >> \"$d/hal/src/transport/can_bus.cpp\" && '${Python3_EXECUTABLE}' '${PROJECT_SOURCE_DIR}/scripts/check_hal_layers.py' \"$d/hal\"; rc=$?; rm -rf \"$d\"; test $rc -eq 1")

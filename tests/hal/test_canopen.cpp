@@ -1,7 +1,7 @@
 // Node-side NMT: boot-up into pre-operational, start/stop/pre-op/resets, "all nodes", PDO gating.
 #include <gtest/gtest.h>
 
-#include "rigdrive/hal/canopen.hpp"
+#include "rigdrive/hal/canopen/nmt.hpp"
 
 namespace rigdrive::hal {
 namespace {

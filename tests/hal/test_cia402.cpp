@@ -6,7 +6,7 @@
 #include <set>
 #include <vector>
 
-#include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
 
 namespace rigdrive::hal::cia402 {
 namespace {

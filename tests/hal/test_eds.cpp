@@ -5,7 +5,7 @@
 #include <limits>
 #include <string>
 
-#include "rigdrive/hal/eds.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
 
 namespace rigdrive::hal {
 namespace {

@@ -11,11 +11,11 @@
 #include <map>
 
 #include "dbc_parser.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::hal {
 namespace {

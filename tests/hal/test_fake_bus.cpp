@@ -6,7 +6,7 @@
 #include <bit>
 #include <cmath>
 
-#include "rigdrive/hal/fake_bus.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 
 namespace rigdrive::hal {
 namespace {

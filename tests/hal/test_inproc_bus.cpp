@@ -6,7 +6,7 @@
 #include <atomic>
 #include <thread>
 
-#include "rigdrive/hal/inproc_bus.hpp"
+#include "rigdrive/hal/transport/inproc_bus.hpp"
 
 using rigdrive::hal::CanFrame;
 using rigdrive::hal::InProcessBus;

@@ -6,8 +6,8 @@
 #include <numbers>
 #include <random>
 
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 
 namespace rigdrive::hal {
 namespace {

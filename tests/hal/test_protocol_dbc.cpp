@@ -9,9 +9,9 @@
 #include <set>
 
 #include "dbc_parser.hpp"
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 
 namespace rigdrive::hal {
 namespace {

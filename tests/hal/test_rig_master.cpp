@@ -8,10 +8,10 @@
 #include <numbers>
 #include <vector>
 
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/inproc_bus.hpp"
-#include "rigdrive/hal/node_drivers.hpp"
-#include "rigdrive/hal/rig_master.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/master/master.hpp"
+#include "rigdrive/hal/master/node_drivers.hpp"
+#include "rigdrive/hal/transport/inproc_bus.hpp"
 
 namespace rh = rigdrive::hal;
 namespace cia = rigdrive::hal::cia402;

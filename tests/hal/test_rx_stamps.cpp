@@ -4,7 +4,7 @@
 // hour during a run must not make fresh PDOs look stale, or stale ones fresh).
 #include <gtest/gtest.h>
 
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 
 namespace rigdrive::hal {
 namespace {

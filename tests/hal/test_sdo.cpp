@@ -7,8 +7,8 @@
 #include <string>
 #include <utility>
 
-#include "rigdrive/hal/fake_bus.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 
 namespace rigdrive::hal {
 namespace {

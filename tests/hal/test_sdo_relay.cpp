@@ -6,11 +6,11 @@
 
 #include <vector>
 
-#include "rigdrive/hal/canopen.hpp"
-#include "rigdrive/hal/inproc_bus.hpp"
-#include "rigdrive/hal/rig_master.hpp"
-#include "rigdrive/hal/sdo.hpp"
-#include "rigdrive/hal/sdo_relay.hpp"
+#include "rigdrive/hal/canopen/nmt.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/canopen/sdo_relay.hpp"
+#include "rigdrive/hal/master/master.hpp"
+#include "rigdrive/hal/transport/inproc_bus.hpp"
 
 namespace rh = rigdrive::hal;
 

@@ -2,7 +2,7 @@
 // whether or not the kernel has CAN (host: EAFNOSUPPORT; vcan guest: ENODEV).
 #include <gtest/gtest.h>
 
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 
 namespace rigdrive::hal {
 namespace {

@@ -12,7 +12,7 @@
 #include <sstream>
 
 #include "dbc_parser.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 #include "vcan_env.hpp"
 
 namespace rigdrive::hal {

@@ -30,7 +30,7 @@ add_dependencies(test_sim_vcan rigdrive-sim)
 rigdrive_add_gtest(NAME test_sim_slaves SOURCES test_sim_slaves.cpp LIBS rigdrive_plant_nodes
   TIMEOUT 60)
 target_compile_definitions(test_sim_slaves PRIVATE RIGDRIVE_EDS_DIR="${PROJECT_SOURCE_DIR}/config/eds")
-# The master's boot of each node (hal/master.hpp) against those slaves.
+# The master's boot of each node (hal/master/node_boot.hpp) against those slaves.
 rigdrive_add_gtest(NAME test_canopen_boot SOURCES test_canopen_boot.cpp LIBS rigdrive_plant_nodes
   TIMEOUT 60)
 target_compile_definitions(test_canopen_boot PRIVATE

@@ -12,8 +12,8 @@
 #include <thread>
 #include <vector>
 
-#include "rigdrive/hal/inproc_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/inproc_bus.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 
 namespace rp = rigdrive::plant;

@@ -1,14 +1,14 @@
-// The master's boot of a node (hal/master.hpp, CiA 302 order) against the simulator's nodes as
-// CANopen slaves on the fake bus: the whole sequence on the wire, the loop's frames afterwards,
-// and every failure (identity, device type, missing object, abort while remapping, no boot-up,
-// no CST) named by node, object and abort code.
+// The master's boot of a node (hal/master/node_boot.hpp, CiA 302 order) against the simulator's
+// nodes as CANopen slaves on the fake bus: the whole sequence on the wire, the loop's frames
+// afterwards, and every failure (identity, device type, missing object, abort while remapping, no
+// boot-up, no CST) named by node, object and abort code.
 #include <gtest/gtest.h>
 
 #include <vector>
 
-#include "rigdrive/hal/fake_bus.hpp"
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 
 namespace rigdrive::plant::nodes {

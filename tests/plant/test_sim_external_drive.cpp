@@ -7,9 +7,9 @@
 
 #include <vector>
 
-#include "rigdrive/hal/canopen.hpp"
-#include "rigdrive/hal/fake_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/canopen/nmt.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 #include "rigdrive/plant/bus_sim.hpp"
 
 namespace hal = rigdrive::hal;

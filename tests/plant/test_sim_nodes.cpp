@@ -7,8 +7,8 @@
 #include <numbers>
 #include <vector>
 
-#include "rigdrive/hal/fake_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/fake_bus.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 

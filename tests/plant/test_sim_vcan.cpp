@@ -17,8 +17,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/protocol.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
 #include "vcan_env.hpp"
 
 namespace rigdrive::hal {

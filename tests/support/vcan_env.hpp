@@ -8,7 +8,7 @@
 #include <memory>
 #include <string>
 
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 
 namespace rigdrive::test {
 

@@ -16,7 +16,7 @@
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/sdo_service.hpp"
 #include "rigdrive/daemon/status_server.hpp"
-#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 
 namespace rigdrive::daemon {
 

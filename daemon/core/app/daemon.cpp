@@ -37,10 +37,10 @@
 #include "rigdrive/daemon/sdo_service.hpp"
 #include "rigdrive/daemon/status_json.hpp"
 #include "rigdrive/daemon/status_server.hpp"
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
-#include "rigdrive/hal/sdo.hpp"
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 
 namespace rigdrive::daemon {
 

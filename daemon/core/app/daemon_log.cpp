@@ -11,7 +11,7 @@
 #include <mutex>
 
 #include "rigdrive/daemon/sd_notify.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 

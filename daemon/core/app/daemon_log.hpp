@@ -4,10 +4,10 @@
 
 #include <string>
 
+#include "rigdrive/daemon/canopen_nodes.hpp"
 #include "rigdrive/daemon/config.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
-#include "rigdrive/daemon/canopen_nodes.hpp"
-#include "rigdrive/hal/boot_service.hpp"
+#include "rigdrive/hal/master/boot_service.hpp"
 
 namespace rigdrive::daemon {
 

@@ -5,8 +5,8 @@
 #include <variant>
 
 #include "rigdrive/daemon/rt_loop_config.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 

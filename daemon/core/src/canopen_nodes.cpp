@@ -1,7 +1,7 @@
 #include "rigdrive/daemon/canopen_nodes.hpp"
 
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::daemon {
 

@@ -12,10 +12,10 @@
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/master.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::daemon {
 namespace {

@@ -73,7 +73,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   return p;
 }
 
-// The boot of each node as bus.canopen configures it (hal/master.hpp).
+// The boot of each node as bus.canopen configures it (hal/master/node_boot.hpp).
 std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
   const CanopenConfig& co = cfg.bus.canopen;
   const hal::NodeIds ids = node_ids(cfg);

@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <variant>
 
-#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::daemon {
 

@@ -5,8 +5,8 @@
 #include <cstring>
 
 #include "rigdrive/common/state_index.hpp"
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
@@ -207,7 +207,8 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
   if (!ctx.nodes.has(hal::NodeRole::displacement)) {
     // No lateral motion is measured: nothing of rho is shown as if it were.
     for (const char* v : {"x", "x_r", "e"}) {
-      for (const int i : std::array<int, 4>{state::kRho, state::kPhi, state::kRhoDot, state::kPhiDot})
+      for (const int i :
+           std::array<int, 4>{state::kRho, state::kPhi, state::kRhoDot, state::kPhiDot})
         out[v][static_cast<std::size_t>(i)] = nullptr;
     }
     for (const char* k : {"rms_rho_m", "rms_radial_dev_m", "max_rho_m"}) out["metrics"].erase(k);

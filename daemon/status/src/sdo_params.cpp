@@ -7,7 +7,7 @@
 #include <limits>
 #include <rigdrive/common/json_section.hpp>
 #include <rigdrive/daemon/sdo_params.hpp>
-#include <rigdrive/hal/rig_layout.hpp>
+#include <rigdrive/hal/codec/rig_layout.hpp>
 #include <stdexcept>
 
 namespace rigdrive::daemon {

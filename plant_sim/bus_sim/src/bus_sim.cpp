@@ -8,9 +8,9 @@
 #include <ostream>
 #include <sstream>
 
-#include "rigdrive/hal/inproc_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/socketcan_bus.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/transport/inproc_bus.hpp"
+#include "rigdrive/hal/transport/socketcan_bus.hpp"
 
 namespace rigdrive::plant {
 

@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "rigdrive/daemon/rt_loop.hpp"
-#include "rigdrive/hal/boot_service.hpp"
+#include "rigdrive/hal/master/boot_service.hpp"
 
 namespace rigdrive::daemon {
 

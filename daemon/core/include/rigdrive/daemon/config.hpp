@@ -16,7 +16,7 @@
 
 #include "rigdrive/common/rig.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 
@@ -40,8 +40,9 @@ struct SimConfig {
   std::vector<std::pair<std::string, double>> sensors;  // sensor setting NAME -> value
 };
 
-// bus.canopen: the nodes as CANopen devices booted by SDO from their EDS (hal/master.hpp).
-// boot = false keeps the fixed-PDO-layout start (the nodes must already send the rig layout).
+// bus.canopen: the nodes as CANopen devices booted by SDO from their EDS
+// (hal/master/node_boot.hpp). boot = false keeps the fixed-PDO-layout start (the nodes must already
+// send the rig layout).
 struct CanopenNodeConfig {
   std::string eds;  // path, relative to the config file's directory ("" = none)
   // Expected identity (0x1000, 0x1018 sub 1..3); nullopt = not checked.

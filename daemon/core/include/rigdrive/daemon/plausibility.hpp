@@ -20,7 +20,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "rigdrive/hal/rig_layout.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
 

@@ -1,7 +1,7 @@
 // The real-time loop: per cycle SYNC → collect the sensor PDOs until a deadline inside the
 // cycle → estimate → faults + safety state machine → control step → drive RPDO. The loop keeps
 // the cycle (timing, estimate, control, safety, publish); every frame goes through the CANopen
-// master and its per-node drivers (hal/rig_master.hpp, hal/node_drivers.hpp).
+// master and its per-node drivers (hal/master/master.hpp, hal/node_drivers.hpp).
 //
 // Everything it needs is allocated in the constructor. After that, run_cycle()/run() allocate
 // nothing, take no locks, log nothing, throw nothing; the only blocking calls are the bus
@@ -29,10 +29,10 @@
 #include "rigdrive/daemon/spsc_ring.hpp"
 #include "rigdrive/daemon/timing.hpp"
 #include "rigdrive/estimator/estimator.hpp"
-#include "rigdrive/hal/can_bus.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
-#include "rigdrive/hal/rig_master.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/master/master.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 
 namespace rigdrive::daemon {
 

@@ -9,14 +9,14 @@
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/daemon/config.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
-#include "rigdrive/hal/master.hpp"
+#include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::daemon {
 
 // The nodes' ids (bus.drive_node, encoder_node, displacement_node).
 [[nodiscard]] hal::NodeIds node_ids(const Config& cfg);
 [[nodiscard]] RtLoopParams rt_loop_params(const Config& cfg);
-// The boot of each node as bus.canopen configures it (hal/master.hpp).
+// The boot of each node as bus.canopen configures it (hal/master/node_boot.hpp).
 [[nodiscard]] std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg);
 // The drive's torque unit as a boot read it (0x6076 rated, 0x6072 max) against the rig's
 // torque_limit_nm: the refusal naming both, or nullopt when the drive takes the limit.

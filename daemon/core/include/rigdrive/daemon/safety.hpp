@@ -15,7 +15,7 @@
 #include <string>
 #include <string_view>
 
-#include "rigdrive/hal/cia402.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
 
 namespace rigdrive::daemon {
 

@@ -21,8 +21,8 @@
 
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/sdo_params.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
 
 namespace rigdrive::daemon {
 

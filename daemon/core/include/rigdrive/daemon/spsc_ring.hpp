@@ -2,7 +2,7 @@
 // records use the same one.
 #pragma once
 
-#include "rigdrive/hal/spsc_ring.hpp"
+#include "rigdrive/hal/transport/spsc_ring.hpp"
 
 namespace rigdrive::daemon {
 using hal::kCacheLine;

@@ -29,7 +29,7 @@
 #include <thread>
 #include <vector>
 
-#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 #include "rigdrive/plant/dynamics.hpp"
 #include "rigdrive/plant/nodes/faults.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"

@@ -20,7 +20,7 @@
 #include <string>
 #include <string_view>
 
-#include "rigdrive/hal/can_bus.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 
 namespace rigdrive::plant::nodes {

@@ -21,14 +21,14 @@
 #include <random>
 #include <string_view>
 
-#include "rigdrive/hal/can_bus.hpp"
-#include "rigdrive/hal/canopen.hpp"
-#include "rigdrive/hal/cia402.hpp"
-#include "rigdrive/hal/eds.hpp"
-#include "rigdrive/hal/object_dictionary.hpp"
-#include "rigdrive/hal/protocol.hpp"
-#include "rigdrive/hal/rig_layout.hpp"
-#include "rigdrive/hal/sdo.hpp"
+#include "rigdrive/hal/canopen/cia402.hpp"
+#include "rigdrive/hal/canopen/eds.hpp"
+#include "rigdrive/hal/canopen/nmt.hpp"
+#include "rigdrive/hal/canopen/sdo.hpp"
+#include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/slave/object_dictionary.hpp"
+#include "rigdrive/hal/transport/can_bus.hpp"
 
 namespace rigdrive::plant::nodes {
 
