@@ -6,12 +6,7 @@
 namespace rigdrive::plant {
 
 void RunMetrics::sample(const Plant& plant) {
-  const double rho = plant.state()[kRho];
-  const double dev = rho - rho_ref_m_;
-  ++n_;
-  sum_dev2_ += dev * dev;
-  sum_rho2_ += rho * rho;
-  max_rho_m_ = std::max(max_rho_m_, rho);
+  radial_.add(plant.state()[kRho]);
   const double e = plant.energy_j();
   max_abs_energy_j_ = std::max(max_abs_energy_j_, std::abs(e));
   const double residual = e - plant.initial_energy_j() - plant.work().total_j();
@@ -25,38 +20,7 @@ void RunMetrics::sample(const Plant& plant) {
 
 void StickSlipMetrics::add(double t_s, double w, double u) {
   if (t_s < t0_s_) return;
-  if (n_ == 0) {
-    max_w_ = w;
-    min_w_ = w;
-  }
-  ++n_;
-  sum_w_ += w;
-  max_w_ = std::max(max_w_, w);
-  min_w_ = std::min(min_w_, w);
-  if (std::abs(w) <= stuck_speed_) ++stuck_;
-  sum_u2_ += u * u;
-}
-
-double StickSlipMetrics::mean_speed_rad_s() const {
-  return n_ > 0 ? sum_w_ / static_cast<double>(n_) : std::nan("");
-}
-
-double StickSlipMetrics::severity() const {
-  const double mean = mean_speed_rad_s();
-  return n_ > 0 && mean != 0.0 ? (max_w_ - min_w_) / (2.0 * mean) : std::nan("");
-}
-
-double StickSlipMetrics::stuck_fraction() const {
-  return n_ > 0 ? static_cast<double>(stuck_) / static_cast<double>(n_) : std::nan("");
-}
-
-double StickSlipMetrics::peak_ratio() const {
-  const double mean = mean_speed_rad_s();
-  return n_ > 0 && mean != 0.0 ? max_w_ / mean : std::nan("");
-}
-
-double StickSlipMetrics::rms_torque_nm() const {
-  return n_ > 0 ? std::sqrt(sum_u2_ / static_cast<double>(n_)) : std::nan("");
+  stats_.add(w, u);
 }
 
 std::vector<Metric> StickSlipMetrics::summary() const {
@@ -66,11 +30,11 @@ std::vector<Metric> StickSlipMetrics::summary() const {
 }
 
 double RunMetrics::rms_radial_dev_m() const {
-  return n_ > 0 ? std::sqrt(sum_dev2_ / static_cast<double>(n_)) : 0.0;
+  return radial_.rms_radial_dev_m();
 }
 
 double RunMetrics::rms_rho_m() const {
-  return n_ > 0 ? std::sqrt(sum_rho2_ / static_cast<double>(n_)) : 0.0;
+  return radial_.rms_rho_m();
 }
 
 double RunMetrics::contact_fraction() const {

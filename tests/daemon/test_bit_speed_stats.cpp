@@ -7,8 +7,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "rigdrive/common/run_stats.hpp"
 #include "rigdrive/control/controller.hpp"
-#include "rigdrive/daemon/bit_speed_stats.hpp"
 #include "rigdrive/daemon/rt_loop.hpp"
 #include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/daemon/status_json.hpp"
@@ -19,7 +19,7 @@ namespace rc = rigdrive::control;
 
 TEST(BitSpeedStats, SinusoidHasSeverityAOverMean) {
   constexpr double m = 0.52, a = 0.3, w = 2.0 * std::numbers::pi * 0.7;
-  rd::BitSpeedStats s;
+  rigdrive::common::BitSpeedStats s;
   const int n = 100000;  // 0.7 Hz over 100 s at 1 ms: whole periods, max and min sampled closely
   for (int k = 0; k < n; ++k) s.add(m + a * std::sin(w * k * 1e-3), 0.02);
   EXPECT_NEAR(s.mean_rad_s(), m, 1e-6);
@@ -33,7 +33,7 @@ TEST(BitSpeedStats, RectifiedSinusoidStopsForTheArcsineFraction) {
   // 200 whole half-periods sampled at 0.1 ms, the grid shifted by half a step so that no sample
   // sits on a zero crossing.
   constexpr double a = 1.0, w = 2.0 * std::numbers::pi * 0.5;
-  rd::BitSpeedStats s;
+  rigdrive::common::BitSpeedStats s;
   const int n = 2'000'000;
   for (int k = 0; k < n; ++k) s.add(a * std::abs(std::sin(w * (k + 0.5) * 1e-4)), 0.0);
   const double mean = 2.0 * a / std::numbers::pi;
@@ -41,12 +41,13 @@ TEST(BitSpeedStats, RectifiedSinusoidStopsForTheArcsineFraction) {
   // min 0: (A - 0) / (2 mean); the sampled minimum is 8e-5 above 0.
   EXPECT_NEAR(s.severity(), a / (2.0 * mean), 5e-4);
   // |sin| <= ε for a share 2 asin(ε)/π of the time.
-  const double stuck = 2.0 * std::asin(rd::BitSpeedStats::kStuckSpeedRadS / a) / std::numbers::pi;
+  const double stuck =
+      2.0 * std::asin(rigdrive::common::BitSpeedStats::kStuckSpeedRadS / a) / std::numbers::pi;
   EXPECT_NEAR(s.stuck_fraction(), stuck, 2e-4);
 }
 
 TEST(BitSpeedStats, NoSampleOrNonPositiveMeanIsNan) {
-  rd::BitSpeedStats s;
+  rigdrive::common::BitSpeedStats s;
   EXPECT_TRUE(std::isnan(s.severity()));
   EXPECT_TRUE(std::isnan(s.stuck_fraction()));
   EXPECT_TRUE(std::isnan(s.rms_torque_nm()));
@@ -89,7 +90,7 @@ TEST(BitSpeedStats, TheLoopsStatusCarriesThemOnTheEstimate) {
   const rd::Snapshot s = loop.snapshot();
   ASSERT_TRUE(s.metrics_complete);
   const nlohmann::json m = rd::run_metrics(s, cfg.loop.period_ns);
-  EXPECT_EQ(s.bit_speed.n, s.n_speed);
+  EXPECT_EQ(s.bit_speed.n, s.control.n_speed);
   EXPECT_NEAR(m["bit_speed_mean_rad_s"].get<double>(), 0.5, 1e-3);
   EXPECT_NEAR(m["stick_slip_severity"].get<double>(), 0.0, 1e-3);
   EXPECT_NEAR(m["bit_speed_peak_ratio"].get<double>(), 1.0, 1e-3);

@@ -86,9 +86,9 @@ TEST(RtLoopEmbedded, OneMillisecondOverTheSimulatorAllocatesNothingOnTheRtThread
   EXPECT_EQ(end.state, rd::State::stopped);
   EXPECT_FALSE(rig.failed()) << rig.error();
   ASSERT_TRUE(end.metrics_complete) << end.running_cycles << " control steps";
-  EXPECT_EQ(end.n_u, 2000u);      // exactly the 2 s window at 1 ms
-  EXPECT_EQ(end.n_speed, 1000u);  // from settle_s = 1 s on
-  const double rms_alpha = std::sqrt(end.sum_e_alpha_dot_sq / static_cast<double>(end.n_speed));
+  EXPECT_EQ(end.control.n_u, 2000u);      // exactly the 2 s window at 1 ms
+  EXPECT_EQ(end.control.n_speed, 1000u);  // from settle_s = 1 s on
+  const double rms_alpha = end.control.rms_speed_err_alpha();
   EXPECT_LT(rms_alpha, 0.1 * 0.5235987755982988) << "pid does not track over the embedded bus";
   EXPECT_EQ(end.latched, 0u);
 
@@ -209,12 +209,12 @@ TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
   const rd::Snapshot& b = run_b.end;
   ASSERT_TRUE(a.metrics_complete && b.metrics_complete);
   ASSERT_EQ(run_a.missed + run_b.missed, 0u) << "the host skipped periods: runs are not comparable";
-  EXPECT_EQ(a.n_u, 50u);
-  EXPECT_GT(a.sum_e_alpha_dot_sq, 0.0);
-  EXPECT_EQ(a.sum_e_alpha_dot_sq, b.sum_e_alpha_dot_sq);
-  EXPECT_EQ(a.sum_u_sq, b.sum_u_sq);
-  EXPECT_EQ(a.sum_rho_sq, b.sum_rho_sq);
-  EXPECT_EQ(a.sum_du_dt_sq, b.sum_du_dt_sq);
+  EXPECT_EQ(a.control.n_u, 50u);
+  EXPECT_GT(a.control.sum_e_alpha_dot_sq, 0.0);
+  EXPECT_EQ(a.control.sum_e_alpha_dot_sq, b.control.sum_e_alpha_dot_sq);
+  EXPECT_EQ(a.control.sum_u_sq, b.control.sum_u_sq);
+  EXPECT_EQ(a.radial.sum_rho_sq, b.radial.sum_rho_sq);
+  EXPECT_EQ(a.control.sum_du_dt_sq, b.control.sum_du_dt_sq);
 }
 
 TEST(AllocCounter, PerThreadModeCountsOnlyMarkedThreads) {
@@ -256,12 +256,12 @@ TEST(RtLoopEmbedded, ALateCycleRunLateKeepsThePeriodASkipHoldsTheTorqueTwice) {
   ASSERT_EQ(ref.missed, 0u) << "the host skipped periods: runs are not comparable";
   ASSERT_EQ(kept.missed, 0u) << "the host skipped periods: runs are not comparable";
   EXPECT_GE(kept.late_starts, 4u);
-  EXPECT_EQ(kept.end.sum_e_alpha_dot_sq, ref.end.sum_e_alpha_dot_sq);
-  EXPECT_EQ(kept.end.sum_u_sq, ref.end.sum_u_sq);
-  EXPECT_EQ(kept.end.sum_rho_sq, ref.end.sum_rho_sq);
+  EXPECT_EQ(kept.end.control.sum_e_alpha_dot_sq, ref.end.control.sum_e_alpha_dot_sq);
+  EXPECT_EQ(kept.end.control.sum_u_sq, ref.end.control.sum_u_sq);
+  EXPECT_EQ(kept.end.radial.sum_rho_sq, ref.end.radial.sum_rho_sq);
   EXPECT_EQ(skipped.late_starts, 0u);
   EXPECT_GE(skipped.missed, 4u);
-  EXPECT_NE(skipped.end.sum_e_alpha_dot_sq, ref.end.sum_e_alpha_dot_sq);
+  EXPECT_NE(skipped.end.control.sum_e_alpha_dot_sq, ref.end.control.sum_e_alpha_dot_sq);
 }
 
 // The simulator thread's CPU as the kernel has it ("Cpus_allowed_list" of the thread named

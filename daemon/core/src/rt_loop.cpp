@@ -50,8 +50,8 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       publish_every_(p.publish_every),
       rt_cfg_(p.rt),
       period_s_(static_cast<double>(p.period_ns) * 1e-9),
-      settle_cycles_(p.settle_cycles),
-      limit_from_cycles_(p.limit_from_cycles),
+      settle_s_(p.settle_s),
+      limit_from_s_(p.limit_from_s),
       window_cycles_(p.window_cycles),
       ctl_(controller),
       clock_(clock),
@@ -212,14 +212,11 @@ void RtLoop::prepare_controller(int64_t t_ns) noexcept {
   // Fresh run metrics.
   snap_.running_cycles = 0;
   snap_.metrics_complete = false;
-  snap_.n_speed = snap_.n_u = snap_.n_du = snap_.n_rho = snap_.fault_periods = 0;
-  snap_.n_after_1s = snap_.n_at_limit = 0;
-  snap_.sum_e_theta_dot_sq = snap_.sum_e_alpha_dot_sq = snap_.sum_u_sq = snap_.sum_du_dt_sq = 0.0;
-  snap_.sum_rho_sq = snap_.sum_rho_dev_sq = snap_.max_rho_m = snap_.max_abs_u_nm = 0.0;
+  snap_.control = common::ControlStats{settle_s_, limit_from_s_, torque_max_nm_};
+  snap_.radial = common::RadialStats{ref_rho_m_};
+  snap_.bit_speed = common::BitSpeedStats{};
   snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
   snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
-  snap_.bit_speed = BitSpeedStats{};
-  prev_u_nm_ = 0.0;
 }
 
 control::ControlOutput RtLoop::step_controller(const std::array<double, 8>& x, int64_t deadline_ns,
@@ -240,41 +237,17 @@ void RtLoop::accumulate_metrics(const control::ControlOutput& out, double u,
   // k: index of this control step in the run (0 = the step at controller time 0).
   const uint64_t k = snap_.running_cycles++;
   const bool in_window = window_cycles_ == 0 || k < window_cycles_;
-  auto sample_rho = [&] {
-    const double rho = x[state::kRho], dev = rho - ref_rho_m_;
-    ++snap_.n_rho;
-    snap_.sum_rho_sq += rho * rho;
-    snap_.sum_rho_dev_sq += dev * dev;
-    snap_.max_rho_m = std::max(snap_.max_rho_m, rho);
-  };
   if (in_window) {
-    sample_rho();
-    ++snap_.n_u;
-    snap_.sum_u_sq += u * u;
-    snap_.max_abs_u_nm = std::max(snap_.max_abs_u_nm, std::abs(u));
-    if (k > 0) {
-      const double du = (u - prev_u_nm_) / period_s_;
-      snap_.sum_du_dt_sq += du * du;
-      ++snap_.n_du;
-    }
-    prev_u_nm_ = u;
-    if (k >= settle_cycles_) {
-      const double et = out.e(state::kThetaDot), ea = out.e(state::kAlphaDot);
-      ++snap_.n_speed;
-      snap_.sum_e_theta_dot_sq += et * et;
-      snap_.sum_e_alpha_dot_sq += ea * ea;
-      snap_.bit_speed.add(x[state::kThetaDot], u);
-    }
-    if (out.fault != control::Fault::none) ++snap_.fault_periods;
-    if (k >= limit_from_cycles_) {
-      ++snap_.n_after_1s;
-      if (std::abs(u) >= torque_max_nm_ * (1.0 - 1e-9)) ++snap_.n_at_limit;
-    }
+    const double t_s = static_cast<double>(k) * period_s_;
+    snap_.radial.add(x[state::kRho]);
+    snap_.control.add(t_s, k > 0 ? period_s_ : 0.0, u, out.e(state::kThetaDot),
+                      out.e(state::kAlphaDot), out.fault != control::Fault::none);
+    if (t_s >= settle_s_) snap_.bit_speed.add(x[state::kThetaDot], u);
     snap_.metrics_theta_f_norm = ctl_.theta_f_norm();
     snap_.metrics_theta_g_norm = ctl_.theta_g_norm();
   } else if (!snap_.metrics_complete) {
     // The state after the window's last period (the offline run samples it too), then freeze.
-    sample_rho();
+    snap_.radial.add(x[state::kRho]);
     snap_.metrics_complete = true;
   }
 }
@@ -466,10 +439,9 @@ void RtLoop::supervise(Cycle& c) noexcept {
 
   SafetyInputs si;
   si.now_ns = deadline_ns;
-  si.all_heartbeats = std::all_of(hal::kNodeRoles.begin(), hal::kNodeRoles.end(),
-                                  [this](hal::NodeRole r) {
-                                    return !master_.present().has(r) || master_.node(r).alive;
-                                  });
+  si.all_heartbeats = std::all_of(
+      hal::kNodeRoles.begin(), hal::kNodeRoles.end(),
+      [this](hal::NodeRole r) { return !master_.present().has(r) || master_.node(r).alive; });
   // A node not (re)booted by SDO keeps the loop in WAIT_NODES.
   si.all_heartbeats = si.all_heartbeats && master_.all_booted();
   const hal::DriveSignals& drive = master_.drive().signals();

@@ -60,8 +60,8 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   p.publish_every = std::max<uint64_t>(
       1, static_cast<uint64_t>(1e9 / (cfg.status.publish_hz * static_cast<double>(period_ns))));
   p.rt = cfg.rt;
-  p.settle_cycles = static_cast<uint64_t>(std::ceil(cfg.metrics.settle_s / period_s - 1e-9));
-  p.limit_from_cycles = static_cast<uint64_t>(std::ceil(1.0 / period_s - 1e-9));
+  p.settle_s = cfg.metrics.settle_s;
+  p.limit_from_s = 1.0;
   p.window_cycles = static_cast<uint64_t>(std::llround(cfg.metrics.window_s / period_s));
   p.estimator = estimator_settings(cfg);
   p.plausibility =

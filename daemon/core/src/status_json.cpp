@@ -30,30 +30,25 @@ nlohmann::json fault_list(FaultMask m) {
 }  // namespace
 
 nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns) {
-  auto rms = [](double sum, uint64_t n) {
-    return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
-  };
-  // Names and definitions of `rigdrive-sim offline --metrics-json` (plant_sim/closed_loop,
-  // plant RunMetrics), measured by the daemon on its estimate; see docs/daemon.md.
+  // The definitions are common/run_stats.hpp's, the offline runner's too (docs/daemon.md).
+  const common::ControlStats& c = s.control;
   return {
       {"running_s", static_cast<double>(s.running_cycles) * static_cast<double>(period_ns) * 1e-9},
       {"running_cycles", s.running_cycles},
       {"complete", s.metrics_complete},
-      {"metrics_s", static_cast<double>(s.n_u) * static_cast<double>(period_ns) * 1e-9},
-      {"rms_speed_err_theta", rms(s.sum_e_theta_dot_sq, s.n_speed)},
-      {"rms_speed_err_alpha", rms(s.sum_e_alpha_dot_sq, s.n_speed)},
-      {"max_abs_u", s.max_abs_u_nm},
-      {"rms_u", rms(s.sum_u_sq, s.n_u)},
-      {"rms_du_dt", rms(s.sum_du_dt_sq, s.n_du)},
+      {"metrics_s", static_cast<double>(c.n_u) * static_cast<double>(period_ns) * 1e-9},
+      {"rms_speed_err_theta", c.rms_speed_err_theta()},
+      {"rms_speed_err_alpha", c.rms_speed_err_alpha()},
+      {"max_abs_u", c.max_abs_u_nm},
+      {"rms_u", c.rms_u()},
+      {"rms_du_dt", c.rms_du_dt()},
       {"theta_f_norm", s.metrics_theta_f_norm},
       {"theta_g_norm", s.metrics_theta_g_norm},
-      {"fault_periods", s.fault_periods},
-      {"torque_limit_fraction",
-       s.n_after_1s > 0 ? static_cast<double>(s.n_at_limit) / static_cast<double>(s.n_after_1s)
-                        : 0.0},
-      {"rms_rho_m", rms(s.sum_rho_sq, s.n_rho)},
-      {"rms_radial_dev_m", rms(s.sum_rho_dev_sq, s.n_rho)},
-      {"max_rho_m", s.max_rho_m},
+      {"fault_periods", c.fault_periods},
+      {"torque_limit_fraction", c.torque_limit_fraction()},
+      {"rms_rho_m", s.radial.rms_rho_m()},
+      {"rms_radial_dev_m", s.radial.rms_radial_dev_m()},
+      {"max_rho_m", s.radial.max_rho_m},
       {"stick_slip_severity", s.bit_speed.severity()},
       {"stuck_fraction", s.bit_speed.stuck_fraction()},
       {"bit_speed_peak_ratio", s.bit_speed.peak_ratio()},

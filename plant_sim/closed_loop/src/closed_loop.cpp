@@ -15,29 +15,8 @@ using control::StateVec;
 
 void ClosedLoopMetrics::sample(double t_s, const StateVec& x, const ControlOutput& out,
                                double dt_s) {
-  const double u = out.torque_nm;
-  max_u_ = std::max(max_u_, std::abs(u));
-  sum_u2_ += u * u;
-  ++n_u_;
-  if (out.fault != Fault::none) ++faults_;
-  if (t_s >= kLimitFrom_s) {
-    ++n_after_1s_;
-    if (std::abs(u) >= limit_nm_ * (1.0 - 1e-9)) ++n_at_limit_;
-  }
-  if (has_prev_ && dt_s > 0.0) {
-    const double du = (u - prev_u_) / dt_s;
-    sum_du2_ += du * du;
-    ++n_du_;
-  }
-  has_prev_ = true;
-  prev_u_ = u;
-  if (t_s >= settle_s_) {
-    const double eth = x(state::kThetaDot) - out.x_r(state::kThetaDot);
-    const double eal = x(state::kAlphaDot) - out.x_r(state::kAlphaDot);
-    sum_th_ += eth * eth;
-    sum_al_ += eal * eal;
-    ++n_late_;
-  }
+  stats_.add(t_s, dt_s, out.torque_nm, x(state::kThetaDot) - out.x_r(state::kThetaDot),
+             x(state::kAlphaDot) - out.x_r(state::kAlphaDot), out.fault != Fault::none);
 }
 
 void ClosedLoopMetrics::finish(const Controller& c) {
@@ -46,20 +25,15 @@ void ClosedLoopMetrics::finish(const Controller& c) {
 }
 
 std::vector<plant::Metric> ClosedLoopMetrics::summary() const {
-  auto rms = [](double sum, long n) {
-    return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
-  };
-  return {
-      {"rms_speed_err_theta", rms(sum_th_, n_late_)},
-      {"rms_speed_err_alpha", rms(sum_al_, n_late_)},
-      {"max_abs_u", max_u_},
-      {"rms_u", rms(sum_u2_, n_u_)},
-      {"rms_du_dt", rms(sum_du2_, n_du_)},
-      {"torque_limit_fraction",
-       n_after_1s_ > 0 ? static_cast<double>(n_at_limit_) / static_cast<double>(n_after_1s_) : 0.0},
-      {"theta_f_norm", norm_f_},
-      {"theta_g_norm", norm_g_},
-      {"fault_periods", static_cast<double>(faults_)}};
+  return {{"rms_speed_err_theta", stats_.rms_speed_err_theta()},
+          {"rms_speed_err_alpha", stats_.rms_speed_err_alpha()},
+          {"max_abs_u", stats_.max_abs_u_nm},
+          {"rms_u", stats_.rms_u()},
+          {"rms_du_dt", stats_.rms_du_dt()},
+          {"torque_limit_fraction", stats_.torque_limit_fraction()},
+          {"theta_f_norm", norm_f_},
+          {"theta_g_norm", norm_g_},
+          {"fault_periods", static_cast<double>(stats_.fault_periods)}};
 }
 
 ClosedLoop::ClosedLoop(std::unique_ptr<Controller> controller, double torque_limit_nm,

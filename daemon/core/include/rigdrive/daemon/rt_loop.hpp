@@ -19,8 +19,8 @@
 #include <optional>
 #include <vector>
 
+#include "rigdrive/common/run_stats.hpp"
 #include "rigdrive/control/controller.hpp"
-#include "rigdrive/daemon/bit_speed_stats.hpp"
 #include "rigdrive/daemon/plausibility.hpp"
 #include "rigdrive/daemon/record.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
@@ -95,24 +95,14 @@ struct Snapshot {
   // closed loop's definitions (plant_sim/closed_loop, plant RunMetrics) on the estimate.
   uint64_t running_cycles = 0;    // control steps in this run
   bool metrics_complete = false;  // the window is over (metrics frozen)
-  uint64_t n_speed = 0;           // steps at or after metrics.settle_s
-  double sum_e_theta_dot_sq = 0.0;
-  double sum_e_alpha_dot_sq = 0.0;
-  uint64_t n_u = 0;
-  double sum_u_sq = 0.0;
-  double max_abs_u_nm = 0.0;
-  uint64_t n_du = 0;
-  double sum_du_dt_sq = 0.0;
-  uint64_t n_rho = 0;  // rho samples: one per step plus the one at the end of the window
-  double sum_rho_sq = 0.0;
-  double sum_rho_dev_sq = 0.0;  // (rho - the rig's reference rho)^2, as RunMetrics
-  double max_rho_m = 0.0;
-  uint64_t fault_periods = 0;
-  uint64_t n_after_1s = 0;  // steps from 1 s on, and those at the torque limit
-  uint64_t n_at_limit = 0;
+  // The metrics (common/run_stats.hpp, one definition with the offline runner): the controller's
+  // over every step of the window, ρ over every step plus the state after the window's last,
+  // the bit speed over the steps from metrics.settle_s.
+  common::ControlStats control{};
+  common::RadialStats radial{};
+  common::BitSpeedStats bit_speed{};
   double metrics_theta_f_norm = 0.0;  // at the end of the window (or now)
   double metrics_theta_g_norm = 0.0;
-  BitSpeedStats bit_speed;  // stick-slip metrics of θ̇, the steps at or after metrics.settle_s
 };
 
 enum class CommandKind : uint8_t { arm, disarm, reset, stop };
@@ -156,9 +146,9 @@ struct RtLoopParams {
   double ref_rho_m = 0.019;                    // the rig's reference radius (rms_radial_dev_m)
   uint64_t publish_every = 20;                 // snapshot every this many cycles
   RtConfig rt;
-  uint64_t settle_cycles = 2000;      // speed errors count from this many steps after start
-  uint64_t limit_from_cycles = 1000;  // torque_limit_fraction counts from 1 s, as offline
-  uint64_t window_cycles = 0;         // metrics window in steps (0 = unbounded)
+  double settle_s = 2.0;       // speed errors count from this controller time on
+  double limit_from_s = 1.0;   // torque_limit_fraction counts from 1 s, as offline
+  uint64_t window_cycles = 0;  // metrics window in steps (0 = unbounded)
   estimator::EstimatorSettings estimator;
   PlausibilitySettings plausibility;  // stuck-sensor check
   SafetyMachine::Params safety;
@@ -283,9 +273,9 @@ class RtLoop {
   uint64_t publish_every_;
   RtConfig rt_cfg_;
   double period_s_;
-  uint64_t settle_cycles_;
-  uint64_t limit_from_cycles_;  // torque_limit_fraction counts from 1 s, as offline
-  uint64_t window_cycles_;      // 0 = unbounded
+  double settle_s_;
+  double limit_from_s_;     // torque_limit_fraction counts from 1 s, as offline
+  uint64_t window_cycles_;  // 0 = unbounded
 
   control::Controller& ctl_;
   LoopClock clock_;
@@ -309,7 +299,6 @@ class RtLoop {
   uint8_t controller_fault_ = 0;
   bool cmd_arm_ = false, cmd_disarm_ = false, cmd_reset_ = false, cmd_stop_ = false;
   FaultMask carried_faults_ = 0;  // faults of a control step taken after this cycle's checks
-  double prev_u_nm_ = 0.0;
 
   // overruns: per-cycle missed periods over the last N cycles
   std::vector<uint16_t> overrun_window_;

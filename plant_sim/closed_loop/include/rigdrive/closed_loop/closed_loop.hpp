@@ -7,6 +7,7 @@
 #include <memory>
 #include <vector>
 
+#include "rigdrive/common/run_stats.hpp"
 #include "rigdrive/control/controller.hpp"
 #include "rigdrive/plant/metrics.hpp"
 #include "rigdrive/plant/runner.hpp"
@@ -17,23 +18,17 @@ namespace rigdrive::closed_loop {
 class ClosedLoopMetrics {
  public:
   explicit ClosedLoopMetrics(double settle_s = 2.0, double torque_limit_nm = 0.1)
-      : settle_s_(settle_s), limit_nm_(torque_limit_nm) {}
+      : stats_{settle_s, 1.0, torque_limit_nm} {}
   void sample(double t_s, const control::StateVec& x, const control::ControlOutput& out,
               double dt_s);
   void finish(const control::Controller& c);
   // rms_speed_err_theta, rms_speed_err_alpha (rad/s, after settle_s), max_abs_u, rms_u (N m),
   // rms_du_dt (N m/s), torque_limit_fraction (share of periods after the first second with |u|
-  // at the torque limit), theta_f_norm, theta_g_norm, fault_periods.
+  // at the torque limit), theta_f_norm, theta_g_norm, fault_periods: common::ControlStats.
   [[nodiscard]] std::vector<plant::Metric> summary() const;
 
  private:
-  static constexpr double kLimitFrom_s = 1.0;
-  double settle_s_;
-  double limit_nm_;
-  long n_late_ = 0, n_du_ = 0, n_u_ = 0, faults_ = 0, n_after_1s_ = 0, n_at_limit_ = 0;
-  double sum_th_ = 0.0, sum_al_ = 0.0, sum_du2_ = 0.0, sum_u2_ = 0.0, max_u_ = 0.0;
-  bool has_prev_ = false;
-  double prev_u_ = 0.0;
+  common::ControlStats stats_;  // the definitions (common/run_stats.hpp), the daemon's too
   double norm_f_ = 0.0, norm_g_ = 0.0;
 };
 
