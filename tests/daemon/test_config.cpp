@@ -55,6 +55,20 @@ TEST(Config, OutOfRangeNamesTheKey) {
   EXPECT_EQ(error_key({{"faults", {{"heartbeat_timeout_ms", 1}}}}), "faults.heartbeat_timeout_ms");
 }
 
+// loop.lockstep only makes sense against a simulator in lock-step: against the embedded one in
+// real time it is refused by name; against a CAN interface the daemon cannot know, so it runs.
+TEST(Config, LockStepLoopNeedsALockStepEmbeddedSimulator) {
+  EXPECT_FALSE(rd::parse_config(json::object()).loop.lockstep);
+  const json embedded_lockstep = {{"bus", {{"interface", "sim"}}}, {"loop", {{"lockstep", true}}}};
+  EXPECT_TRUE(rd::parse_config(embedded_lockstep).loop.lockstep);
+  EXPECT_EQ(error_key({{"bus", {{"interface", "sim"}, {"sim", {{"mode", "realtime"}}}}},
+                       {"loop", {{"lockstep", true}}}}),
+            "loop.lockstep");
+  EXPECT_EQ(error_key({{"loop", {{"lockstep", "yes"}}}}), "loop.lockstep");
+  const json vcan = {{"bus", {{"interface", "vcan0"}}}, {"loop", {{"lockstep", true}}}};
+  EXPECT_TRUE(rd::parse_config(vcan).loop.lockstep);
+}
+
 TEST(Config, ControllerValidatorErrorIsReportedUnderController) {
   auto reject = [](const rd::Config&) -> std::optional<std::string> {
     return std::string("P fails (38)");
@@ -90,10 +104,12 @@ TEST(Config, ToJsonRoundTrips) {
   c.rt.cpu = 1;
   c.controller.settings = {{"gamma_f", "9"}, {"law", "literal"}};
   c.faults.pdo_missing_cycles = 3;
+  c.loop.lockstep = true;
   const json j = rd::to_json(c);
   const rd::Config back = rd::parse_config(j);
   EXPECT_EQ(rd::to_json(back), j);
   EXPECT_EQ(back.loop.period_ns, 5'000'000);
+  EXPECT_TRUE(back.loop.lockstep);
   EXPECT_EQ(back.controller.settings, c.controller.settings);
 }
 

@@ -150,7 +150,7 @@ struct LockstepRun {
 // A late start keeps lock-step runs identical, so the comparisons allow it wide (0.9 periods):
 // only a host that stalls the loop for more than that can make them incomparable.
 LockstepRun lockstep_run(const std::string& controller = "pid", LateWakeClock* late = nullptr,
-                         double late_start_fraction = 0.9) {
+                         double late_start_fraction = 0.9, bool lockstep_loop = false) {
   rd::Config cfg;
   cfg.bus.interface = "sim";
   cfg.loop.period_ns = 20'000'000;
@@ -163,6 +163,7 @@ LockstepRun lockstep_run(const std::string& controller = "pid", LateWakeClock* l
   cfg.metrics.settle_s = 0.4;
   cfg.metrics.window_s = 1.0;
   cfg.loop.late_start_fraction = late_start_fraction;
+  cfg.loop.lockstep = lockstep_loop;
   rc::ControllerSettings s;
   s.period_s = 20e-3;
   std::string err;
@@ -201,14 +202,15 @@ LockstepRun first_unstalled(Run run) {
   return r;
 }
 
-// Lock-step is deterministic: with no skipped period, two runs give bit-identical metrics.
+// A lock-step loop on a lock-step rig is deterministic by construction: no period is skipped
+// whatever the host does, so two runs give bit-identical metrics, with no retry.
 TEST(RtLoopEmbedded, LockStepRunsRepeatExactly) {
-  const LockstepRun run_a = first_unstalled([] { return lockstep_run(); });
-  const LockstepRun run_b = first_unstalled([] { return lockstep_run(); });
+  const LockstepRun run_a = lockstep_run("pid", nullptr, 0.9, true);
+  const LockstepRun run_b = lockstep_run("pid", nullptr, 0.9, true);
   const rd::Snapshot& a = run_a.end;
   const rd::Snapshot& b = run_b.end;
   ASSERT_TRUE(a.metrics_complete && b.metrics_complete);
-  ASSERT_EQ(run_a.missed + run_b.missed, 0u) << "the host skipped periods: runs are not comparable";
+  EXPECT_EQ(run_a.missed + run_b.missed, 0u);
   EXPECT_EQ(a.control.n_u, 50u);
   EXPECT_GT(a.control.sum_e_alpha_dot_sq, 0.0);
   EXPECT_EQ(a.control.sum_e_alpha_dot_sq, b.control.sum_e_alpha_dot_sq);
@@ -262,6 +264,23 @@ TEST(RtLoopEmbedded, ALateCycleRunLateKeepsThePeriodASkipHoldsTheTorqueTwice) {
   EXPECT_EQ(skipped.late_starts, 0u);
   EXPECT_GE(skipped.missed, 4u);
   EXPECT_NE(skipped.end.control.sum_e_alpha_dot_sq, ref.end.control.sum_e_alpha_dot_sq);
+}
+
+// The host stalls a lock-step loop past several periods (every 10th wake-up 3.5 periods late,
+// far beyond any late-start tolerance): every period still runs, late, and the run equals an
+// undisturbed one bit for bit. The shipped law, 20 ms.
+TEST(RtLoopEmbedded, ALockStepLoopStalledForPeriodsRunsEveryOneLateAndGivesTheSameRun) {
+  const auto ref = lockstep_run("afhinf-nominal", nullptr, 0.0, true);
+  LateWakeClock stall{10, 70'000'000};
+  const auto stalled = lockstep_run("afhinf-nominal", &stall, 0.0, true);
+  ASSERT_TRUE(ref.end.metrics_complete && stalled.end.metrics_complete);
+  EXPECT_EQ(ref.missed, 0u);
+  EXPECT_EQ(stalled.missed, 0u);
+  EXPECT_GE(stalled.late_starts, 3u * 4u);  // each stall leaves >= 3 periods to run late
+  EXPECT_EQ(stalled.end.control.n_u, ref.end.control.n_u);
+  EXPECT_EQ(stalled.end.control.sum_e_alpha_dot_sq, ref.end.control.sum_e_alpha_dot_sq);
+  EXPECT_EQ(stalled.end.control.sum_u_sq, ref.end.control.sum_u_sq);
+  EXPECT_EQ(stalled.end.radial.sum_rho_sq, ref.end.radial.sum_rho_sq);
 }
 
 // The simulator thread's CPU as the kernel has it ("Cpus_allowed_list" of the thread named

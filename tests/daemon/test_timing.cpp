@@ -32,6 +32,23 @@ TEST(NextDeadline, OverrunSkipsMissedPeriodsAndStaysOnTheGrid) {
   }
 }
 
+// Lock-step: however late the cycle ended, the next grid point runs (late once passed); a loop
+// far behind walks the grid one period at a time, so the SYNC counter never jumps.
+TEST(NextDeadline, LockStepNeverSkipsAPeriod) {
+  const auto on_time = rd::next_deadline_lockstep(1000, 1500, 1000);
+  EXPECT_EQ(on_time.deadline_ns, 2000);
+  EXPECT_EQ(on_time.missed, 0);
+  EXPECT_FALSE(on_time.late);
+  int64_t deadline = 1000;
+  for (int i = 0; i < 5; ++i) {
+    const auto n = rd::next_deadline_lockstep(deadline, 9700, 1000);  // 7.7 periods behind
+    EXPECT_EQ(n.deadline_ns, deadline + 1000);
+    EXPECT_EQ(n.missed, 0);
+    EXPECT_TRUE(n.late);
+    deadline = n.deadline_ns;
+  }
+}
+
 TEST(NextDeadline, AnOverrunWithinTheLateStartToleranceRunsTheNextDeadlineLate) {
   // Period 1000, tolerance 500: ended at 2300, deadline 2000 passed by 300 -> run it, late.
   const auto n = rd::next_deadline(1000, 2300, 1000, 500);

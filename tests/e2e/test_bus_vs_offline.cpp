@@ -2,7 +2,8 @@
 // control starts, kWindowS of control, 2 s settle) run offline (`rigdrive-sim offline`) and by
 // rigdrived over the embedded simulator bus, for pid and the recommended adaptive controller
 // (controller.name/settings of config/rigdrive.json), at 20 ms and 1 ms. rms α̇ error, rms ρ and
-// rms u agree within 10 % (or 0.002 rad/s, 0.2 mm, 1 mN·m), for a run that kept its periods.
+// rms u agree within 10 % (or 0.002 rad/s, 0.2 mm, 1 mN·m). The daemon runs in lock-step
+// (loop.lockstep), so the criterion holds whatever the host's scheduling.
 // The vcan way is test_bus_vs_offline_vcan.cpp.
 #include <gtest/gtest.h>
 
@@ -40,19 +41,12 @@ TEST_P(BusVsOffline, EmbeddedBusGivesWhatOfflineGives) {
   ASSERT_FALSE(dir.empty());
   const json off = run_offline(RIGDRIVE_SIM_BIN, ctl, c.period_us, kPaperX0, dir);
   ASSERT_TRUE(off.is_object()) << "offline run failed";
-  // The agreement is claimed for a run that kept its periods: a run the host stalled past one
-  // (seen under ctest -j2 on 2 cores: 12 periods of 20 ms skipped) is not comparable and is run
-  // again, at most twice more; the last run is judged whatever it missed.
-  DaemonRun run;
-  for (int attempt = 1; attempt <= 3; ++attempt) {
-    run = run_daemon_window(RIGDRIVED_BIN, daemon_config(ctl, c.period_us, "sim", dir, kPaperX0),
-                            dir, 60000);
-    const json missed =
-        run.last_status.is_object() ? run.last_status["timing"]["missed_periods"] : json();
-    if (!missed.is_number() || missed.get<int64_t>() == 0 || attempt == 3) break;
-    std::cout << "[ retry    ] the host skipped " << missed << " periods: run " << attempt
-              << " not comparable\n";
-  }
+  // loop.lockstep: no period is skipped and every sample is waited for, so the run is the
+  // offline scenario whatever the host's scheduling (a loaded 2-core host stalls the loop past
+  // whole periods); how late the cycles ran is measured and printed, not judged.
+  json cfg = daemon_config(ctl, c.period_us, "sim", dir, kPaperX0);
+  cfg["loop"]["lockstep"] = true;
+  const DaemonRun run = run_daemon_window(RIGDRIVED_BIN, cfg, dir, 120000);
   ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n" << run.log;
   ASSERT_TRUE(run.last_status["metrics"].value("complete", false))
       << "the run ended in " << run.last_status.value("state", "?") << ": "
@@ -64,7 +58,9 @@ TEST_P(BusVsOffline, EmbeddedBusGivesWhatOfflineGives) {
             << off["rms_speed_err_alpha"] << " rad/s, " << off["rms_rho_m"] << " m, "
             << off["rms_u"] << " N m | embedded " << run.metrics["rms_speed_err_alpha"]
             << " rad/s, " << run.metrics["rms_rho_m"] << " m, " << run.metrics["rms_u"]
-            << " N m (missed periods " << run.last_status["timing"]["missed_periods"] << ")\n";
+            << " N m (lock-step: late cycles " << run.last_status["timing"]["late_starts"]
+            << ", latest " << run.last_status["timing"]["wakeup_latency"]["max_us"] << " us)\n";
+  EXPECT_EQ(run.last_status["timing"]["missed_periods"], 0) << "a lock-step loop skips nothing";
   expect_agree(off, run.metrics, ctl.name + " at " + std::to_string(c.period_us) + " us");
   if (!HasFailure()) fs::remove_all(dir);
 }

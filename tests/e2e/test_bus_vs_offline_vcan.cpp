@@ -30,8 +30,12 @@ TEST_P(BusVsOfflineVcan, VcanGivesWhatOfflineGives) {
   Child sim({RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
              std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config", dir + "/sim.json"},
             dir + "/sim.log");
-  const DaemonRun run = run_daemon_window(
-      RIGDRIVED_BIN, daemon_config(ctl, kPeriodUs, iface, dir, kPaperX0), dir, 240000);
+  // Both ends in lock-step (rigdrive-sim --lockstep, loop.lockstep): the rig's time is the SYNC
+  // count, no period is skipped and every sample is waited for, so a starved guest changes how
+  // long the run takes, not what it computes.
+  json cfg = daemon_config(ctl, kPeriodUs, iface, dir, kPaperX0);
+  cfg["loop"]["lockstep"] = true;
+  const DaemonRun run = run_daemon_window(RIGDRIVED_BIN, cfg, dir, 240000);
   sim.signal(SIGTERM);
   (void)sim.wait_for(10000);
   ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n"
@@ -47,9 +51,12 @@ TEST_P(BusVsOfflineVcan, VcanGivesWhatOfflineGives) {
             << off["rms_speed_err_alpha"] << " rad/s, " << off["rms_rho_m"] << " m, "
             << off["rms_u"] << " N m | vcan " << run.metrics["rms_speed_err_alpha"] << " rad/s, "
             << run.metrics["rms_rho_m"] << " m, " << run.metrics["rms_u"] << " N m (missed periods "
-            << run.last_status["timing"]["missed_periods"] << ", pdo missing "
+            << run.last_status["timing"]["missed_periods"] << ", late cycles "
+            << run.last_status["timing"]["late_starts"] << ", latest "
+            << run.last_status["timing"]["wakeup_latency"]["max_us"] << " us, pdo missing "
             << run.last_status["estimator"].dump() << ", stale PDOs dropped "
             << run.last_status["bus"]["stale_pdos"] << ")\n";
+  EXPECT_EQ(run.last_status["timing"]["missed_periods"], 0) << "a lock-step loop skips nothing";
   expect_agree(off, run.metrics, ctl.name + " over vcan at 20 ms");
   if (!HasFailure()) fs::remove_all(dir);
 }

@@ -461,6 +461,10 @@ int run_daemon(std::span<const char* const> argv) {
   spdlog::info("rigdrived starting: bus {}, period {} us, controller {}, state dir {}",
                cfg.bus.interface, cfg.loop.period_ns / 1000, cfg.controller.name,
                cfg.persistence.state_dir);
+  if (cfg.loop.lockstep)
+    spdlog::warn(
+        "loop.lockstep: no period is skipped and samples are waited for (a simulator "
+        "in lock-step only, never a rig)");
 
   // ---- controller and restored Θ, bus, boot service ----
   control::ControllerSettings settings;

@@ -177,6 +177,11 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
     throw ConfigError(
         "loop.period_us",
         "out of range: " + std::to_string(cfg.loop.period_ns / 1000) + " (allowed 100..1000000)");
+  // A lock-step loop against a simulator running in real time would run late periods in bursts
+  // while the rig moved on: neither a real-time nor a repeatable run.
+  if (cfg.loop.lockstep && b.interface == kSimInterface && !b.sim.lockstep)
+    throw ConfigError("loop.lockstep",
+                      "needs bus.sim.mode \"lockstep\" (the embedded simulator runs in real time)");
   if (cfg.faults.heartbeat_timeout_ms * 1'000'000LL < 2 * cfg.loop.period_ns)
     throw ConfigError("faults.heartbeat_timeout_ms", "must be at least two loop periods");
   if (cfg.estimator.velocity_method == "derivative" &&
@@ -295,6 +300,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     c.loop.period_ns = period_us * 1000;
     s.number("collect_fraction", c.loop.collect_fraction, 0.05, 0.9);
     s.number("late_start_fraction", c.loop.late_start_fraction, 0.0, 0.9);
+    s.boolean("lockstep", c.loop.lockstep);
     s.boolean("start_armed", c.loop.start_armed);
     s.finish();
   }
@@ -482,6 +488,7 @@ json to_json(const Config& in) {
        {{"period_us", c.loop.period_ns / 1000},
         {"collect_fraction", c.loop.collect_fraction},
         {"late_start_fraction", c.loop.late_start_fraction},
+        {"lockstep", c.loop.lockstep},
         {"start_armed", c.loop.start_armed}}},
       {"rt",
        {{"fifo_priority", c.rt.fifo_priority},

@@ -41,6 +41,8 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
     : period_ns_(p.period_ns),
       collect_ns_(p.collect_ns),
       late_start_ns_(p.late_start_ns),
+      lockstep_(p.lockstep),
+      lockstep_collect_ns_(p.lockstep_collect_ns),
       pdo_missing_cycles_(p.pdo_missing_cycles),
       overrun_limit_(p.overrun_limit),
       torque_max_nm_(p.torque_max_nm),
@@ -65,6 +67,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       plausibility_(p.plausibility),
       safety_(p.safety),
       overrun_window_(p.overrun_window_cycles, 0) {
+  timing_.lockstep = lockstep_;
   if (clock_.now_ns == nullptr) clock_.now_ns = &monotonic_now;
   if (clock_.sleep_until == nullptr) clock_.sleep_until = &monotonic_sleep_until;
   const auto n = static_cast<std::size_t>(controller.theta_shape().size());
@@ -401,8 +404,12 @@ void RtLoop::send_sync(int64_t deadline_ns) noexcept {
 void RtLoop::collect(Cycle& c) noexcept {
   // The window opens with the SYNC actually sent, so a cycle that starts late (see
   // next_deadline) still gives the nodes their time, but it closes by the next deadline.
-  const int64_t collect_until =
-      std::min(master_.sync_t_ns() + collect_ns_, c.deadline_ns + period_ns_);
+  int64_t collect_until = std::min(master_.sync_t_ns() + collect_ns_, c.deadline_ns + period_ns_);
+  // Lock-step: while the drive is controlled, this SYNC's samples are waited for (the simulator
+  // may be starved); before, the nodes may not be sending PDOs yet and the window is the usual.
+  const State s = safety_.state();
+  if (lockstep_ && (s == State::running || s == State::stopping))
+    collect_until = master_.sync_t_ns() + lockstep_collect_ns_;
   (void)master_.read(collect_until, c.deadline_ns);
   c.samples_ns = now();
 }
@@ -576,7 +583,9 @@ void RtLoop::run() noexcept {
     clock_.sleep_until(clock_.ctx, deadline);
     const int64_t end = run_cycle(deadline);
     if (safety_.state() == State::stopped) break;
-    const NextDeadline nd = next_deadline(deadline, end, period_ns_, late_start_ns_);
+    // Lock-step never skips: every deadline passed runs, late, one after the other.
+    const NextDeadline nd = lockstep_ ? next_deadline_lockstep(deadline, end, period_ns_)
+                                      : next_deadline(deadline, end, period_ns_, late_start_ns_);
     if (nd.late) account_late_start();
     account_missed(nd.missed);
     deadline = nd.deadline_ns;

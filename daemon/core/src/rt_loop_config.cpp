@@ -48,6 +48,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
   p.late_start_ns =
       static_cast<int64_t>(cfg.loop.late_start_fraction * static_cast<double>(period_ns));
+  p.lockstep = cfg.loop.lockstep;
   p.heartbeat_timeout_ns = int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000;
   p.master_heartbeat_ns = int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000;
   p.pdo_missing_cycles = static_cast<uint32_t>(cfg.faults.pdo_missing_cycles);

@@ -82,6 +82,7 @@ nlohmann::json timing_to_json(const LoopTiming& t) {
           {"overruns", t.overruns.load(std::memory_order_relaxed)},
           {"missed_periods", t.missed_periods.load(std::memory_order_relaxed)},
           {"late_starts", t.late_starts.load(std::memory_order_relaxed)},
+          {"lockstep", t.lockstep},
           {"wakeup_latency", histogram_to_json(t.wakeup_latency, false)},
           {"compute", histogram_to_json(t.compute, false)},
           {"cycle_to_rpdo", histogram_to_json(t.cycle_to_rpdo, false)},

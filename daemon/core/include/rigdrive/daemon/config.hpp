@@ -82,6 +82,9 @@ struct LoopConfig {
   // An overrun that passes the next deadline by less than this fraction of the period runs that
   // cycle at once, late; by more, the passed deadlines are skipped. 0 = always skip.
   double late_start_fraction = 0.5;
+  // Only against a simulator in lock-step (its rig time is the SYNC count): no period is ever
+  // skipped and the sensor PDOs are waited for, so a run is the same whatever the scheduling.
+  bool lockstep = false;
   bool start_armed = false;
 };
 

@@ -134,6 +134,12 @@ struct RtLoopParams {
   int64_t period_ns = 1'000'000;
   int64_t collect_ns = 500'000;     // sensor PDOs count for this cycle until SYNC + collect_ns
   int64_t late_start_ns = 500'000;  // an overrun past the next deadline by less than this: late
+  // Lock-step (a simulator whose rig time is the SYNC count, never a rig): no period is ever
+  // skipped, a late one runs late however late, and while the drive is controlled the sensor
+  // PDOs of a SYNC are waited for up to lockstep_collect_ns. The run is then the same whatever
+  // the scheduling; the lateness is counted (timing.late_starts), not missed.
+  bool lockstep = false;
+  int64_t lockstep_collect_ns = 1'000'000'000;
   int64_t heartbeat_timeout_ns = 500'000'000;  // a node silent this long is a fault
   int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat (0 = off)
   uint32_t pdo_missing_cycles = 5;             // consecutive cycles without a sensor PDO
@@ -264,6 +270,8 @@ class RtLoop {
   int64_t period_ns_;
   int64_t collect_ns_;
   int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
+  bool lockstep_;
+  int64_t lockstep_collect_ns_;
   uint32_t pdo_missing_cycles_;
   uint64_t overrun_limit_;
   double torque_max_nm_;

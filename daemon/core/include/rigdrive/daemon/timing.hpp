@@ -32,6 +32,13 @@ constexpr NextDeadline next_deadline(int64_t deadline_ns, int64_t now_ns, int64_
   return {next + missed * period_ns, missed};
 }
 
+// Lock-step (rig time is the SYNC count): the next grid point always, late when it has passed.
+constexpr NextDeadline next_deadline_lockstep(int64_t deadline_ns, int64_t now_ns,
+                                              int64_t period_ns) noexcept {
+  const int64_t next = deadline_ns + period_ns;
+  return {next, 0, now_ns >= next};
+}
+
 // Histogram of durations in microseconds: 1 µs bins below 1 ms, 100 µs bins up to 20 ms, and an
 // overflow bin; plus count, sum, min, max in nanoseconds. Like cyclictest's -h output.
 class DurationHistogram {
@@ -89,6 +96,7 @@ struct LoopTiming {
   std::atomic<uint64_t> overruns{0};        // cycles that ended after the next deadline
   std::atomic<uint64_t> missed_periods{0};  // periods skipped because of overruns
   std::atomic<uint64_t> late_starts{0};     // overruns whose next deadline was still run, late
+  bool lockstep = false;  // set before the loop starts: late periods run late, none is skipped
 
   void clear() noexcept;
 };
