@@ -21,23 +21,11 @@
 #include <thread>
 #include <vector>
 
-#include "process.hpp"
-#include "rigdrive/daemon/status_client.hpp"
+#include "daemon_fixture.hpp"
 
 namespace rigdrive::test {
 
 using nlohmann::json;
-
-inline std::string env_or(const char* name, const char* dflt) {
-  const char* v = std::getenv(name);
-  return v && *v ? v : dflt;
-}
-
-inline std::string make_temp_dir(const char* tag) {
-  std::string tmpl = env_or("TMPDIR", "/tmp") + "/" + tag + "-XXXXXX";
-  if (::mkdtemp(tmpl.data()) == nullptr) return {};
-  return tmpl;
-}
 
 // The paper's initial state: rest at rho = 19 mm.
 inline const std::vector<double> kPaperX0{0.019, 0, 0, 0, 0, 0, 0, 0};
@@ -110,29 +98,6 @@ inline json read_json_file(const std::string& path) {
   return j.is_discarded() ? json() : j;
 }
 
-inline json status_of(const std::string& sock) {
-  try {
-    daemon::StatusClient c(sock);
-    const json r = c.call("status", json::object(), 5000);
-    return r.is_object() && r.contains("result") ? r["result"] : json();
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
-
-// Polls the status socket until pred(status) or timeout_ms; returns the last status seen.
-template <typename Pred>
-json wait_status(const std::string& sock, Pred pred, int timeout_ms) {
-  json s;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < until) {
-    s = status_of(sock);
-    if (s.is_object() && pred(s)) return s;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return s;
-}
-
 // After arm: waits for the metrics window to complete (a FAULT ends the wait at once, so the
 // failure says why instead of timing out), then checks that the loop is RUNNING and that pid
 // tracks the paper's 5 rpm reference over the bus (rotor speed error < 10 % of it, the rig
@@ -186,24 +151,14 @@ struct DaemonRun {
 inline DaemonRun run_daemon_window(const std::string& rigdrived, const json& cfg,
                                    const std::string& dir, int timeout_ms) {
   DaemonRun r;
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = cfg["status"]["socket"];
-  Child d({rigdrived, "--config", dir + "/rigdrive.json", "--foreground", "--metrics-json",
-           dir + "/metrics.json"},
-          dir + "/rigdrived.log");
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < until && d.running()) {
-    const json s = status_of(sock);
-    if (s.is_object() &&
-        (s["metrics"].value("complete", false) || s.value("state", "") == "FAULT")) {
-      r.last_status = s;  // a FAULT ends the run: the caller reports its causes
-      break;
-    }
-    if (d.wait_for(0)) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(30000);
+  Rigdrived d(rigdrived, dir, cfg, {"--metrics-json", dir + "/metrics.json"});
+  // A FAULT ends the run too: the caller reports its causes.
+  const auto done = [](const json& s) {
+    return s["metrics"].value("complete", false) || in_state(s, "FAULT");
+  };
+  const json s = d.wait_status(done, timeout_ms, 100);
+  if (s.is_object() && done(s)) r.last_status = s;
+  const auto rc = d.stop(30000);
   r.exit_code = rc ? *rc : -1;
   r.metrics = read_json_file(dir + "/metrics.json");
   r.log = d.log_tail();

@@ -62,6 +62,11 @@ class Child {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   }
+  // SIGTERM, then wait_for(timeout_ms).
+  std::optional<int> stop(int timeout_ms) {
+    signal(SIGTERM);
+    return wait_for(timeout_ms);
+  }
   std::string log_tail(std::size_t bytes = 3000) const {
     std::ifstream in(log_);
     std::stringstream ss;

@@ -50,12 +50,9 @@ bool write_drive_eds_rated(const std::string& dir, int rated_mnm) {
 TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   const std::string dir = make_temp_dir("rigdrive-canopen-e2e");
   ASSERT_FALSE(dir.empty());
-  std::ofstream(dir + "/rigdrive.json") << canopen_config(dir).dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
-  json s = wait_status(
-      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
+  Rigdrived d(RIGDRIVED_BIN, dir, canopen_config(dir));
+  const std::string& sock = d.sock();
+  json s = d.wait_status(state_is("DISARMED"), 30000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
   // Commissioning while DISARMED: what the boot wrote, a write and its read-back, an abort.
   auto [rc_read, out_read] =
@@ -76,26 +73,16 @@ TEST(CanopenSim, BootsTheSlavesBySdoThenRuns) {
   EXPECT_NE(out_abort.find("0x06020000 (object does not exist in the object dictionary)"),
             std::string::npos)
       << out_abort;
-  try {
-    rigdrive::daemon::StatusClient c(sock);
-    const json r = c.call("arm", json::object(), 5000);
-    ASSERT_TRUE(r.contains("result")) << r.dump();
-  } catch (const std::exception& e) {
-    FAIL() << e.what();
-  }
-  s = wait_status(
-      sock, [](const json& j) { return j.value("state", "") == "RUNNING"; }, 15000);
+  const json r = d.call("arm");
+  ASSERT_TRUE(r.contains("result")) << r.dump();
+  s = d.wait_status(state_is("RUNNING"), 15000);
   ASSERT_EQ(s.value("state", ""), "RUNNING") << s.dump() << d.log_tail();
   auto [rc_run, out_run] =
       rigdrive_cli(dir, {"--socket", sock, "sdo", "read", "drive", "0x6060", "0"});
   EXPECT_EQ(rc_run, 3) << out_run;
   EXPECT_NE(out_run.find("sdo_read refused while RUNNING"), std::string::npos) << out_run;
-  EXPECT_EQ(wait_status(
-                sock, [](const json&) { return true; }, 5000)
-                .value("state", ""),
-            "RUNNING");
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  EXPECT_EQ(d.wait_status([](const json&) { return true; }, 5000).value("state", ""), "RUNNING");
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   // The boot was logged node by node (before the sdo commands' lines).
@@ -111,18 +98,13 @@ TEST(CanopenSim, TheTorqueUnitFollowsTheDrive) {
   ASSERT_TRUE(write_drive_eds_rated(dir, 20));
   json cfg = canopen_config(dir);
   cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
-  const json s = wait_status(
-      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 30000);
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
+  const json s = d.wait_status(state_is("DISARMED"), 30000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << d.log_tail();
   EXPECT_NE(d.log_tail().find("drive torque unit: 0x6076 = 20 mN m, 0x6072 = 10000 per mille"),
             std::string::npos)
       << d.log_tail();
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   fs::remove_all(dir);
@@ -155,12 +137,8 @@ TEST(CanopenSim, AHeavyRigRunsOnADriveRatedForIt) {
   cfg["rig"] = heavy;
   cfg["loop"]["start_armed"] = true;
   cfg["bus"]["sim"]["drive_rated_torque_nm"] = 0.1;
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
-  const json s = wait_status(
-      sock,
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
+  const json s = d.wait_status(
       [](const json& j) {
         return j.value("state", "") == "RUNNING" && j.contains("metrics") &&
                j["metrics"].value("running_s", 0.0) >= 2.0;
@@ -170,8 +148,7 @@ TEST(CanopenSim, AHeavyRigRunsOnADriveRatedForIt) {
   EXPECT_GT(s["metrics"]["max_abs_u"].get<double>(), 0.1) << s["metrics"].dump();
   EXPECT_LE(s["metrics"]["max_abs_u"].get<double>(), 1.0 + 1e-9) << s["metrics"].dump();
   EXPECT_NE(d.log_tail().find("0x6076 = 100 mN m"), std::string::npos) << d.log_tail();
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   fs::remove_all(dir);
@@ -210,12 +187,8 @@ TEST(CanopenSim, AFieldStringRunsWithNoDisplacementNode) {
   }
 
   cfg["bus"]["canopen"]["nodes"].erase("displacement");
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
-  const json s = wait_status(
-      sock,
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
+  const json s = d.wait_status(
       [](const json& j) {
         return j.value("state", "") == "RUNNING" && j.contains("metrics") &&
                j["metrics"].value("running_s", 0.0) >= 3.0;
@@ -239,8 +212,7 @@ TEST(CanopenSim, AFieldStringRunsWithNoDisplacementNode) {
   EXPECT_GT(s["x"][7].get<double>(), 0.0) << s["x"].dump();
   EXPECT_GT(s["metrics"]["max_abs_u"].get<double>(), 1000.0) << s["metrics"].dump();
   EXPECT_EQ(s["metrics"]["fault_periods"].get<int>(), 0) << s["metrics"].dump();
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   EXPECT_EQ(d.log_tail().find("rho="), std::string::npos) << d.log_tail();
@@ -257,12 +229,8 @@ TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
   json cfg = canopen_config(dir);
   cfg["bus"]["canopen"]["nodes"]["drive"]["eds"] = "drive.eds";
   cfg["rig"] = {{"torque_limit_nm", 0.1}};
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
-  const json s = wait_status(
-      sock,
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
+  const json s = d.wait_status(
       [](const json& j) {
         return j.contains("canopen") && j["canopen"]["drive"]["failures"].get<int>() >= 1;
       },
@@ -277,8 +245,7 @@ TEST(CanopenSim, ATorqueLimitBeyondTheDrivesFailsItsBootByName) {
       << drv.dump();
   EXPECT_EQ(s.value("state", ""), "WAIT_NODES") << s.dump();
   EXPECT_EQ(s.value("u_nm", 1.0), 0.0);
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   fs::remove_all(dir);
@@ -290,15 +257,11 @@ TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObjec
   json cfg = canopen_config(dir);
   cfg["loop"]["start_armed"] = true;  // armed: still never RUNNING while a node is not booted
   cfg["bus"]["canopen"]["nodes"]["encoder"]["product_code"] = 0x999;
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
   // The socket answers from the start, while the boot service boots the nodes: the status shows
   // each node's boot as it goes (booting, then booted or failed).
   bool seen_before_done = false;
-  const json s = wait_status(
-      sock,
+  const json s = d.wait_status(
       [&](const json& j) {
         if (!j.contains("canopen") || !j["canopen"].is_object()) return false;
         const json& c = j["canopen"];
@@ -321,12 +284,11 @@ TEST(CanopenSim, AWrongIdentityKeepsTheDaemonUpWithoutTorqueAndNamesNodeAndObjec
   EXPECT_TRUE(s["canopen"]["drive"]["booted"].get<bool>());
   // A second later: still up, still WAIT_NODES, no torque.
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  const json later = status_of(sock);
+  const json later = d.status();
   ASSERT_TRUE(later.is_object()) << d.log_tail();
   EXPECT_EQ(later.value("state", ""), "WAIT_NODES") << later.dump();
   EXPECT_EQ(later.value("u_nm", 1.0), 0.0) << later.dump();
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   const std::string log = d.log_tail(50000);

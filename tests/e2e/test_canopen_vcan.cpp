@@ -29,7 +29,6 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
   cfg["metrics"]["window_s"] = 4.0;
   cfg["bus"].erase("sim");
   cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
   std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
 
@@ -38,42 +37,31 @@ TEST(CanopenVcan, RigdrivedBootsTheSimulatorsSlavesBySdoAndControlsTheRig) {
              "--canopen-eds", eds},
             dir + "/sim.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the slaves are listening
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
   const auto logs = [&] {
     return "\n--- rigdrived ---\n" + d.log_tail(6000) + "\n--- sim ---\n" + sim.log_tail(3000);
   };
 
-  json s = wait_status(
-      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 60000);
+  json s = d.wait_status(state_is("DISARMED"), 60000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
   const std::string boot_log = d.log_tail(20000);
   for (const char* node : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
                            "displacement (node 0x30): booted"})
     EXPECT_NE(boot_log.find(node), std::string::npos) << node << logs();
-  try {
-    rigdrive::daemon::StatusClient c(sock);
-    // Commissioning over real SocketCAN: the SDO relay of the loop, the kernel filter passing
-    // 0x590. The boot wrote 0x6060 = 10.
-    const json sdo =
-        c.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
-    ASSERT_TRUE(sdo.contains("result")) << sdo.dump() << logs();
-    EXPECT_EQ(sdo["result"]["value"], 10) << sdo.dump();
-    const json r = c.call("arm", json::object(), 5000);
-    ASSERT_TRUE(r.contains("result")) << r.dump();
-  } catch (const std::exception& e) {
-    FAIL() << e.what() << logs();
-  }
+  // Commissioning over real SocketCAN: the SDO relay of the loop, the kernel filter passing
+  // 0x590. The boot wrote 0x6060 = 10.
+  const json sdo = d.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
+  ASSERT_TRUE(sdo.contains("result")) << sdo.dump() << logs();
+  EXPECT_EQ(sdo["result"]["value"], 10) << sdo.dump();
+  const json r = d.call("arm");
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
   // The remapped PDOs carry the sensors: pid tracks the 5 rpm reference as over the fixed layout.
-  const json m = expect_pid_tracks_over_the_bus(sock, 120000, logs);
+  const json m = expect_pid_tracks_over_the_bus(d.sock(), 120000, logs);
   if (m.empty()) return;
 
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(30000);
+  const auto rc = d.stop(30000);
   ASSERT_TRUE(rc.has_value()) << logs();
   EXPECT_EQ(*rc, 0) << logs();
-  sim.signal(SIGTERM);
-  (void)sim.wait_for(10000);
+  (void)sim.stop(10000);
   if (!HasFailure()) fs::remove_all(dir);
 }

@@ -22,26 +22,15 @@
 #include <sstream>
 #include <thread>
 
-#include "process.hpp"
-#include "rigdrive/daemon/status_client.hpp"
+#include "daemon_fixture.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-using rigdrive::test::Child;
+using rigdrive::test::make_temp_dir;
+using rigdrive::test::Rigdrived;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-std::string env_or(const char* name, const char* dflt) {
-  const char* v = std::getenv(name);
-  return v && *v ? v : dflt;
-}
-
-std::string make_temp_dir(const char* tag) {
-  std::string tmpl = env_or("TMPDIR", "/tmp") + "/" + tag + "-XXXXXX";
-  if (::mkdtemp(tmpl.data()) == nullptr) return {};
-  return tmpl;
-}
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
@@ -111,16 +100,6 @@ OnDisk read_theta(const std::string& state) {
   return d;
 }
 
-json status_of(const std::string& sock) {
-  try {
-    rigdrive::daemon::StatusClient c(sock);
-    const json r = c.call("status", json::object(), 5000);
-    return r.is_object() && r.contains("result") ? r["result"] : json();
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
-
 class DaemonPersistence : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -150,29 +129,20 @@ class DaemonPersistence : public ::testing::Test {
         {"persistence", {{"state_dir", state}, {"save_interval_s", save_interval_s}}},
         {"status", {{"socket", sock}, {"control_group", "root"}}},
     };
-    std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
     log_path = dir + "/rigdrived-" + std::to_string(++lives) + ".log";
-    daemon = std::make_unique<Child>(
-        std::vector<std::string>{RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-        log_path);
+    daemon =
+        std::make_unique<Rigdrived>(RIGDRIVED_BIN, dir, cfg, std::vector<std::string>{}, log_path);
   }
+  // Polls every 5 ms.
   template <typename Pred>
   json wait_status(Pred pred, int timeout_ms) {
-    json s;
-    const auto until = Clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (Clock::now() < until && daemon->running()) {
-      s = status_of(sock);
-      if (s.is_object() && pred(s)) return s;
-      if (daemon->wait_for(0)) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    return s;
+    return daemon->wait_status(pred, timeout_ms, 5);
   }
   std::string log_text() const { return slurp(log_path); }
 
   std::string dir, state, sock, log_path;
   int lives = 0;
-  std::unique_ptr<Child> daemon;
+  std::unique_ptr<Rigdrived> daemon;
 };
 
 // Enters a private mount namespace (a user namespace too when not root) and mounts a tmpfs of
@@ -267,8 +237,7 @@ TEST_F(DaemonPersistence, SigkillWhileSavingAtAHighRateAlwaysRestoresTheLastComp
   const std::string aside = restore["set_aside"].get<std::string>();
   EXPECT_TRUE(!aside.empty() && fs::exists(aside)) << restore.dump();
   EXPECT_NE(log_text().find("saved Θ not used"), std::string::npos) << log_text();
-  daemon->signal(SIGTERM);
-  const auto rc = daemon->wait_for(30000);
+  const auto rc = daemon->stop(30000);
   ASSERT_TRUE(rc.has_value());
   EXPECT_EQ(*rc, 0) << log_text();
   EXPECT_TRUE(read_theta(state).complete) << "the daemon did not write a good file after";
@@ -329,8 +298,7 @@ TEST_F(DaemonPersistence, FullStateDirectoryIsAClearErrorAndTheLoopRunsOn) {
   s = wait_status([](const json& j) { return j["persistence"]["last_error"] == ""; }, 30000);
   EXPECT_EQ(s["persistence"]["last_error"], "") << s.dump();
   EXPECT_NE(log_text().find("saving Θ works again"), std::string::npos) << log_text();
-  daemon->signal(SIGTERM);
-  const auto rc = daemon->wait_for(30000);
+  const auto rc = daemon->stop(30000);
   ASSERT_TRUE(rc.has_value());
   EXPECT_EQ(*rc, 0) << log_text();
   std::printf(
@@ -367,8 +335,7 @@ TEST_F(DaemonPersistence, ReadOnlyStateDirectoryIsAClearErrorAndTheLoopRunsOn) {
   EXPECT_GT(cycles, 200u);
   EXPECT_TRUE(read_theta(state).complete);
   EXPECT_EQ(count_lines_with(log_text(), "Read-only file system"), 1) << log_text();
-  daemon->signal(SIGTERM);
-  const auto rc = daemon->wait_for(30000);
+  const auto rc = daemon->stop(30000);
   ASSERT_TRUE(rc.has_value());
   EXPECT_EQ(*rc, 1) << "Θ could not be saved at shutdown: exit 1\n" << log_text();
   EXPECT_NE(log_text().find("saving Θ at shutdown"), std::string::npos) << log_text();

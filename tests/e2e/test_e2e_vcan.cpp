@@ -6,37 +6,28 @@
 //   a second start restores that Θ.
 // Under TCG emulation timers run several ms late now and then, so the loop period is long
 // (20 ms) and the test asserts function, never timing.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 
-#include "process.hpp"
-#include "rigdrive/daemon/status_client.hpp"
+#include "daemon_fixture.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-using rigdrive::test::Child;
+using namespace rigdrive::test;
 
 namespace {
-std::string env_or(const char* name, const char* dflt) {
-  const char* v = std::getenv(name);
-  return v && *v ? v : dflt;
-}
-
 class E2e : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string tmpl = env_or("TMPDIR", "/tmp") + "/rigdrive-e2e-XXXXXX";
-    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-    dir = tmpl;
+    dir = make_temp_dir("rigdrive-e2e");
+    ASSERT_FALSE(dir.empty());
     sock = dir + "/rigdrive.sock";
     state = dir + "/state";
     iface = env_or("RIGDRIVE_VCAN", "vcan0");
-    json cfg = {
+    cfg = {
         {"bus", {{"interface", iface}}},
         // Long period and a late collection deadline: under TCG the guest runs ~15x slower and
         // its timers fire several ms late now and then.
@@ -52,7 +43,6 @@ class E2e : public ::testing::Test {
         {"persistence", {{"state_dir", state}, {"save_interval_s", 0}}},
         {"status", {{"socket", sock}, {"control_group", "root"}}},
     };
-    std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
     // The simulator starts whirling (phi_dot = 0.5 rad/s): from the paper's state at rest, zero
     // torque (DISARMED, FAULT) takes the orbit through rho = 0 within 0.26 s, where the polar
     // model is singular and the simulator stops. With orbital angular momentum the centrifugal
@@ -73,39 +63,8 @@ class E2e : public ::testing::Test {
                                  dir + "/sim.json"},
         dir + "/sim.log");
   }
-  void start_daemon() {
-    daemon = std::make_unique<Child>(
-        std::vector<std::string>{RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-        dir + "/rigdrived.log");
-  }
-  // One request on a fresh connection; null json when the daemon does not answer (yet).
-  json call(const std::string& method) {
-    try {
-      rigdrive::daemon::StatusClient c(sock);
-      return c.call(method, json::object(), 5000);
-    } catch (const std::exception&) {
-      return nullptr;
-    }
-  }
-  json status() {
-    const json r = call("status");
-    return r.is_object() && r.contains("result") ? r["result"] : json();
-  }
-  // Polls status until pred(status) or timeout; returns the last status.
-  template <typename Pred>
-  json wait_status(Pred pred, int timeout_ms) {
-    json s;
-    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (std::chrono::steady_clock::now() < until) {
-      s = status();
-      if (s.is_object() && pred(s)) return s;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return s;
-  }
-  static bool in_state(const json& s, const char* name) {
-    return s.is_object() && s.value("state", "") == name;
-  }
+  // Writes cfg to dir/rigdrive.json (the same file each time) and starts rigdrived on it.
+  void start_daemon() { daemon = std::make_unique<Rigdrived>(RIGDRIVED_BIN, dir, cfg); }
   std::string logs() const {
     return "\n--- rigdrived log ---\n" + (daemon ? daemon->log_tail() : "") +
            "\n--- sim log ---\n" + (sim ? sim->log_tail() : "");
@@ -120,24 +79,26 @@ class E2e : public ::testing::Test {
   }
 
   std::string dir, sock, state, iface;
-  std::unique_ptr<Child> sim, daemon;
+  json cfg;
+  std::unique_ptr<Child> sim;
+  std::unique_ptr<Rigdrived> daemon;
 };
 }  // namespace
 
 TEST_F(E2e, RunFaultResetStopRestore) {
   start_sim();
   start_daemon();
-  json s = wait_status([](const json& j) { return in_state(j, "DISARMED"); }, 60000);
+  json s = daemon->wait_status(state_is("DISARMED"), 60000);
   ASSERT_TRUE(in_state(s, "DISARMED")) << s.dump() << logs();
 
-  json r = call("arm");
+  json r = daemon->call("arm");
   ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
-  s = wait_status([](const json& j) { return in_state(j, "RUNNING"); }, 30000);
+  s = daemon->wait_status(state_is("RUNNING"), 30000);
   ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
 
   // Let it control for a while (rig time: the simulator is in lock-step with our SYNCs).
-  s = wait_status([](const json& j) { return j["metrics"]["running_s"].get<double>() > 3.0; },
-                  120000);
+  s = daemon->wait_status(
+      [](const json& j) { return j["metrics"]["running_s"].get<double>() > 3.0; }, 120000);
   ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
   for (const auto& v : s["x"]) EXPECT_TRUE(v.is_number()) << s["x"].dump();
   for (const auto& [k, v] : s["metrics"].items()) {
@@ -152,7 +113,7 @@ TEST_F(E2e, RunFaultResetStopRestore) {
   // kill -9 of the simulator: FAULT, zero torque, detected within 10 cycles.
   sim->signal(SIGKILL);
   ASSERT_TRUE(sim->wait_for(5000).has_value());
-  s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 10000);
+  s = daemon->wait_status(state_is("FAULT"), 10000);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   EXPECT_EQ(s["u_nm"].get<double>(), 0.0);
   EXPECT_LE(s["fault"]["after_cycles"].get<int64_t>(), 10) << s["fault"].dump();
@@ -177,19 +138,18 @@ TEST_F(E2e, RunFaultResetStopRestore) {
   // Reset is accepted once its heartbeats are back.
   bool reset_ok = false;
   for (int i = 0; i < 100 && !reset_ok; ++i) {
-    r = call("reset");
+    r = daemon->call("reset");
     reset_ok = r.contains("result");
     if (!reset_ok) std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   ASSERT_TRUE(reset_ok) << r.dump() << logs();
-  s = wait_status([](const json& j) { return in_state(j, "RUNNING"); }, 60000);
+  s = daemon->wait_status(state_is("RUNNING"), 60000);
   ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << logs();
   const double norm_running = s["theta_f_norm"].get<double>();
   EXPECT_TRUE(std::isfinite(norm_running));
 
   // SIGTERM: ramp down, disable, persist Θ, exit 0.
-  daemon->signal(SIGTERM);
-  const auto rc = daemon->wait_for(30000);
+  const auto rc = daemon->stop(30000);
   ASSERT_TRUE(rc.has_value()) << "rigdrived did not exit" << logs();
   EXPECT_EQ(*rc, 0) << logs();
   const double saved = saved_theta_f_norm();
@@ -197,12 +157,11 @@ TEST_F(E2e, RunFaultResetStopRestore) {
 
   // A second start restores that Θ.
   start_daemon();
-  s = wait_status([](const json& j) { return j.contains("persistence"); }, 60000);
+  s = daemon->wait_status([](const json& j) { return j.contains("persistence"); }, 60000);
   ASSERT_TRUE(s.is_object()) << logs();
   EXPECT_EQ(s["persistence"]["restore"]["status"], "loaded") << s["persistence"].dump();
   EXPECT_NEAR(s["theta_f_norm"].get<double>(), saved, 1e-9 * std::max(1.0, saved));
-  daemon->signal(SIGTERM);
-  const auto rc2 = daemon->wait_for(30000);
+  const auto rc2 = daemon->stop(30000);
   ASSERT_TRUE(rc2.has_value()) << logs();
   EXPECT_EQ(*rc2, 0) << logs();
 }

@@ -28,13 +28,12 @@
 #include <thread>
 #include <tuple>
 
-#include "process.hpp"
-#include "rigdrive/daemon/status_client.hpp"
+#include "daemon_fixture.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-using rigdrive::test::Child;
+using namespace rigdrive::test;
 using Clock = std::chrono::steady_clock;
 
 namespace {
@@ -43,11 +42,6 @@ constexpr int64_t kPeriodUs = 20000;
 constexpr int kPdoMissingCycles = 15;
 constexpr int kStuckCycles = 25;
 constexpr int kHeartbeatTimeoutMs = 1500;
-
-std::string env_or(const char* name, const char* dflt) {
-  const char* v = std::getenv(name);
-  return v && *v ? v : dflt;
-}
 
 bool is_root() {
   return ::geteuid() == 0;
@@ -87,9 +81,8 @@ uint64_t u64(const json& j, const char* a, const char* b) {
 class VcanFaults : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string tmpl = env_or("TMPDIR", "/tmp") + "/rigdrive-faults-XXXXXX";
-    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-    dir = tmpl;
+    dir = make_temp_dir("rigdrive-faults");
+    ASSERT_FALSE(dir.empty());
     sock = dir + "/rigdrive.sock";
     sim_sock = dir + "/sim.sock";
     iface = env_or("RIGDRIVE_VCAN", "vcan0");
@@ -138,36 +131,14 @@ class VcanFaults : public ::testing::Test {
     sim = std::make_unique<Child>(argv, dir + "/sim.log");
   }
   void start_daemon(const json& cfg) {
-    std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-    daemon = std::make_unique<Child>(
-        std::vector<std::string>{RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-        dir + "/rigdrived.log");
+    daemon = std::make_unique<Rigdrived>(RIGDRIVED_BIN, dir, cfg);
   }
-  json call(const std::string& method) {
-    try {
-      rigdrive::daemon::StatusClient c(sock);
-      return c.call(method, json::object(), 5000);
-    } catch (const std::exception&) {
-      return nullptr;
-    }
-  }
-  json status() {
-    const json r = call("status");
-    return r.is_object() && r.contains("result") ? r["result"] : json();
-  }
+  json call(const std::string& method) { return daemon->call(method); }
+  json status() { return daemon->status(); }
+  // Polls every 20 ms.
   template <typename Pred>
   json wait_status(Pred pred, int timeout_ms) {
-    json s;
-    const auto until = Clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (Clock::now() < until) {
-      s = status();
-      if (s.is_object() && pred(s)) return s;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return s;
-  }
-  static bool in_state(const json& s, const char* name) {
-    return s.is_object() && s.value("state", "") == name;
+    return daemon->wait_status(pred, timeout_ms, 20);
   }
   // Turning: both sections above 0.2 rad/s (the reference is 5 rpm = 0.52 rad/s).
   static bool turning(const json& s) {
@@ -182,7 +153,7 @@ class VcanFaults : public ::testing::Test {
   void bring_up(const json& cfg) {
     start_sim();
     start_daemon(cfg);
-    json s = wait_status([](const json& j) { return in_state(j, "DISARMED"); }, 60000);
+    json s = wait_status(state_is("DISARMED"), 60000);
     ASSERT_TRUE(in_state(s, "DISARMED")) << s.dump() << logs();
     ASSERT_TRUE(call("arm").contains("result")) << logs();
     s = wait_status(turning, 60000);
@@ -203,8 +174,7 @@ class VcanFaults : public ::testing::Test {
     return ms_since(t0);
   }
   void stop_daemon() {
-    daemon->signal(SIGTERM);
-    const auto rc = daemon->wait_for(30000);
+    const auto rc = daemon->stop(30000);
     ASSERT_TRUE(rc.has_value()) << logs();
     EXPECT_EQ(*rc, 0) << logs();
   }
@@ -215,7 +185,8 @@ class VcanFaults : public ::testing::Test {
   }
 
   std::string dir, sock, sim_sock, iface;
-  std::unique_ptr<Child> sim, daemon;
+  std::unique_ptr<Child> sim;
+  std::unique_ptr<Rigdrived> daemon;
 };
 
 }  // namespace
@@ -226,7 +197,7 @@ class VcanFaults : public ::testing::Test {
 TEST_F(VcanFaults, SimulatorStoppedAndResumed) {
   ASSERT_NO_FATAL_FAILURE(bring_up(daemon_config()));
   sim->signal(SIGSTOP);
-  json s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 10000);
+  json s = wait_status(state_is("FAULT"), 10000);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   EXPECT_EQ(s["fault"]["first_cause"], json::array({"pdo_missing"})) << s["fault"].dump();
   // The first node whose PDO stayed away pdo_missing_cycles in a row, not one cycle later.
@@ -260,7 +231,7 @@ TEST_F(VcanFaults, HeartbeatLostWhilePdosArrive) {
   ASSERT_NO_FATAL_FAILURE(bring_up(daemon_config()));
   const auto t_off = Clock::now();
   ASSERT_EQ(sim_command(sim_sock, "heartbeat encoder off"), "ok");
-  json s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 15000);
+  json s = wait_status(state_is("FAULT"), 15000);
   const double wall_ms = ms_since(t_off);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   EXPECT_EQ(s["fault"]["causes"], json::array({"heartbeat_timeout"})) << s["fault"].dump();
@@ -294,7 +265,7 @@ TEST_F(VcanFaults, FrozenSensorIsDetectedByPlausibility) {
     const json before = status();
     ASSERT_TRUE(turning(before)) << before.dump();
     ASSERT_EQ(sim_command(sim_sock, std::string("freeze ") + node), "ok");
-    json s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 15000);
+    json s = wait_status(state_is("FAULT"), 15000);
     ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
     EXPECT_EQ(s["fault"]["first_cause"], json::array({"sensor_stuck"})) << s["fault"].dump();
     EXPECT_EQ(s["u_nm"].get<double>(), 0.0);
@@ -365,7 +336,7 @@ TEST_F(VcanFaults, TwentyPercentDroppedFaultAsConfigured) {
   ASSERT_NO_FATAL_FAILURE(bring_up(cfg));
   const uint64_t c0 = status()["cycle"].get<uint64_t>();
   ASSERT_EQ(sim_command(sim_sock, "drop 0.2"), "ok");
-  json s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 60000);
+  json s = wait_status(state_is("FAULT"), 60000);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   ASSERT_EQ(sim_command(sim_sock, "drop 0"), "ok");
   EXPECT_EQ(s["fault"]["first_cause"], json::array({"pdo_missing"})) << s["fault"].dump();
@@ -395,7 +366,7 @@ TEST_F(VcanFaults, ErrorFramesAndBusOff) {
   ASSERT_EQ(s["bus"]["state"], "error-passive") << s["bus"].dump();
   EXPECT_TRUE(in_state(s, "RUNNING")) << "error-passive is a warning, not a fault";
   ASSERT_EQ(sim_command(sim_sock, "error-frame busoff"), "ok");
-  s = wait_status([](const json& j) { return in_state(j, "FAULT"); }, 10000);
+  s = wait_status(state_is("FAULT"), 10000);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();
   EXPECT_EQ(s["fault"]["first_cause"], json::array({"bus_off"})) << s["fault"].dump();
   EXPECT_EQ(s["bus"]["state"], "bus-off");

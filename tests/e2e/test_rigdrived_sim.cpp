@@ -17,19 +17,6 @@ using nlohmann::json;
 using namespace rigdrive::test;
 
 namespace {
-json call(const std::string& sock, const std::string& method) {
-  try {
-    rigdrive::daemon::StatusClient c(sock);
-    return c.call(method, json::object(), 5000);
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
-
-bool in_state(const json& s, const char* name) {
-  return s.is_object() && s.value("state", "") == name;
-}
-
 std::vector<std::string> split(const std::string& line, char sep) {
   std::vector<std::string> out;
   std::string field;
@@ -78,23 +65,17 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   json cfg = daemon_config({"pid"}, 1000, "sim", dir, kPaperX0);
   cfg["loop"]["start_armed"] = false;
   cfg["metrics"]["window_s"] = 3.0;
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
-  const std::string sock = dir + "/rigdrive.sock";
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground", "--metrics-json",
-           dir + "/metrics.json", "--record", dir + "/run.csv"},
-          dir + "/rigdrived.log");
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg,
+              {"--metrics-json", dir + "/metrics.json", "--record", dir + "/run.csv"});
 
-  json s = wait_status(
-      sock, [](const json& j) { return in_state(j, "DISARMED"); }, 20000);
+  json s = d.wait_status(state_is("DISARMED"), 20000);
   ASSERT_TRUE(in_state(s, "DISARMED")) << s.dump() << d.log_tail();
   EXPECT_EQ(s["metrics"]["running_cycles"], 0);
-  const json r = call(sock, "arm");
+  const json r = d.call("arm");
   ASSERT_TRUE(r.contains("result")) << r.dump();
-  s = wait_status(
-      sock, [](const json& j) { return in_state(j, "RUNNING"); }, 10000);
+  s = d.wait_status(state_is("RUNNING"), 10000);
   ASSERT_TRUE(in_state(s, "RUNNING")) << s.dump() << d.log_tail();
-  s = wait_status(
-      sock, [](const json& j) { return j["metrics"].value("complete", false); }, 30000);
+  s = d.wait_status([](const json& j) { return j["metrics"].value("complete", false); }, 30000);
   ASSERT_TRUE(s.is_object() && s["metrics"].value("complete", false)) << s.dump() << d.log_tail();
   EXPECT_TRUE(in_state(s, "RUNNING")) << s.dump();
   EXPECT_EQ(s["timing"]["period_us"].get<int64_t>(), 1000) << "not the 1 ms loop";
@@ -110,8 +91,7 @@ TEST(RigdrivedSim, OneMillisecondRunTracksWithPidAndStopsOnSigterm) {
   EXPECT_LE(m["max_rho_m"].get<double>(), 0.019 + 1e-6);  // never beyond where it was held
 
   // SIGTERM: ramp, disable, exit 0, metrics file = the frozen window.
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(20000);
+  const auto rc = d.stop(20000);
   ASSERT_TRUE(rc.has_value()) << "rigdrived did not stop" << d.log_tail();
   EXPECT_EQ(*rc, 0) << d.log_tail();
   const json file = read_json_file(dir + "/metrics.json");

@@ -130,61 +130,48 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // The drive writes its first report once it is on the bus (node starts slowly under TCG).
   ASSERT_TRUE(wait_for_file(report_path, 60000, drive)) << "the JS drive did not start:\n"
                                                         << drive.log_tail(4000);
-  const std::string sock = dir + "/rigdrive.sock";
   if (other >= 0) cfg["rt"]["cpu"] = other;
-  std::ofstream(dir + "/rigdrive.json") << cfg.dump(2);
   sched_setaffinity(0, sizeof all, &all);  // rigdrived's other threads go where there is room
-  Child d({RIGDRIVED_BIN, "--config", dir + "/rigdrive.json", "--foreground"},
-          dir + "/rigdrived.log");
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
   const auto logs = [&] {
     return "\n--- rigdrived ---\n" + d.log_tail(6000) + "\n--- sim ---\n" + sim.log_tail(3000) +
            "\n--- drive.js ---\n" + drive.log_tail(3000);
   };
 
-  json s = wait_status(
-      sock, [](const json& j) { return j.value("state", "") == "DISARMED"; }, 90000);
+  json s = d.wait_status(state_is("DISARMED"), 90000);
   ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
   const std::string boot_log = d.log_tail(20000);
   for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
                         "displacement (node 0x30): booted"})
     EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
-  try {
-    rigdrive::daemon::StatusClient c(sock);
-    json r = c.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
-    ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
-    EXPECT_EQ(r["result"]["value"], 10) << r.dump();
-    // A 1-byte write to the 2-byte heartbeat producer time: node-canopen would throw on it and
-    // die; the harness answers the CiA 301 abort "data type does not match, length too low".
-    r = c.call(
-        "sdo_write",
-        {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}, {"type", "hex"}, {"value", "05"}},
-        10000);
-    EXPECT_FALSE(r.contains("result")) << r.dump();
-    EXPECT_NE(r.dump().find("0x06070013"), std::string::npos) << r.dump() << logs();
-    r = c.call("sdo_read", {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}}, 10000);
-    ASSERT_TRUE(r.contains("result"))
-        << "the drive died on the wrong-size write? " << r.dump() << logs();
-    EXPECT_EQ(r["result"]["value"], 100) << r.dump();
-    r = c.call("arm", json::object(), 5000);
-    ASSERT_TRUE(r.contains("result")) << r.dump();
-  } catch (const std::exception& e) {
-    FAIL() << e.what() << logs();
-  }
+  json r = d.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
+  EXPECT_EQ(r["result"]["value"], 10) << r.dump();
+  // A 1-byte write to the 2-byte heartbeat producer time: node-canopen would throw on it and
+  // die; the harness answers the CiA 301 abort "data type does not match, length too low".
+  r = d.call("sdo_write",
+             {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}, {"type", "hex"}, {"value", "05"}},
+             10000);
+  EXPECT_FALSE(r.contains("result")) << r.dump();
+  EXPECT_NE(r.dump().find("0x06070013"), std::string::npos) << r.dump() << logs();
+  r = d.call("sdo_read", {{"node", "drive"}, {"index", "0x1017"}, {"sub", 0}}, 10000);
+  ASSERT_TRUE(r.contains("result"))
+      << "the drive died on the wrong-size write? " << r.dump() << logs();
+  EXPECT_EQ(r["result"]["value"], 100) << r.dump();
+  r = d.call("arm");
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
   // The torque goes through the JS drive's CiA 402 gating and scaling to the plant, the rotor
   // state comes back in its TPDOs: pid tracks the 5 rpm reference as with the simulator's drive.
-  const json m = expect_pid_tracks_over_the_bus(sock, 180000, logs);
+  const json m = expect_pid_tracks_over_the_bus(d.sock(), 180000, logs);
   if (m.empty()) return;
 
-  d.signal(SIGTERM);
-  const auto rc = d.wait_for(30000);
+  const auto rc = d.stop(30000);
   ASSERT_TRUE(rc.has_value()) << logs();
   EXPECT_EQ(*rc, 0) << logs();
-  drive.signal(SIGTERM);
-  const auto drc = drive.wait_for(20000);
+  const auto drc = drive.stop(20000);
   ASSERT_TRUE(drc.has_value()) << logs();
   EXPECT_EQ(*drc, 0) << logs();
-  sim.signal(SIGTERM);
-  (void)sim.wait_for(10000);
+  (void)sim.stop(10000);
 
   // What the JS drive saw: the boot's SDO writes landed in node-canopen's dictionary.
   const json rep = read_json_file(report_path);
