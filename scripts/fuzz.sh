@@ -24,7 +24,7 @@ harnesses=("$@")
 fuzz_check_names fuzz.sh "${harnesses[@]}"
 build="${RIGDRIVE_FUZZ_BUILD_DIR:-$here/build-fuzz}"
 export CC=${CC:-clang} CXX=${CXX:-clang++}
-command -v "$CXX" >/dev/null || { echo "fuzz.sh: $CXX not found (apt-get install clang)" >&2; exit 2; }
+command -v "$CXX" >/dev/null || { echo "fuzz.sh: $CXX not found (bash scripts/setup.sh --tests installs clang and its fuzzer runtime)" >&2; exit 2; }
 
 t0=$(date +%s)
 # -O1 -g: the usual sanitizer setting; compiles much faster than -O2 on 2 cores.

@@ -75,7 +75,7 @@ read -r rss user sys wall total late steady threads late_by_thread <<< "$(daemon
 read -r rss_nolock user_nl sys_nl wall_nl total_nl late_nl steady_nl threads_nl late_by_thread_nl <<< "$(daemon_run false)"
 # The floor for any 1 kHz SCHED_FIFO thread on this kernel: cyclictest at the loop's period,
 # priority and CPU does nothing but sleep to an absolute deadline and read the clock.
-command -v cyclictest > /dev/null || { echo "resource_bench.sh: cyclictest missing (Debian rt-tests; scripts/setup.sh installs it)" >&2; exit 1; }
+command -v cyclictest > /dev/null || { echo "resource_bench.sh: cyclictest missing (Debian rt-tests; scripts/setup.sh --tests installs it)" >&2; exit 1; }
 /usr/bin/time -f "%U %S %e" -o "$tmp/time_ct" cyclictest -q -m -t 1 -l $((seconds * 1000)) \
   -i 1000 -p 80 -a 1 > /dev/null
 read -r ct_user ct_sys ct_wall < "$tmp/time_ct"

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The project's test command (README): builds if needed, runs every test.
+# The project's test command (README): installs what the tests need (scripts/setup.sh --tests),
+# builds if needed, runs every test.
 #   scripts/test.sh              host tests, then the vcan-labelled tests on real vcan
 #   scripts/test.sh --sanitize   the same under AddressSanitizer + UndefinedBehaviorSanitizer
-#   scripts/test.sh --release    the same in a Release (-O3) build in build-release/ (CI's pass)
+#   scripts/test.sh --release    the same in a Release (-O3) build in build-release/
+#   scripts/test.sh --clang      the same in a clang Release build in build-clang/ (CI's pass)
 # Every build here has -Werror (RIGDRIVE_WERROR=ON); the project's default for users is off.
 #
 # Layer 1: every test NOT labelled vcan, on the host (ctest -LE vcan, parallel).
@@ -15,7 +17,7 @@
 #   RIGDRIVE_VCAN=IFACE                 interface the vcan tests use (default vcan0)
 #   RIGDRIVE_VM_TIMEOUT=S               guest timeout for the whole vcan suite (default 1800)
 #   RIGDRIVE_BUILD_DIR=DIR              build directory (default build/, build-asan/ with --sanitize,
-#                                       build-release/ with --release)
+#                                       build-release/ with --release, build-clang/ with --clang)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
@@ -25,7 +27,8 @@ for a in "$@"; do
   case "$a" in
     --sanitize) build="${RIGDRIVE_BUILD_DIR:-$here/build-asan}"; flavour=sanitize; cmake_extra+=(-DRIGDRIVE_SANITIZE=ON -DRIGDRIVE_BUILD_BENCH=OFF) ;;
     --release) build="${RIGDRIVE_BUILD_DIR:-$here/build-release}"; flavour=release ;;
-    *) echo "test.sh: unknown argument '$a' (known: --sanitize, --release)" >&2; exit 2 ;;
+    --clang) build="${RIGDRIVE_BUILD_DIR:-$here/build-clang}"; flavour=clang ;;
+    *) echo "test.sh: unknown argument '$a' (known: --sanitize, --release, --clang)" >&2; exit 2 ;;
   esac
 done
 mode=${RIGDRIVE_VCAN_MODE:-auto}
@@ -35,11 +38,19 @@ export RIGDRIVE_VCAN="$iface"
 PATH="$PATH:/usr/sbin:/sbin"
 
 now() { date +%s; }
+# What the tests need beyond the demo (clang, node + npm modules, ...; QEMU unless vcan is
+# already there): nothing is installed when it all is.
+setup_args=(--tests --no-build)
+[ "$mode" = native ] || [ -e "/sys/class/net/$iface" ] || setup_args+=(--vm)
+bash "$here/scripts/setup.sh" "${setup_args[@]}"
 build_type=(-DCMAKE_BUILD_TYPE=RelWithDebInfo)
 # ASan's usual setting: -O1 keeps stack traces exact and compiles far faster than -O2 on 2 cores.
 [ "$flavour" = sanitize ] && build_type=(-DCMAKE_BUILD_TYPE=Debug "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1")
 [ "$flavour" = release ] && build_type=(-DCMAKE_BUILD_TYPE=Release)
-cmake -S "$here" -B "$build" -G Ninja "${build_type[@]}" -DRIGDRIVE_WERROR=ON "${cmake_extra[@]}" >/dev/null
+[ "$flavour" = clang ] && build_type=(-DCMAKE_BUILD_TYPE=Release)
+compilers=()
+[ "$flavour" = clang ] && compilers=(env CC=clang CXX=clang++)
+"${compilers[@]}" cmake -S "$here" -B "$build" -G Ninja "${build_type[@]}" -DRIGDRIVE_WERROR=ON "${cmake_extra[@]}" >/dev/null
 cmake --build "$build" -j "$(nproc)"
 
 # ---- layer 1: host
@@ -74,21 +85,19 @@ vcan_how=""
 t=$(now)
 ctest_vcan=(ctest --test-dir "$build" -L vcan --output-on-failure -j 1)
 if [ "$flavour" = sanitize ]; then
-  # The vcan bus-vs-offline comparison measures control agreement at 20 ms in the emulated
-  # guest; an ASan build there misses periods and PDOs (seen: 14 missed periods), which is a
-  # timing result, not a memory error. It runs in the normal (Release) pass; here it is left out,
-  # said out loud.
-  # The same holds for the three fault tests whose assertion is the loop's timing: a 20 % drop
-  # ridden through needs no gap of 15 cycles (CI's ASan guest stalled 300 ms: compute p50 13 ms
-  # of the 20 ms period, 45 overruns in 108 cycles), a flood "keeps the period", clock steps
-  # "go unnoticed", and a frozen sensor must be the first cause, found in 25 samples before any
-  # 15-cycle PDO gap (session 8's CI: all three nodes missing 15 cycles in the ASan guest, twice
-  # in a row, so the fault was pdo_missing; 3 of 3 passed alone in the same guest). Their code
-  # paths (drop, flood, clock, the stuck detector) still run here through the other tests.
-  # The interop test's harness (node.js playing the drive) is already short of CPU in the guest
-  # with a Release rigdrived (docs/interop.md); the boot path it exercises runs under ASan in
+  # Four fault tests assert the loop's timing in real time: a 20 % drop ridden through needs no
+  # gap of 15 cycles (CI's ASan guest stalled 300 ms: compute p50 13 ms of the 20 ms period, 45
+  # overruns in 108 cycles), a flood "keeps the period", clock steps "go unnoticed", and a frozen
+  # sensor must be the first cause, found in 25 samples before any 15-cycle PDO gap (session 8's
+  # CI: all three nodes missing 15 cycles in the ASan guest, twice in a row, so the fault was
+  # pdo_missing; 3 of 3 passed alone in the same guest). That is the emulator plus ASan, not a
+  # memory error: they run in the normal pass, and their code paths (drop, flood, clock, the
+  # stuck detector) still run here through the other tests. The bus-vs-offline comparison runs
+  # here too: its loop is in lock-step, so the ASan guest's slowness changes nothing it checks.
+  # The interop test (node.js playing the drive, lock-step too) is left to the normal pass for
+  # CI's time: it is the slowest vcan test, and the boot path it exercises runs under ASan in
   # CanopenVcan.
-  sanitize_timing_tests='BusVsOfflineVcan|VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps|FrozenSensorIsDetectedByPlausibility)|Interop[.]'
+  sanitize_timing_tests='VcanFaults[.](TwentyPercentDroppedRideThrough|BusFloodIsFiltered|RealtimeClockSteps|FrozenSensorIsDetectedByPlausibility)|Interop[.]'
   echo "test.sh: [vcan] sanitize build: timing tests run by the normal pass, not here: $sanitize_timing_tests"
   ctest_vcan+=(-E "$sanitize_timing_tests")
   vcan_count=$(ctest --test-dir "$build" -N -L vcan -E "$sanitize_timing_tests" 2>/dev/null | sed -n 's/^Total Tests: *//p')
@@ -132,20 +141,6 @@ else
     -- "${ctest_vcan[@]}" 2>&1 | tee "$vcan_log"
   vcan_rc=${PIPESTATUS[0]}
   set -e
-  # The interop test plays the drive with node.js in the emulated guest (docs/interop.md), whose
-  # CPU starvation now and then stops all three nodes' PDOs for ~150 ms (seen: 1 of 5 runs on a
-  # loaded host). When it is the only failure it is run once more, in a fresh guest, said out
-  # loud; every other vcan test counts on its first run.
-  failed_log="$build/Testing/Temporary/LastTestsFailed.log"
-  if [ "$vcan_rc" = 8 ] && [ -s "$failed_log" ] && ! grep -q -v ':Interop[.]' "$failed_log"; then
-    echo "test.sh: [vcan] only the node-canopen interop test failed: running it once more in a fresh guest"
-    set +e
-    "$here/scripts/vcan-vm" --timeout 900 --share-ro "$here" --share "$build" \
-      -- ctest --test-dir "$build" -L vcan -R '^Interop[.]' --output-on-failure 2>&1 | tee -a "$vcan_log"
-    vcan_rc=${PIPESTATUS[0]}
-    set -e
-    [ "$vcan_rc" = 0 ] && vcan_how="$vcan_how, interop test passed on its rerun"
-  fi
   case "$vcan_rc" in
     124) vcan_how="$vcan_how: TIMEOUT" ;;
     125) vcan_how="$vcan_how: VM FAILURE" ;;

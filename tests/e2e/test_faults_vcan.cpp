@@ -193,9 +193,14 @@ class VcanFaults : public ::testing::Test {
 
 // SIGSTOP of the simulator: the bus goes silent, FAULT pdo_missing after exactly
 // faults.pdo_missing_cycles cycles with torque 0; SIGCONT: the simulator resumes (its drive has
-// faulted on the lost RPDOs meanwhile), reset brings RUNNING back.
+// faulted on the lost RPDOs meanwhile), reset brings RUNNING back. Every check counts cycles, so
+// the host's load cannot change them, with one exception made impossible here: the heartbeat
+// timeout (wall time) is 10 s, so that pdo_missing is the first cause unless the loop is held
+// off for 9.7 s, beyond the test's own waits (HeartbeatLostWhilePdosArrive tests the timeout).
 TEST_F(VcanFaults, SimulatorStoppedAndResumed) {
-  ASSERT_NO_FATAL_FAILURE(bring_up(daemon_config()));
+  json cfg = daemon_config();
+  cfg["faults"]["heartbeat_timeout_ms"] = 10000;
+  ASSERT_NO_FATAL_FAILURE(bring_up(cfg));
   sim->signal(SIGSTOP);
   json s = wait_status(state_is("FAULT"), 10000);
   ASSERT_TRUE(in_state(s, "FAULT")) << s.dump() << logs();

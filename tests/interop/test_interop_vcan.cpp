@@ -75,6 +75,11 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   const std::string eds = RIGDRIVE_EDS_DIR;
   json cfg = daemon_config({"pid"}, kPeriodUs, iface, dir, kPaperX0);
   cfg["loop"]["start_armed"] = false;
+  // The loop in lock-step (docs/daemon.md, "Lock-step loop"): the drive is node.js in an emulated
+  // guest, which a loaded host starves for 100s of ms (all three nodes' PDOs 150 ms late, seen);
+  // waited for instead of faulted on, such a stall slows the run and changes nothing it checks.
+  // The protocol is what this test is about; the loop's timing has the vcan fault tests.
+  cfg["loop"]["lockstep"] = true;
   cfg["metrics"]["window_s"] = 4.0;
   cfg["bus"].erase("sim");
   cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
