@@ -25,8 +25,8 @@ target_link_libraries(rigdrive_daemon_core
   PRIVATE rigdrive_flags)
 
 # rigdrived links the plant only for the embedded simulator bus (--bus sim, app/embedded_bus.cpp).
-add_executable(rigdrived app/main.cpp app/daemon.cpp app/daemon_log.cpp app/embedded_bus.cpp
-  app/persist.cpp)
+add_executable(rigdrived app/main.cpp app/daemon.cpp app/daemon_bus.cpp app/daemon_log.cpp
+  app/embedded_bus.cpp app/persist.cpp app/startup.cpp)
 target_link_libraries(rigdrived PRIVATE rigdrive_daemon_core rigdrive_status rigdrive::bus_sim
   spdlog::spdlog rigdrive_flags)
 install(TARGETS rigdrived RUNTIME DESTINATION sbin)

@@ -21,6 +21,7 @@
 #include <variant>
 
 #include "command_handler.hpp"
+#include "daemon_bus.hpp"
 #include "daemon_log.hpp"
 #include "embedded_bus.hpp"
 #include "persist.hpp"
@@ -41,6 +42,7 @@
 #include "rigdrive/hal/codec/rig_layout.hpp"
 #include "rigdrive/hal/master/node_boot.hpp"
 #include "rigdrive/hal/transport/socketcan_bus.hpp"
+#include "startup.hpp"
 
 namespace rigdrive::daemon {
 
@@ -50,136 +52,6 @@ namespace {
 volatile std::sig_atomic_t g_stop_signal = 0;
 extern "C" void on_stop_signal(int sig) {
   g_stop_signal = sig;
-}
-
-std::string join_names(const std::vector<std::string>& v) {
-  std::string s;
-  for (const auto& n : v) s += (s.empty() ? "" : ", ") + n;
-  return s;
-}
-
-}  // namespace
-
-std::optional<std::string> validate_controller_config(const Config& cfg) {
-  const auto names = control::controller_names();
-  if (std::find(names.begin(), names.end(), cfg.controller.name) == names.end())
-    return "name: unknown controller '" + cfg.controller.name + "' (known: " + join_names(names) +
-           ")";
-  control::ControllerSettings s;
-  if (auto err = controller_settings_from(cfg, s)) return err;
-  if (!s.loop_check) {
-    return "settings.loop_check: the daemon never runs a design its loop check has not passed "
-           "(loop_check=false is for offline research only)";
-  }
-  // Ranges, (38), and the sampled closed loop at this period and delay (control::check_loop).
-  if (auto err = control::validate(cfg.controller.name, s)) return "settings: " + *err;
-  return std::nullopt;
-}
-
-namespace {
-
-// What start-up settles before anything touches the bus: the command line and the configuration.
-struct Startup {
-  CliArgs args;
-  Config cfg;
-  plant::BusSimConfig sim;  // bus.sim, checked whatever the interface
-};
-
-// Command line and configuration: an exit code when rigdrived is done (help, version,
-// --check-config, or 2 on any problem), nullopt when it is to run.
-std::optional<int> read_startup(std::span<const char* const> argv, Startup& st) {
-  const auto parsed = parse_cli(argv);
-  if (const auto* err = std::get_if<CliError>(&parsed)) {
-    std::cerr << "rigdrived: " << err->message << "\n" << usage_text();
-    return 2;
-  }
-  st.args = std::get<CliArgs>(parsed);
-  const CliArgs& args = st.args;
-  if (args.help) {
-    std::cout << usage_text();
-    return 0;
-  }
-  if (args.version) {
-    std::cout << "rigdrived 0.1.0\n";
-    return 0;
-  }
-  try {
-    st.cfg = load_config_file(args.config_path, validate_controller_config);
-    apply_overrides(args, st.cfg);
-    check_config(st.cfg, validate_controller_config);
-  } catch (const ConfigError& e) {
-    std::cerr << "rigdrived: config " << args.config_path << ": " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    // Not expected (the loader turns every problem into a ConfigError); never abort on a file.
-    std::cerr << "rigdrived: config " << args.config_path << ": cannot be loaded: " << e.what()
-              << "\n";
-    return 2;
-  }
-  // bus.sim is checked whatever the interface (a typo must not wait until someone uses it).
-  if (auto e = sim_config_from(st.cfg, st.sim)) {
-    std::cerr << "rigdrived: config " << args.config_path << ": " << *e << "\n";
-    return 2;
-  }
-  if (args.check_only) {
-    // Paths and names from the command line need not be UTF-8: replace, never throw.
-    std::cout << to_json(st.cfg).dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
-              << "\n"
-              << std::flush;
-    control::ControllerSettings s;
-    (void)controller_settings_from(st.cfg, s);  // validated above
-    std::cerr << "loop check: " << control::check_loop(st.cfg.controller.name, s, true).message
-              << "\n";
-    return 0;
-  }
-  return std::nullopt;
-}
-
-// The bus the loop talks over: SocketCAN, or the embedded simulator (its thread started here,
-// before the loop).
-struct DaemonBus {
-  std::unique_ptr<hal::CanBus> socket_bus;
-  std::unique_ptr<plant::EmbeddedRig> rig;
-  hal::CanBus* bus = nullptr;
-};
-
-// nullopt on success, else the error (logged by the caller as critical).
-std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig& sim_cfg,
-                                    DaemonBus& out) {
-  if (cfg.bus.interface == kSimInterface) {
-    out.rig = std::make_unique<plant::EmbeddedRig>(sim_cfg);
-    const plant::EmbeddedRig::Placement where = rig_placement(cfg);
-    const plant::EmbeddedRig::PlacementResult placed = out.rig->start(where);
-    out.bus = &out.rig->master_bus();
-    spdlog::info(
-        "embedded simulator bus: {}, x0 = {}, rig held at x0 until enabled: {}",
-        sim_cfg.lockstep ? "lock-step (one period of rig time per SYNC)" : "real time",
-        nlohmann::json(std::vector<double>(sim_cfg.x0.data(), sim_cfg.x0.data() + 8)).dump(),
-        sim_cfg.hold_until_enabled);
-    spdlog::info("embedded simulator thread: SCHED_FIFO {}, CPU {}",
-                 where.fifo_priority <= 0 ? "not asked"
-                 : placed.fifo_applied    ? std::to_string(where.fifo_priority)
-                                          : std::to_string(where.fifo_priority) + " refused",
-                 where.cpu < 0        ? "any"
-                 : placed.cpu_applied ? std::to_string(where.cpu)
-                                      : std::to_string(where.cpu) + " refused");
-    return std::nullopt;
-  }
-  hal::SocketCanOptions bo;
-  bo.interface = cfg.bus.interface;
-  const hal::NodeIds ids = node_ids(cfg);
-  uint32_t accept[16];
-  const std::size_t n = hal::master_receive_ids(ids, accept);
-  bo.accept_ids.assign(accept, accept + n);
-  // The SDO answers of the boot and of commissioning (`rigdrive sdo`), whatever bus.canopen.boot.
-  for (const hal::NodeRole r : hal::kNodeRoles) {
-    bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
-  }
-  std::string err;
-  out.socket_bus = hal::SocketCanBus::open(bo, &err);
-  if (!out.socket_bus) return err;
-  out.bus = out.socket_bus.get();
-  return std::nullopt;
 }
 
 // bus.canopen.boot: the drive's torque unit as each of its boots reads it (0x6076 rated torque,
