@@ -197,7 +197,9 @@ inline json run_offline(const std::string& sim, const ControllerChoice& c, int64
   return read_json_file(dir + "/offline.json");
 }
 
-// The required agreement: within 10 %, or within an absolute floor where the figures are tiny.
+// The required agreement: within 1 %, or within an absolute floor where the figures are tiny.
+// Both ends run in lock-step, so what is left is the PDO quantisation and the estimator (seen:
+// 4-5 digits); the floors are a few quanta (6 µrad/s, 1 nm, 0.1 mN·m per count).
 inline void expect_agree(const json& offline, const json& bus, const std::string& what) {
   ASSERT_TRUE(bus.contains("metrics_s")) << what;
   EXPECT_NEAR(bus["metrics_s"].get<double>(), kWindowS, 1e-9) << what << ": not the window";
@@ -206,16 +208,16 @@ inline void expect_agree(const json& offline, const json& bus, const std::string
     const char* name;
     double floor;
   };
-  const Rule rules[] = {{"rms_speed_err_alpha", 0.002}, {"rms_rho_m", 0.0002}, {"rms_u", 0.001}};
+  const Rule rules[] = {{"rms_speed_err_alpha", 1e-4}, {"rms_rho_m", 1e-5}, {"rms_u", 1e-4}};
   for (const auto& r : rules) {
     ASSERT_TRUE(offline.contains(r.name) && bus.contains(r.name)) << what << ": " << r.name;
     const double a = offline[r.name].get<double>();
     const double b = bus[r.name].get<double>();
     ASSERT_TRUE(std::isfinite(a) && std::isfinite(b)) << what << ": " << r.name;
     const double diff = std::abs(a - b);
-    EXPECT_TRUE(diff <= 0.1 * std::abs(a) || diff <= r.floor)
+    EXPECT_TRUE(diff <= 0.01 * std::abs(a) || diff <= r.floor)
         << what << ": " << r.name << " offline " << a << " vs bus " << b << " (differ by " << diff
-        << ", allowed max(10 % = " << 0.1 * std::abs(a) << ", " << r.floor << "))";
+        << ", allowed max(1 % = " << 0.01 * std::abs(a) << ", " << r.floor << "))";
   }
 }
 

@@ -2,7 +2,7 @@
 // control starts, kWindowS of control, 2 s settle) run offline (`rigdrive-sim offline`) and by
 // rigdrived over the embedded simulator bus, for pid and the recommended adaptive controller
 // (controller.name/settings of config/rigdrive.json), at 20 ms and 1 ms. rms α̇ error, rms ρ and
-// rms u agree within 10 % (or 0.002 rad/s, 0.2 mm, 1 mN·m). The daemon runs in lock-step
+// rms u agree within 1 % (or 0.1 mrad/s, 10 µm, 0.1 mN·m). The daemon runs in lock-step
 // (loop.lockstep), so the criterion holds whatever the host's scheduling.
 // The vcan way is test_bus_vs_offline_vcan.cpp.
 #include <gtest/gtest.h>
