@@ -4,6 +4,8 @@
 // boot-up, no CST) named by node, object and abort code.
 #include <gtest/gtest.h>
 
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "rigdrive/hal/codec/protocol.hpp"
@@ -229,6 +231,38 @@ TEST(CanopenBoot, DriveWithoutCstIsRefused) {
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.index, obj::kSupportedDriveModes);
   EXPECT_NE(r.message.find("not supported"), std::string::npos) << r.message;
+}
+
+// The caller's acceptance (the daemon's check of the drive's torque unit) is the boot's last
+// check: refused, the boot fails with its message, the torque unit read is still reported, and
+// the drive gets no NMT start (a drive started with its PDOs running while status says "not
+// booted" was what a node-canopen drive showed before).
+TEST(CanopenBoot, ARefusedDriveUnitFailsTheBootBeforeTheNmtStart) {
+  Bench b;
+  hal::BootHooks h;
+  h.now = [&b] { return b.bus.now_ns(); };
+  h.pump = [&b](int64_t now) { b.serve(now); };
+  hal::BootResult seen;
+  h.accept = [&seen](const hal::BootResult& r) -> std::optional<std::string> {
+    seen = r;
+    return std::string("the rig's limit is more than the drive takes");
+  };
+  const hal::BootResult r = hal::boot_node(b.master, b.boot_config(NodeKind::drive), h);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.message, "drive (node 0x10): the rig's limit is more than the drive takes");
+  EXPECT_GT(seen.rated_torque_mnm, 0u);
+  EXPECT_EQ(r.rated_torque_mnm, seen.rated_torque_mnm);
+  for (const hal::CanFrame& f : Bench::drain(b.sniffer)) {
+    EXPECT_FALSE(f.id == 0 && f.data[0] == 0x01) << "an NMT start was sent";
+  }
+  b.serve(b.bus.now_ns());  // the node handles whatever the boot left queued
+  EXPECT_NE(b.nodes.nmt(NodeKind::drive).state(), hal::NmtState::operational);
+  // Accepted, the same boot ends with the start.
+  h.accept = [](const hal::BootResult&) -> std::optional<std::string> { return std::nullopt; };
+  const hal::BootResult ok = hal::boot_node(b.master, b.boot_config(NodeKind::drive), h);
+  ASSERT_TRUE(ok.ok) << ok.message;
+  b.serve(b.bus.now_ns());
+  EXPECT_EQ(b.nodes.nmt(NodeKind::drive).state(), hal::NmtState::operational);
 }
 
 TEST(CanopenBoot, SilentNodeTimesOutWithoutBootUp) {

@@ -193,15 +193,11 @@ BootResult BootService::boot_through_relay(NodeRole role) {
       r.message = node_text(c) + "boot not started: a commissioning SDO transfer holds the channel";
       return r;
     }
-    r = boot_node(bus, c);
+    BootHooks hooks;
+    if (role == NodeRole::drive) hooks.accept = side_.accept_drive;  // before its NMT start
+    r = boot_node(bus, c, hooks);
     if (!r.ok && bus.refused()) {
       r.message = node_text(c) + "boot refused, the loop is RUNNING or STOPPING";
-    }
-  }
-  if (r.ok && role == NodeRole::drive && side_.accept_drive) {
-    if (auto refused = side_.accept_drive(r)) {
-      r.ok = false;
-      r.message = node_text(c) + *refused;
     }
   }
   return r;

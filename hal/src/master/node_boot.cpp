@@ -49,6 +49,10 @@ class Boot {
       if (p.role == c_.role && !remap(p)) return r_;
     }
     if (c_.role == NodeRole::drive && !drive()) return r_;
+    // Every check before the start: a node whose boot fails stays pre-operational.
+    if (h_.accept) {
+      if (auto refused = h_.accept(r_)) return fail(0, 0, 0, *refused);
+    }
     if (bus_.send(encode(NmtMessage{NmtCommand::start, c_.node_id})) != SendResult::ok) {
       return fail(0, 0, 0, "NMT start not sent (bus queue full or error)");
     }

@@ -11,10 +11,10 @@
 //     again every retry_after_ns. One boot at a time (the relay has one lease, shared with
 //     `rigdrive sdo`); the node is marked not booted in the master while it is being booted,
 //     and booted again when its boot succeeds.
-//   * A drive's successful boot goes through LoopSide::accept_drive before the drive counts as
-//     booted: the daemon hands the drive's torque unit (0x6076 / 0x6072) to the loop there, or
-//     refuses it (a limit beyond the drive's, another unit than the loop already runs with),
-//     which fails that boot with the daemon's message.
+//   * A drive's boot goes through LoopSide::accept_drive after its checks and writes and before
+//     its NMT start: the daemon hands the drive's torque unit (0x6076 / 0x6072) to the loop there,
+//     or refuses it (a limit beyond the drive's, another unit than the loop already runs with),
+//     which fails that boot with the daemon's message and leaves the drive pre-operational.
 //
 // Thread-safe: state() and all_booted() copy under a mutex; nothing here is on the RT path.
 #pragma once
@@ -62,8 +62,8 @@ class BootService {
     std::function<void(NodeRole, bool)> set_booted;
     int64_t relay_latency_ns = 0;
     int64_t retry_after_ns = 0;  // <= 0: only on a boot-up
-    // After a successful boot of the drive, on the service's thread, before it counts as booted:
-    // an error message fails the boot. Empty: accepted.
+    // In the drive's boot, on the service's thread, after its checks and writes and before its
+    // NMT start: an error message fails the boot (the drive is not started). Empty: accepted.
     std::function<std::optional<std::string>(const BootResult&)> accept_drive;
     // After every boot on the service's thread (logging); the state is the node's new one.
     std::function<void(NodeRole, BootCause, const NodeBootState&)> on_result;

@@ -78,6 +78,9 @@ struct BootHooks {
   std::function<void(int64_t)> pump;
   std::function<int64_t()> now;
   std::function<void(const CanFrame&)> other;  // frames not consumed by the boot
+  // The caller's last word on what the boot read (the drive's torque unit), after every check and
+  // write and before the NMT start: an error message fails the boot and the node is not started.
+  std::function<std::optional<std::string>(const BootResult&)> accept;
 };
 BootResult boot_node(CanBus& bus, const NodeBootConfig& config, const BootHooks& hooks = {});
 
