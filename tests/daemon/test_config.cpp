@@ -230,3 +230,31 @@ TEST(Config, ExampleConfigDescribesTheSimulatorsCanopenNodes) {
   }
   EXPECT_EQ(c.bus.canopen.nodes[0].device_type, 0x00020192);
 }
+
+// The bus's bit rate bounds the period (hal/codec/bus_budget.hpp): the shipped 1 ms loop fits at
+// 1 Mbit/s (66 %) and is refused at 500 kbit/s with the figures and the shortest period in the
+// message; the embedded simulator bus has no bit rate and is not checked.
+TEST(Config, APeriodTheBusCannotCarryIsRefusedWithTheFigures) {
+  const json fits = {{"bus", {{"interface", "can0"}}}, {"loop", {{"period_us", 1000}}}};
+  EXPECT_EQ(rd::parse_config(fits).bus.bitrate_bit_s, 1'000'000);
+  EXPECT_NEAR(rd::worst_case_bus_load(rd::parse_config(fits)).load, 0.6626, 1e-4);
+  const json slow = {{"bus", {{"interface", "can0"}, {"bitrate", 500000}}},
+                     {"loop", {{"period_us", 1000}}}};
+  EXPECT_EQ(error_key(slow), "loop.period_us");
+  try {
+    (void)rd::parse_config(slow);
+  } catch (const rd::ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("132.5 %"), std::string::npos) << m;
+    EXPECT_NE(m.find("500000 bit/s"), std::string::npos) << m;
+    EXPECT_NE(m.find("shortest period at 70 %: 1900 us"), std::string::npos) << m;
+  }
+  const json slow_but_long = {{"bus", {{"interface", "can0"}, {"bitrate", 500000}}},
+                              {"loop", {{"period_us", 2000}}}};
+  EXPECT_NO_THROW((void)rd::parse_config(slow_but_long));
+  const json embedded = {{"bus", {{"interface", "sim"}, {"bitrate", 10000}}},
+                         {"loop", {{"period_us", 1000}}}};
+  EXPECT_NO_THROW((void)rd::parse_config(embedded));
+  EXPECT_EQ(error_key({{"bus", {{"bitrate", 5000}}}}), "bus.bitrate");
+  EXPECT_EQ(error_key({{"bus", {{"bitrate", "1M"}}}}), "bus.bitrate");
+}

@@ -398,3 +398,24 @@ TEST(RtLoop, StackHighWaterLeavesFourTimesTheRoomInTheThreadStack) {
             << " B, pre-fault " << rd::kPrefaultStackBytes << " B\n";
   EXPECT_LE(4 * (used + rd::kPrefaultStackBytes), kSize);
 }
+
+// The bus's traffic in status: frames per second and the load they took at worst, over the
+// snapshot's window (here 100 cycles of 1 ms at 1 Mbit/s). RUNNING, a cycle is the SYNC and the
+// RPDO out, the four sensor TPDOs in: 660 bits, 0.66 of the period; the scripted nodes'
+// heartbeats (every 50 SYNCs, three nodes) and the master's (100 ms) add 7 frames of 65 bits.
+TEST(RtLoop, StatusShowsTheBusTrafficAndTheLoadItTakes) {
+  ScriptedRig rig;
+  auto ctl = make_afhinf();
+  auto cfg = test_config();
+  cfg.status.publish_hz = 10;
+  rd::RtLoop loop(rd::rt_loop_params(cfg), rig, *ctl, rd::LoopClock{&rig_now, &rig, &rig_sleep});
+  int64_t deadline = rig.now_ns();
+  ASSERT_GT(cycles_until(loop, rig, deadline, 3000,
+                         [&] { return loop.snapshot().state == rd::State::running; }),
+            0);
+  cycles_until(loop, rig, deadline, 300, [] { return false; });
+  const rd::Snapshot s = loop.snapshot();
+  ASSERT_EQ(s.state, rd::State::running);
+  EXPECT_NEAR(s.bus_frames_per_s, 6070.0, 40.0);
+  EXPECT_NEAR(s.bus_load, 0.66 + 7 * 65 / 100e3, 0.003);
+}

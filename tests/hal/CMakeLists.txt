@@ -4,6 +4,7 @@ set(RIGDRIVE_DBC_FILE ${PROJECT_SOURCE_DIR}/hal/rig.dbc)
 
 rigdrive_add_gtest(NAME test_hal_codec SOURCES test_protocol_codec.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_dbc SOURCES test_protocol_dbc.cpp LIBS rigdrive_hal TIMEOUT 60)
+rigdrive_add_gtest(NAME test_hal_bus_budget SOURCES test_bus_budget.cpp LIBS rigdrive_hal TIMEOUT 60)
 target_compile_definitions(test_hal_dbc PRIVATE RIGDRIVE_DBC_FILE="${RIGDRIVE_DBC_FILE}")
 rigdrive_add_gtest(NAME test_hal_cia402 SOURCES test_cia402.cpp LIBS rigdrive_hal TIMEOUT 60)
 rigdrive_add_gtest(NAME test_hal_canopen SOURCES test_canopen.cpp LIBS rigdrive_hal TIMEOUT 60)

@@ -260,6 +260,10 @@ bool serve_status(StatusServer& server, const Config& cfg, RtLoop& loop, const P
   auto context = [&cfg, &loop, &persist, canopen] {
     StatusContext c;
     c.interface = cfg.bus.interface;
+    if (cfg.bus.interface != kSimInterface) {
+      c.bus_bitrate_bit_s = cfg.bus.bitrate_bit_s;
+      c.bus_load_worst_case = worst_case_bus_load(cfg).load;
+    }
     c.controller = cfg.controller.name;
     c.period_ns = cfg.loop.period_ns;
     c.now_ns = hal::monotonic_now_ns();

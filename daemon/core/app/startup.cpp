@@ -78,6 +78,11 @@ std::optional<int> read_startup(std::span<const char* const> argv, Startup& st) 
     (void)controller_settings_from(st.cfg, s);  // validated above
     std::cerr << "loop check: " << control::check_loop(st.cfg.controller.name, s, true).message
               << "\n";
+    std::cerr << "bus load: "
+              << (st.cfg.bus.interface == kSimInterface
+                      ? std::string("none (the embedded simulator bus has no bit rate)")
+                      : describe_bus_load(st.cfg))
+              << "\n";
     return 0;
   }
   return std::nullopt;

@@ -4,6 +4,7 @@
 #include <sys/un.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <set>
@@ -182,6 +183,11 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (cfg.loop.lockstep && b.interface == kSimInterface && !b.sim.lockstep)
     throw ConfigError("loop.lockstep",
                       "needs bus.sim.mode \"lockstep\" (the embedded simulator runs in real time)");
+  // The bus's bit rate bounds the period: the cycle's frames must fit with room to spare.
+  if (b.interface != kSimInterface && worst_case_bus_load(cfg).load > hal::kMaxBusLoad)
+    throw ConfigError("loop.period_us",
+                      "the cycle does not fit on the bus: " + describe_bus_load(cfg) +
+                          " (a longer period, or a higher bus.bitrate)");
   if (cfg.faults.heartbeat_timeout_ms * 1'000'000LL < 2 * cfg.loop.period_ns)
     throw ConfigError("faults.heartbeat_timeout_ms", "must be at least two loop periods");
   if (cfg.estimator.velocity_method == "derivative" &&
@@ -255,6 +261,27 @@ hal::NodeSet node_roles(const Config& cfg) {
   return hal::NodeSet::for_rig(cfg.rig.lateral);
 }
 
+hal::BusLoad worst_case_bus_load(const Config& cfg) {
+  const hal::CycleTraffic t = hal::cycle_traffic(
+      node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms, cfg.bus.master_heartbeat_ms);
+  return hal::bus_load(t, cfg.loop.period_ns, cfg.bus.bitrate_bit_s);
+}
+
+std::string describe_bus_load(const Config& cfg) {
+  const hal::CycleTraffic t = hal::cycle_traffic(
+      node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms, cfg.bus.master_heartbeat_ms);
+  const hal::BusLoad b = worst_case_bus_load(cfg);
+  char text[256];
+  std::snprintf(
+      text, sizeof text,
+      "%.1f %% of the %lld us period at %d bit/s (%d frames, %d bits a cycle at worst; "
+      "with the heartbeats' share %.0f us of bus time); shortest period at %.0f %%: %lld us",
+      100.0 * b.load, static_cast<long long>(cfg.loop.period_ns / 1000), cfg.bus.bitrate_bit_s,
+      t.frames_per_cycle, t.bits_per_cycle, b.bus_time_ns / 1000.0, 100.0 * hal::kMaxBusLoad,
+      static_cast<long long>((b.shortest_period_ns + 999) / 1000));
+  return text;
+}
+
 std::string eds_path(const CanopenConfig& c, std::size_t role) {
   const std::string& p = c.nodes.at(role).eds;
   if (p.empty() || p.front() == '/' || c.base_dir.empty()) return p;
@@ -289,6 +316,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("encoder_node", c.bus.encoder_node, 1, 127);
     s.integer("displacement_node", c.bus.displacement_node, 1, 127);
     s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
+    s.integer("bitrate", c.bus.bitrate_bit_s, 10'000, 1'000'000);
     if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim, base_dir);
     if (const json* cj = s.object("canopen")) parse_canopen(*cj, c.bus.canopen);
     s.finish();
@@ -482,6 +510,7 @@ json to_json(const Config& in) {
         {"encoder_node", c.bus.encoder_node},
         {"displacement_node", c.bus.displacement_node},
         {"master_heartbeat_ms", c.bus.master_heartbeat_ms},
+        {"bitrate", c.bus.bitrate_bit_s},
         {"sim", sim_json(c.bus.sim)},
         {"canopen", canopen_json(c.bus.canopen)}}},
       {"loop",

@@ -43,6 +43,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       late_start_ns_(p.late_start_ns),
       lockstep_(p.lockstep),
       lockstep_collect_ns_(p.lockstep_collect_ns),
+      bus_bitrate_bit_s_(p.bus_bitrate_bit_s),
       pdo_missing_cycles_(p.pdo_missing_cycles),
       overrun_limit_(p.overrun_limit),
       torque_max_nm_(p.torque_max_nm),
@@ -346,6 +347,17 @@ void RtLoop::publish(int64_t t_ns) noexcept {
   snap_.receive_errors = master_.receive_errors();
   snap_.events_dropped = events_dropped_;
   snap_.stale_pdos = master_.stale_pdos();
+  const uint64_t frames = snap_.bus.frames_in + snap_.bus.frames_out;
+  const uint64_t bits = master_.wire_bits();
+  if (traffic_t_ns_ != 0 && t_ns > traffic_t_ns_) {
+    const double dt_s = static_cast<double>(t_ns - traffic_t_ns_) * 1e-9;
+    snap_.bus_frames_per_s = static_cast<double>(frames - traffic_frames_) / dt_s;
+    if (bus_bitrate_bit_s_ > 0)
+      snap_.bus_load = static_cast<double>(bits - traffic_bits_) / (dt_s * bus_bitrate_bit_s_);
+  }
+  traffic_t_ns_ = t_ns;
+  traffic_frames_ = frames;
+  traffic_bits_ = bits;
   snap_.overrun_window_missed = overrun_sum_;
   snapshot_.store(snap_);
 }

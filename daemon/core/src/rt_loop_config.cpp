@@ -49,6 +49,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   p.late_start_ns =
       static_cast<int64_t>(cfg.loop.late_start_fraction * static_cast<double>(period_ns));
   p.lockstep = cfg.loop.lockstep;
+  p.bus_bitrate_bit_s = cfg.bus.interface == kSimInterface ? 0 : cfg.bus.bitrate_bit_s;
   p.heartbeat_timeout_ns = int64_t{cfg.faults.heartbeat_timeout_ms} * 1'000'000;
   p.master_heartbeat_ns = int64_t{cfg.bus.master_heartbeat_ms} * 1'000'000;
   p.pdo_missing_cycles = static_cast<uint32_t>(cfg.faults.pdo_missing_cycles);

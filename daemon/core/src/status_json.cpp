@@ -175,6 +175,12 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
       {"nodes", nodes},
       {"bus",
        {{"interface", ctx.interface},
+        {"bitrate", ctx.bus_bitrate_bit_s > 0 ? nlohmann::json(ctx.bus_bitrate_bit_s) : nullptr},
+        {"load_worst_case",
+         ctx.bus_bitrate_bit_s > 0 ? nlohmann::json(ctx.bus_load_worst_case) : nullptr},
+        {"frames_per_s", std::isfinite(s.bus_frames_per_s) ? nlohmann::json(s.bus_frames_per_s)
+                                                           : nlohmann::json(nullptr)},
+        {"load", std::isfinite(s.bus_load) ? nlohmann::json(s.bus_load) : nlohmann::json(nullptr)},
         {"state", std::string(hal::to_string(s.bus_state))},
         {"frames_in", s.bus.frames_in},
         {"frames_out", s.bus.frames_out},

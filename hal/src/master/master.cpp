@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <variant>
 
+#include "rigdrive/hal/codec/bus_budget.hpp"
+
 namespace rigdrive::hal {
 
 namespace {
@@ -36,7 +38,9 @@ void Master::send(const CanFrame& f, int64_t t_ns) noexcept {
   if (r != SendResult::ok) {
     ++send_failures_;
     emit({MasterEventKind::send_failed, t_ns, static_cast<uint32_t>(r), f.id});
+    return;
   }
+  wire_bits_ += static_cast<uint64_t>(can_frame_bits(f.dlc));
 }
 
 void Master::relay_sdo(bool allowed, int64_t t_ns) noexcept {
@@ -160,6 +164,7 @@ void Master::on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept {
 }
 
 void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
+  wire_bits_ += static_cast<uint64_t>(can_frame_bits(f.dlc));
   if (relay_.take(f)) return;  // an SDO answer for the non-RT client
   Message m;
   if (codec_.decode(f, m) != DecodeError::ok) return;  // counted by the codec

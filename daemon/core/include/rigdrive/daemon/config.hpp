@@ -16,6 +16,7 @@
 
 #include "rigdrive/common/rig.hpp"
 #include "rigdrive/daemon/rt_settings.hpp"
+#include "rigdrive/hal/codec/bus_budget.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
 
 namespace rigdrive::daemon {
@@ -67,6 +68,7 @@ struct BusConfig {
   int encoder_node = 0x20;
   int displacement_node = 0x30;
   int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
+  int bitrate_bit_s = 1'000'000;  // the bus's bit rate: the worst-case bus time of a cycle
   SimConfig sim;
   CanopenConfig canopen;
 };
@@ -225,6 +227,12 @@ void resolve_rig_limits(Config& cfg);
 
 // The rig's node roles: all three, or no displacement node on a rig with lateral: false.
 hal::NodeSet node_roles(const Config& cfg);
+
+// The worst-case bus time of one loop cycle at bus.bitrate (hal/codec/bus_budget.hpp): SYNC,
+// the PDOs of the rig's nodes, the heartbeats' share. check_config refuses a load above
+// hal::kMaxBusLoad on a CAN interface (not the embedded simulator bus, which has no bit rate).
+hal::BusLoad worst_case_bus_load(const Config& cfg);
+std::string describe_bus_load(const Config& cfg);  // "66.3 % of the 1000 us period at ..."
 
 // The EDS path of a node, resolved against the config file's directory.
 std::string eds_path(const CanopenConfig& c, std::size_t role);

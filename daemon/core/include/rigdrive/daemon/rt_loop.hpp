@@ -16,6 +16,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -89,6 +90,11 @@ struct Snapshot {
   uint64_t receive_errors = 0;
   uint64_t events_dropped = 0;
   uint64_t stale_pdos = 0;  // sensor PDOs received before the SYNC of their cycle (dropped)
+  // Since the previous snapshot: frames per second the master sent and received, and the bus
+  // time they took at worst (wire bits / bit rate / elapsed); NaN before the second snapshot,
+  // the load NaN without a bit rate (the embedded simulator bus).
+  double bus_frames_per_s = std::numeric_limits<double>::quiet_NaN();
+  double bus_load = std::numeric_limits<double>::quiet_NaN();
   uint64_t overrun_window_missed = 0;
   // Run metrics of the current control run, from its first control step (the cycle that
   // enters RUNNING, controller time 0) over metrics.window_s (0 = the whole run); the offline
@@ -141,6 +147,7 @@ struct RtLoopParams {
   bool lockstep = false;
   int64_t lockstep_collect_ns = 1'000'000'000;
   int64_t heartbeat_timeout_ns = 500'000'000;  // a node silent this long is a fault
+  int bus_bitrate_bit_s = 0;                   // the measured load's divisor (0: no bit rate)
   int64_t master_heartbeat_ns = 100'000'000;   // our own heartbeat (0 = off)
   uint32_t pdo_missing_cycles = 5;             // consecutive cycles without a sensor PDO
   uint64_t overrun_limit = 50;                 // more missed periods than this ...
@@ -272,6 +279,7 @@ class RtLoop {
   int64_t late_start_ns_;  // an overrun past the next deadline by less than this runs it late
   bool lockstep_;
   int64_t lockstep_collect_ns_;
+  int bus_bitrate_bit_s_;
   uint32_t pdo_missing_cycles_;
   uint64_t overrun_limit_;
   double torque_max_nm_;
@@ -312,6 +320,11 @@ class RtLoop {
   std::vector<uint16_t> overrun_window_;
   std::size_t overrun_pos_ = 0;
   uint64_t overrun_sum_ = 0;
+
+  // the bus's traffic at the previous snapshot (the measured rate and load)
+  int64_t traffic_t_ns_ = 0;
+  uint64_t traffic_frames_ = 0;
+  uint64_t traffic_bits_ = 0;
 
   // cross-thread
   SpscRing<Command, 16> commands_;

@@ -10,6 +10,8 @@ namespace rigdrive::daemon {
 
 struct StatusContext {
   std::string interface;
+  int bus_bitrate_bit_s = 0;       // 0: no bit rate (the embedded simulator bus)
+  double bus_load_worst_case = 0;  // of the configured cycle (hal/codec/bus_budget.hpp)
   std::string controller;
   int64_t period_ns = 0;
   int64_t now_ns = 0;          // CLOCK_MONOTONIC, for ages and uptime

@@ -142,6 +142,9 @@ class Master {
   // ---- counters ----
   [[nodiscard]] const DecodeCounters& decode_counters() const noexcept { return codec_.counters(); }
   [[nodiscard]] uint64_t stale_pdos() const noexcept { return stale_pdos_; }
+  // Worst-case wire bits (bus_budget.hpp) of every frame sent and received: the load the
+  // master sees (frames other nodes exchange past the receive filter are not in it).
+  [[nodiscard]] uint64_t wire_bits() const noexcept { return wire_bits_; }
   [[nodiscard]] uint64_t send_failures() const noexcept { return send_failures_; }
   [[nodiscard]] uint64_t receive_errors() const noexcept { return receive_errors_; }
   [[nodiscard]] int64_t sync_t_ns() const noexcept { return sync_t_ns_; }
@@ -177,6 +180,7 @@ class Master {
   int64_t last_master_hb_ns_ = 0;
   uint64_t last_nmt_start_cycle_ = 0;
   uint64_t stale_pdos_ = 0;
+  uint64_t wire_bits_ = 0;
   uint64_t send_failures_ = 0;
   uint64_t receive_errors_ = 0;
   std::atomic<uint8_t> unbooted_mask_{0};  // bit per NodeRole: not (re)booted by SDO
