@@ -109,5 +109,6 @@ TEST(BusBudget, TheShortestPeriodIsWhereTheLoadMeetsTheLimit) {
     EXPECT_GT(rh::bus_load(t, shortest - 1000, bitrate).load, rh::kMaxBusLoad) << bitrate;
   }
   // 500 kbit/s: 660 bits / (0.7 x 500 kbit/s - 2600 bit/s) = 1.90 ms.
-  EXPECT_NEAR(rh::bus_load(t, 1'000'000, 500'000).shortest_period_ns, 1'899'770, 1000);
+  EXPECT_NEAR(static_cast<double>(rh::bus_load(t, 1'000'000, 500'000).shortest_period_ns),
+              1.89977e6, 1000.0);
 }
