@@ -54,7 +54,11 @@ inline std::string setting_text(const json& v) {
   if (v.is_boolean()) return v.get<bool>() ? "true" : "false";
   if (v.is_array()) {
     std::string s;
-    for (const auto& e : v) s += (s.empty() ? "" : ",") + e.dump();
+    // Appended, not "," + dump(): GCC 12 at -O3 reports a false -Wrestrict for that (PR 105329).
+    for (const auto& e : v) {
+      if (!s.empty()) s += ',';
+      s += e.dump();
+    }
     return s;
   }
   return v.dump();

@@ -525,9 +525,19 @@ std::string describe(const char* name, const Window& w, const json& upper_us) {
       " us\n             wake-up buckets";
   auto row = [&](const std::vector<int64_t>& v) {
     std::string r;
-    for (std::size_t i = 0; i < v.size(); ++i)
-      r += " " + (i < upper_us.size() ? "<" + upper_us[i].dump() : std::string(">=20000")) + ":" +
-           std::to_string(v[i]);
+    // Appended piece by piece: GCC 12 at -O3 reports a false -Wrestrict for the chain of
+    // operator+ (PR 105329).
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      r += ' ';
+      if (i < upper_us.size()) {
+        r += '<';
+        r += upper_us[i].dump();
+      } else {
+        r += ">=20000";
+      }
+      r += ':';
+      r += std::to_string(v[i]);
+    }
     return r;
   };
   s += row(w.wake) + "\n             compute buckets" + row(w.compute);
