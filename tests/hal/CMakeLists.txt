@@ -42,3 +42,7 @@ add_test(NAME HalLayers.IncludesGoOneWay
     ${PROJECT_SOURCE_DIR}/hal)
 add_test(NAME HalLayers.AnIncludeTheWrongWayIsFound
   COMMAND sh -c "d=$(mktemp -d) && cp -r '${PROJECT_SOURCE_DIR}/hal' \"$d/\" && echo '#include \"rigdrive/hal/master/master.hpp\"' >> \"$d/hal/src/transport/can_bus.cpp\" && '${Python3_EXECUTABLE}' '${PROJECT_SOURCE_DIR}/scripts/check_hal_layers.py' \"$d/hal\"; rc=$?; rm -rf \"$d\"; test $rc -eq 1")
+
+# The signal map: presets, plan, table, device units, gear, its JSON section.
+rigdrive_add_gtest(NAME test_hal_signal_map SOURCES test_signal_map.cpp
+  LIBS rigdrive_hal rigdrive_hal_json TIMEOUT 60)

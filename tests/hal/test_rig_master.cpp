@@ -280,16 +280,30 @@ TEST(Master, NmtStartIsRepeatedForANodeThatIsNotOperationalButNotBeforeItsBoot) 
 
 // The driver against hal's drive-side CiA 402 table: the enable sequence reaches operation
 // enabled with the torque applied, a fault stops the torque and the fault reset clears it.
+// A frame to a driver as the master hands it over: unpacked through the table's slot.
+template <typename Driver>
+void feed(Driver& driver, const rh::SignalTable& table, const rh::CanFrame& f, int64_t t) {
+  const int n = table.rx_slot(f.id);
+  ASSERT_NE(n, rh::kNoSlot) << "COB-ID " << f.id << " is not in the table";
+  std::array<int64_t, rh::kSignalCount> counts{};
+  ASSERT_TRUE(table.unpack(static_cast<std::size_t>(n), f, counts));
+  driver.on_pdo(table.rx(static_cast<std::size_t>(n)), counts, 1u << n, t);
+}
+
 TEST(Cia402DriveDriver, EnablesTheDriveAndClearsAFault) {
   const rh::NodeIds ids;
-  rh::Cia402DriveDriver driver(ids, rh::scaling::TorqueScale{});
+  const rh::SignalTable table = rh::rigdrive_signal_table(ids);
+  rh::Cia402DriveDriver driver(table, rh::scaling::TorqueScale{});
+  const auto tpdo1 = [&](uint16_t statusword) {
+    return rh::encode(rh::DriveTpdo1{statusword, 0}, ids);
+  };
   cia::Drive drive(cia::Drive::Config{0, 10000});
   drive.power_on();
   int64_t t = 1;
   // One cycle: the drive's TPDO1 to the driver, the driver's RPDO to the drive.
   auto cycle = [&](cia::Goal goal, double torque_nm) {
     driver.begin_cycle();
-    driver.on_pdo(rh::DriveTpdo1{drive.statusword(), 0}, t);
+    feed(driver, table, tpdo1(drive.statusword()), t);
     const rh::CanFrame f = driver.write(goal, torque_nm);
     rh::Message msg;
     EXPECT_EQ(rh::decode(f, ids, msg), rh::DecodeError::ok);
@@ -307,13 +321,13 @@ TEST(Cia402DriveDriver, EnablesTheDriveAndClearsAFault) {
   EXPECT_LE(steps, 4);  // shutdown, switch on, enable operation (+ one to see the state)
   cycle(cia::Goal::operation_enabled, 0.05);
   EXPECT_EQ(drive.torque_permille(), 5000);  // 0.05 N m in per-mille of 0.01 N m
-  driver.on_pdo(rh::DriveTpdo1{drive.statusword(), 0}, t);
+  feed(driver, table, tpdo1(drive.statusword()), t);
   EXPECT_EQ(driver.signals().state(), cia::State::operation_enabled);
 
   // Fault reaction: the drive drops its torque, the driver reports the fault.
   drive.raise_fault(cia::kEmcyGeneric);
   drive.tick(++t);
-  driver.on_pdo(rh::DriveTpdo1{drive.statusword(), 0}, t);
+  feed(driver, table, tpdo1(drive.statusword()), t);
   EXPECT_TRUE(driver.signals().faulted());
   EXPECT_EQ(drive.torque_permille(), 0);
   // Enabling does not clear a fault; the fault reset goal does (a 0 → 1 edge of bit 7).
@@ -336,7 +350,8 @@ TEST(Cia402DriveDriver, EnablesTheDriveAndClearsAFault) {
 
 TEST(Cia402DriveDriver, TorqueIsClampedToTheDrivesMaximum) {
   const rh::NodeIds ids;
-  rh::Cia402DriveDriver driver(ids, rh::scaling::TorqueScale{0.01, 2000});
+  const rh::SignalTable table = rh::rigdrive_signal_table(ids);
+  rh::Cia402DriveDriver driver(table, rh::scaling::TorqueScale{0.01, 2000});
   rh::Message msg;
   ASSERT_EQ(rh::decode(driver.write(cia::Goal::operation_enabled, 1.0), ids, msg),
             rh::DecodeError::ok);
@@ -348,8 +363,11 @@ TEST(Cia402DriveDriver, TorqueIsClampedToTheDrivesMaximum) {
 }
 
 TEST(EncoderAndDisplacementDrivers, ScaleTheirPdosAndKeepTheLastValue) {
-  rh::EncoderDriver enc;
-  enc.on_pdo(rh::EncoderTpdo{1 << 20, 1 << 18}, 42);  // one turn (wrapped count), π/2 rad/s
+  const rh::NodeIds ids;
+  const rh::SignalTable table = rh::rigdrive_signal_table(ids);
+  rh::EncoderDriver enc(table);
+  // one turn (wrapped count), π/2 rad/s
+  feed(enc, table, rh::encode(rh::EncoderTpdo{1 << 20, 1 << 18}, ids), 42);
   EXPECT_DOUBLE_EQ(enc.signals().angle_rad, 2 * kPi);
   EXPECT_DOUBLE_EQ(enc.signals().rate_rad_s, kPi / 2);
   EXPECT_EQ(enc.signals().sample_ns, 42);
@@ -357,8 +375,8 @@ TEST(EncoderAndDisplacementDrivers, ScaleTheirPdosAndKeepTheLastValue) {
   EXPECT_FALSE(enc.signals().fresh);
   EXPECT_DOUBLE_EQ(enc.signals().angle_rad, 2 * kPi);
 
-  rh::DisplacementDriver disp;
-  disp.on_pdo(rh::DisplacementTpdo{-50'000'000, 1}, 7);
+  rh::DisplacementDriver disp(table);
+  feed(disp, table, rh::encode(rh::DisplacementTpdo{-50'000'000, 1}, ids), 7);
   EXPECT_TRUE(disp.signals().fresh);
   EXPECT_DOUBLE_EQ(disp.signals().x_m, -0.05);
   EXPECT_DOUBLE_EQ(disp.signals().y_m, 1e-9);

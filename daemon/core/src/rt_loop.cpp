@@ -61,6 +61,7 @@ RtLoop::RtLoop(const RtLoopParams& p, hal::CanBus& bus, control::Controller& con
       master_({p.ids,
                p.nodes,
                p.torque_scale,
+               p.signals,
                {p.heartbeat_timeout_ns, p.heartbeat_timeout_ns, p.heartbeat_timeout_ns},
                p.master_heartbeat_ns},
               bus, {this, &RtLoop::master_now, &RtLoop::on_master_event}),

@@ -11,6 +11,18 @@ namespace {
 int64_t monotonic_now(void*) {
   return monotonic_now_ns();
 }
+
+SignalTable table_for(const MasterParams& p) {
+  return p.signals ? *p.signals : rigdrive_signal_table(p.ids, p.nodes.has(NodeRole::displacement));
+}
+
+// The torque unit on the string's side: the drive's (motor side) through the gearbox, or the
+// map's own number where the target torque's scale is not the drive's.
+scaling::TorqueScale string_side(const scaling::TorqueScale& motor, const SignalTable& t) {
+  scaling::TorqueScale s = motor;
+  s.rated_nm = motor.rated_nm * t.gear().string_per_motor_torque();
+  return s;
+}
 }  // namespace
 
 Master::Master(const MasterParams& p, CanBus& bus, MasterHooks hooks) noexcept
@@ -20,9 +32,15 @@ Master::Master(const MasterParams& p, CanBus& bus, MasterHooks hooks) noexcept
       master_hb_ns_(p.master_heartbeat_ns),
       bus_(bus),
       hooks_(hooks),
-      codec_(p.ids),
-      drive_(p.ids, p.torque_scale) {
+      table_(table_for(p)),
+      drive_(table_, string_side(p.torque_scale, table_)),
+      encoder_(table_),
+      displacement_(table_) {
   if (hooks_.now_ns == nullptr) hooks_.now_ns = &monotonic_now;
+  for (std::size_t i = 0; i < table_.rx_count(); ++i) {
+    if (present_.has(table_.rx(i).node)) all_slots_ |= 1u << i;
+  }
+  for (auto& a : posted_scale_) a.store(0.0, std::memory_order_relaxed);
 }
 
 int64_t Master::now() const noexcept {
@@ -60,11 +78,26 @@ void Master::take_torque_unit() noexcept {
   scaling::TorqueScale s;
   s.rated_nm = static_cast<double>((v >> 16) & 0xFFFFFFFFu) * 1e-3;
   s.max_permille = static_cast<int16_t>(std::min<uint64_t>(v & 0xFFFFu, 32767));
-  drive_.set_torque_scale(s);
+  drive_.set_torque_scale(string_side(s, table_));
+}
+
+void Master::post_device_scale(Signal s, double motor_side_scale) noexcept {
+  posted_scale_[index(s)].store(motor_side_scale, std::memory_order_relaxed);
+  posted_scale_mask_.fetch_or(1u << index(s), std::memory_order_release);
+}
+
+void Master::take_device_scales() noexcept {
+  if (posted_scale_mask_.load(std::memory_order_relaxed) == 0) return;
+  const uint32_t mask = posted_scale_mask_.exchange(0, std::memory_order_acq_rel);
+  for (const Signal s : kSignals) {
+    if ((mask >> index(s)) & 1u)
+      table_.set_device_scale(s, posted_scale_[index(s)].load(std::memory_order_relaxed));
+  }
 }
 
 void Master::send_sync(uint8_t counter, int64_t t_ns) noexcept {
   take_torque_unit();
+  take_device_scales();
   sync_t_ns_ = now();
   send(encode(SyncMessage{counter}), t_ns);
   if (master_hb_ns_ > 0 && t_ns - last_master_hb_ns_ >= master_hb_ns_) {
@@ -100,13 +133,11 @@ void Master::maintain_nmt(bool start_now, bool retry, uint64_t cycle, int64_t t_
 }
 
 bool Master::samples_complete() const noexcept {
-  const DriveSignals& d = drive_.signals();
-  return d.status_fresh && d.motion_fresh &&
-         (!present_.has(NodeRole::encoder) || encoder_.signals().fresh) &&
-         (!present_.has(NodeRole::displacement) || displacement_.signals().fresh);
+  return (fresh_slots_ & all_slots_) == all_slots_;
 }
 
 bool Master::read(int64_t until_ns, int64_t t_ns) noexcept {
+  fresh_slots_ = 0;
   drive_.begin_cycle();
   encoder_.begin_cycle();
   displacement_.begin_cycle();
@@ -163,42 +194,93 @@ void Master::on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept {
   emit({MasterEventKind::emcy, now_ns, static_cast<uint32_t>(n), em.error_code});
 }
 
-void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
-  wire_bits_ += static_cast<uint64_t>(can_frame_bits(f.dlc));
-  if (relay_.take(f)) return;  // an SDO answer for the non-RT client
-  Message m;
-  if (codec_.decode(f, m) != DecodeError::ok) return;  // counted by the codec
+void Master::count(DecodeError e) noexcept {
+  switch (e) {
+    case DecodeError::ok:
+      ++counters_.ok;
+      break;
+    case DecodeError::unknown_cob_id:
+      ++counters_.unknown_cob_id;
+      break;
+    case DecodeError::wrong_dlc:
+      ++counters_.wrong_dlc;
+      break;
+    case DecodeError::out_of_range:
+      ++counters_.out_of_range;
+      break;
+  }
+}
+
+void Master::on_pdo(int n, const CanFrame& f, int64_t now_ns) noexcept {
+  const PdoSlot& slot = table_.rx(static_cast<std::size_t>(n));
+  std::array<int64_t, kSignalCount> counts{};
+  if (!table_.unpack(static_cast<std::size_t>(n), f, counts)) {
+    count(DecodeError::wrong_dlc);
+    return;
+  }
+  for (uint8_t i = 0; i < slot.count; ++i) {
+    const Signal sig = slot.fields[i].signal;
+    const int64_t c = counts[index(sig)];
+    const bool in_range = sig == Signal::statusword
+                              ? cia402::state_from_statusword(static_cast<uint16_t>(c)).has_value()
+                              : (c <= table_.max_abs(sig) && c >= -table_.max_abs(sig));
+    if (!in_range) {
+      count(DecodeError::out_of_range);
+      return;
+    }
+  }
+  count(DecodeError::ok);
   // A sensor PDO received before this cycle's SYNC went out answers an earlier SYNC (it came too
   // late for its own cycle): taking it would feed the loop a sample one period old, for good if
   // the node keeps lagging. It is dropped and counted; the node counts as missing this cycle
   // unless its fresh answer arrives.
-  const bool sensor_pdo =
-      std::holds_alternative<DriveTpdo1>(m) || std::holds_alternative<DriveTpdo2>(m) ||
-      std::holds_alternative<EncoderTpdo>(m) || std::holds_alternative<DisplacementTpdo>(m);
-  if (sensor_pdo && f.rx_timestamp_ns != 0 && f.rx_timestamp_ns < sync_t_ns_) {
+  if (f.rx_timestamp_ns != 0 && f.rx_timestamp_ns < sync_t_ns_) {
     ++stale_pdos_;
     return;
   }
+  if (!present_.has(slot.node)) return;  // a role the rig does not have: not ours to take
+  fresh_slots_ |= 1u << n;
+  switch (slot.node) {
+    case NodeRole::drive:
+      drive_.on_pdo(slot, counts, fresh_slots_, now_ns);
+      break;
+    case NodeRole::encoder:
+      encoder_.on_pdo(slot, counts, fresh_slots_, now_ns);
+      break;
+    case NodeRole::displacement:
+      displacement_.on_pdo(slot, counts, fresh_slots_, now_ns);
+      break;
+  }
+  mark_operational(slot.node);
+}
+
+void Master::handle(const CanFrame& f, int64_t now_ns) noexcept {
+  wire_bits_ += static_cast<uint64_t>(can_frame_bits(f.dlc));
+  if (relay_.take(f)) return;  // an SDO answer for the non-RT client
+  if ((f.flags & (kFrameExtended | kFrameRtr | kFrameError)) == 0 && f.id <= kStdIdMask) {
+    const int n = table_.rx_slot(f.id);
+    if (n != kNoSlot) {
+      on_pdo(n, f, now_ns);
+      return;
+    }
+  }
+  // Everything else is a service frame (NMT, SYNC, heartbeat, EMCY) or not ours: a PDO the map
+  // does not have (another layout, a PDO left on) is an unknown COB-ID.
+  Message m;
+  const DecodeError e = decode(f, ids_, m);
+  const bool service =
+      std::holds_alternative<HeartbeatMessage>(m) || std::holds_alternative<EmcyMessage>(m) ||
+      std::holds_alternative<NmtMessage>(m) || std::holds_alternative<SyncMessage>(m);
+  if (e != DecodeError::ok || !service) {
+    count(e == DecodeError::ok ? DecodeError::unknown_cob_id : e);
+    return;
+  }
+  count(DecodeError::ok);
   if (const auto* hb = std::get_if<HeartbeatMessage>(&m)) {
     on_heartbeat(*hb, now_ns);
     return;
   }
-  if (const auto* em = std::get_if<EmcyMessage>(&m)) {
-    on_emcy(*em, now_ns);
-    return;
-  }
-  // Each PDO to its node's driver.
-  auto to_driver = [&](const auto* pdo, auto& driver, NodeRole role) {
-    if (pdo == nullptr) return false;
-    if (!present_.has(role)) return true;  // a role the rig does not have: not ours to take
-    driver.on_pdo(*pdo, now_ns);
-    mark_operational(role);
-    return true;
-  };
-  (void)(to_driver(std::get_if<DriveTpdo1>(&m), drive_, NodeRole::drive) ||
-         to_driver(std::get_if<DriveTpdo2>(&m), drive_, NodeRole::drive) ||
-         to_driver(std::get_if<EncoderTpdo>(&m), encoder_, NodeRole::encoder) ||
-         to_driver(std::get_if<DisplacementTpdo>(&m), displacement_, NodeRole::displacement));
+  if (const auto* em = std::get_if<EmcyMessage>(&m)) on_emcy(*em, now_ns);
 }
 
 bool Master::update_health(int64_t t_ns) noexcept {

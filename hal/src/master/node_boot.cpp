@@ -7,16 +7,6 @@
 
 namespace rigdrive::hal {
 
-std::string hex_text(uint64_t value, int digits) {
-  char b[24];
-  std::snprintf(b, sizeof b, "0x%0*llX", digits, static_cast<unsigned long long>(value));
-  return b;
-}
-
-std::string object_text(uint16_t index, uint8_t sub) {
-  return hex_text(index, 4) + "sub" + std::to_string(sub);
-}
-
 namespace {
 
 class Boot {

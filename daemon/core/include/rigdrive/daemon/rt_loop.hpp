@@ -154,6 +154,7 @@ struct RtLoopParams {
   std::size_t overrun_window_cycles = 1000;    // ... within this many cycles is a fault
   double torque_max_nm = 0.1;                  // last clamp before the RPDO
   hal::scaling::TorqueScale torque_scale{};    // the drive's torque unit (CANopen boot: its own)
+  std::optional<hal::SignalTable> signals;     // the signal map's table (nullopt: rigdrive layout)
   double stop_ramp_nm_per_cycle = 1e-3;        // STOPPING: torque ramp to 0
   double rho_max_m = 0.05;                     // a displacement beyond this is a sensor fault
   double ref_rho_m = 0.019;                    // the rig's reference radius (rms_radial_dev_m)

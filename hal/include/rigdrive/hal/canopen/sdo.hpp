@@ -70,6 +70,11 @@ std::string_view sdo_abort_text(uint32_t code) noexcept;
 // "0x06020000 (object does not exist in the object dictionary)".
 std::string describe_sdo_abort(uint32_t code);
 
+// The notation of objects in messages, status and `rigdrive sdo`: hex_text(0x10, 2) is "0x10",
+// object_text(0x6502, 0) is "0x6502sub0".
+std::string hex_text(uint64_t value, int digits);
+std::string object_text(uint16_t index, uint8_t sub);
+
 // ---- Frame codec
 // --------------------------------------------------------------------------------- One SDO frame,
 // either direction. Which fields matter depends on the kind:

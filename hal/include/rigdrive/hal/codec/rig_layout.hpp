@@ -96,6 +96,17 @@ inline constexpr uint16_t kEncoderAngle = 0x2000;  // stator angle, counts (2^20
 inline constexpr uint16_t kEncoderRate = 0x2001;   // stator rate, counts/s, i32
 inline constexpr uint16_t kRotorX = 0x2100;        // rotor centre x, nm, i32
 inline constexpr uint16_t kRotorY = 0x2101;        // rotor centre y, nm, i32
+inline constexpr uint16_t kPositionEncoderResolution = 0x608F;  // sub 1 increments, sub 2 revs
+// CiA 406 encoder, CiA 404 measuring device, CiA 401 analog input (signal_map.hpp presets).
+inline constexpr uint16_t kCia406Resolution = 0x6001;  // measuring units per revolution, u32
+inline constexpr uint16_t kCia406Position = 0x6004;    // position value, u32
+inline constexpr uint16_t kCia406Speed = 0x6030;       // speed value sub 1, i16
+inline constexpr uint16_t kCia404ValueI32 = 0x9130;    // AI input process value, i32 per channel
+inline constexpr uint16_t kCia404PhysicalUnit = 0x6131;   // per channel, CiA 303-2 unit, u32
+inline constexpr uint16_t kCia404DecimalDigits = 0x6132;  // per channel, u8
+inline constexpr uint16_t kCia401AnalogInput16 = 0x6401;  // per channel, i16
+inline constexpr uint16_t kProfile406 = 0x0196;           // 0x1000 bits 0..15
+inline constexpr uint16_t kProfile404 = 0x0194;
 inline constexpr uint8_t kModeCst = 10;            // 0x6060: cyclic synchronous torque
 inline constexpr uint32_t kSupportsCst = 1u << 9;  // 0x6502 bit 9
 inline constexpr uint16_t kProfile402 = 0x0192;    // 0x1000 bits 0..15

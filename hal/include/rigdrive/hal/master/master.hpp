@@ -26,11 +26,13 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <optional>
 
 #include "rigdrive/hal/canopen/cia402.hpp"
 #include "rigdrive/hal/canopen/sdo_relay.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 #include "rigdrive/hal/master/node_drivers.hpp"
 #include "rigdrive/hal/transport/can_bus.hpp"
 
@@ -39,7 +41,10 @@ namespace rigdrive::hal {
 struct MasterParams {
   NodeIds ids;
   NodeSet nodes{};  // the roles present: an absent one is not awaited, supervised or started
-  scaling::TorqueScale torque_scale{};  // the drive's torque unit
+  scaling::TorqueScale torque_scale{};  // the drive's torque unit (motor side)
+  // The signal map's table (codec/signal_map.hpp); nullopt: the rigdrive layout for ids and nodes.
+  // Its gear turns the drive's units into the string's, the torque unit's included.
+  std::optional<SignalTable> signals;
   // Heartbeat consumer time per node (by NodeRole, as a CiA 301 0x1016 entry per node): a node
   // whose last heartbeat is older than its time is not alive.
   std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns{500'000'000, 500'000'000, 500'000'000};
@@ -135,12 +140,17 @@ class Master {
   // in per mille): taken over by the RT thread at its next SYNC or RPDO. Post it before marking
   // the drive booted, so that no torque is ever converted with the old unit once it is.
   void post_torque_unit(uint32_t rated_mnm, uint16_t max_permille) noexcept;
+  // A scale the boot read from a device (signal_map.hpp device_scale, motor side): taken over by
+  // the RT thread at its next SYNC. Post before marking the node booted.
+  void post_device_scale(Signal s, double motor_side_scale) noexcept;
+  // The table the RT thread decodes with (its scales as last taken).
+  [[nodiscard]] const SignalTable& signal_table() const noexcept { return table_; }
   [[nodiscard]] bool all_booted() const noexcept {
     return unbooted_mask_.load(std::memory_order_acquire) == 0;
   }
 
   // ---- counters ----
-  [[nodiscard]] const DecodeCounters& decode_counters() const noexcept { return codec_.counters(); }
+  [[nodiscard]] const DecodeCounters& decode_counters() const noexcept { return counters_; }
   [[nodiscard]] uint64_t stale_pdos() const noexcept { return stale_pdos_; }
   // Worst-case wire bits (bus_budget.hpp) of every frame sent and received: the load the
   // master sees (frames other nodes exchange past the receive filter are not in it).
@@ -161,7 +171,11 @@ class Master {
   void on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept;
   // A PDO proves its node is operational even before its next heartbeat says so.
   void mark_operational(NodeRole r) noexcept;
-  void take_torque_unit() noexcept;  // RT: a posted unit, if any
+  void take_torque_unit() noexcept;    // RT: a posted unit, if any
+  void take_device_scales() noexcept;  // RT: posted scales, if any
+  void count(DecodeError e) noexcept;
+  // A PDO of the signal map (rx slot n): unpacked, checked, handed to its node's driver.
+  void on_pdo(int n, const CanFrame& f, int64_t now_ns) noexcept;
 
   NodeIds ids_;
   NodeSet present_;
@@ -169,7 +183,10 @@ class Master {
   int64_t master_hb_ns_;
   CanBus& bus_;
   MasterHooks hooks_;
-  Codec codec_;
+  DecodeCounters counters_{};
+  SignalTable table_;
+  uint32_t fresh_slots_ = 0;  // bit per rx slot of table_: received this cycle
+  uint32_t all_slots_ = 0;    // the rx slots of the roles present
   Cia402DriveDriver drive_;
   EncoderDriver encoder_;
   DisplacementDriver displacement_;
@@ -186,6 +203,8 @@ class Master {
   std::atomic<uint8_t> unbooted_mask_{0};  // bit per NodeRole: not (re)booted by SDO
   // bit 63: posted; bits 16..47 rated torque [mN m]; bits 0..15 max torque [per mille]
   std::atomic<uint64_t> posted_torque_unit_{0};
+  std::array<std::atomic<double>, kSignalCount> posted_scale_{};
+  std::atomic<uint32_t> posted_scale_mask_{0};  // bit per Signal
 };
 
 }  // namespace rigdrive::hal

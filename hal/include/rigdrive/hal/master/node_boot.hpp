@@ -30,11 +30,6 @@
 
 namespace rigdrive::hal {
 
-// The boot's notation, shared by its messages, status and `rigdrive sdo`: hex_text(0x10, 2) is
-// "0x10", object_text(0x6502, 0) is "0x6502sub0".
-std::string hex_text(uint64_t value, int digits);
-std::string object_text(uint16_t index, uint8_t sub);
-
 struct NodeBootConfig {
   NodeRole role = NodeRole::drive;
   uint8_t node_id = 0;

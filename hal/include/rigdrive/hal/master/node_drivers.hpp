@@ -1,8 +1,9 @@
 // One driver per node role (the shape of lely-core's master + drivers and ros2_control's
-// hardware interface): a driver turns its node's decoded PDOs into typed signals in SI units
-// with the time they were received, and (the drive) signals into its RPDO. The master
-// (master/master.hpp) decodes each frame once, counts what it rejects and hands a driver only its
-// own node's PDOs; drivers know nothing of the bus, NMT, heartbeats or SDO.
+// hardware interface): a driver turns its node's PDOs, unpacked through the signal map's table
+// (codec/signal_map.hpp), into typed signals in SI units with the time they were received, and
+// (the drive) signals into its RPDO. The master (master/master.hpp) unpacks each frame once,
+// counts what it rejects and hands a driver only its own node's PDOs; drivers know nothing of
+// the bus, NMT, heartbeats or SDO.
 //
 // Per cycle: begin_cycle() clears the fresh flags, on_pdo() for each PDO that answers this
 // cycle's SYNC, then signals() (fresh = received this cycle; the values are the last received,
@@ -14,6 +15,7 @@
 
 #include "rigdrive/hal/canopen/cia402.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 
 namespace rigdrive::hal {
 
@@ -42,12 +44,15 @@ struct DriveSignals {
 
 class Cia402DriveDriver {
  public:
-  Cia402DriveDriver(const NodeIds& ids, const scaling::TorqueScale& torque_scale) noexcept
-      : ids_(ids), torque_scale_(torque_scale) {}
+  // table: the signal map's (it outlives the driver; the master owns both).
+  Cia402DriveDriver(const SignalTable& table, const scaling::TorqueScale& torque_scale) noexcept
+      : table_(table), torque_scale_(torque_scale) {}
 
   void begin_cycle() noexcept { s_.status_fresh = s_.motion_fresh = false; }
-  void on_pdo(const DriveTpdo1& m, int64_t t_ns) noexcept;
-  void on_pdo(const DriveTpdo2& m, int64_t t_ns) noexcept;
+  // The drive's fields of one received PDO (rx slot of the table), counts unpacked; fresh_slots:
+  // a bit per rx slot received this cycle (this one included).
+  void on_pdo(const PdoSlot& slot, const std::array<int64_t, kSignalCount>& counts,
+              uint32_t fresh_slots, int64_t t_ns) noexcept;
   [[nodiscard]] const DriveSignals& signals() const noexcept { return s_; }
 
   // The RPDO for this cycle: the controlword that moves the drive towards goal (CiA 402 table,
@@ -55,18 +60,19 @@ class Cia402DriveDriver {
   // target torque in the drive's unit, clamped to its maximum.
   [[nodiscard]] CanFrame write(cia402::Goal goal, double torque_nm) noexcept;
   [[nodiscard]] uint16_t controlword() const noexcept { return controlword_; }
+  // The torque unit on the string's side (the drive's, through the gearbox).
   [[nodiscard]] const scaling::TorqueScale& torque_scale() const noexcept { return torque_scale_; }
   // The drive's unit as its boot read it (0x6076 / 0x6072); the RT thread calls it (Master).
   void set_torque_scale(const scaling::TorqueScale& s) noexcept { torque_scale_ = s; }
 
  private:
-  NodeIds ids_;
+  const SignalTable& table_;
   scaling::TorqueScale torque_scale_;
   DriveSignals s_{};
   uint16_t controlword_ = 0;  // the last one sent
 };
 
-// ---- Sensors with one TPDO: the stator encoder (angle, rate), the probes (rotor centre x, y) ---
+// ---- Sensors: the stator encoder (angle, rate), the probes (rotor centre x, y) -----------------
 struct EncoderSignals {
   bool fresh = false;
   double angle_rad = 0.0;  // wrapped as the bus carries it
@@ -79,26 +85,38 @@ struct DisplacementSignals {
   double y_m = 0.0;
   int64_t sample_ns = 0;  // 0 = never
 };
-// The protocol's scaling of each sensor PDO (fresh and sample_ns left to the driver).
-[[nodiscard]] EncoderSignals scale(const EncoderTpdo& m) noexcept;
-[[nodiscard]] DisplacementSignals scale(const DisplacementTpdo& m) noexcept;
 
-template <typename Pdo, typename Signals>
+// A sensor node's two signals, each in its slot of the table: fresh once both are in this cycle.
+template <typename Signals, Signal kFirst, Signal kSecond, double Signals::*kFirstSi,
+          double Signals::*kSecondSi>
 class SensorDriver {
  public:
+  explicit SensorDriver(const SignalTable& table) noexcept : table_(table) {}
   void begin_cycle() noexcept { s_.fresh = false; }
-  void on_pdo(const Pdo& m, int64_t t_ns) noexcept {
-    s_ = scale(m);
-    s_.fresh = true;
-    s_.sample_ns = t_ns;
+  void on_pdo(const PdoSlot& slot, const std::array<int64_t, kSignalCount>& counts,
+              uint32_t fresh_slots, int64_t t_ns) noexcept {
+    for (uint8_t i = 0; i < slot.count; ++i) {
+      const Signal sig = slot.fields[i].signal;
+      if (sig == kFirst) s_.*kFirstSi = table_.to_si(sig, counts[index(sig)]);
+      if (sig == kSecond) s_.*kSecondSi = table_.to_si(sig, counts[index(sig)]);
+    }
+    s_.fresh = in(kFirst, fresh_slots) && in(kSecond, fresh_slots);
+    if (s_.fresh) s_.sample_ns = t_ns;
   }
   [[nodiscard]] const Signals& signals() const noexcept { return s_; }
 
  private:
+  [[nodiscard]] bool in(Signal sig, uint32_t fresh_slots) const noexcept {
+    const int slot = table_.slot_of(sig);
+    return slot == kNoSlot || ((fresh_slots >> slot) & 1u) != 0;
+  }
+  const SignalTable& table_;
   Signals s_{};
 };
-using EncoderDriver = SensorDriver<EncoderTpdo, EncoderSignals>;
-using DisplacementDriver = SensorDriver<DisplacementTpdo, DisplacementSignals>;
+using EncoderDriver = SensorDriver<EncoderSignals, Signal::stator_angle, Signal::stator_rate,
+                                   &EncoderSignals::angle_rad, &EncoderSignals::rate_rad_s>;
+using DisplacementDriver = SensorDriver<DisplacementSignals, Signal::rotor_x, Signal::rotor_y,
+                                        &DisplacementSignals::x_m, &DisplacementSignals::y_m>;
 
 // How old a signal is at now_ns (sample_ns 0 = never received: -1).
 [[nodiscard]] constexpr int64_t signal_age_ns(int64_t sample_ns, int64_t now_ns) noexcept {
