@@ -12,8 +12,9 @@
 namespace rigdrive::rig {
 namespace {
 
-constexpr std::array<std::string_view, 5> kRigKeys{"torque_limit_nm", "slew_limit_nm_per_s",
-                                                   "ref_speed_rad_s", "lateral", "description"};
+constexpr std::array<std::string_view, 7> kRigKeys{
+    "torque_limit_nm", "slew_limit_nm_per_s", "ref_speed_rad_s", "gear_ratio", "gear_efficiency",
+    "lateral",         "description"};
 
 // Model keys that describe the rotor's lateral motion (meaningless on a rig with lateral: false).
 constexpr std::array<std::string_view, 14> kLateralKeys{
@@ -56,6 +57,10 @@ std::optional<std::string> validate(const Rig& r) {
     return "slew_limit_nm_per_s must be >= 0 (0 = unlimited), got " + num(r.slew_limit_nm_per_s);
   if (!positive(r.ref_speed_rad_s))
     return "ref_speed_rad_s must be > 0, got " + num(r.ref_speed_rad_s);
+  if (!positive(r.gear_ratio))
+    return "gear_ratio must be > 0 (motor turns per string turn), got " + num(r.gear_ratio);
+  if (!(positive(r.gear_efficiency) && r.gear_efficiency <= 1.0))
+    return "gear_efficiency must be in (0, 1], got " + num(r.gear_efficiency);
   if (!r.lateral && r.model.polar())
     return "lateral_polar: a rig with lateral: false has no rotor-centre coordinates";
   return std::nullopt;
@@ -105,6 +110,10 @@ std::optional<std::string> apply_rig_json(const nlohmann::json& obj, std::string
       r.slew_limit_nm_per_s = x;
     } else if (key == "ref_speed_rad_s") {
       r.ref_speed_rad_s = x;
+    } else if (key == "gear_ratio") {
+      r.gear_ratio = x;
+    } else if (key == "gear_efficiency") {
+      r.gear_efficiency = x;
     }
   }
   if (auto e = validate(r)) return std::string(where) + ": " + *e;
@@ -136,6 +145,10 @@ nlohmann::json to_json(const Rig& r) {
   j["torque_limit_nm"] = r.torque_limit_nm;
   j["slew_limit_nm_per_s"] = r.slew_limit_nm_per_s;
   j["ref_speed_rad_s"] = r.ref_speed_rad_s;
+  if (r.gear_ratio != 1.0 || r.gear_efficiency != 1.0) {
+    j["gear_ratio"] = r.gear_ratio;
+    j["gear_efficiency"] = r.gear_efficiency;
+  }
   return j;
 }
 

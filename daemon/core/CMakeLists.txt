@@ -19,7 +19,7 @@ add_library(rigdrive_daemon_core STATIC
 add_library(rigdrive::daemon_core ALIAS rigdrive_daemon_core)
 target_include_directories(rigdrive_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(rigdrive_daemon_core
-  PUBLIC rigdrive_hal rigdrive_control rigdrive::estimator rigdrive::status nlohmann_json::nlohmann_json
+  PUBLIC rigdrive_hal rigdrive_hal_json rigdrive_control rigdrive::estimator rigdrive::status nlohmann_json::nlohmann_json
     Threads::Threads
   PRIVATE rigdrive_common
   PRIVATE rigdrive_flags)

@@ -166,7 +166,9 @@ TEST(SignalMap, BadMapsAreRefusedNamingSignalNodeAndObject) {
   m[Signal::rotor_x].node = m[Signal::rotor_y].node = NodeRole::encoder;
   m[Signal::rotor_x].index = 0x2102;
   m[Signal::rotor_y].index = 0x2103;
-  const auto r = plan_pdos(m, NodeSet{}, PdoCounts{4, 1, 4});
+  PdoCounts one_tpdo;
+  one_tpdo.tpdos[index(NodeRole::encoder)] = 1;
+  const auto r = plan_pdos(m, NodeSet{}, one_tpdo);
   ASSERT_TRUE(std::holds_alternative<std::string>(r));
   EXPECT_EQ(std::get<std::string>(r),
             "encoder: the map needs more than its 1 TPDOs (at rotor_x (encoder 0x2102sub0))");

@@ -27,6 +27,9 @@ hal::BootService::LoopSide loop_side(
   hal::BootService::LoopSide side;
   side.relay = &loop.sdo_relay();
   side.set_booted = [&loop](hal::NodeRole r, bool booted) { loop.set_node_booted(r, booted); };
+  side.post_device_scale = [&loop](hal::Signal s, double scale) {
+    loop.post_device_scale(s, scale);
+  };
   side.relay_latency_ns = 2 * loop.period_ns();
   side.retry_after_ns = retry_after_ns;
   side.on_result = std::move(on_result);

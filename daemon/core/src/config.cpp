@@ -16,6 +16,7 @@
 #include "rigdrive/hal/canopen/eds.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map_json.hpp"
 #include "rigdrive/hal/master/node_boot.hpp"
 
 namespace rigdrive::daemon {
@@ -148,6 +149,47 @@ void parse_sim(const json& j, SimConfig& sim, const std::string& base_dir) {
 
 }  // namespace
 
+namespace {
+// bus.signals as a whole: the map itself (validate, plan), what the loop needs of it, and device
+// units only where a boot reads them.
+void check_signal_map(const Config& cfg) {
+  const hal::SignalMap& m = cfg.bus.signals;
+  if (auto e = hal::validate(m, node_roles(cfg))) throw ConfigError("bus.signals", *e);
+  (void)signal_plan(cfg);
+  using S = hal::Signal;
+  for (const S s : {S::drive_position, S::drive_velocity, S::torque_actual}) {
+    if (!m.has(s))
+      throw ConfigError("bus.signals", std::string(hal::to_string(s)) +
+                                           " is not mapped: the loop reads the drive's own "
+                                           "feedback every period");
+  }
+  for (const S s : {S::stator_angle, S::stator_rate}) {
+    if (!m.has(s))
+      throw ConfigError("bus.signals",
+                        std::string(hal::to_string(s)) + " is not mapped: controller " +
+                            cfg.controller.name +
+                            " needs the bit end's angle and rate (theta, theta-dot) from a stator "
+                            "encoder; no controller runs on the drive's feedback alone yet");
+  }
+  if (cfg.rig.lateral) {
+    for (const S s : {S::rotor_x, S::rotor_y}) {
+      if (!m.has(s))
+        throw ConfigError("bus.signals", std::string(hal::to_string(s)) +
+                                             " is not mapped: a rig with lateral motion is "
+                                             "measured by its displacement probes");
+    }
+  }
+  for (const S s : hal::kSignals) {
+    const hal::SignalSpec& sp = m[s];
+    const bool torque = sp.device_unit == hal::DeviceUnit::cia402_torque;
+    if (sp.mapped && sp.device_unit != hal::DeviceUnit::none && !torque && !cfg.bus.canopen.boot)
+      throw ConfigError("bus.signals.map." + std::string(hal::to_string(s)) + ".unit",
+                        std::string(hal::to_string(sp.device_unit)) +
+                            " is read from the device at boot: it needs bus.canopen.boot");
+  }
+}
+}  // namespace
+
 void check_config(const Config& cfg, const ControllerValidator& validate_controller) {
   const auto& b = cfg.bus;
   if (auto err = interface_name_problem(b.interface)) throw ConfigError("bus.interface", *err);
@@ -183,6 +225,7 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (cfg.loop.lockstep && b.interface == kSimInterface && !b.sim.lockstep)
     throw ConfigError("loop.lockstep",
                       "needs bus.sim.mode \"lockstep\" (the embedded simulator runs in real time)");
+  check_signal_map(cfg);
   // The bus's bit rate bounds the period: the cycle's frames must fit with room to spare.
   if (b.interface != kSimInterface && worst_case_bus_load(cfg).load > hal::kMaxBusLoad)
     throw ConfigError("loop.period_us",
@@ -195,8 +238,8 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
     throw ConfigError("estimator.velocity_cutoff_hz", "must be below the Nyquist rate of the loop");
   // Without the CANopen boot the drive's torque unit is the fixed layout's; with it the unit is
   // read from the drive (0x6076, 0x6072) and the boot refuses a limit beyond it.
-  const double bus_max_nm =
-      hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm / 1000.0;
+  const double bus_max_nm = hal::scaling::kMaxTorquePermille * hal::scaling::kRatedTorqueNm /
+                            1000.0 * gear(cfg).string_per_motor_torque();
   if (!cfg.bus.canopen.boot && cfg.rig.torque_limit_nm > bus_max_nm)
     throw ConfigError("rig.torque_limit_nm",
                       std::to_string(cfg.rig.torque_limit_nm) +
@@ -261,15 +304,27 @@ hal::NodeSet node_roles(const Config& cfg) {
   return hal::NodeSet::for_rig(cfg.rig.lateral);
 }
 
+hal::PdoPlan signal_plan(const Config& cfg) {
+  auto plan = hal::plan_pdos(cfg.bus.signals, node_roles(cfg));
+  if (const auto* e = std::get_if<std::string>(&plan)) throw ConfigError("bus.signals", *e);
+  return std::get<hal::PdoPlan>(plan);
+}
+
+hal::Gear gear(const Config& cfg) {
+  return hal::Gear{cfg.rig.gear_ratio, cfg.rig.gear_efficiency};
+}
+
 hal::BusLoad worst_case_bus_load(const Config& cfg) {
-  const hal::CycleTraffic t = hal::cycle_traffic(
-      node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms, cfg.bus.master_heartbeat_ms);
+  const hal::CycleTraffic t =
+      hal::cycle_traffic(signal_plan(cfg), node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms,
+                         cfg.bus.master_heartbeat_ms);
   return hal::bus_load(t, cfg.loop.period_ns, cfg.bus.bitrate_bit_s);
 }
 
 std::string describe_bus_load(const Config& cfg) {
-  const hal::CycleTraffic t = hal::cycle_traffic(
-      node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms, cfg.bus.master_heartbeat_ms);
+  const hal::CycleTraffic t =
+      hal::cycle_traffic(signal_plan(cfg), node_roles(cfg), cfg.bus.canopen.heartbeat_producer_ms,
+                         cfg.bus.master_heartbeat_ms);
   const hal::BusLoad b = worst_case_bus_load(cfg);
   char text[256];
   std::snprintf(
@@ -298,7 +353,16 @@ void check_canopen_eds(const Config& cfg) {
     if (path.empty()) continue;
     const hal::EdsResult res = hal::load_eds(path, hal::node_id(ids, r));
     if (const auto* e = std::get_if<hal::EdsError>(&res)) throw ConfigError(key, e->describe());
-    if (auto e = hal::check_eds_for_role(std::get<hal::Eds>(res), r)) {
+    const hal::Eds& eds = std::get<hal::Eds>(res);
+    // The node's PDOs as the map needs them, within the PDOs its EDS has.
+    hal::PdoCounts counts = hal::kDefaultPdoCounts;
+    counts.tpdos[hal::index(r)] = hal::eds_tpdo_count(eds);
+    counts.rpdos[hal::index(r)] = hal::eds_rpdo_count(eds);
+    auto plan = hal::plan_pdos(cfg.bus.signals, node_roles(cfg), counts);
+    if (const auto* e = std::get_if<std::string>(&plan))
+      throw ConfigError("bus.signals", *e + " (" + eds.file + ")");
+    if (auto e = hal::check_eds_for_role(eds, r, hal::pdos_of(std::get<hal::PdoPlan>(plan), r),
+                                         hal::device_units_of(cfg.bus.signals, r))) {
       throw ConfigError(key, e->describe());
     }
   }
@@ -319,6 +383,11 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("bitrate", c.bus.bitrate_bit_s, 10'000, 1'000'000);
     if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim, base_dir);
     if (const json* cj = s.object("canopen")) parse_canopen(*cj, c.bus.canopen);
+    try {
+      c.bus.signals = hal::parse_signal_map(s.find_value("signals"), "bus.signals", c.rig.lateral);
+    } catch (const hal::SignalMapError& e) {
+      throw ConfigError(e.key, e.what_is_wrong);
+    }
     s.finish();
   }
   if (const json* j = top.object("loop")) {

@@ -44,6 +44,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   RtLoopParams p;
   p.ids = node_ids(cfg);
   p.nodes = hal::NodeSet::for_rig(cfg.rig.lateral);
+  p.signals = hal::SignalTable(cfg.bus.signals, signal_plan(cfg), p.ids, gear(cfg));
   p.period_ns = period_ns;
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));
   p.late_start_ns =
@@ -83,10 +84,13 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
   auto u32 = [](const std::optional<int64_t>& v) {
     return v ? std::optional<uint32_t>(static_cast<uint32_t>(*v)) : std::nullopt;
   };
+  const hal::PdoPlan plan = signal_plan(cfg);
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const CanopenNodeConfig& n = co.nodes[hal::index(r)];
     hal::NodeBootConfig& b = out[hal::index(r)];
     b.role = r;
+    b.pdos = hal::pdos_of(plan, r);
+    b.device_units = hal::device_units_of(cfg.bus.signals, r);
     b.node_id = hal::node_id(ids, r);
     b.device_type = u32(n.device_type);
     b.vendor_id = u32(n.vendor_id);
@@ -106,11 +110,19 @@ std::optional<std::string> drive_unit_problem(const Config& cfg, const hal::Boot
   const double rated_nm = static_cast<double>(res.rated_torque_mnm) * 1e-3;
   const int max_permille = std::min<int>(res.max_torque_permille, 32767);
   const double drive_max_nm = rated_nm * max_permille / 1000.0;
-  if (cfg.limits.torque_max_nm > drive_max_nm * (1.0 + 1e-9)) {
+  // The limit is the string's; the drive's maximum is the motor's, through the gearbox.
+  const hal::Gear g = gear(cfg);
+  const double string_max_nm = drive_max_nm * g.string_per_motor_torque();
+  if (cfg.limits.torque_max_nm > string_max_nm * (1.0 + 1e-9)) {
+    std::string through;
+    if (g.ratio != 1.0 || g.efficiency != 1.0)
+      through = " x gear " + std::to_string(g.ratio) + " x efficiency " +
+                std::to_string(g.efficiency) + " = " + std::to_string(string_max_nm) +
+                " N m on the string";
     return "rig torque_limit_nm " + std::to_string(cfg.limits.torque_max_nm) +
            " N m exceeds what the drive takes (0x6076 " + std::to_string(res.rated_torque_mnm) +
            " mN m x 0x6072 " + std::to_string(res.max_torque_permille) +
-           " per mille = " + std::to_string(drive_max_nm) + " N m): lower the limit";
+           " per mille = " + std::to_string(drive_max_nm) + " N m" + through + "): lower the limit";
   }
   return std::nullopt;
 }

@@ -277,10 +277,11 @@ std::variant<PdoPlan, std::string> plan_pdos(const SignalMap& map, NodeSet prese
         if (!sp.mapped || sp.node != role || master_sends(s) == transmit) continue;
         const auto bits = static_cast<uint8_t>(type_bits(sp.type));
         if (open == nullptr || open->total_bits() + bits > 64 || open->count == kMaxPdoEntries) {
-          if (number == max_pdos[index(role)]) {
+          const uint8_t have = (transmit ? max_pdos.tpdos : max_pdos.rpdos)[index(role)];
+          if (number == have) {
             return std::string(to_string(role)) + ": the map needs more than its " +
-                   std::to_string(max_pdos[index(role)]) + (transmit ? " TPDOs" : " RPDOs") +
-                   " (at " + where(s, sp) + ")";
+                   std::to_string(have) + (transmit ? " TPDOs" : " RPDOs") + " (at " +
+                   where(s, sp) + ")";
           }
           if (plan.count == kMaxPlanPdos)
             return "the map needs more than " + std::to_string(kMaxPlanPdos) + " PDOs";

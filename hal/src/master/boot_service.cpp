@@ -29,6 +29,7 @@ void BootService::record(NodeRole role, const BootResult& r, int64_t from_ns) {
   (r.ok ? s.boots : s.failures) += 1;
   s.busy_from_ns = from_ns;
   s.busy_until_ns = monotonic_now_ns();
+  if (r.ok) s.device_scale = r.device_scale;
   if (r.ok && role == NodeRole::drive) drive_boot_ = r;
 }
 
@@ -194,7 +195,20 @@ BootResult BootService::boot_through_relay(NodeRole role) {
       return r;
     }
     BootHooks hooks;
-    if (role == NodeRole::drive) hooks.accept = side_.accept_drive;  // before its NMT start
+    // Before its NMT start: the drive's unit is the daemon's to accept, every read scale the
+    // loop's to take.
+    hooks.accept = [this, role](const BootResult& res) -> std::optional<std::string> {
+      if (role == NodeRole::drive && side_.accept_drive) {
+        if (auto refused = side_.accept_drive(res)) return refused;
+      }
+      if (side_.post_device_scale) {
+        for (const Signal s : kSignals) {
+          if (res.device_scale[index(s)] != 0.0)
+            side_.post_device_scale(s, res.device_scale[index(s)]);
+        }
+      }
+      return std::nullopt;
+    };
     r = boot_node(bus, c, hooks);
     if (!r.ok && bus.refused()) {
       r.message = node_text(c) + "boot refused, the loop is RUNNING or STOPPING";

@@ -9,6 +9,15 @@ namespace rigdrive::hal {
 
 namespace {
 
+std::vector<PdoLayout> layouts(NodeRole role, const std::optional<std::vector<PdoLayout>>& pdos) {
+  if (pdos) return *pdos;
+  std::vector<PdoLayout> out;
+  for (const PdoLayout& p : kRigPdos) {
+    if (p.role == role) out.push_back(p);
+  }
+  return out;
+}
+
 class Boot {
  public:
   Boot(CanBus& bus, const NodeBootConfig& c, const BootHooks& h)
@@ -35,8 +44,11 @@ class Boot {
                static_cast<uint32_t>(c_.master_id) << 16 | c_.heartbeat_consumer_ms, 4)) {
       return r_;
     }
-    for (const PdoLayout& p : kRigPdos) {
-      if (p.role == c_.role && !remap(p)) return r_;
+    for (const PdoLayout& p : layouts(c_.role, c_.pdos)) {
+      if (!remap(p)) return r_;
+    }
+    for (const auto& [signal, spec] : c_.device_units) {
+      if (!read_unit(signal, spec)) return r_;
     }
     if (c_.role == NodeRole::drive && !drive()) return r_;
     // Every check before the start: a node whose boot fails stays pre-operational.
@@ -147,6 +159,29 @@ class Boot {
     return write(ci, 1, name + " COB-ID, enable", cob, 4);
   }
 
+  // The scale a device defines for one signal, read by SDO (device_scale names what is wrong).
+  bool read_unit(Signal signal, const SignalSpec& spec) {
+    std::optional<std::string> failed;
+    const ReadObject sdo_read = [&](uint16_t index, uint8_t sub) -> std::optional<uint64_t> {
+      uint64_t v = 0;
+      if (!read(index, sub, std::string(to_string(signal)) + "'s unit", v)) {
+        failed = r_.message;
+        return std::nullopt;
+      }
+      return v;
+    };
+    const auto scale = device_scale(spec, sdo_read);
+    if (failed) return false;  // the SDO failure is the boot's message already
+    if (const auto* e = std::get_if<std::string>(&scale)) {
+      const UnitObjects objs = unit_objects(spec);
+      fail(objs.objects[0].index, objs.objects[0].sub, 0,
+           std::string(to_string(signal)) + ": " + *e);
+      return false;
+    }
+    r_.device_scale[index(signal)] = std::get<double>(scale);
+    return true;
+  }
+
   bool drive() {
     uint64_t modes = 0;
     if (!read(obj::kSupportedDriveModes, 0, "supported drive modes", modes)) return false;
@@ -212,7 +247,29 @@ BootResult boot_node(CanBus& bus, const NodeBootConfig& config, const BootHooks&
   return Boot(bus, config, hooks).run();
 }
 
-std::optional<EdsError> check_eds_for_role(const Eds& eds, NodeRole role) {
+std::vector<PdoLayout> pdos_of(const PdoPlan& plan, NodeRole role) {
+  std::vector<PdoLayout> out;
+  for (const PdoLayout& p : plan) {
+    if (p.role == role) out.push_back(p);
+  }
+  return out;
+}
+
+std::vector<std::pair<Signal, SignalSpec>> device_units_of(const SignalMap& map, NodeRole role) {
+  std::vector<std::pair<Signal, SignalSpec>> out;
+  for (const Signal s : kSignals) {
+    const SignalSpec& sp = map[s];
+    if (sp.mapped && sp.node == role && sp.device_unit != DeviceUnit::none &&
+        sp.device_unit != DeviceUnit::cia402_torque) {
+      out.emplace_back(s, sp);
+    }
+  }
+  return out;
+}
+
+std::optional<EdsError> check_eds_for_role(
+    const Eds& eds, NodeRole role, const std::optional<std::vector<PdoLayout>>& pdos,
+    const std::vector<std::pair<Signal, SignalSpec>>& device_units) {
   enum class Need : uint8_t { read, write, map_tx, map_rx };
   auto check = [&](uint16_t index, uint8_t sub, std::optional<DataType> type, Need need,
                    const char* why) -> std::optional<EdsError> {
@@ -267,8 +324,16 @@ std::optional<EdsError> check_eds_for_role(const Eds& eds, NodeRole role) {
   for (const Req& r : reqs) {
     if (auto e = check(r.index, r.sub, r.type, r.need, r.why)) return e;
   }
-  for (const PdoLayout& p : kRigPdos) {
-    if (p.role != role) continue;
+  for (const auto& [signal, spec] : device_units) {
+    const UnitObjects u = unit_objects(spec);
+    for (std::size_t i = 0; i < u.count; ++i) {
+      const UnitObject& o = u.objects[i];
+      if (auto e =
+              check(o.index, o.sub, std::nullopt, Need::read, "a device unit of the signal map"))
+        return e;
+    }
+  }
+  for (const PdoLayout& p : layouts(role, pdos)) {
     const char* what = p.transmit ? "a TPDO the loop receives" : "the RPDO the loop sends";
     if (auto e = check(p.comm_index(), 1, DT::unsigned32, Need::write, what)) return e;
     if (auto e = check(p.comm_index(), 2, DT::unsigned8, Need::write, what)) return e;

@@ -95,7 +95,72 @@ RigNodes::RigNodes(const RigNodesConfig& config, hal::CanBus& bus)
       od_[index(k)].emplace(e);
       sdo_[index(k)].emplace(hal::node_id(cfg_.ids, k), *od_[index(k)]);
     }
+    refresh_scales();
   }
+}
+
+void RigNodes::refresh_scales() noexcept {
+  for (const hal::Signal s : hal::kSignals) {
+    const hal::SignalSpec& sp = cfg_.signals[s];
+    double scale = sp.scale;
+    const auto& od = sp.mapped ? od_[index(sp.node)] : std::optional<hal::ObjectDictionary>{};
+    if (sp.device_unit != hal::DeviceUnit::none && od) {
+      // The unit objects by value (no allocation: device_scale's reader copies nothing).
+      const hal::UnitObjects u = hal::unit_objects(sp);
+      std::array<uint64_t, 2> v{};
+      bool ok = true;
+      for (std::size_t i = 0; i < u.count; ++i) {
+        const auto got = od->get_unsigned(u.objects[i].index, u.objects[i].sub);
+        ok = ok && got.has_value();
+        v[i] = got.value_or(0);
+      }
+      const double two_pi = 2.0 * std::numbers::pi;
+      switch (sp.device_unit) {
+        case hal::DeviceUnit::cia402_torque:
+          if (ok && v[0] != 0) scale = static_cast<double>(v[0]) * 1e-6;
+          break;
+        case hal::DeviceUnit::cia402_position:
+        case hal::DeviceUnit::cia402_velocity:
+          if (ok && v[0] != 0 && v[1] != 0)
+            scale = two_pi * static_cast<double>(v[1]) / static_cast<double>(v[0]);
+          break;
+        case hal::DeviceUnit::cia406_position:
+        case hal::DeviceUnit::cia406_speed:
+          if (ok && v[0] != 0) scale = two_pi / static_cast<double>(v[0]);
+          break;
+        case hal::DeviceUnit::cia404_value:
+          if (ok && ((v[0] >> 16) & 0xFF) == 0x01 && v[1] <= 9)
+            scale = std::pow(10.0, static_cast<double>(static_cast<int8_t>((v[0] >> 24) & 0xFF)) -
+                                       static_cast<double>(v[1]));
+          break;
+        case hal::DeviceUnit::none:
+          break;
+      }
+    }
+    device_scale_[index(s)] = hal::string_side_scale(s, scale, cfg_.gear);
+  }
+}
+
+void RigNodes::put(hal::Signal s, double si) noexcept {
+  const hal::SignalSpec& sp = cfg_.signals[s];
+  if (!sp.mapped || !od_[index(sp.node)]) return;
+  const double count = std::nearbyint((si - sp.offset) / (sp.sign * device_scale_[index(s)]));
+  const auto bits = hal::size_of(sp.type).value_or(4) * 8;
+  uint64_t raw = 0;
+  const bool angle = s == hal::Signal::drive_position || s == hal::Signal::stator_angle;
+  if (angle) {
+    // A position counts forever and wraps on its width, as a real encoder's does.
+    const double m = std::fmod(count, 18446744073709551616.0);
+    raw = static_cast<uint64_t>(static_cast<int64_t>(m));
+  } else {
+    const bool sgn = hal::is_signed(sp.type);
+    const double hi = sgn ? std::ldexp(1.0, static_cast<int>(bits) - 1) - 1.0
+                          : std::ldexp(1.0, static_cast<int>(bits)) - 1.0;
+    const double lo = sgn ? -hi - 1.0 : 0.0;
+    raw = static_cast<uint64_t>(static_cast<int64_t>(std::clamp(count, lo, hi)));
+  }
+  if (bits < 64) raw &= (uint64_t{1} << bits) - 1;
+  (void)od_[index(sp.node)]->set(sp.index, sp.sub, raw);
 }
 
 int64_t RigNodes::heartbeat_period_ns(NodeKind k) const noexcept {
@@ -148,6 +213,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
       if (!nmt(k).booted() || nmt(k).state() == hal::NmtState::stopped) return Event::none;
       ++stats_.sdo_requests;
       serve_sdo(k, frame, now_ns);
+      refresh_scales();  // a write may have changed a unit (0x6001, 0x6131, ...)
       if (k == NodeKind::drive) {
         auto& od = *od_[index(k)];
         od.set(hal::obj::kModesOfOperationDisplay, 0,
@@ -166,8 +232,11 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
         ++stats_.rejected_frames;
         return Event::rejected;
       }
-      const auto cw = static_cast<uint16_t>(od.get_unsigned(hal::obj::kControlword, 0).value_or(0));
-      const auto tq = static_cast<int16_t>(od.get_signed(hal::obj::kTargetTorque, 0).value_or(0));
+      const hal::SignalSpec& cws = cfg_.signals[hal::Signal::controlword];
+      const hal::SignalSpec& tqs = cfg_.signals[hal::Signal::target_torque];
+      const auto cw = static_cast<uint16_t>(od.get_unsigned(cws.index, cws.sub).value_or(0));
+      const auto tq = static_cast<int16_t>(std::clamp<int64_t>(
+          tqs.sign * od.get_signed(tqs.index, tqs.sub).value_or(0), -32767, 32767));
       drive_.on_rpdo(cw, drive_in_cst() ? tq : int16_t{0}, now_ns);
       last_rpdo_ns_ = now_ns;
       ++stats_.rpdos;
@@ -196,6 +265,7 @@ RigNodes::Event RigNodes::on_frame(const hal::CanFrame& frame, int64_t now_ns) n
           sdo_[index(k)]->reset();
           late_[index(k)].count = 0;
           apply_identity_fault(k);
+          refresh_scales();
           next_heartbeat_ns_[index(k)] = now_ns + heartbeat_period_ns(k);
         }
         if (k == NodeKind::drive) {
@@ -301,28 +371,30 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
 }
 
 void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcept {
-  namespace obj = hal::obj;
-  auto to_u = [](int32_t v) { return static_cast<uint64_t>(static_cast<uint32_t>(v)); };
-  if (nmt(NodeKind::drive).pdo_allowed()) {
+  // The measured quantities (quantised to the sensor, noise, faults as in the fixed layout), each
+  // written to its object in its node's unit by the signal map.
+  using hal::Signal;
+  if (emulated(NodeKind::drive) && nmt(NodeKind::drive).pdo_allowed()) {
     if (!faults_.frozen[0]) measure_drive(s, now_ns);
     auto& od = *od_[index(NodeKind::drive)];
-    od.set(obj::kStatusword, 0, drive_.statusword());
-    od.set(obj::kPositionActual, 0, to_u(last_tpdo1_.position_counts));
-    od.set(obj::kVelocityActual, 0, to_u(last_tpdo2_.velocity_counts_per_s));
-    od.set(obj::kTorqueActual, 0,
-           static_cast<uint16_t>(drive_in_cst() ? drive_.torque_permille() : int16_t{0}));
+    const hal::SignalSpec& sw = cfg_.signals[Signal::statusword];
+    od.set(sw.index, sw.sub, drive_.statusword());
+    put(Signal::drive_position, scaling::counts_to_rad(last_tpdo1_.position_counts));
+    put(Signal::drive_velocity, scaling::counts_per_s_to_radps(last_tpdo2_.velocity_counts_per_s));
+    // The drive reports its torque in its own unit: the count it applies.
+    const hal::SignalSpec& ta = cfg_.signals[Signal::torque_actual];
+    const int16_t tq = drive_in_cst() ? drive_.torque_permille() : int16_t{0};
+    od.set(ta.index, ta.sub, static_cast<uint16_t>(static_cast<int16_t>(ta.sign * tq)));
   }
   if (nmt(NodeKind::encoder).pdo_allowed()) {
     if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
-    auto& od = *od_[index(NodeKind::encoder)];
-    od.set(obj::kEncoderAngle, 0, to_u(last_enc_.position_counts));
-    od.set(obj::kEncoderRate, 0, to_u(last_enc_.velocity_counts_per_s));
+    put(Signal::stator_angle, scaling::counts_to_rad(last_enc_.position_counts));
+    put(Signal::stator_rate, scaling::counts_per_s_to_radps(last_enc_.velocity_counts_per_s));
   }
   if (nmt(NodeKind::displacement).pdo_allowed()) {
     if (!faults_.frozen[2]) last_disp_ = measure_displacement(s, now_ns);
-    auto& od = *od_[index(NodeKind::displacement)];
-    od.set(obj::kRotorX, 0, to_u(last_disp_.x_nm));
-    od.set(obj::kRotorY, 0, to_u(last_disp_.y_nm));
+    put(Signal::rotor_x, scaling::nm_to_metres(last_disp_.x_nm));
+    put(Signal::rotor_y, scaling::nm_to_metres(last_disp_.y_nm));
   }
   for (const NodeKind k : kNodeKinds) {
     if (!emulated(k) || !nmt(k).pdo_allowed()) continue;
@@ -461,7 +533,8 @@ double RigNodes::applied_torque_nm() const noexcept {
     // Per-mille of the rated torque 0x6076 (mN*m).
     const double rated_nm =
         static_cast<double>(od->get_unsigned(hal::obj::kRatedTorque, 0).value_or(0)) * 1e-3;
-    return static_cast<double>(drive_.torque_permille()) * rated_nm / 1000.0;
+    return static_cast<double>(drive_.torque_permille()) * rated_nm / 1000.0 *
+           cfg_.gear.string_per_motor_torque();
   }
   return scaling::permille_to_torque_nm(drive_.torque_permille());
 }

@@ -22,6 +22,14 @@ struct Rig {
   double torque_limit_nm = 0.1;       // |torque| the drive may apply to the string [N*m]
   double slew_limit_nm_per_s = 20.0;  // |d torque / dt| [N*m/s]; 0 = unlimited
   double ref_speed_rad_s = std::numbers::pi / 6.0;  // operating speed (5 rpm on the paper's rig)
+  // The gearbox between motor and string (a top drive's): motor turns per string turn, and the
+  // share of the motor's torque that reaches the string (string torque = motor torque x ratio x
+  // efficiency). Every other number here is on the string's side: torque_limit_nm is the
+  // string's, I2 the inertia the string sees (the motor's reflected, ratio^2 x J_motor, in it).
+  // The drive's own units (its position, velocity and torque objects) are the motor's; the signal
+  // map's table (hal/codec/signal_map.hpp, Gear) is the one place they are converted.
+  double gear_ratio = 1.0;
+  double gear_efficiency = 1.0;
   // false: no lateral motion to model or measure (a field string: no displacement probes). The
   // plant is then the torsional pair (theta, alpha) alone: plant_params() removes the rotor's
   // lateral terms, and no lateral key may be given.

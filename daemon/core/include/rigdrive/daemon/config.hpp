@@ -18,6 +18,7 @@
 #include "rigdrive/daemon/rt_settings.hpp"
 #include "rigdrive/hal/codec/bus_budget.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 
 namespace rigdrive::daemon {
 
@@ -69,6 +70,8 @@ struct BusConfig {
   int displacement_node = 0x30;
   int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
   int bitrate_bit_s = 1'000'000;  // the bus's bit rate: the worst-case bus time of a cycle
+  // bus.signals: each quantity the loop reads or writes as a node's object (signal_map.hpp).
+  hal::SignalMap signals = hal::rigdrive_signal_map();
   SimConfig sim;
   CanopenConfig canopen;
 };
@@ -227,6 +230,11 @@ void resolve_rig_limits(Config& cfg);
 
 // The rig's node roles: all three, or no displacement node on a rig with lateral: false.
 hal::NodeSet node_roles(const Config& cfg);
+// The signal map's PDO plan with the default number of PDOs per node (check_config refuses a map
+// without one; check_canopen_eds plans again with each EDS's own count).
+hal::PdoPlan signal_plan(const Config& cfg);
+// The rig's gearbox (rig file gear_ratio, gear_efficiency).
+hal::Gear gear(const Config& cfg);
 
 // The worst-case bus time of one loop cycle at bus.bitrate (hal/codec/bus_budget.hpp): SYNC,
 // the PDOs of the rig's nodes, the heartbeats' share. check_config refuses a load above

@@ -233,6 +233,14 @@ class RtLoop {
   void post_drive_torque_unit(uint32_t rated_mnm, uint16_t max_permille) noexcept {
     master_.post_torque_unit(rated_mnm, max_permille);
   }
+  // A scale a node's boot read from the device (hal::Master::post_device_scale).
+  void post_device_scale(hal::Signal s, double motor_side_scale) noexcept {
+    master_.post_device_scale(s, motor_side_scale);
+  }
+  // The signal table the RT thread decodes with (non-RT readers: its scales may be one cycle old).
+  [[nodiscard]] const hal::SignalTable& signal_table() const noexcept {
+    return master_.signal_table();
+  }
   [[nodiscard]] uint64_t sdo_sent() const noexcept { return master_.sdo_relay().sent(); }
   [[nodiscard]] uint64_t sdo_refused() const noexcept { return master_.sdo_relay().refused(); }
 

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 
 namespace rigdrive::hal {
 
@@ -31,12 +32,14 @@ struct CycleTraffic {
   int bits_per_cycle = 0;           // worst case
   double heartbeat_bits_per_s = 0;  // worst case
 };
-constexpr CycleTraffic cycle_traffic(NodeSet nodes, int node_heartbeat_ms,
-                                     int master_heartbeat_ms) noexcept {
+// pdos: any range of PdoLayout (the signal map's plan, or kRigPdos).
+template <typename Pdos>
+constexpr CycleTraffic cycle_traffic_of(const Pdos& pdos, NodeSet nodes, int node_heartbeat_ms,
+                                        int master_heartbeat_ms) noexcept {
   CycleTraffic t;
   t.frames_per_cycle = 1;
   t.bits_per_cycle = can_frame_bits(1);  // SYNC with counter
-  for (const PdoLayout& p : kRigPdos) {
+  for (const PdoLayout& p : pdos) {
     if (!nodes.has(p.role)) continue;
     ++t.frames_per_cycle;
     t.bits_per_cycle += can_frame_bits(static_cast<int>((p.total_bits() + 7) / 8));
@@ -48,6 +51,16 @@ constexpr CycleTraffic cycle_traffic(NodeSet nodes, int node_heartbeat_ms,
     t.heartbeat_bits_per_s += node_count * hb_bits * 1000.0 / node_heartbeat_ms;
   if (master_heartbeat_ms > 0) t.heartbeat_bits_per_s += hb_bits * 1000.0 / master_heartbeat_ms;
   return t;
+}
+// The rigdrive layout's cycle (kRigPdos).
+constexpr CycleTraffic cycle_traffic(NodeSet nodes, int node_heartbeat_ms,
+                                     int master_heartbeat_ms) noexcept {
+  return cycle_traffic_of(kRigPdos, nodes, node_heartbeat_ms, master_heartbeat_ms);
+}
+// The cycle of a signal map's plan.
+inline CycleTraffic cycle_traffic(const PdoPlan& plan, NodeSet nodes, int node_heartbeat_ms,
+                                  int master_heartbeat_ms) noexcept {
+  return cycle_traffic_of(plan, nodes, node_heartbeat_ms, master_heartbeat_ms);
 }
 
 struct BusLoad {

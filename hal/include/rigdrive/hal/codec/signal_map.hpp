@@ -127,8 +127,12 @@ struct PdoPlan {
   [[nodiscard]] const PdoLayout* begin() const noexcept { return pdos.data(); }
   [[nodiscard]] const PdoLayout* end() const noexcept { return pdos.data() + count; }
 };
-using PdoCounts = std::array<uint8_t, kNodeRoleCount>;  // PDOs a node has, per direction
-inline constexpr PdoCounts kDefaultPdoCounts{4, 4, 4};
+// The PDOs each node has, by role: TPDOs (it sends) and RPDOs (it receives).
+struct PdoCounts {
+  std::array<uint8_t, kNodeRoleCount> tpdos{4, 4, 4};
+  std::array<uint8_t, kNodeRoleCount> rpdos{4, 4, 4};
+};
+inline constexpr PdoCounts kDefaultPdoCounts{};
 std::variant<PdoPlan, std::string> plan_pdos(const SignalMap& map, NodeSet present,
                                              const PdoCounts& max_pdos = kDefaultPdoCounts);
 // The number of TPDOs / RPDOs an EDS describes (0x1800.. / 0x1400.. present), at most 4... 512.

@@ -11,6 +11,8 @@
 //     again every retry_after_ns. One boot at a time (the relay has one lease, shared with
 //     `rigdrive sdo`); the node is marked not booted in the master while it is being booted,
 //     and booted again when its boot succeeds.
+//   * Every node's boot posts the scales it read from the device (the signal map's device
+//     units: a CiA 406 encoder's resolution, ...) to the loop before its NMT start.
 //   * A drive's boot goes through LoopSide::accept_drive after its checks and writes and before
 //     its NMT start: the daemon hands the drive's torque unit (0x6076 / 0x6072) to the loop there,
 //     or refuses it (a limit beyond the drive's, another unit than the loop already runs with),
@@ -49,6 +51,8 @@ struct NodeBootState {
   uint64_t failures = 0;                        // failed boots
   uint64_t retries = 0;                         // boots started by the periodic retry
   int64_t busy_from_ns = 0, busy_until_ns = 0;  // the last boot (boot-ups in it are its own)
+  // The scales its last successful boot read from the device (SI per count), by Signal; 0: none.
+  std::array<double, kSignalCount> device_scale{};
 };
 
 enum class BootCause : uint8_t { first, boot_up, retry };
@@ -65,6 +69,9 @@ class BootService {
     // In the drive's boot, on the service's thread, after its checks and writes and before its
     // NMT start: an error message fails the boot (the drive is not started). Empty: accepted.
     std::function<std::optional<std::string>(const BootResult&)> accept_drive;
+    // Each scale a node's boot read from the device (signal map device units), before its NMT
+    // start and after accept_drive: the master's post_device_scale.
+    std::function<void(Signal, double)> post_device_scale;
     // After every boot on the service's thread (logging); the state is the node's new one.
     std::function<void(NodeRole, BootCause, const NodeBootState&)> on_result;
   };

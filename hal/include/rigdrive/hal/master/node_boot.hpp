@@ -5,9 +5,11 @@
 //   2. read 0x1000 device type and 0x1018 identity (vendor, product, revision) and compare them
 //      with the configuration;
 //   3. write heartbeat producer 0x1017 and consumer 0x1016 (the master's heartbeat);
-//   4. remap every PDO of the node's role in kRigPdos in the standard order: COB-ID with bit 31
-//      set (disable), mapping count 0, each entry, mapping count, transmission type 1, COB-ID
-//      without bit 31 (enable);
+//   4. remap every PDO of the node in the signal map's plan (codec/signal_map.hpp; the rigdrive
+//      layout kRigPdos by default) in the standard order: COB-ID with bit 31 set (disable),
+//      mapping count 0, each entry, mapping count, transmission type 1, COB-ID without bit 31
+//      (enable); then read the units the map takes from the device (a CiA 406 encoder's 0x6001,
+//      a CiA 404 channel's 0x6131/0x6132, a drive's 0x608F);
 //   5. the drive: 0x6060 = 10 (cyclic synchronous torque), 0x60C2 = the loop period, read 0x6076
 //      rated torque and 0x6072 max torque (the torque scaling follows the drive), check 0x6502
 //      bit 9 (CST supported);
@@ -26,6 +28,7 @@
 #include "rigdrive/hal/canopen/eds.hpp"
 #include "rigdrive/hal/canopen/sdo.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 #include "rigdrive/hal/transport/can_bus.hpp"
 
 namespace rigdrive::hal {
@@ -43,6 +46,11 @@ struct NodeBootConfig {
   uint16_t heartbeat_consumer_ms = 0;    // 0x1016 sub 1 for the master's heartbeat (0 = off)
   int64_t loop_period_ns = 1'000'000;    // 0x60C2 (drive)
   bool reset_communication = true;
+  // The node's PDOs (its part of the signal map's plan); nullopt: its PDOs in kRigPdos.
+  std::optional<std::vector<PdoLayout>> pdos;
+  // The node's signals whose scale the device defines (DeviceUnit other than none and the
+  // drive's torque, which step 5 reads): each read after the remap.
+  std::vector<std::pair<Signal, SignalSpec>> device_units;
   int64_t boot_up_timeout_ns = 2'000'000'000;
   SdoClientTransfer::Options sdo{};
 };
@@ -56,6 +64,8 @@ struct BootResult {
   // Read from the drive.
   uint32_t rated_torque_mnm = 0;     // 0x6076
   uint16_t max_torque_permille = 0;  // 0x6072
+  // The scales read for device_units (SI per count, motor side), by Signal; 0 = not read.
+  std::array<double, kSignalCount> device_scale{};
   int sdo_transfers = 0;
   int sdo_retries = 0;
 };
@@ -80,8 +90,14 @@ struct BootHooks {
 BootResult boot_node(CanBus& bus, const NodeBootConfig& config, const BootHooks& hooks = {});
 
 // Checks that an EDS has every object the boot of that role writes or reads and every object the
-// loop's PDOs map (kRigPdos), with a fitting type, access and PDO mapping. The error names the
+// loop's PDOs map (pdos: the node's part of the plan; nullopt: kRigPdos), and the objects of
+// the device units it reads, with a fitting type, access and PDO mapping. The error names the
 // file, the line of the object's section (0 when the object is absent) and the object.
-std::optional<EdsError> check_eds_for_role(const Eds& eds, NodeRole role);
+std::optional<EdsError> check_eds_for_role(
+    const Eds& eds, NodeRole role, const std::optional<std::vector<PdoLayout>>& pdos = std::nullopt,
+    const std::vector<std::pair<Signal, SignalSpec>>& device_units = {});
+// The node's part of a plan, and its signals with a scale the boot reads (the torque's aside).
+std::vector<PdoLayout> pdos_of(const PdoPlan& plan, NodeRole role);
+std::vector<std::pair<Signal, SignalSpec>> device_units_of(const SignalMap& map, NodeRole role);
 
 }  // namespace rigdrive::hal

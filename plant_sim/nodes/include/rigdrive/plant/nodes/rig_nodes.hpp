@@ -27,6 +27,7 @@
 #include "rigdrive/hal/canopen/sdo.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 #include "rigdrive/hal/slave/object_dictionary.hpp"
 #include "rigdrive/hal/transport/can_bus.hpp"
 
@@ -81,6 +82,11 @@ struct RigNodesConfig {
   bool external_drive = false;
   // The rig's nodes: a rig without lateral motion has no displacement node (none is emulated).
   hal::NodeSet nodes{};
+  // CANopen slaves: which object of which node holds each quantity, in what unit (the master's
+  // signal map, bus.signals: the same devices on both sides). A device unit is the node's own
+  // (its dictionary's 0x6001, 0x6131/0x6132, 0x608F, 0x6076), as a real device's would be.
+  hal::SignalMap signals = hal::rigdrive_signal_map();
+  hal::Gear gear{};  // between the drive's motor and the string (the rig's gear_ratio)
 };
 
 // The motor shaft of an external drive (docs/can-protocol.md, "The motor shaft"): two frames on
@@ -203,6 +209,10 @@ class RigNodes {
   // A product-code fault survives the node's resets (it is another device).
   void apply_identity_fault(NodeKind k) noexcept;
   bool drive_in_cst() const noexcept;
+  // CANopen mode: each mapped signal's scale as its node's dictionary defines it now (after
+  // every SDO write and reset), and the quantity written to its object at a SYNC.
+  void refresh_scales() noexcept;
+  void put(hal::Signal s, double si) noexcept;
   // The simulator plays this node (the rig's, except the drive when it is external).
   bool emulated(NodeKind k) const noexcept {
     return cfg_.nodes.has(k) && !(cfg_.external_drive && k == NodeKind::drive);
@@ -242,6 +252,7 @@ class RigNodes {
   std::array<std::optional<hal::ObjectDictionary>, hal::kNodeRoleCount> od_;
   std::array<std::optional<hal::SdoServer>, hal::kNodeRoleCount> sdo_;
   ShaftTorque external_torque_{};
+  std::array<double, hal::kSignalCount> device_scale_{};  // SI per count, string side
 };
 
 // Quantises an angle to a sensor of counts_per_rev, expressed in protocol counts (2^20/rev).
