@@ -331,3 +331,57 @@ TEST(CanopenSim, CheckConfigNamesFileLineAndObjectOfABadEds) {
   EXPECT_NE(log.find(want), std::string::npos) << want << "\n" << log;
   fs::remove_all(dir);
 }
+
+// Devices as they come (issue 23): the stator encoder a CiA 406 one of 16384 units per turn
+// (0x6001) with position 0x6004 and speed 0x6030, the probes a CiA 404 measuring device in um
+// (0x6131/0x6132), as config/rigdrive-cia406.json maps them. The boot maps those objects, reads
+// their units into status, and the loop tracks with them as with the rigdrive layout: the same
+// lock-step run, where only the sensors' resolution differs, lands within 10 % of it.
+TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
+  const auto run = [](bool cia406) {
+    const std::string dir = make_temp_dir("rigdrive-canopen-cia406");
+    // The shipped controller at the shipped period: it uses the bit end's theta and theta-dot.
+    json cfg =
+        daemon_config(recommended_controller(RIGDRIVE_EXAMPLE_CONFIG), 1000, "sim", dir, kPaperX0);
+    cfg["bus"]["canopen"] = canopen_bus(RIGDRIVE_EDS_DIR, 500);
+    cfg["loop"]["lockstep"] = true;
+    if (cia406) {
+      auto& n = cfg["bus"]["canopen"]["nodes"];
+      n["encoder"] = {{"eds", std::string(RIGDRIVE_EDS_DIR) + "/cia406_encoder.eds"},
+                      {"device_type", 0x00020196},
+                      {"product_code", 0x4060}};
+      n["displacement"] = {{"eds", std::string(RIGDRIVE_EDS_DIR) + "/cia404_probes.eds"},
+                           {"device_type", 0x00020194},
+                           {"product_code", 0x4040}};
+      cfg["bus"]["signals"] = {{"encoder", "cia406"}, {"displacement", "cia404"}};
+    }
+    DaemonRun r = run_daemon_window(RIGDRIVED_BIN, cfg, dir, 120000);
+    fs::remove_all(dir);
+    return r;
+  };
+  const DaemonRun ref = run(false);
+  const DaemonRun dev = run(true);
+  ASSERT_TRUE(dev.last_status.is_object()) << dev.log;
+  ASSERT_TRUE(ref.last_status.is_object()) << ref.log;
+  const json& units = dev.last_status["canopen"]["encoder"]["device_units"];
+  ASSERT_TRUE(units.contains("stator_angle")) << dev.last_status["canopen"].dump();
+  EXPECT_DOUBLE_EQ(units["stator_angle"]["si_per_count"].get<double>(), 2 * M_PI / 16384);
+  EXPECT_DOUBLE_EQ(units["stator_rate"]["si_per_count"].get<double>(), 2 * M_PI / 16384);
+  const json& probe = dev.last_status["canopen"]["displacement"]["device_units"];
+  ASSERT_TRUE(probe.contains("rotor_y")) << dev.last_status["canopen"].dump();
+  EXPECT_NEAR(probe["rotor_y"]["si_per_count"].get<double>(), 1e-6, 1e-18);
+  EXPECT_EQ(dev.last_status["bus"].value("decode_rejected", -1), 0)
+      << dev.last_status["bus"].dump();
+  EXPECT_EQ(dev.exit_code, 0) << dev.log;
+  ASSERT_TRUE(dev.metrics.is_object() && ref.metrics.is_object()) << dev.log;
+  const double e_ref = ref.metrics["rms_speed_err_alpha"].get<double>();
+  const double e_dev = dev.metrics["rms_speed_err_alpha"].get<double>();
+  std::printf(
+      "[ figures  ] rms alpha-dot error: rigdrive layout %.5f, CiA 406 + 404 %.5f rad/s; "
+      "theta-dot %.5f, %.5f; rho %.3g, %.3g m\n",
+      e_ref, e_dev, ref.metrics["rms_speed_err_theta"].get<double>(),
+      dev.metrics["rms_speed_err_theta"].get<double>(), ref.metrics["rms_rho_m"].get<double>(),
+      dev.metrics["rms_rho_m"].get<double>());
+  EXPECT_GT(e_ref, 0.0);
+  EXPECT_LE(std::abs(e_dev - e_ref), 0.10 * e_ref) << "CiA 406 " << e_dev << " vs " << e_ref;
+}

@@ -43,6 +43,13 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
            " but the rig's is " + (cfg.rig.lateral ? "true" : "false") +
            ": the simulator would have other nodes than the daemon expects";
   b.nodes.nodes = hal::NodeSet::for_rig(truth.lateral);
+  // The simulated devices are the ones the signal map describes, behind the simulated rig's
+  // gearbox. Without the boot they send the fixed layout: only the rigdrive presets match it.
+  b.nodes.signals = cfg.bus.signals;
+  b.nodes.gear = hal::Gear{truth.gear_ratio, truth.gear_efficiency};
+  if (!cfg.bus.canopen.boot && !(cfg.bus.signals == hal::rigdrive_signal_map(cfg.rig.lateral)))
+    return "bus.signals: the embedded simulator's nodes without bus.canopen.boot send the fixed "
+           "layout (the rigdrive presets); other devices need bus.canopen.boot";
   // The emulated drive's RPDO watchdog (wall clock) must allow for the loop period; in lock-step
   // rig time stands still while the loop is held up, so a loaded host must not trip it (1 s, as
   // the vcan tests give `rigdrive-sim run --rpdo-timeout-ms`).

@@ -14,6 +14,15 @@ nlohmann::json canopen_status_json(const hal::BootService& boots, hal::NodeSet r
     nlohmann::json n{{"booted", s.booted},     {"booting", s.booting}, {"boots", s.boots},
                      {"failures", s.failures}, {"retries", s.retries}, {"message", s.message},
                      {"abort_code", nullptr},  {"object", nullptr}};
+    // The units its boot read from the device (signal map device units), SI per count.
+    nlohmann::json units = nlohmann::json::object();
+    for (const hal::Signal sig : hal::kSignals) {
+      const double v = s.device_scale[hal::index(sig)];
+      if (v != 0.0)
+        units[std::string(hal::to_string(sig))] = {{"si_per_count", v},
+                                                   {"unit", std::string(hal::si_unit(sig))}};
+    }
+    n["device_units"] = units;
     if (s.index != 0) n["object"] = hal::object_text(s.index, s.sub);
     if (s.abort_code != 0) n["abort_code"] = hal::describe_sdo_abort(s.abort_code);
     j[std::string(hal::to_string(r))] = n;

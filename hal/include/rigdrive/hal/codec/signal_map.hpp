@@ -82,6 +82,7 @@ struct SignalSpec {
   double offset = 0.0;  // SI
   int8_t sign = 1;
   int64_t max_abs = 0;  // |count| beyond this is out of range (0: the type's own range)
+  bool operator==(const SignalSpec&) const = default;
 };
 
 struct SignalMap {
@@ -89,6 +90,7 @@ struct SignalMap {
   [[nodiscard]] const SignalSpec& operator[](Signal s) const noexcept { return signals[index(s)]; }
   [[nodiscard]] SignalSpec& operator[](Signal s) noexcept { return signals[index(s)]; }
   [[nodiscard]] bool has(Signal s) const noexcept { return signals[index(s)].mapped; }
+  bool operator==(const SignalMap&) const = default;
   // The roles any mapped signal is on.
   [[nodiscard]] NodeSet nodes() const noexcept;
 };
