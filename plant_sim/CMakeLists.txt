@@ -45,7 +45,7 @@ add_library(rigdrive_sim_cli STATIC app/offline.cpp app/offline_control.cpp app/
 target_include_directories(rigdrive_sim_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app)
 target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant rigdrive_plant_nodes rigdrive_bus_sim
   rigdrive::closed_loop rigdrive::unix_listener
-  PRIVATE nlohmann_json::nlohmann_json rigdrive_common rigdrive_flags)
+  PRIVATE nlohmann_json::nlohmann_json rigdrive_common rigdrive_hal_json rigdrive_flags)
 
 add_executable(rigdrive-sim app/main.cpp)
 target_link_libraries(rigdrive-sim PRIVATE rigdrive_sim_cli rigdrive_flags)

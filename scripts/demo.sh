@@ -2,7 +2,7 @@
 # The hardware-in-the-loop demo: rigdrive-sim emulates the rig's CAN nodes, rigdrived controls it
 # over real SocketCAN vcan, exactly as on a rig. One command:
 #   scripts/demo.sh [--seconds S] [--controller NAME] [--period-us N] [--metrics-json FILE]
-#                   [--embedded] [--plot DIR] [--fixed-layout]
+#                   [--embedded] [--plot DIR] [--fixed-layout] [--config FILE]
 # Runs the default controller (controller.name and .settings of config/rigdrive.json, or NAME)
 # and then pid on the same bus, each from the paper's initial state (the rig is held there until
 # the drive is enabled): arms, shows live status for S seconds of control (default 20), prints
@@ -17,6 +17,9 @@
 # are CANopen slaves from config/eds and rigdrived boots them by SDO first (bus.canopen of the
 # shipped config with boot on: identity, heartbeats, remap, CST, NMT start; the boot's figures
 # are printed); --fixed-layout: the nodes send the project's fixed PDO layout, no boot.
+# --config FILE: another rigdrived config (e.g. config/rigdrive-cia406.json, a CiA 406 encoder
+# and CiA 404 probes): its controller, bus.canopen and bus.signals; the simulator plays the devices
+# it describes (rigdrive-sim run --devices FILE). In the VM, FILE must be inside this checkout.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd -P)
 build="${RIGDRIVE_BUILD_DIR:-$here/build}"
@@ -28,8 +31,9 @@ embedded=0
 plot_dir=""
 record_dir=""  # where each run's CSV goes (inner use: the VM's shared build tree)
 iface=${RIGDRIVE_VCAN:-vcan0}
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; }
 canopen_boot=1
+config_arg=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds=${2:?--seconds needs a value}; shift 2 ;;
@@ -40,8 +44,9 @@ while [ $# -gt 0 ]; do
     --plot) plot_dir=${2:?--plot needs a directory}; shift 2 ;;
     --record-dir) record_dir=${2:?--record-dir needs a directory}; shift 2 ;;
     --fixed-layout) canopen_boot=0; shift ;;
+    --config) config_arg=${2:?--config needs a file}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded, --plot DIR, --fixed-layout)" >&2; exit 2 ;;
+    *) echo "demo.sh: unknown argument '$1' (known: --seconds S, --controller NAME, --period-us N, --metrics-json FILE, --embedded, --plot DIR, --fixed-layout, --config FILE)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in ''|*[!0-9.]*|.*|*.*.*) echo "demo.sh: --seconds must be a positive number, got '$seconds'" >&2; exit 2 ;; esac
@@ -89,6 +94,10 @@ cli="$build/daemon/cli/rigdrive"
 
 # The default controller and its settings come from the shipped configuration.
 config="$here/config/rigdrive.json"
+if [ -n "$config_arg" ]; then
+  [ -r "$config_arg" ] || { echo "demo.sh: --config: cannot read '$config_arg'" >&2; exit 2; }
+  config="$(cd "$(dirname "$config_arg")" && pwd -P)/$(basename "$config_arg")"
+fi
 read_config() {  # read_config name|settings
   "$py" -c 'import json,sys; c=json.load(open(sys.argv[1]))["controller"]
 print(c["name"] if sys.argv[2]=="name" else json.dumps(c.get("settings", {})))' "$config" "$1"
@@ -129,6 +138,7 @@ if [ -z "${RIGDRIVE_DEMO_INNER:-}" ]; then
       vm_args=(--timeout $((300 + ${seconds%.*} * 40)) --share-ro "$here" --share "$build")
       inner_args=(--seconds "$seconds" --controller "$controller")
       [ "$canopen_boot" = 1 ] || inner_args+=(--fixed-layout)
+      [ -z "$config_arg" ] || inner_args+=(--config "$config")
       # The guest writes the metrics into the (shared) build tree; the file is moved to FILE on
       # the host afterwards. Sharing FILE's own directory could hide the guest's tmpfs (/tmp),
       # where the demo's sockets live (a socket cannot be bound on 9p: ENXIO).
@@ -200,8 +210,17 @@ for n in c.get("nodes", {}).values():
         n["eds"] = os.path.join(os.path.dirname(cfg), n["eds"])
 print(json.dumps(c))' "$config") || { echo "demo.sh: cannot read bus.canopen from $config" >&2; exit 2; }
 fi
+# The config's signal map (bus.signals; {} = the rigdrive layout), which the simulator plays too.
+signals_json=$("$py" -c '
+import json, sys
+print(json.dumps(json.load(open(sys.argv[1])).get("bus", {}).get("signals", {})))' "$config") ||
+  { echo "demo.sh: cannot read bus.signals from $config" >&2; exit 2; }
+if [ "$canopen_boot" != 1 ] && [ "$signals_json" != "{}" ]; then
+  echo "demo.sh: --fixed-layout sends the rigdrive layout; $config maps other devices (bus.signals)" >&2
+  exit 2
+fi
 sim_canopen_args=()
-[ "$canopen_boot" = 1 ] && sim_canopen_args=(--canopen-eds "$here/config/eds")
+[ "$canopen_boot" = 1 ] && sim_canopen_args=(--devices "$config")
 
 # run_one NAME SETTINGS_JSON: one controller from the paper's initial state, S seconds of control.
 run_one() {
@@ -213,7 +232,7 @@ run_one() {
 {
   "bus": {"interface": "$bus_name",
           "sim": {"mode": "lockstep", "x0": [0.019, 0, 0, 0, 0, 0, 0, 0], "hold_until_enabled": true},
-          "canopen": $canopen_json},
+          "canopen": $canopen_json, "signals": $signals_json},
   "loop": {"period_us": $period_us, "collect_fraction": 0.9},
   "rt": {"fifo_priority": 50, "lock_memory": false},
   "controller": {"name": "$name", "settings": $settings},

@@ -3,6 +3,7 @@
 #include <benchmark/benchmark.h>
 
 #include "rigdrive/hal/codec/protocol.hpp"
+#include "rigdrive/hal/codec/signal_map.hpp"
 #include "rigdrive/hal/transport/fake_bus.hpp"
 #include "rigdrive/plant/nodes/rig_nodes.hpp"
 
@@ -30,6 +31,33 @@ void BM_CodecPeriod(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * 4);
 }
 BENCHMARK(BM_CodecPeriod);
+
+// The same four frames through the signal map's table (what hal::Master decodes with since the
+// map): find the slot, unpack, scale to SI. Issue 23 asks it within 10 % of BM_CodecPeriod.
+void BM_SignalTablePeriod(benchmark::State& state) {
+  const hal::NodeIds ids;
+  const hal::SignalTable table = hal::rigdrive_signal_table(ids);
+  int32_t k = 0;
+  for (auto _ : state) {
+    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
+                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
+                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
+                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    for (const auto& fr : f) {
+      std::array<int64_t, hal::kSignalCount> counts{};
+      const int n = table.rx_slot(fr.id);
+      benchmark::DoNotOptimize(table.unpack(static_cast<std::size_t>(n), fr, counts));
+      const hal::PdoSlot& slot = table.rx(static_cast<std::size_t>(n));
+      double si = 0.0;
+      for (uint8_t i = 0; i < slot.count; ++i)
+        si += table.to_si(slot.fields[i].signal, counts[hal::index(slot.fields[i].signal)]);
+      benchmark::DoNotOptimize(si);
+    }
+    ++k;
+  }
+  state.SetItemsProcessed(state.iterations() * 4);
+}
+BENCHMARK(BM_SignalTablePeriod);
 
 void BM_FakeBusSendReceive(benchmark::State& state) {
   hal::FakeBus bus;

@@ -8,6 +8,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -17,6 +18,7 @@
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
+#include "rigdrive/hal/codec/signal_map_json.hpp"
 #include "scenario.hpp"
 
 namespace rigdrive::plant::app {
@@ -207,6 +209,15 @@ const std::vector<Option>& options() {
          c.canopen_eds_dir = v;
          return std::nullopt;
        }},
+      {"--devices", "FILE",
+       "the nodes a rigdrived config FILE describes: its bus.signals map (a CiA 406 encoder, CiA "
+       "404 probes, ...) and the EDS files of its bus.canopen.nodes, as CANopen slaves (instead "
+       "of --canopen-eds)",
+       [](RunConfig& c, std::string_view v) -> Error {
+         if (v.empty()) return std::string("--devices: empty file name");
+         c.devices_config = v;
+         return std::nullopt;
+       }},
       {"--drive-rated-torque-nm", "NM",
        "with --canopen-eds: the emulated drive rated for NM (its 0x6076), for a rig whose torque "
        "limit is beyond the EDS's drive (0x6076 x 0x6072)",
@@ -240,19 +251,70 @@ const std::vector<Option>& options() {
 
 }  // namespace
 
+namespace {
+// --devices FILE: the signal map and the EDS paths of a rigdrived config (relative to its folder).
+Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>& eds_paths) {
+  std::string text;
+  if (auto e = common::read_text_file(cfg.devices_config, kMaxConfigBytes, text))
+    return "--devices: " + *e;
+  json j;
+  if (auto err = common::parse_json_strict(text, j, /*allow_comments=*/true))
+    return "--devices " + cfg.devices_config + ": " + err->text();
+  const json* bus = j.is_object() && j.contains("bus") ? &j["bus"] : nullptr;
+  const bool lateral = cfg.nodes.nodes.has(hal::NodeRole::displacement);
+  try {
+    const json* signals =
+        bus && bus->is_object() && bus->contains("signals") ? &(*bus)["signals"] : nullptr;
+    cfg.nodes.signals = hal::parse_signal_map(signals, "bus.signals", lateral);
+  } catch (const hal::SignalMapError& e) {
+    return "--devices " + cfg.devices_config + ": " + e.what();
+  }
+  if (auto e = hal::validate(cfg.nodes.signals, cfg.nodes.nodes))
+    return "--devices " + cfg.devices_config + ": bus.signals: " + *e;
+  const std::filesystem::path dir = std::filesystem::path(cfg.devices_config).parent_path();
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (!cfg.nodes.nodes.has(r)) continue;
+    const std::string role(hal::to_string(r));
+    const json* node = nullptr;
+    if (bus && bus->is_object() && bus->contains("canopen") && (*bus)["canopen"].is_object() &&
+        (*bus)["canopen"].contains("nodes") && (*bus)["canopen"]["nodes"].is_object() &&
+        (*bus)["canopen"]["nodes"].contains(role))
+      node = &(*bus)["canopen"]["nodes"][role];
+    if (!node || !node->is_object() || !node->contains("eds") || !(*node)["eds"].is_string())
+      return "--devices " + cfg.devices_config + ": bus.canopen.nodes." + role +
+             ".eds: missing (the simulator plays each node from its EDS)";
+    const std::string p = (*node)["eds"].get<std::string>();
+    eds_paths[hal::index(r)] = p.empty() || p.front() == '/' ? p : (dir / p).string();
+  }
+  return std::nullopt;
+}
+}  // namespace
+
 Error load_canopen_eds(RunConfig& cfg) {
-  if (cfg.canopen_eds_dir.empty()) {
+  std::array<std::string, hal::kNodeRoleCount> eds_paths;
+  if (!cfg.devices_config.empty()) {
+    if (!cfg.canopen_eds_dir.empty())
+      return std::string("--devices and --canopen-eds: give one (both name the nodes' EDS)");
+    if (auto e = load_devices(cfg, eds_paths)) return e;
+  } else if (!cfg.canopen_eds_dir.empty()) {
+    for (const hal::NodeRole r : hal::kNodeRoles)
+      eds_paths[hal::index(r)] =
+          cfg.canopen_eds_dir + "/rig_" + std::string(hal::to_string(r)) + ".eds";
+  }
+  if (cfg.canopen_eds_dir.empty() && cfg.devices_config.empty()) {
     if (cfg.drive_rated_torque_nm > 0.0)
-      return std::string("--drive-rated-torque-nm needs --canopen-eds (the drive's 0x6076)");
+      return std::string(
+          "--drive-rated-torque-nm needs --canopen-eds or --devices (the drive's 0x6076)");
     return std::nullopt;
   }
   std::array<hal::Eds, hal::kNodeRoleCount> eds;
   for (const hal::NodeRole r : hal::kNodeRoles) {
     if (!cfg.nodes.nodes.has(r)) continue;  // the rig has no such node
-    const std::string path =
-        cfg.canopen_eds_dir + "/rig_" + std::string(hal::to_string(r)) + ".eds";
+    const std::string& path = eds_paths[hal::index(r)];
     hal::EdsResult res = hal::load_eds(path, hal::node_id(cfg.nodes.ids, r));
-    if (const auto* e = std::get_if<hal::EdsError>(&res)) return "--canopen-eds: " + e->describe();
+    if (const auto* e = std::get_if<hal::EdsError>(&res))
+      return std::string(cfg.devices_config.empty() ? "--canopen-eds: " : "--devices: ") +
+             e->describe();
     eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
   }
   if (cfg.drive_rated_torque_nm > 0.0) {
@@ -339,6 +401,8 @@ Error parse_run_args(Args args, RunConfig& cfg) {
     cfg.x0 = initial_state(r);
     cfg.rig_given = true;
     cfg.nodes.nodes = hal::NodeSet::for_rig(r.lateral);  // no probes without lateral motion
+    cfg.nodes.gear = hal::Gear{r.gear_ratio, r.gear_efficiency};
+    if (!r.lateral) cfg.nodes.signals = hal::rigdrive_signal_map(false);
   }
   // Pass 1: the config file, so that command-line options override it.
   for (std::size_t i = 0; i < args.size(); ++i) {

@@ -25,6 +25,9 @@ struct RunConfig : BusSimConfig {
   // --canopen-eds DIR: the nodes are CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds
   // (loaded by load_canopen_eds once the node ids are known).
   std::string canopen_eds_dir;
+  // --devices FILE: a rigdrived config; the nodes are the devices it describes (its bus.signals
+  // map, the EDS files of its bus.canopen.nodes) as CANopen slaves (load_canopen_eds).
+  std::string devices_config;
   // --drive-rated-torque-nm: the emulated drive's 0x6076 (0: the EDS's own); needs the EDS.
   double drive_rated_torque_nm = 0.0;
   // --external-drive IFACE: the drive is another device on the rig bus; its motor shaft frames
