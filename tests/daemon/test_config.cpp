@@ -2,10 +2,12 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include "rigdrive/daemon/cli_args.hpp"
 #include "rigdrive/daemon/config.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 
 namespace rd = rigdrive::daemon;
 using nlohmann::json;
@@ -257,4 +259,107 @@ TEST(Config, APeriodTheBusCannotCarryIsRefusedWithTheFigures) {
   EXPECT_NO_THROW((void)rd::parse_config(embedded));
   EXPECT_EQ(error_key({{"bus", {{"bitrate", 5000}}}}), "bus.bitrate");
   EXPECT_EQ(error_key({{"bus", {{"bitrate", "1M"}}}}), "bus.bitrate");
+}
+
+namespace {
+std::string error_text(const json& doc) {
+  try {
+    (void)rd::parse_config(doc);
+  } catch (const rd::ConfigError& e) {
+    return e.what();
+  }
+  return "<no error>";
+}
+}  // namespace
+
+// bus.signals (hal/codec/signal_map.hpp): the map is checked as a whole before anything moves,
+// and what the loop needs of it is named.
+TEST(Config, TheSignalMapIsCheckedAndWhatTheLoopNeedsIsNamed) {
+  const rd::Config d = rd::parse_config(json::object());
+  EXPECT_TRUE(d.bus.signals == rigdrive::hal::rigdrive_signal_map());
+  EXPECT_EQ(error_key({{"bus", {{"signals", {{"encoder", "none"}}}}}}), "bus.signals");
+  EXPECT_NE(error_text({{"bus", {{"signals", {{"encoder", "none"}}}}}})
+                .find("stator_angle is not mapped: controller"),
+            std::string::npos);
+  EXPECT_NE(error_text({{"bus", {{"signals", {{"displacement", "none"}}}}}})
+                .find("rotor_x is not mapped: a rig with lateral motion"),
+            std::string::npos);
+  // A device unit is read at boot: without the boot its scale would be a guess.
+  EXPECT_EQ(error_key({{"bus", {{"signals", {{"encoder", "cia406"}}}}}}),
+            "bus.signals.map.stator_angle.unit");
+  EXPECT_EQ(error_key({{"bus", {{"signals", {{"map", {{"rotor_x", {{"scale", 0}}}}}}}}}}),
+            "bus.signals.map.rotor_x.scale");
+  EXPECT_EQ(error_key({{"bus", {{"signals", {{"drive", "cia999"}}}}}}), "bus.signals.drive");
+  EXPECT_NE(error_text({{"bus", {{"signals", {{"map", {{"rotor_y", {{"object", "0x2100"}}}}}}}}}})
+                .find("rotor_y (displacement 0x2100sub0): the same object as rotor_x"),
+            std::string::npos);
+  // A field rig (lateral: false) has no probes: none are mapped, and mapping one is refused.
+  const json field_rig = {{"lateral", false}, {"I1", 1.0}, {"I2", 1.0}, {"K_tor", 10.0}};
+  EXPECT_FALSE(
+      rd::parse_config({{"rig", field_rig}}).bus.signals.has(rigdrive::hal::Signal::rotor_x));
+  EXPECT_NE(error_text({{"rig", field_rig}, {"bus", {{"signals", {{"displacement", "rigdrive"}}}}}})
+                .find("the rig has no displacement node"),
+            std::string::npos);
+}
+
+TEST(Config, TheCia406ConfigMapsItsDevicesWithinTheirEds) {
+  const std::string dir = std::filesystem::path(RIGDRIVE_EXAMPLE_CONFIG).parent_path().string();
+  const rd::Config c = rd::load_config_file(dir + "/rigdrive-cia406.json");
+  using rigdrive::hal::Signal;
+  EXPECT_EQ(c.bus.signals[Signal::stator_angle].index, 0x6004);
+  EXPECT_EQ(c.bus.signals[Signal::rotor_x].index, 0x9130);
+  EXPECT_TRUE(c.bus.canopen.boot);
+  // More signals on the encoder than its one TPDO carries: refused, naming the EDS.
+  json doc = json::parse(std::ifstream(dir + "/rigdrive-cia406.json"), nullptr, true, true);
+  doc["bus"]["signals"]["map"] = {
+      {"rotor_x", {{"node", "encoder"}, {"object", "0x6004"}, {"sub", 0}}},
+  };
+  const std::string tmp = std::filesystem::temp_directory_path() / "rigdrive-cia406-bad.json";
+  std::ofstream(tmp) << doc.dump();
+  try {
+    (void)rd::load_config_file(tmp);
+    ADD_FAILURE() << "accepted";
+  } catch (const rd::ConfigError& e) {
+    EXPECT_EQ(e.key(), "bus.signals") << e.what();
+  }
+  doc["bus"]["signals"]["map"] = {
+      {"rotor_x", {{"node", "encoder"}, {"object", "0x6005"}, {"sub", 0}, {"type", "INTEGER16"}}}};
+  doc["bus"]["signals"]["map"]["stator_rate"] = nullptr;
+  doc["bus"]["signals"]["map"]["rotor_y"] = {{"scale", 1e-6}};
+  std::ofstream(tmp) << doc.dump();
+  try {
+    (void)rd::load_config_file(tmp);
+    ADD_FAILURE() << "accepted";
+  } catch (const rd::ConfigError& e) {
+    // stator_rate unmapped is the first problem the checks find.
+    EXPECT_EQ(e.key(), "bus.signals") << e.what();
+  }
+  std::filesystem::remove(tmp);
+}
+
+// The gearbox: the limit is the string's, the drive's maximum the motor's times ratio times
+// efficiency (rt_loop_config.hpp drive_unit_problem; check_config for the fixed layout's unit).
+TEST(Config, TheTorqueLimitIsCheckedThroughTheGearbox) {
+  const auto geared = [](double limit) {
+    return json{
+        {"rig", {{"gear_ratio", 10.0}, {"gear_efficiency", 0.9}, {"torque_limit_nm", limit}}}};
+  };
+  // The fixed layout carries 0.1 N m on the motor: 0.9 N m on the string.
+  EXPECT_NO_THROW((void)rd::parse_config(geared(0.85)));
+  EXPECT_EQ(error_key(geared(0.95)), "rig.torque_limit_nm");
+  EXPECT_EQ(error_key({{"rig", {{"gear_ratio", 0.0}}}}), "rig");
+  EXPECT_NE(
+      error_text({{"rig", {{"gear_efficiency", 1.5}}}}).find("gear_efficiency must be in (0, 1]"),
+      std::string::npos);
+  const rd::Config c = rd::parse_config(geared(0.85));
+  rigdrive::hal::BootResult r;
+  r.rated_torque_mnm = 10;
+  r.max_torque_permille = 10000;
+  EXPECT_FALSE(rd::drive_unit_problem(c, r));
+  r.max_torque_permille = 9000;  // 0.09 N m x 9 = 0.81 N m on the string
+  const auto p = rd::drive_unit_problem(c, r);
+  ASSERT_TRUE(p);
+  EXPECT_NE(p->find("x gear 10.000000 x efficiency 0.900000 = 0.810000 N m on the string"),
+            std::string::npos)
+      << *p;
 }

@@ -373,6 +373,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
   Config c;
   Section top(doc, "");
   if (const json* r = top.find_value("rig")) c.rig = read_rig(*r, "rig", base_dir, &c.rig_file);
+  const json* signals = nullptr;
   if (const json* j = top.object("bus")) {
     Section s(*j, "bus");
     s.string("interface", c.bus.interface);
@@ -383,12 +384,14 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("bitrate", c.bus.bitrate_bit_s, 10'000, 1'000'000);
     if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim, base_dir);
     if (const json* cj = s.object("canopen")) parse_canopen(*cj, c.bus.canopen);
-    try {
-      c.bus.signals = hal::parse_signal_map(s.find_value("signals"), "bus.signals", c.rig.lateral);
-    } catch (const hal::SignalMapError& e) {
-      throw ConfigError(e.key, e.what_is_wrong);
-    }
+    signals = s.find_value("signals");
     s.finish();
+  }
+  // After the rig: a rig without lateral motion maps no probes by default.
+  try {
+    c.bus.signals = hal::parse_signal_map(signals, "bus.signals", c.rig.lateral);
+  } catch (const hal::SignalMapError& e) {
+    throw ConfigError(e.key, e.what_is_wrong);
   }
   if (const json* j = top.object("loop")) {
     Section s(*j, "loop");
