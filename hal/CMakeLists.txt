@@ -7,6 +7,7 @@ add_library(rigdrive_hal STATIC
   src/canopen/sdo_relay.cpp
   src/codec/protocol.cpp
   src/codec/rig_layout.cpp
+  src/codec/dbc.cpp
   src/codec/signal_map.cpp
   src/master/boot_service.cpp
   src/master/master.cpp

@@ -1,5 +1,6 @@
 # rigdrive: the operator CLI (status, watch, config, arm, disarm, reset, save).
 include(GNUInstallDirs)
 add_executable(rigdrive main.cpp)
-target_link_libraries(rigdrive PRIVATE rigdrive::status rigdrive::common rigdrive_flags)
+target_link_libraries(rigdrive PRIVATE rigdrive::status rigdrive::common rigdrive::rig rigdrive_hal_json
+  rigdrive_flags)
 install(TARGETS rigdrive RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

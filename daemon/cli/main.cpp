@@ -9,13 +9,20 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <optional>
 #include <rigdrive/common/cli_options.hpp>
+#include <rigdrive/common/rig_file.hpp>
+#include <rigdrive/common/strict_json.hpp>
 #include <rigdrive/daemon/sdo_params.hpp>
 #include <rigdrive/daemon/status_client.hpp>
 #include <rigdrive/daemon/status_format.hpp>
 #include <rigdrive/daemon/status_server.hpp>
+#include <rigdrive/hal/canopen/eds.hpp>
+#include <rigdrive/hal/canopen/sdo.hpp>
+#include <rigdrive/hal/codec/dbc.hpp>
+#include <rigdrive/hal/codec/signal_map_json.hpp>
 #include <string>
 #include <string_view>
 #include <variant>
@@ -46,6 +53,10 @@ constexpr const char* kUsage =
     "            encoder, displacement or a node id; INDEX, SUB: decimal or 0x hex; the value's\n"
     "            type comes from the node's EDS, --type T for objects it does not describe\n"
     "            (u8 u16 u24 u32 u64 i8 i16 i24 i32 i64 r32 r64 str hex)\n"
+    "  dbc --config FILE\n"
+    "            print the DBC of the bus a rigdrived config describes (its bus.signals map,\n"
+    "            node ids and rig): hal/rig.dbc is this for config/rigdrive.json; no daemon "
+    "needed\n"
     "options:\n"
     "  --socket PATH   status socket (default $RIGDRIVE_SOCKET or /run/rigdrive/rigdrive.sock)\n"
     "  --json          raw JSON (one line per reply/update) instead of readable text\n"
@@ -330,10 +341,118 @@ int run_watch(const Args& a) {
   return kExitOk;
 }
 
+// `rigdrive dbc --config FILE`: the DBC of the config's signal map (hal/codec/dbc.hpp).
+int run_dbc(const std::vector<std::string_view>& args) {
+  std::string path;
+  for (std::size_t i = 1; i < args.size(); ++i) {
+    if (args[i] == "--config" && i + 1 < args.size()) {
+      path = std::string(args[++i]);
+    } else {
+      std::cerr << "rigdrive dbc: unknown or incomplete argument '" << args[i]
+                << "' (usage: rigdrive dbc --config FILE)\n";
+      return kExitUsage;
+    }
+  }
+  if (path.empty()) {
+    std::cerr << "rigdrive dbc: --config FILE is required\n";
+    return kExitUsage;
+  }
+  const auto fail = [&](const std::string& m) {
+    std::cerr << "rigdrive dbc: " << path << ": " << m << "\n";
+    return kExitUsage;
+  };
+  std::string text;
+  if (auto e = rigdrive::common::read_text_file(path, 1 << 20, text)) return fail(*e);
+  json doc;
+  if (auto e = rigdrive::common::parse_json_strict(text, doc, /*allow_comments=*/true))
+    return fail(e->text());
+  if (!doc.is_object()) return fail("top level must be an object");
+  namespace rh = rigdrive::hal;
+  rigdrive::rig::Rig rig;
+  if (doc.contains("rig")) {
+    const json& r = doc["rig"];
+    if (r.is_string()) {
+      std::filesystem::path rp(r.get<std::string>());
+      if (rp.is_relative()) rp = std::filesystem::path(path).parent_path() / rp;
+      if (auto e = rigdrive::rig::load_rig_file(rp.string(), rig)) return fail("rig: " + *e);
+    } else if (auto e = rigdrive::rig::apply_rig_json(r, "rig", rig)) {
+      return fail(*e);
+    }
+  }
+  rh::NodeIds ids;
+  const json bus = doc.contains("bus") && doc["bus"].is_object() ? doc["bus"] : json::object();
+  for (const auto& [key, field] :
+       {std::pair{"drive_node", &ids.drive}, std::pair{"encoder_node", &ids.encoder},
+        std::pair{"displacement_node", &ids.displacement}}) {
+    if (!bus.contains(key)) continue;
+    const json& v = bus[key];
+    if (!v.is_number_integer() || v.get<int64_t>() < 1 || v.get<int64_t>() > 127)
+      return fail(std::string("bus.") + key + ": must be an integer 1..127");
+    *field = static_cast<uint8_t>(v.get<int>());
+  }
+  if (!rh::valid(ids)) return fail("bus: node ids must differ and differ from the master's (1)");
+  const rh::NodeSet nodes = rh::NodeSet::for_rig(rig.lateral);
+  rh::SignalMap map;
+  try {
+    map = rh::parse_signal_map(bus.contains("signals") ? &bus["signals"] : nullptr, "bus.signals",
+                               rig.lateral);
+  } catch (const rh::SignalMapError& e) {
+    return fail(e.what());
+  }
+  if (auto e = rh::validate(map, nodes)) return fail("bus.signals: " + *e);
+  const auto plan = rh::plan_pdos(map, nodes);
+  if (const auto* e = std::get_if<std::string>(&plan)) return fail("bus.signals: " + *e);
+  // A scale the device defines is read at boot; here it is the EDS's default of its objects, where
+  // the config names an EDS (the DBC then decodes what that device sends out of the box).
+  const json nodes_json =
+      bus.contains("canopen") && bus["canopen"].is_object() && bus["canopen"].contains("nodes")
+          ? bus["canopen"]["nodes"]
+          : json::object();
+  for (const rh::NodeRole r : rh::kNodeRoles) {
+    const std::string role(rh::to_string(r));
+    if (!nodes.has(r) || !nodes_json.is_object() || !nodes_json.contains(role) ||
+        !nodes_json[role].is_object() || !nodes_json[role].contains("eds") ||
+        !nodes_json[role]["eds"].is_string())
+      continue;
+    std::filesystem::path ep(nodes_json[role]["eds"].get<std::string>());
+    if (ep.is_relative()) ep = std::filesystem::path(path).parent_path() / ep;
+    const rh::EdsResult res = rh::load_eds(ep.string(), rh::node_id(ids, r));
+    if (const auto* e = std::get_if<rh::EdsError>(&res)) return fail(e->describe());
+    const rh::Eds& eds = std::get<rh::Eds>(res);
+    const rh::ReadObject from_eds = [&](uint16_t index, uint8_t sub) -> std::optional<uint64_t> {
+      const rh::EdsEntry* entry = eds.entry(index, sub);
+      if (entry == nullptr) return std::nullopt;
+      return rh::le_value(entry->value);
+    };
+    for (const rh::Signal sig : rh::kSignals) {
+      rh::SignalSpec& sp = map[sig];
+      if (!sp.mapped || sp.node != r || sp.device_unit == rh::DeviceUnit::none) continue;
+      const auto scale = rh::device_scale(sp, from_eds);
+      if (const auto* e = std::get_if<std::string>(&scale))
+        return fail(role + " EDS " + eds.file + ": " + std::string(rh::to_string(sig)) + ": " + *e);
+      sp.scale = std::get<double>(scale);
+    }
+  }
+  rh::DbcTiming timing;
+  const auto int_at = [](const json& obj, const char* key, int& out) {
+    if (obj.is_object() && obj.contains(key) && obj[key].is_number_integer())
+      out = obj[key].get<int>();
+  };
+  if (doc.contains("loop") && doc["loop"].is_object() && doc["loop"].contains("period_us") &&
+      doc["loop"]["period_us"].is_number_integer())
+    timing.sync_period_ms = std::max(1, doc["loop"]["period_us"].get<int>() / 1000);
+  int_at(bus, "master_heartbeat_ms", timing.master_heartbeat_ms);
+  if (bus.contains("canopen"))
+    int_at(bus["canopen"], "heartbeat_producer_ms", timing.node_heartbeat_ms);
+  std::cout << rh::dbc_text(map, std::get<rh::PdoPlan>(plan), ids, nodes, timing);
+  return kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::vector<std::string_view> args(argv + 1, argv + argc);
+  if (!args.empty() && args[0] == "dbc") return run_dbc(args);
   std::string err;
   auto a = parse_args(args, &err);
   if (!a) {

@@ -46,3 +46,10 @@ add_test(NAME HalLayers.AnIncludeTheWrongWayIsFound
 # The signal map: presets, plan, table, device units, gear, its JSON section.
 rigdrive_add_gtest(NAME test_hal_signal_map SOURCES test_signal_map.cpp
   LIBS rigdrive_hal rigdrive_hal_json TIMEOUT 60)
+
+# hal/rig.dbc is generated from the signal map (`rigdrive dbc`, hal/codec/dbc.hpp): the shipped
+# file is exactly what the shipped config's map gives, and a bad config is refused with exit 2.
+add_test(NAME DbcCli.TheShippedRigDbcIsWhatTheShippedConfigGenerates
+  COMMAND sh -c "'$<TARGET_FILE:rigdrive>' dbc --config '${PROJECT_SOURCE_DIR}/config/rigdrive.json' | diff -u '${RIGDRIVE_DBC_FILE}' -")
+add_test(NAME DbcCli.ABadMapIsRefusedNamingTheKey
+  COMMAND sh -c "f=$(mktemp) && echo '{\"bus\": {\"signals\": {\"encoder\": \"cia999\"}}}' > \"$f\"; out=$('$<TARGET_FILE:rigdrive>' dbc --config \"$f\" 2>&1); rc=$?; rm -f \"$f\"; echo \"$out\"; test $rc -eq 2 && echo \"$out\" | grep -q 'bus.signals.encoder: unknown encoder preset' && '$<TARGET_FILE:rigdrive>' dbc; test $? -eq 2")

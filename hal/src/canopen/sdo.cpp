@@ -147,6 +147,12 @@ std::string_view sdo_abort_text(uint32_t code) noexcept {
   return "unknown abort code";
 }
 
+std::vector<uint32_t> sdo_abort_codes() {
+  std::vector<uint32_t> out;
+  for (const auto& a : kAbortTexts) out.push_back(a.code);
+  return out;
+}
+
 std::string describe_sdo_abort(uint32_t code) {
   char hex[16];
   std::snprintf(hex, sizeof hex, "0x%08X", static_cast<unsigned>(code));

@@ -162,7 +162,8 @@ std::optional<std::string> apply_preset(SignalMap& map, NodeRole role, std::stri
       map[Signal::statusword] = spec(role, obj::kStatusword, 0, DT::unsigned16, 1.0);
       map[Signal::controlword] = spec(role, obj::kControlword, 0, DT::unsigned16, 1.0);
       map[Signal::target_torque] =
-          spec(role, obj::kTargetTorque, 0, DT::integer16, torque, DeviceUnit::cia402_torque);
+          spec(role, obj::kTargetTorque, 0, DT::integer16, torque, DeviceUnit::cia402_torque,
+               own_units ? 0 : scaling::kMaxTorquePermille);
       map[Signal::torque_actual] =
           spec(role, obj::kTorqueActual, 0, DT::integer16, torque, DeviceUnit::cia402_torque,
                own_units ? 0 : scaling::kMaxTorquePermille);

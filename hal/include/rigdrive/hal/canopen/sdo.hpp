@@ -67,6 +67,8 @@ inline constexpr uint32_t kNoData = 0x08000024;
 
 // The standard text of an abort code ("unknown abort code" for any other value).
 std::string_view sdo_abort_text(uint32_t code) noexcept;
+// Every abort code with a text, in the standard's order (the DBC's value table).
+std::vector<uint32_t> sdo_abort_codes();
 // "0x06020000 (object does not exist in the object dictionary)".
 std::string describe_sdo_abort(uint32_t code);
 
