@@ -363,3 +363,33 @@ TEST(Config, TheTorqueLimitIsCheckedThroughTheGearbox) {
             std::string::npos)
       << *p;
 }
+
+// The identity a config leaves out is the EDS's (0x1000 / 0x1018 defaults), and each expected value
+// says where it comes from; the PDOs the node's EDS has are known to the boot (it switches off the
+// ones the map does not use).
+TEST(Config, TheBootChecksTheEdsIdentityWhereTheConfigGivesNone) {
+  const std::string dir = std::filesystem::path(RIGDRIVE_EXAMPLE_CONFIG).parent_path().string();
+  json doc = json::parse(std::ifstream(dir + "/rigdrive-cia406.json"), nullptr, true, true);
+  doc["bus"]["canopen"]["nodes"]["encoder"] = {{"eds", "eds/cia406_encoder.eds"},
+                                               {"product_code", 0x4060}};
+  const std::string tmp = dir + "/.rigdrive-identity-test.json";
+  std::ofstream(tmp) << doc.dump();
+  const rd::Config c = rd::load_config_file(tmp);
+  std::filesystem::remove(tmp);
+  const auto boots = rd::boot_configs(c);
+  const auto& enc = boots[rigdrive::hal::index(rigdrive::hal::NodeRole::encoder)];
+  EXPECT_EQ(enc.product_code, 0x4060u);
+  EXPECT_EQ(enc.identity_from[2], "config");
+  EXPECT_EQ(enc.vendor_id, 0x0E5Du);
+  EXPECT_EQ(enc.identity_from[1], "EDS");
+  EXPECT_EQ(enc.device_type, 0x00020196u);
+  EXPECT_EQ(enc.identity_from[0], "EDS");
+  EXPECT_EQ(enc.revision, 0x00010000u);
+  EXPECT_EQ(enc.tpdos, 1);
+  EXPECT_EQ(enc.rpdos, 0);
+  const auto& drive = boots[rigdrive::hal::index(rigdrive::hal::NodeRole::drive)];
+  EXPECT_EQ(drive.tpdos, 2);
+  EXPECT_EQ(drive.rpdos, 1);
+  ASSERT_TRUE(drive.pdos.has_value());
+  EXPECT_EQ(drive.pdos->size(), 3u);
+}

@@ -372,6 +372,11 @@ TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
   EXPECT_NEAR(probe["rotor_y"]["si_per_count"].get<double>(), 1e-6, 1e-18);
   EXPECT_EQ(dev.last_status["bus"].value("decode_rejected", -1), 0)
       << dev.last_status["bus"].dump();
+  // The identity: what the config gives, the rest from the EDS, each saying where it came from.
+  const json& id = dev.last_status["canopen"]["encoder"]["identity"];
+  EXPECT_EQ(id["product_code"].value("from", ""), "config") << id.dump();
+  EXPECT_EQ(id["vendor_id"].value("from", ""), "EDS") << id.dump();
+  EXPECT_EQ(id["vendor_id"].value("expected", ""), "0x00000E5D") << id.dump();
   EXPECT_EQ(dev.exit_code, 0) << dev.log;
   ASSERT_TRUE(dev.metrics.is_object() && ref.metrics.is_object()) << dev.log;
   const double e_ref = ref.metrics["rms_speed_err_alpha"].get<double>();

@@ -147,6 +147,67 @@ TEST(CanopenBoot, AllThreeNodesBootAndSendTheLoopsLayout) {
   EXPECT_EQ(tpdos, 4);
 }
 
+// A drive whose EDS has a third TPDO on by default (a vendor's torque-actual TPDO, every SYNC):
+// the map does not use it, so the boot switches it off (COB-ID bit 31) and the bus carries only
+// the loop's PDOs. Told nothing of the node's PDOs (tpdos 0), the boot leaves it on: the frame
+// keeps coming, which is what the test must see first.
+TEST(CanopenBoot, APdoTheMapDoesNotUseIsSwitchedOff) {
+  auto eds = shipped_eds({});
+  hal::Eds& drive = eds[index(NodeKind::drive)];
+  const auto add = [&](uint16_t index, uint8_t sub, hal::DataType t, std::vector<uint8_t> v) {
+    hal::EdsEntry e;
+    e.index = index;
+    e.sub = sub;
+    e.name = "TPDO3";
+    e.data_type = t;
+    e.access = hal::Access::rw;
+    e.value = std::move(v);
+    drive.entries[{index, sub}] = e;
+  };
+  for (const uint16_t index : {uint16_t{0x1802}, uint16_t{0x1A02}}) {
+    hal::EdsObject o;
+    o.index = index;
+    o.type = hal::ObjectType::record;
+    o.sub_number = 3;
+    drive.objects[index] = o;
+  }
+  add(0x1802, 0, hal::DataType::unsigned8, {2});
+  add(0x1802, 1, hal::DataType::unsigned32, {0x90, 0x03, 0x00, 0x00});  // 0x390, on
+  add(0x1802, 2, hal::DataType::unsigned8, {1});                        // every SYNC
+  add(0x1A02, 0, hal::DataType::unsigned8, {1});
+  add(0x1A02, 1, hal::DataType::unsigned32, {0x10, 0x00, 0x77, 0x60});  // 0x6077, 16 bits
+  ASSERT_EQ(hal::eds_tpdo_count(drive), 3);
+  const auto tpdo3_frames = [](Bench& b) {
+    int n = 0;
+    for (int i = 0; i < 3; ++i) {
+      for (const auto& f : b.sync()) n += f.id == 0x390 ? 1 : 0;
+    }
+    return n;
+  };
+  {
+    Bench b(eds);
+    const hal::BootResult r = b.boot(b.boot_config(NodeKind::drive));
+    ASSERT_TRUE(r.ok) << r.message;
+    b.serve(b.bus.now_ns());
+    EXPECT_EQ(tpdo3_frames(b), 3) << "the vendor's TPDO3 is not on: the test shows nothing";
+  }
+  Bench b(eds);
+  hal::NodeBootConfig c = b.boot_config(NodeKind::drive);
+  c.tpdos = 3;
+  c.rpdos = 1;
+  const hal::BootResult r = b.boot(c);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_EQ(r.pdos_disabled, 1);
+  EXPECT_NE(r.message.find("1 PDO the map does not use switched off"), std::string::npos)
+      << r.message;
+  b.serve(b.bus.now_ns());
+  EXPECT_EQ(b.nodes.dictionary(NodeKind::drive)->get_unsigned(0x1802, 1), 0x80000390u);
+  EXPECT_EQ(tpdo3_frames(b), 0);
+  // A second boot finds it off and leaves it so.
+  const hal::BootResult again = b.boot(c);
+  ASSERT_TRUE(again.ok) << again.message;
+}
+
 TEST(CanopenBoot, TheWireFollowsTheStandardOrder) {
   Bench b;
   ASSERT_TRUE(b.boot(b.boot_config(NodeKind::encoder)).ok);

@@ -23,6 +23,21 @@ nlohmann::json canopen_status_json(const hal::BootService& boots, hal::NodeSet r
                                                    {"unit", std::string(hal::si_unit(sig))}};
     }
     n["device_units"] = units;
+    // The identity the boot checks, each value with where it comes from (config or EDS).
+    const hal::NodeBootConfig& c = boots.config(r);
+    const std::array<std::pair<const char*, const std::optional<uint32_t>*>, 4> ident{
+        {{"device_type", &c.device_type},
+         {"vendor_id", &c.vendor_id},
+         {"product_code", &c.product_code},
+         {"revision", &c.revision}}};
+    nlohmann::json id = nlohmann::json::object();
+    for (std::size_t i = 0; i < ident.size(); ++i) {
+      const auto& [name, value] = ident[i];
+      id[name] = value->has_value() ? nlohmann::json{{"expected", hal::hex_text(**value, 8)},
+                                                     {"from", c.identity_from[i]}}
+                                    : nlohmann::json(nullptr);
+    }
+    n["identity"] = id;
     if (s.index != 0) n["object"] = hal::object_text(s.index, s.sub);
     if (s.abort_code != 0) n["abort_code"] = hal::describe_sdo_abort(s.abort_code);
     j[std::string(hal::to_string(r))] = n;

@@ -96,6 +96,32 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
     b.vendor_id = u32(n.vendor_id);
     b.product_code = u32(n.product_code);
     b.revision = u32(n.revision);
+    const std::array<std::optional<uint32_t>*, 4> identity{&b.device_type, &b.vendor_id,
+                                                           &b.product_code, &b.revision};
+    for (std::size_t i = 0; i < identity.size(); ++i)
+      b.identity_from[i] = identity[i]->has_value() ? "config" : "";
+    // Every PDO the node's EDS has: those the map does not use are switched off at boot.
+    const std::string path = eds_path(co, hal::index(r));
+    if (!path.empty()) {
+      const hal::EdsResult eds = hal::load_eds(path, hal::node_id(ids, r));
+      if (const auto* e = std::get_if<hal::Eds>(&eds)) {
+        b.tpdos = hal::eds_tpdo_count(*e);
+        b.rpdos = hal::eds_rpdo_count(*e);
+        // The identity the config leaves out is the EDS's (its 0x1000 and 0x1018 defaults): the
+        // device on the bus must be the one the EDS describes.
+        const std::array<std::pair<uint16_t, uint8_t>, 4> objects{
+            {{0x1000, 0}, {0x1018, 1}, {0x1018, 2}, {0x1018, 3}}};
+        for (std::size_t i = 0; i < identity.size(); ++i) {
+          if (identity[i]->has_value()) continue;
+          const hal::EdsEntry* entry = e->entry(objects[i].first, objects[i].second);
+          if (entry == nullptr || entry->value.empty()) continue;
+          if (const auto v = hal::le_value(entry->value)) {
+            *identity[i] = static_cast<uint32_t>(*v);
+            b.identity_from[i] = "EDS";
+          }
+        }
+      }
+    }
     b.heartbeat_producer_ms = static_cast<uint16_t>(co.heartbeat_producer_ms);
     b.heartbeat_consumer_ms = static_cast<uint16_t>(co.heartbeat_consumer_ms);
     b.loop_period_ns = cfg.loop.period_ns;

@@ -1,5 +1,6 @@
 #include "rigdrive/hal/master/node_boot.hpp"
 
+#include <algorithm>
 #include <cstdio>
 
 #include "rigdrive/hal/canopen/nmt.hpp"
@@ -44,8 +45,17 @@ class Boot {
                static_cast<uint32_t>(c_.master_id) << 16 | c_.heartbeat_consumer_ms, 4)) {
       return r_;
     }
-    for (const PdoLayout& p : layouts(c_.role, c_.pdos)) {
+    const std::vector<PdoLayout> used = layouts(c_.role, c_.pdos);
+    for (const PdoLayout& p : used) {
       if (!remap(p)) return r_;
+    }
+    for (const bool transmit : {true, false}) {
+      for (uint8_t n = 1; n <= (transmit ? c_.tpdos : c_.rpdos); ++n) {
+        const bool in_use = std::any_of(used.begin(), used.end(), [&](const PdoLayout& p) {
+          return p.transmit == transmit && p.number == n;
+        });
+        if (!in_use && !disable(transmit, n)) return r_;
+      }
     }
     for (const auto& [signal, spec] : c_.device_units) {
       if (!read_unit(signal, spec)) return r_;
@@ -60,6 +70,9 @@ class Boot {
     }
     r_.ok = true;
     r_.message = prefix() + "booted";
+    if (r_.pdos_disabled > 0)
+      r_.message += " (" + std::to_string(r_.pdos_disabled) + " PDO" +
+                    (r_.pdos_disabled == 1 ? "" : "s") + " the map does not use switched off)";
     return r_;
   }
 
@@ -179,6 +192,20 @@ class Boot {
       return false;
     }
     r_.device_scale[index(signal)] = std::get<double>(scale);
+    return true;
+  }
+
+  // A PDO the map does not use: off (COB-ID bit 31), if it is on.
+  bool disable(bool transmit, uint8_t number) {
+    const auto comm = static_cast<uint16_t>((transmit ? 0x1800 : 0x1400) + number - 1);
+    const std::string name =
+        std::string(transmit ? "TPDO" : "RPDO") + std::to_string(number) + " (not in the map)";
+    uint64_t cob = 0;
+    if (!read(comm, 1, name + " COB-ID", cob)) return false;
+    if ((cob & 0x80000000u) != 0) return true;
+    if (!write(comm, 1, name + " COB-ID, disable", (cob & 0xFFFFFFFFu) | 0x80000000u, 4))
+      return false;
+    ++r_.pdos_disabled;
     return true;
   }
 

@@ -97,6 +97,8 @@ class BootService {
   // Queues a boot (the first boot of each node after start(); an operator's request).
   void request_boot(NodeRole role);
 
+  // The boot's configuration of a node (what it checks: identity and where it comes from).
+  [[nodiscard]] const NodeBootConfig& config(NodeRole role) const { return cfg_[index(role)]; }
   [[nodiscard]] NodeBootState state(NodeRole role) const;
   [[nodiscard]] std::array<NodeBootState, kNodeRoleCount> states() const;
   [[nodiscard]] bool all_booted() const;

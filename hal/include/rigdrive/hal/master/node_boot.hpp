@@ -8,8 +8,9 @@
 //   4. remap every PDO of the node in the signal map's plan (codec/signal_map.hpp; the rigdrive
 //      layout kRigPdos by default) in the standard order: COB-ID with bit 31 set (disable),
 //      mapping count 0, each entry, mapping count, transmission type 1, COB-ID without bit 31
-//      (enable); then read the units the map takes from the device (a CiA 406 encoder's 0x6001,
-//      a CiA 404 channel's 0x6131/0x6132, a drive's 0x608F);
+//      (enable); disable every other PDO the node has (read its COB-ID, write it with bit 31
+//      set); then read the units the map takes from the device (a CiA 406 encoder's 0x6001, a
+//      CiA 404 channel's 0x6131/0x6132, a drive's 0x608F);
 //   5. the drive: 0x6060 = 10 (cyclic synchronous torque), 0x60C2 = the loop period, read 0x6076
 //      rated torque and 0x6072 max torque (the torque scaling follows the drive), check 0x6502
 //      bit 9 (CST supported);
@@ -19,6 +20,7 @@
 // and allocates; the daemon runs it before the RT loop starts (docs/can-protocol.md).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -42,12 +44,21 @@ struct NodeBootConfig {
   std::optional<uint32_t> vendor_id;
   std::optional<uint32_t> product_code;
   std::optional<uint32_t> revision;
+  // Where each expected value comes from (device type, vendor, product, revision): "config",
+  // "EDS" (the default of 0x1000 / 0x1018 in the node's EDS, when the config gives none), or ""
+  // (not checked). Status shows it.
+  std::array<std::string, 4> identity_from{};
   uint16_t heartbeat_producer_ms = 100;  // 0x1017
   uint16_t heartbeat_consumer_ms = 0;    // 0x1016 sub 1 for the master's heartbeat (0 = off)
   int64_t loop_period_ns = 1'000'000;    // 0x60C2 (drive)
   bool reset_communication = true;
   // The node's PDOs (its part of the signal map's plan); nullopt: its PDOs in kRigPdos.
   std::optional<std::vector<PdoLayout>> pdos;
+  // The PDOs the node has (its EDS: 0x1800.. / 0x1400.. present). Each one the map does not use
+  // is disabled after the remap (COB-ID bit 31), so that a vendor default (an event-timer TPDO)
+  // does not keep sending into the loop's bus time. 0: none is touched.
+  uint8_t tpdos = 0;
+  uint8_t rpdos = 0;
   // The node's signals whose scale the device defines (DeviceUnit other than none and the
   // drive's torque, which step 5 reads): each read after the remap.
   std::vector<std::pair<Signal, SignalSpec>> device_units;
@@ -68,6 +79,7 @@ struct BootResult {
   std::array<double, kSignalCount> device_scale{};
   int sdo_transfers = 0;
   int sdo_retries = 0;
+  int pdos_disabled = 0;  // PDOs the map does not use that were on and are now off
 };
 
 // 0x60C2 as (value, index): period = value * 10^index s, exactly, value 1..255. nullopt if the
