@@ -53,6 +53,9 @@ class ScriptedRig final : public hal::CanBus {
   [[nodiscard]] double last_target_nm() const noexcept { return last_target_nm_; }
   [[nodiscard]] uint64_t syncs() const noexcept { return syncs_; }
   [[nodiscard]] uint64_t rpdos() const noexcept { return rpdos_; }
+  // NMT "enter pre-operational" commands seen, and whether the nodes are operational now.
+  [[nodiscard]] int pre_operational_commands() const noexcept { return pre_operational_commands_; }
+  [[nodiscard]] bool operational() const noexcept { return operational_; }
 
   // Clock for the loop (hands the rig's manual time to RtLoop).
   int64_t now_ns() const noexcept { return real_clock_ ? hal::monotonic_now_ns() : t_ns_; }
@@ -80,6 +83,10 @@ class ScriptedRig final : public hal::CanBus {
       on_sync();
     } else if (const auto* n = std::get_if<hal::NmtMessage>(&m)) {
       if (n->command == hal::NmtCommand::start) operational_ = true;
+      if (n->command == hal::NmtCommand::enter_pre_operational) {
+        operational_ = false;
+        ++pre_operational_commands_;
+      }
     } else if (const auto* r = std::get_if<hal::DriveRpdo>(&m)) {
       ++rpdos_;
       if (operational_) drive_.on_rpdo(r->controlword, r->target_torque_permille, now_ns());
@@ -171,6 +178,7 @@ class ScriptedRig final : public hal::CanBus {
   hal::cia402::Drive drive_{};
   bool alive_ = true;
   bool operational_ = false;
+  int pre_operational_commands_ = 0;
   bool nan_probe_ = false;
   bool sdo_answers_ = false;
   uint64_t sdo_requests_ = 0;

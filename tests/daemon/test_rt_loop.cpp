@@ -327,10 +327,16 @@ TEST(RtLoop, ThreadedRunServesCommandsAndTheta) {
   EXPECT_TRUE(loop.copy_theta(f, g, 2'000'000'000));
   EXPECT_EQ(f.size(), static_cast<std::size_t>(ctl->theta_shape().size()));
   EXPECT_EQ(g.size(), f.size());
+  EXPECT_EQ(rig.pre_operational_commands(), 0);
+  EXPECT_TRUE(rig.operational());
   loop.post(rd::CommandKind::stop, 8);
   t.join();
   EXPECT_TRUE(loop.finished());
   EXPECT_EQ(loop.snapshot().state, rd::State::stopped);
+  // After the stop ramp the nodes are put back to pre-operational (NMT 0x80 to all): a drive with
+  // a heartbeat consumer then does not raise an EMCY when the master's heartbeat stops.
+  EXPECT_EQ(rig.pre_operational_commands(), 1);
+  EXPECT_FALSE(rig.operational());
   EXPECT_GT(loop.timing().wakeup_latency.count(), 100u);
 }
 

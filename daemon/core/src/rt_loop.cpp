@@ -603,6 +603,11 @@ void RtLoop::run() noexcept {
     account_missed(nd.missed);
     deadline = nd.deadline_ns;
   }
+  // The drive is disabled and the torque 0: the nodes go back to pre-operational (no PDOs), so
+  // a node consuming our heartbeat does not fault when it stops with us.
+  master_.send(
+      hal::encode(hal::NmtMessage{hal::NmtCommand::enter_pre_operational, hal::kNmtAllNodes}),
+      deadline);
   publish(deadline);
   running_.store(false, std::memory_order_release);
   master_.sdo_relay().close();  // a boot or transfer still running ends now, not by timeouts
