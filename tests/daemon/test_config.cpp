@@ -393,3 +393,42 @@ TEST(Config, TheBootChecksTheEdsIdentityWhereTheConfigGivesNone) {
   ASSERT_TRUE(drive.pdos.has_value());
   EXPECT_EQ(drive.pdos->size(), 3u);
 }
+
+// bus.canopen.nodes.ROLE.sdo: objects the boot writes; each checked against the node's EDS.
+TEST(Config, ConfiguredSdoWritesAreCheckedAgainstTheEds) {
+  const std::string dir = std::filesystem::path(RIGDRIVE_EXAMPLE_CONFIG).parent_path().string();
+  const auto with_writes = [&](const json& writes) -> std::string {
+    json doc = json::parse(std::ifstream(RIGDRIVE_EXAMPLE_CONFIG), nullptr, true, true);
+    doc["bus"]["canopen"]["nodes"]["drive"]["sdo"] = writes;
+    const std::string tmp = dir + "/.rigdrive-sdo-test.json";
+    std::ofstream(tmp) << doc.dump();
+    std::string out;
+    try {
+      const rd::Config c = rd::load_config_file(tmp);
+      const auto boots = rd::boot_configs(c);
+      const auto& w = boots[0].writes;
+      out = w.empty() ? "no writes"
+                      : "ok " + std::to_string(w[0].index) + " " + std::to_string(w[0].size);
+    } catch (const rd::ConfigError& e) {
+      out = e.what();
+    }
+    std::filesystem::remove(tmp);
+    return out;
+  };
+  EXPECT_EQ(with_writes(json::parse(R"([{"index": "0x6072", "sub": 0, "value": 3000}])")),
+            "ok 24690 2");
+  EXPECT_NE(with_writes(json::parse(R"([{"index": "0x6041", "sub": 0, "value": 1}])"))
+                .find("bus.canopen.nodes.drive.sdo[0]: 0x6041sub0 is not writable"),
+            std::string::npos);
+  EXPECT_NE(with_writes(json::parse(R"([{"index": "0x6072", "sub": 0, "value": 70000}])"))
+                .find("bus.canopen.nodes.drive.sdo[0].value: 70000 does not fit 0x6072sub0"),
+            std::string::npos);
+  EXPECT_NE(with_writes(json::parse(R"([{"index": "0x2FFF", "sub": 0, "value": 1}])"))
+                .find("0x2FFFsub0 is not in"),
+            std::string::npos);
+  EXPECT_NE(with_writes(json::parse(R"([{"index": "0x6072", "value": 1}])"))
+                .find("bus.canopen.nodes.drive.sdo[0].sub: required"),
+            std::string::npos);
+  EXPECT_NE(with_writes(json::parse(R"({"index": "0x6072"})")).find("must be an array"),
+            std::string::npos);
+}

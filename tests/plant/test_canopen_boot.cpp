@@ -208,6 +208,26 @@ TEST(CanopenBoot, APdoTheMapDoesNotUseIsSwitchedOff) {
   ASSERT_TRUE(again.ok) << again.message;
 }
 
+// The config's objects of a node are written in its boot after the remap and before the checks
+// that read them: a drive's 0x6072 max torque set to 3000 per mille is what the boot then reads.
+TEST(CanopenBoot, ConfiguredWritesComeBeforeTheChecksThatReadThem) {
+  Bench b;
+  hal::NodeBootConfig c = b.boot_config(NodeKind::drive);
+  c.writes.push_back({obj::kMaxTorque, 0, 3000, 2});
+  const hal::BootResult r = b.boot(c);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_EQ(r.max_torque_permille, 3000u);
+  EXPECT_EQ(b.nodes.dictionary(NodeKind::drive)->get_unsigned(obj::kMaxTorque, 0), 3000u);
+  // A write the device refuses fails the boot by name.
+  hal::NodeBootConfig bad = b.boot_config(NodeKind::drive);
+  bad.writes.push_back({0x6041, 0, 1, 2});  // the statusword is read-only
+  const hal::BootResult refused = b.boot(bad);
+  EXPECT_FALSE(refused.ok);
+  EXPECT_EQ(refused.index, 0x6041);
+  EXPECT_NE(refused.message.find("write 0x6041sub0 (configured value)"), std::string::npos)
+      << refused.message;
+}
+
 TEST(CanopenBoot, TheWireFollowsTheStandardOrder) {
   Bench b;
   ASSERT_TRUE(b.boot(b.boot_config(NodeKind::encoder)).ok);

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <set>
@@ -292,6 +293,36 @@ void parse_canopen(const json& j, CanopenConfig& c) {
         int64_t v = 0;
         if (n.integer(key, v, 0, 0xFFFFFFFFLL)) *field = v;
       }
+      if (const json* w = n.find_value("sdo")) {
+        const std::string key = "bus.canopen.nodes." + role + ".sdo";
+        if (!w->is_array())
+          throw ConfigError(key, "must be an array of {\"index\", \"sub\", \"value\"}, got " +
+                                     common::json_type_name(*w));
+        for (std::size_t i = 0; i < w->size(); ++i) {
+          Section e((*w)[i], key + "[" + std::to_string(i) + "]");
+          CanopenNodeConfig::SdoWrite sw;
+          std::string index_text;
+          int64_t index = 0;
+          if (e.string("index", index_text)) {
+            const bool hex = index_text.rfind("0x", 0) == 0 || index_text.rfind("0X", 0) == 0;
+            char* end = nullptr;
+            const long long v =
+                std::strtoll(index_text.c_str() + (hex ? 2 : 0), &end, hex ? 16 : 10);
+            if (end == nullptr || *end != '\0' || v < 1 || v > 0xFFFF)
+              throw ConfigError(e.name("index"),
+                                "\"" + index_text + "\" is not an object index (0x0001..0xFFFF)");
+            index = v;
+          } else if (!e.integer("index", index, 1, 0xFFFF)) {
+            throw ConfigError(e.name("index"), "required (the object to write)");
+          }
+          sw.index = static_cast<uint16_t>(index);
+          if (!e.integer("sub", sw.sub, 0, 255)) throw ConfigError(e.name("sub"), "required");
+          if (!e.integer("value", sw.value, INT32_MIN, 0xFFFFFFFFLL))
+            throw ConfigError(e.name("value"), "required (an integer of up to 32 bits)");
+          e.finish();
+          nc.sdo.push_back(sw);
+        }
+      }
       n.finish();
     }
     ns.finish();
@@ -364,6 +395,34 @@ void check_canopen_eds(const Config& cfg) {
     if (auto e = hal::check_eds_for_role(eds, r, hal::pdos_of(std::get<hal::PdoPlan>(plan), r),
                                          hal::device_units_of(cfg.bus.signals, r))) {
       throw ConfigError(key, e->describe());
+    }
+    const auto& writes = cfg.bus.canopen.nodes[hal::index(r)].sdo;
+    for (std::size_t i = 0; i < writes.size(); ++i) {
+      const auto& w = writes[i];
+      const std::string wkey =
+          "bus.canopen.nodes." + std::string(hal::to_string(r)) + ".sdo[" + std::to_string(i) + "]";
+      const hal::EdsEntry* entry = eds.entry(w.index, w.sub);
+      if (entry == nullptr)
+        throw ConfigError(wkey, hal::object_text(w.index, w.sub) + " is not in " + eds.file);
+      if (!hal::writable(entry->access))
+        throw ConfigError(wkey, hal::object_text(w.index, w.sub) + " is not writable (AccessType " +
+                                    std::string(hal::to_string(entry->access)) + " in " + eds.file +
+                                    ")");
+      const auto size = hal::size_of(entry->data_type);
+      if (!size || *size > 4)
+        throw ConfigError(wkey, hal::object_text(w.index, w.sub) + " is " +
+                                    std::string(hal::to_string(entry->data_type)) +
+                                    ": only integers of up to 32 bits are written");
+      const int bits = static_cast<int>(*size) * 8;
+      const bool sgn = hal::is_signed(entry->data_type);
+      const int64_t lo = sgn ? -(int64_t{1} << (bits - 1)) : 0;
+      const int64_t hi = sgn ? (int64_t{1} << (bits - 1)) - 1 : (int64_t{1} << bits) - 1;
+      if (w.value < lo || w.value > hi)
+        throw ConfigError(wkey + ".value", std::to_string(w.value) + " does not fit " +
+                                               hal::object_text(w.index, w.sub) + " (" +
+                                               std::string(hal::to_string(entry->data_type)) +
+                                               ": " + std::to_string(lo) + ".." +
+                                               std::to_string(hi) + ")");
     }
   }
 }
@@ -557,6 +616,12 @@ json canopen_json(const CanopenConfig& c) {
     if (n.vendor_id) one["vendor_id"] = *n.vendor_id;
     if (n.product_code) one["product_code"] = *n.product_code;
     if (n.revision) one["revision"] = *n.revision;
+    if (!n.sdo.empty()) {
+      json w = json::array();
+      for (const auto& x : n.sdo)
+        w.push_back({{"index", hal::hex_text(x.index, 4)}, {"sub", x.sub}, {"value", x.value}});
+      one["sdo"] = w;
+    }
     if (!one.empty()) nodes[std::string(hal::to_string(r))] = one;
   }
   return {{"boot", c.boot},

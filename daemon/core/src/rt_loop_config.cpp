@@ -107,6 +107,12 @@ std::array<hal::NodeBootConfig, kNodeCount> boot_configs(const Config& cfg) {
       if (const auto* e = std::get_if<hal::Eds>(&eds)) {
         b.tpdos = hal::eds_tpdo_count(*e);
         b.rpdos = hal::eds_rpdo_count(*e);
+        for (const auto& w : n.sdo) {
+          const hal::EdsEntry* entry = e->entry(w.index, w.sub);
+          const auto size = entry ? hal::size_of(entry->data_type) : std::nullopt;
+          b.writes.push_back({w.index, w.sub, static_cast<uint64_t>(w.value),
+                              static_cast<uint8_t>(size.value_or(4))});
+        }
         // The identity the config leaves out is the EDS's (its 0x1000 and 0x1018 defaults): the
         // device on the bus must be the one the EDS describes.
         const std::array<std::pair<uint16_t, uint8_t>, 4> objects{

@@ -57,6 +57,9 @@ class Boot {
         if (!in_use && !disable(transmit, n)) return r_;
       }
     }
+    for (const NodeBootConfig::Write& w : c_.writes) {
+      if (!write(w.index, w.sub, "configured value", w.value, w.size)) return r_;
+    }
     for (const auto& [signal, spec] : c_.device_units) {
       if (!read_unit(signal, spec)) return r_;
     }

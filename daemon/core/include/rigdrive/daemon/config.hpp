@@ -49,6 +49,16 @@ struct CanopenNodeConfig {
   std::string eds;  // path, relative to the config file's directory ("" = none)
   // Expected identity (0x1000, 0x1018 sub 1..3); nullopt = not checked.
   std::optional<int64_t> device_type, vendor_id, product_code, revision;
+  // bus.canopen.nodes.ROLE.sdo: objects written at every boot of the node, after the remap and
+  // before the checks that read them (a drive's 0x6072 max torque, ...), in the order given.
+  // The size is the object's type in the node's EDS (check_canopen_eds checks it is writable
+  // and the value fits).
+  struct SdoWrite {
+    uint16_t index = 0;
+    uint8_t sub = 0;
+    int64_t value = 0;
+  };
+  std::vector<SdoWrite> sdo;
 };
 struct CanopenConfig {
   bool boot = false;

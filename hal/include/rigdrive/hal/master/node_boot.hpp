@@ -9,8 +9,9 @@
 //      layout kRigPdos by default) in the standard order: COB-ID with bit 31 set (disable),
 //      mapping count 0, each entry, mapping count, transmission type 1, COB-ID without bit 31
 //      (enable); disable every other PDO the node has (read its COB-ID, write it with bit 31
-//      set); then read the units the map takes from the device (a CiA 406 encoder's 0x6001, a
-//      CiA 404 channel's 0x6131/0x6132, a drive's 0x608F);
+//      set); write the config's objects of the node (NodeBootConfig::writes); then read the units
+//      the map takes from the device (a CiA 406 encoder's 0x6001, a CiA 404 channel's
+//      0x6131/0x6132, a drive's 0x608F);
 //   5. the drive: 0x6060 = 10 (cyclic synchronous torque), 0x60C2 = the loop period, read 0x6076
 //      rated torque and 0x6072 max torque (the torque scaling follows the drive), check 0x6502
 //      bit 9 (CST supported);
@@ -59,6 +60,15 @@ struct NodeBootConfig {
   // does not keep sending into the loop's bus time. 0: none is touched.
   uint8_t tpdos = 0;
   uint8_t rpdos = 0;
+  // Objects written after the remap and before the checks that read them (config
+  // bus.canopen.nodes.ROLE.sdo; lely's dcfgen "sdo" list): index, sub, value, size in bytes.
+  struct Write {
+    uint16_t index = 0;
+    uint8_t sub = 0;
+    uint64_t value = 0;
+    uint8_t size = 4;
+  };
+  std::vector<Write> writes;
   // The node's signals whose scale the device defines (DeviceUnit other than none and the
   // drive's torque, which step 5 reads): each read after the remap.
   std::vector<std::pair<Signal, SignalSpec>> device_units;
