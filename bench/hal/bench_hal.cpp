@@ -32,6 +32,41 @@ void BM_CodecPeriod(benchmark::State& state) {
 }
 BENCHMARK(BM_CodecPeriod);
 
+// What the master did with those frames before the signal map: the fixed codec's decode, then each
+// driver's scaling into SI (the like-for-like baseline of BM_SignalTablePeriod).
+void BM_CodecAndScalePeriod(benchmark::State& state) {
+  const hal::NodeIds ids;
+  hal::Codec codec(ids);
+  int32_t k = 0;
+  for (auto _ : state) {
+    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
+                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
+                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
+                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    double si = 0.0;
+    for (const auto& fr : f) {
+      hal::Message m;
+      benchmark::DoNotOptimize(codec.decode(fr, m));
+      namespace sc = hal::scaling;
+      if (const auto* a = std::get_if<hal::DriveTpdo1>(&m)) {
+        si += a->statusword + sc::counts_to_rad(a->position_counts);
+      } else if (const auto* b = std::get_if<hal::DriveTpdo2>(&m)) {
+        si += sc::counts_per_s_to_radps(b->velocity_counts_per_s) +
+              sc::permille_to_torque_nm(b->torque_permille);
+      } else if (const auto* e = std::get_if<hal::EncoderTpdo>(&m)) {
+        si += sc::counts_to_rad(e->position_counts) +
+              sc::counts_per_s_to_radps(e->velocity_counts_per_s);
+      } else if (const auto* d = std::get_if<hal::DisplacementTpdo>(&m)) {
+        si += sc::nm_to_metres(d->x_nm) + sc::nm_to_metres(d->y_nm);
+      }
+    }
+    benchmark::DoNotOptimize(si);
+    ++k;
+  }
+  state.SetItemsProcessed(state.iterations() * 4);
+}
+BENCHMARK(BM_CodecAndScalePeriod);
+
 // The same four frames through the signal map's table (what hal::Master decodes with since the
 // map): find the slot, unpack, scale to SI. Issue 23 asks it within 10 % of BM_CodecPeriod.
 void BM_SignalTablePeriod(benchmark::State& state) {
