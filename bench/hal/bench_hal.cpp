@@ -11,16 +11,20 @@ namespace {
 
 namespace hal = rigdrive::hal;
 
+// The four sensor TPDOs of one period, their values moving with k.
+std::array<hal::CanFrame, 4> period_frames(const hal::NodeIds& ids, int32_t k) {
+  return {hal::encode(hal::DriveTpdo1{0x0237, k}, ids), hal::encode(hal::DriveTpdo2{k, 100}, ids),
+          hal::encode(hal::EncoderTpdo{k, -k}, ids),
+          hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+}
+
 // Encode the four sensor TPDOs of one period and decode them again.
 void BM_CodecPeriod(benchmark::State& state) {
   const hal::NodeIds ids;
   hal::Codec codec(ids);
   int32_t k = 0;
   for (auto _ : state) {
-    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
-                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
-                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
-                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    const std::array<hal::CanFrame, 4> f = period_frames(ids, k);
     for (const auto& fr : f) {
       hal::Message m;
       benchmark::DoNotOptimize(codec.decode(fr, m));
@@ -39,10 +43,7 @@ void BM_CodecAndScalePeriod(benchmark::State& state) {
   hal::Codec codec(ids);
   int32_t k = 0;
   for (auto _ : state) {
-    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
-                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
-                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
-                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    const std::array<hal::CanFrame, 4> f = period_frames(ids, k);
     double si = 0.0;
     for (const auto& fr : f) {
       hal::Message m;
@@ -74,10 +75,7 @@ void BM_SignalTablePeriod(benchmark::State& state) {
   const hal::SignalTable table = hal::rigdrive_signal_table(ids);
   int32_t k = 0;
   for (auto _ : state) {
-    const hal::CanFrame f[4] = {hal::encode(hal::DriveTpdo1{0x0237, k}, ids),
-                                hal::encode(hal::DriveTpdo2{k, 100}, ids),
-                                hal::encode(hal::EncoderTpdo{k, -k}, ids),
-                                hal::encode(hal::DisplacementTpdo{k, k / 2}, ids)};
+    const std::array<hal::CanFrame, 4> f = period_frames(ids, k);
     for (const auto& fr : f) {
       std::array<int64_t, hal::kSignalCount> counts{};
       const int n = table.rx_slot(fr.id);

@@ -272,22 +272,26 @@ DecodeError decode(const CanFrame& f, const NodeIds& ids, Message& out) noexcept
   return DecodeError::unknown_cob_id;
 }
 
-DecodeError Codec::decode(const CanFrame& frame_in, Message& out) noexcept {
-  const DecodeError e = hal::decode(frame_in, ids_, out);
+void count(DecodeCounters& c, DecodeError e) noexcept {
   switch (e) {
     case DecodeError::ok:
-      ++counters_.ok;
+      ++c.ok;
       break;
     case DecodeError::unknown_cob_id:
-      ++counters_.unknown_cob_id;
+      ++c.unknown_cob_id;
       break;
     case DecodeError::wrong_dlc:
-      ++counters_.wrong_dlc;
+      ++c.wrong_dlc;
       break;
     case DecodeError::out_of_range:
-      ++counters_.out_of_range;
+      ++c.out_of_range;
       break;
   }
+}
+
+DecodeError Codec::decode(const CanFrame& frame_in, Message& out) noexcept {
+  const DecodeError e = hal::decode(frame_in, ids_, out);
+  count(counters_, e);
   return e;
 }
 

@@ -195,20 +195,7 @@ void Master::on_emcy(const EmcyMessage& em, int64_t now_ns) noexcept {
 }
 
 void Master::count(DecodeError e) noexcept {
-  switch (e) {
-    case DecodeError::ok:
-      ++counters_.ok;
-      break;
-    case DecodeError::unknown_cob_id:
-      ++counters_.unknown_cob_id;
-      break;
-    case DecodeError::wrong_dlc:
-      ++counters_.wrong_dlc;
-      break;
-    case DecodeError::out_of_range:
-      ++counters_.out_of_range;
-      break;
-  }
+  hal::count(counters_, e);
 }
 
 void Master::on_pdo(int n, const CanFrame& f, int64_t now_ns) noexcept {

@@ -131,6 +131,8 @@ struct DecodeCounters {
   uint64_t out_of_range = 0;
   uint64_t rejected() const noexcept { return unknown_cob_id + wrong_dlc + out_of_range; }
 };
+// Counts one decode result (the Codec's and the master's counters).
+void count(DecodeCounters& c, DecodeError e) noexcept;
 
 // Decoder with counters, for a receive loop.
 class Codec {
