@@ -228,6 +228,36 @@ TEST(CanopenBoot, ConfiguredWritesComeBeforeTheChecksThatReadThem) {
       << refused.message;
 }
 
+// The drive in its own increments (signal map preset "cia402"): the boot reads 0x608F after the
+// config's writes, so a drive set to 4096 increments per revolution is read as 2 pi / 4096 rad
+// per count, and the simulated drive then reports its position in that unit.
+TEST(CanopenBoot, TheDrivesOwnPositionUnitIsReadFrom0x608F) {
+  Bench b;
+  hal::SignalMap map = hal::rigdrive_signal_map();
+  ASSERT_FALSE(hal::apply_preset(map, NodeKind::drive, "cia402"));
+  hal::NodeBootConfig c = b.boot_config(NodeKind::drive);
+  c.device_units = hal::device_units_of(map, NodeKind::drive);
+  ASSERT_EQ(c.device_units.size(), 2u);  // position and velocity (the torque: 0x6076, step 5)
+  hal::BootResult r = b.boot(c);
+  ASSERT_TRUE(r.ok) << r.message;
+  const double two_pi = 2.0 * 3.14159265358979323846;
+  EXPECT_DOUBLE_EQ(r.device_scale[hal::index(hal::Signal::drive_position)], two_pi / 1048576);
+  c.writes.push_back({obj::kPositionEncoderResolution, 1, 4096, 4});
+  r = b.boot(c);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_DOUBLE_EQ(r.device_scale[hal::index(hal::Signal::drive_position)], two_pi / 4096);
+  EXPECT_DOUBLE_EQ(r.device_scale[hal::index(hal::Signal::drive_velocity)], two_pi / 4096);
+  // A resolution of 0 fails the boot, naming the signal and the object.
+  hal::NodeBootConfig zero = b.boot_config(NodeKind::drive);
+  zero.device_units = c.device_units;
+  zero.writes.push_back({obj::kPositionEncoderResolution, 2, 0, 4});
+  const hal::BootResult bad = b.boot(zero);
+  EXPECT_FALSE(bad.ok);
+  EXPECT_NE(bad.message.find("drive_position: 0x608Fsub2 (motor revolutions) is 0"),
+            std::string::npos)
+      << bad.message;
+}
+
 TEST(CanopenBoot, TheWireFollowsTheStandardOrder) {
   Bench b;
   ASSERT_TRUE(b.boot(b.boot_config(NodeKind::encoder)).ok);
