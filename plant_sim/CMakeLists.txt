@@ -39,9 +39,22 @@ target_include_directories(rigdrive_closed_loop PUBLIC
 target_link_libraries(rigdrive_closed_loop PUBLIC rigdrive::control rigdrive::plant
   PRIVATE rigdrive_flags)
 
+# The shipped nodes' EDS built in (app/builtin_eds.hpp): `rigdrive-sim run` plays CANopen slaves
+# by default. Re-generated when an EDS changes.
+foreach(role drive encoder displacement)
+  set(eds_file ${PROJECT_SOURCE_DIR}/config/eds/rig_${role}.eds)
+  file(READ ${eds_file} RIGDRIVE_EDS_${role})
+  string(FIND "${RIGDRIVE_EDS_${role}}" ")rigdrive_eds\"" bad)
+  if(NOT bad EQUAL -1)
+    message(FATAL_ERROR "${eds_file} contains the raw-string delimiter of builtin_eds.cpp.in")
+  endif()
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${eds_file})
+endforeach()
+configure_file(app/builtin_eds.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_eds.cpp @ONLY)
+
 # Subcommands as a library so tests can call them with their own streams; main.cpp dispatches.
 add_library(rigdrive_sim_cli STATIC app/offline.cpp app/offline_control.cpp app/run_command.cpp
-  app/run_config.cpp app/scenario.cpp)
+  app/run_config.cpp app/scenario.cpp ${CMAKE_CURRENT_BINARY_DIR}/builtin_eds.cpp)
 target_include_directories(rigdrive_sim_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app)
 target_link_libraries(rigdrive_sim_cli PUBLIC rigdrive::plant rigdrive_plant_nodes rigdrive_bus_sim
   rigdrive::closed_loop rigdrive::unix_listener

@@ -219,7 +219,7 @@ if [ "$canopen_boot" != 1 ] && [ "$signals_json" != "{}" ]; then
   echo "demo.sh: --fixed-layout sends the rigdrive layout; $config maps other devices (bus.signals)" >&2
   exit 2
 fi
-sim_canopen_args=()
+sim_canopen_args=(--fixed-layout)
 [ "$canopen_boot" = 1 ] && sim_canopen_args=(--devices "$config")
 
 # run_one NAME SETTINGS_JSON: one controller from the paper's initial state, S seconds of control.

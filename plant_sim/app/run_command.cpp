@@ -100,6 +100,11 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
   out << "rigdrive-sim run: drive 0x" << std::hex << int{cfg.nodes.ids.drive} << ", encoder 0x"
       << int{cfg.nodes.ids.encoder} << ", displacement 0x" << int{cfg.nodes.ids.displacement}
       << std::dec << " on " << cfg.interface << ", "
+      << (cfg.fixed_layout             ? std::string("fixed PDO layout")
+          : !cfg.devices_config.empty() ? "CANopen slaves of " + cfg.devices_config
+          : !cfg.canopen_eds_dir.empty() ? "CANopen slaves from " + cfg.canopen_eds_dir
+                                         : std::string("CANopen slaves (built-in EDS)"))
+      << ", "
       << (cfg.lockstep ? "lock-step " + std::to_string(cfg.period_ns / 1000) + " us per SYNC"
                        : std::string("real time"))
       << (shaft ? ", drive external (motor shaft on " + cfg.shaft_interface + ")" : std::string())

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <variant>
 
+#include "builtin_eds.hpp"
 #include "rigdrive/common/cli_options.hpp"
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/rig_file.hpp"
@@ -202,6 +203,14 @@ const std::vector<Option>& options() {
        "lock-step period); torque_nm and controllers are the master's side, not used here. Read "
        "after --config, before the other options",
        [](RunConfig&, std::string_view) -> Error { return std::nullopt; }},
+      {"--fixed-layout", "",
+       "the nodes send the fixed PDO layout from power-on, no SDO (a master with "
+       "bus.canopen.boot off); default: CANopen slaves from the shipped nodes' EDS (built in), "
+       "which a master must boot",
+       [](RunConfig& c, std::string_view) -> Error {
+         c.fixed_layout = true;
+         return std::nullopt;
+       }},
       {"--canopen-eds", "DIR",
        "nodes as CANopen slaves from DIR/rig_{drive,encoder,displacement}.eds (SDO, remappable "
        "PDOs, vendor defaults: a master must boot them)",
@@ -291,29 +300,40 @@ Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>&
 }  // namespace
 
 Error load_canopen_eds(RunConfig& cfg) {
+  const bool from_dir = !cfg.canopen_eds_dir.empty();
+  const bool from_devices = !cfg.devices_config.empty();
+  if (cfg.fixed_layout) {
+    if (from_dir || from_devices)
+      return std::string(from_dir ? "--canopen-eds" : "--devices") +
+             " and --fixed-layout: give one (fixed-layout nodes have no EDS)";
+    if (cfg.drive_rated_torque_nm > 0.0)
+      return std::string(
+          "--drive-rated-torque-nm and --fixed-layout: the fixed layout's drive has no 0x6076 "
+          "(its rating is the layout's)");
+    return std::nullopt;
+  }
   std::array<std::string, hal::kNodeRoleCount> eds_paths;
-  if (!cfg.devices_config.empty()) {
-    if (!cfg.canopen_eds_dir.empty())
+  if (from_devices) {
+    if (from_dir)
       return std::string("--devices and --canopen-eds: give one (both name the nodes' EDS)");
     if (auto e = load_devices(cfg, eds_paths)) return e;
-  } else if (!cfg.canopen_eds_dir.empty()) {
+  } else if (from_dir) {
     for (const hal::NodeRole r : hal::kNodeRoles)
       eds_paths[hal::index(r)] =
           cfg.canopen_eds_dir + "/rig_" + std::string(hal::to_string(r)) + ".eds";
-  }
-  if (cfg.canopen_eds_dir.empty() && cfg.devices_config.empty()) {
-    if (cfg.drive_rated_torque_nm > 0.0)
-      return std::string(
-          "--drive-rated-torque-nm needs --canopen-eds or --devices (the drive's 0x6076)");
-    return std::nullopt;
   }
   std::array<hal::Eds, hal::kNodeRoleCount> eds;
   for (const hal::NodeRole r : hal::kNodeRoles) {
     if (!cfg.nodes.nodes.has(r)) continue;  // the rig has no such node
     const std::string& path = eds_paths[hal::index(r)];
-    hal::EdsResult res = hal::load_eds(path, hal::node_id(cfg.nodes.ids, r));
+    const uint8_t id = hal::node_id(cfg.nodes.ids, r);
+    hal::EdsResult res =
+        from_dir || from_devices
+            ? hal::load_eds(path, id)
+            : hal::parse_eds(builtin_eds_text(r),
+                             "built-in rig_" + std::string(hal::to_string(r)) + ".eds", id);
     if (const auto* e = std::get_if<hal::EdsError>(&res))
-      return std::string(cfg.devices_config.empty() ? "--canopen-eds: " : "--devices: ") +
+      return std::string(from_devices ? "--devices: " : from_dir ? "--canopen-eds: " : "") +
              e->describe();
     eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
   }

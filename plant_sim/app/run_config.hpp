@@ -28,15 +28,19 @@ struct RunConfig : BusSimConfig {
   // --devices FILE: a rigdrived config; the nodes are the devices it describes (its bus.signals
   // map, the EDS files of its bus.canopen.nodes) as CANopen slaves (load_canopen_eds).
   std::string devices_config;
-  // --drive-rated-torque-nm: the emulated drive's 0x6076 (0: the EDS's own); needs the EDS.
+  // --fixed-layout: the nodes send the project's fixed PDO layout from power-on (no SDO, no
+  // boot). Without it, and without --canopen-eds or --devices, they are CANopen slaves from the
+  // built-in EDS of the shipped nodes (builtin_eds.hpp).
+  bool fixed_layout = false;
+  // --drive-rated-torque-nm: the emulated drive's 0x6076 (0: the EDS's own); CANopen slaves only.
   double drive_rated_torque_nm = 0.0;
   // --external-drive IFACE: the drive is another device on the rig bus; its motor shaft frames
   // (rig_nodes.hpp kShaftTorqueId/kShaftStateId) go over IFACE. Empty: the simulator's own drive.
   std::string shaft_interface;
 };
 
-// Loads the three EDS files of --canopen-eds into cfg.nodes.eds; the error names the file, line
-// and object.
+// Loads the nodes' EDS into cfg.nodes.eds: the files of --canopen-eds or --devices, else the
+// built-in ones; nothing with --fixed-layout. The error names the option, file, line and object.
 std::optional<std::string> load_canopen_eds(RunConfig& cfg);
 
 // Parses the arguments after "run" (the config file first, then the options over it).

@@ -224,7 +224,9 @@ TEST(Config, CanopenBadInputNamesTheKey) {
 
 TEST(Config, ExampleConfigDescribesTheSimulatorsCanopenNodes) {
   const rd::Config c = rd::load_config_file(RIGDRIVE_EXAMPLE_CONFIG);
-  EXPECT_FALSE(c.bus.canopen.boot);  // the fixed-layout start stays the default
+  // A real drive needs the boot (remap, CST, 0x6072 read): the shipped config serves it, and
+  // `rigdrive-sim run` plays these same nodes as CANopen slaves by default.
+  EXPECT_TRUE(c.bus.canopen.boot);
   for (std::size_t r = 0; r < 3; ++r) {
     EXPECT_FALSE(c.bus.canopen.nodes[r].eds.empty()) << r;
     std::ifstream f(rd::eds_path(c.bus.canopen, r));

@@ -28,7 +28,8 @@ TEST_P(BusVsOfflineVcan, VcanGivesWhatOfflineGives) {
   const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
   std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
   Child sim({RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
-             std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config", dir + "/sim.json"},
+             std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config", dir + "/sim.json",
+             "--fixed-layout"},
             dir + "/sim.log");
   // Both ends in lock-step (rigdrive-sim --lockstep, loop.lockstep): the rig's time is the SYNC
   // count, no period is skipped and every sample is waited for, so a starved guest changes how

@@ -60,7 +60,7 @@ class E2e : public ::testing::Test {
     sim = std::make_unique<Child>(
         std::vector<std::string>{RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep",
                                  "--period-us", "20000", "--rpdo-timeout-ms", "1000", "--config",
-                                 dir + "/sim.json"},
+                                 dir + "/sim.json", "--fixed-layout"},
         dir + "/sim.log");
   }
   // Writes cfg to dir/rigdrive.json (the same file each time) and starts rigdrived on it.

@@ -126,7 +126,7 @@ class VcanFaults : public ::testing::Test {
          {std::string(RIGDRIVE_SIM_BIN), std::string("run"), std::string("--bus"), iface,
           std::string("--lockstep"), std::string("--period-us"), std::to_string(kPeriodUs),
           std::string("--rpdo-timeout-ms"), std::string("1000"), std::string("--config"),
-          dir + "/sim.json", std::string("--control"), sim_sock})
+          dir + "/sim.json", std::string("--control"), sim_sock, std::string("--fixed-layout")})
       argv.push_back(a);
     sim = std::make_unique<Child>(argv, dir + "/sim.log");
   }

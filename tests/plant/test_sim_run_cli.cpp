@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "builtin_eds.hpp"
 #include "commands.hpp"
 #include "run_config.hpp"
 
@@ -50,8 +51,12 @@ TEST(SimRunCli, BadArgumentsExitTwoNamingTheProblem) {
       {{"--bus", "nosuchcan3"}, "nosuchcan3"},
       {{"--bus", "vcan0", "--canopen-eds", "/nonexistent"},
        "--canopen-eds: /nonexistent/rig_drive.eds: cannot read"},
-      {{"--bus", "vcan0", "--drive-rated-torque-nm", "5"},
-       "--drive-rated-torque-nm needs --canopen-eds"},
+      {{"--bus", "vcan0", "--fixed-layout", "--drive-rated-torque-nm", "5"},
+       "--drive-rated-torque-nm and --fixed-layout: the fixed layout's drive has no 0x6076"},
+      {{"--bus", "vcan0", "--fixed-layout", "--canopen-eds", "config/eds"},
+       "--canopen-eds and --fixed-layout: give one"},
+      {{"--bus", "vcan0", "--devices", "x.json", "--fixed-layout"},
+       "--devices and --fixed-layout: give one"},
       {{"--bus", "vcan0", "--drive-rated-torque-nm", "0"}, "is outside 0.001..4.29e6 N m"},
       {{"--bus", "vcan0", "--drive-rated-torque-nm", "x"}, "not a finite number: 'x'"},
       {{"--bus", "vcan0", "--set-at", "x:bit_wob_n=1"}, "--set-at: time of 'x:bit_wob_n=1'"},
@@ -240,6 +245,38 @@ TEST(SimRunCli, AFieldRigHasNoDisplacementNodeAndADriveRatedForIt) {
   RunConfig lab;
   ASSERT_FALSE(parse_run_args(Args(std::vector<std::string>{"--bus", "vcan0"}), lab).has_value());
   EXPECT_TRUE(lab.nodes.nodes.has(rigdrive::hal::NodeRole::displacement));
+}
+
+// Without --fixed-layout, --canopen-eds or --devices the nodes are CANopen slaves from the
+// shipped nodes' EDS built into the simulator (the devices the shipped config boots): the
+// built-in text is the file in config/eds, byte for byte, and it is what gets loaded.
+TEST(SimRunCli, ByDefaultTheNodesAreCanopenSlavesOfTheShippedEds) {
+  using rigdrive::hal::NodeRole;
+  for (const NodeRole r : rigdrive::hal::kNodeRoles) {
+    const std::string file =
+        std::string(RIGDRIVE_EDS_DIR) + "/rig_" + std::string(rigdrive::hal::to_string(r)) + ".eds";
+    std::ifstream in(file);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    ASSERT_FALSE(ss.str().empty()) << file;
+    EXPECT_EQ(builtin_eds_text(r), ss.str()) << file << " differs from the built-in copy";
+  }
+  RunConfig c;
+  ASSERT_FALSE(parse_run_args(Args(std::vector<std::string>{"--bus", "vcan0"}), c).has_value());
+  ASSERT_FALSE(load_canopen_eds(c).has_value());
+  ASSERT_TRUE(c.nodes.eds.has_value());
+  const auto& drive = (*c.nodes.eds)[rigdrive::hal::index(NodeRole::drive)];
+  EXPECT_EQ(drive.unsigned_value(0x1018, 2), 0x402u);  // the shipped drive's product code
+  const auto& enc = (*c.nodes.eds)[rigdrive::hal::index(NodeRole::encoder)];
+  EXPECT_EQ(enc.unsigned_value(0x1018, 2), 0x406u);
+  EXPECT_NE(enc.entry(0x2000, 0), nullptr);  // the rigdrive layout's stator angle
+
+  RunConfig fixed;
+  ASSERT_FALSE(
+      parse_run_args(Args(std::vector<std::string>{"--bus", "vcan0", "--fixed-layout"}), fixed)
+          .has_value());
+  ASSERT_FALSE(load_canopen_eds(fixed).has_value());
+  EXPECT_FALSE(fixed.nodes.eds.has_value());
 }
 
 }  // namespace

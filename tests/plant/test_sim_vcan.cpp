@@ -137,9 +137,11 @@ void run_session(bool lockstep, int period_us, int cycles) {
   uint32_t ids[16];
   auto bus = test::open_vcan(std::vector<uint32_t>(ids, ids + master_receive_ids(kIds, ids)));
   ASSERT_TRUE(bus);
+  // The scripted master speaks the fixed layout (no SDO boot).
   std::vector<std::string> args = {"run",      "--bus",       test::vcan_interface(),
                                    "--config", cfg,           "--csv",
-                                   csv,        "--period-us", std::to_string(period_us)};
+                                   csv,        "--period-us", std::to_string(period_us),
+                                   "--fixed-layout"};
   if (lockstep) args.push_back("--lockstep");
   SimProcess sim(args, log);
 
@@ -275,8 +277,8 @@ TEST(VcanSim, FaultsFromCommandLineAndControlSocketMalformedFramesIgnored) {
   uint32_t ids[16];
   auto bus = test::open_vcan(std::vector<uint32_t>(ids, ids + master_receive_ids(kIds, ids)));
   ASSERT_TRUE(bus);
-  SimProcess sim({"run", "--bus", test::vcan_interface(), "--lockstep", "--control", sock,
-                  "--fault", "0.02:freeze displacement"},
+  SimProcess sim({"run", "--bus", test::vcan_interface(), "--lockstep", "--fixed-layout",
+                  "--control", sock, "--fault", "0.02:freeze displacement"},
                  log);
   ASSERT_EQ(control(sock, "status").rfind("t=0 drive=switch-on-disabled", 0), 0u) << slurp(log);
   EXPECT_EQ(control(sock, "heartbeat all on"), "ok");
