@@ -57,6 +57,7 @@ struct Entry {
   AddLinear add_linear;  // damped variants: nullptr = the inner's alone
   bool sampled_design;   // base laws: gains from design_sampled() when design = sampled
   bool needs_lateral;    // acts on the rotor's lateral motion
+  bool needs_stator;     // uses theta or theta-dot (the stator encoder)
 };
 
 std::optional<LinearController> no_feedback(const ControllerSettings&) {
@@ -110,45 +111,46 @@ const Entry kRegistry[] = {
      [](const ControllerSettings& s, std::string*) -> std::unique_ptr<Controller> {
        return std::make_unique<detail::OpenLoop>(s);
      },
-     no_feedback, nullptr, false, false},
+     no_feedback, nullptr, false, false, false},
     {"pid", nullptr, nullptr,
      [](const ControllerSettings& s, std::string*) -> std::unique_ptr<Controller> {
        return std::make_unique<detail::Pid>(s);
      },
-     pid_linear_of, nullptr, false, false},
-    {kAfhinf, nullptr, prepare_proof, make_afhinf<kAfhinf>, afhinf_linear, nullptr, true, false},
+     pid_linear_of, nullptr, false, false, false},
+    {kAfhinf, nullptr, prepare_proof, make_afhinf<kAfhinf>, afhinf_linear, nullptr, true, false,
+     true},
     {kAfhinfLiteral, nullptr, prepare_literal, make_afhinf<kAfhinfLiteral>, afhinf_linear, nullptr,
-     true, false},
+     true, false, true},
     {kAfhinfNominal, nullptr, prepare_nominal, make_afhinf<kAfhinfNominal>, afhinf_linear, nullptr,
-     true, false},
+     true, false, true},
     // Whirl damping acts on the lateral states, outside the torsion model of the check: the
     // check is the inner law's (docs/control.md).
     {"afhinf-whirl", "afhinf", nullptr,
      [](const ControllerSettings& s, std::string* err) {
        return make_whirl_controller("afhinf", s, err);
      },
-     nullptr, nullptr, false, true},
+     nullptr, nullptr, false, true, true},
     {"afhinf-nominal-whirl", "afhinf-nominal", nullptr,
      [](const ControllerSettings& s, std::string* err) {
        return make_whirl_controller("afhinf-nominal", s, err);
      },
-     nullptr, nullptr, false, true},
+     nullptr, nullptr, false, true, true},
     {"pid-whirl", "pid", nullptr,
      [](const ControllerSettings& s, std::string* err) {
        return make_whirl_controller("pid", s, err);
      },
-     nullptr, nullptr, false, true},
+     nullptr, nullptr, false, true, true},
     // Stick-slip (docs/stick-slip.md): the industry anchor and the bit-end damping.
     {"pid-softspeed", nullptr, nullptr,
      [](const ControllerSettings& s, std::string* err) {
        return make_softspeed_controller(s, err);
      },
-     softspeed_linear, nullptr, false, false},
+     softspeed_linear, nullptr, false, false, false},
     {"afhinf-nominal-torsion", "afhinf-nominal", nullptr,
      [](const ControllerSettings& s, std::string* err) {
        return make_torsion_controller("afhinf-nominal", s, err);
      },
-     nullptr, add_twist_damping, false, false},
+     nullptr, add_twist_damping, false, false, true},
 };
 
 const Entry* find_entry(std::string_view name) {
@@ -175,6 +177,7 @@ std::optional<ControllerTraits> controller_traits(std::string_view name) {
   t.sampled_design = base->sampled_design;
   for (const Entry* x = e; x != nullptr; x = x->inner ? find_entry(x->inner) : nullptr) {
     t.needs_lateral = t.needs_lateral || x->needs_lateral;
+    t.needs_stator = t.needs_stator || x->needs_stator;
   }
   return t;
 }

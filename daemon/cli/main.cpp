@@ -15,6 +15,8 @@
 #include <rigdrive/common/cli_options.hpp>
 #include <rigdrive/common/rig_file.hpp>
 #include <rigdrive/common/strict_json.hpp>
+#include <rigdrive/daemon/config.hpp>
+#include <rigdrive/daemon/rt_loop_config.hpp>
 #include <rigdrive/daemon/sdo_params.hpp>
 #include <rigdrive/daemon/status_client.hpp>
 #include <rigdrive/daemon/status_format.hpp>
@@ -361,62 +363,28 @@ int run_dbc(const std::vector<std::string_view>& args) {
     std::cerr << "rigdrive dbc: " << path << ": " << m << "\n";
     return kExitUsage;
   };
-  std::string text;
-  if (auto e = rigdrive::common::read_text_file(path, 1 << 20, text)) return fail(*e);
-  json doc;
-  if (auto e = rigdrive::common::parse_json_strict(text, doc, /*allow_comments=*/true))
-    return fail(e->text());
-  if (!doc.is_object()) return fail("top level must be an object");
   namespace rh = rigdrive::hal;
-  rigdrive::rig::Rig rig;
-  if (doc.contains("rig")) {
-    const json& r = doc["rig"];
-    if (r.is_string()) {
-      std::filesystem::path rp(r.get<std::string>());
-      if (rp.is_relative()) rp = std::filesystem::path(path).parent_path() / rp;
-      if (auto e = rigdrive::rig::load_rig_file(rp.string(), rig)) return fail("rig: " + *e);
-    } else if (auto e = rigdrive::rig::apply_rig_json(r, "rig", rig)) {
-      return fail(*e);
-    }
-  }
-  rh::NodeIds ids;
-  const json bus = doc.contains("bus") && doc["bus"].is_object() ? doc["bus"] : json::object();
-  for (const auto& [key, field] :
-       {std::pair{"drive_node", &ids.drive}, std::pair{"encoder_node", &ids.encoder},
-        std::pair{"displacement_node", &ids.displacement}}) {
-    if (!bus.contains(key)) continue;
-    const json& v = bus[key];
-    if (!v.is_number_integer() || v.get<int64_t>() < 1 || v.get<int64_t>() > 127)
-      return fail(std::string("bus.") + key + ": must be an integer 1..127");
-    *field = static_cast<uint8_t>(v.get<int>());
-  }
-  if (!rh::valid(ids)) return fail("bus: node ids must differ and differ from the master's (1)");
-  const rh::NodeSet nodes = rh::NodeSet::for_rig(rig.lateral);
-  rh::SignalMap map;
+  namespace rd = rigdrive::daemon;
+  // The daemon's own loader and checks: the DBC describes exactly what rigdrived would put on
+  // the bus with this file, and a file rigdrived refuses gives no DBC.
+  rd::Config cfg;
   try {
-    map = rh::parse_signal_map(bus.contains("signals") ? &bus["signals"] : nullptr, "bus.signals",
-                               rig.lateral);
-  } catch (const rh::SignalMapError& e) {
+    cfg = rd::load_config_file(path);
+  } catch (const rd::ConfigError& e) {
+    return fail(e.what());
+  } catch (const std::exception& e) {
     return fail(e.what());
   }
-  if (auto e = rh::validate(map, nodes)) return fail("bus.signals: " + *e);
-  const auto plan = rh::plan_pdos(map, nodes);
-  if (const auto* e = std::get_if<std::string>(&plan)) return fail("bus.signals: " + *e);
+  rh::SignalMap map = cfg.bus.signals;
+  const rh::NodeIds ids = rd::node_ids(cfg);
+  const rh::NodeSet nodes = rd::node_roles(cfg);
+  const rh::PdoPlan plan = rd::signal_plan(cfg);
   // A scale the device defines is read at boot; here it is the EDS's default of its objects, where
   // the config names an EDS (the DBC then decodes what that device sends out of the box).
-  const json nodes_json =
-      bus.contains("canopen") && bus["canopen"].is_object() && bus["canopen"].contains("nodes")
-          ? bus["canopen"]["nodes"]
-          : json::object();
   for (const rh::NodeRole r : rh::kNodeRoles) {
-    const std::string role(rh::to_string(r));
-    if (!nodes.has(r) || !nodes_json.is_object() || !nodes_json.contains(role) ||
-        !nodes_json[role].is_object() || !nodes_json[role].contains("eds") ||
-        !nodes_json[role]["eds"].is_string())
-      continue;
-    std::filesystem::path ep(nodes_json[role]["eds"].get<std::string>());
-    if (ep.is_relative()) ep = std::filesystem::path(path).parent_path() / ep;
-    const rh::EdsResult res = rh::load_eds(ep.string(), rh::node_id(ids, r));
+    if (!nodes.has(r) || cfg.bus.canopen.nodes[rh::index(r)].eds.empty()) continue;
+    const rh::EdsResult res =
+        rh::load_eds(rd::eds_path(cfg.bus.canopen, rh::index(r)), rh::node_id(ids, r));
     if (const auto* e = std::get_if<rh::EdsError>(&res)) return fail(e->describe());
     const rh::Eds& eds = std::get<rh::Eds>(res);
     const rh::ReadObject from_eds = [&](uint16_t index, uint8_t sub) -> std::optional<uint64_t> {
@@ -429,22 +397,17 @@ int run_dbc(const std::vector<std::string_view>& args) {
       if (!sp.mapped || sp.node != r || sp.device_unit == rh::DeviceUnit::none) continue;
       const auto scale = rh::device_scale(sp, from_eds);
       if (const auto* e = std::get_if<std::string>(&scale))
-        return fail(role + " EDS " + eds.file + ": " + std::string(rh::to_string(sig)) + ": " + *e);
+        return fail(std::string(rh::to_string(r)) + " EDS " + eds.file + ": " +
+                    std::string(rh::to_string(sig)) + ": " + *e);
       sp.scale = std::get<double>(scale);
     }
   }
   rh::DbcTiming timing;
-  const auto int_at = [](const json& obj, const char* key, int& out) {
-    if (obj.is_object() && obj.contains(key) && obj[key].is_number_integer())
-      out = obj[key].get<int>();
-  };
-  if (doc.contains("loop") && doc["loop"].is_object() && doc["loop"].contains("period_us") &&
-      doc["loop"]["period_us"].is_number_integer())
-    timing.sync_period_ms = std::max(1, doc["loop"]["period_us"].get<int>() / 1000);
-  int_at(bus, "master_heartbeat_ms", timing.master_heartbeat_ms);
-  if (bus.contains("canopen"))
-    int_at(bus["canopen"], "heartbeat_producer_ms", timing.node_heartbeat_ms);
-  std::cout << rh::dbc_text(map, std::get<rh::PdoPlan>(plan), ids, nodes, timing);
+  timing.sync_period_ms =
+      std::max(1, static_cast<int>(cfg.loop.period_ns / 1'000'000));
+  timing.master_heartbeat_ms = cfg.bus.master_heartbeat_ms;
+  timing.node_heartbeat_ms = cfg.bus.canopen.heartbeat_producer_ms;
+  std::cout << rh::dbc_text(map, plan, ids, nodes, timing);
   return kExitOk;
 }
 

@@ -280,6 +280,8 @@ Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>&
   }
   if (auto e = hal::validate(cfg.nodes.signals, cfg.nodes.nodes))
     return "--devices " + cfg.devices_config + ": bus.signals: " + *e;
+  // The nodes the map uses (no encoder on a rig without a stator encoder), as rigdrived expects.
+  cfg.nodes.nodes = hal::rig_nodes(cfg.nodes.signals, lateral);
   const std::filesystem::path dir = std::filesystem::path(cfg.devices_config).parent_path();
   for (const hal::NodeRole r : hal::kNodeRoles) {
     if (!cfg.nodes.nodes.has(r)) continue;

@@ -135,3 +135,38 @@ TEST(Estimator, WithoutLateralMotionNoProbesAreNeeded) {
     EXPECT_EQ(est.counters().displacement_missing, lateral ? 5u : 0u);
   }
 }
+
+// A rig without a stator encoder (EstimatorSettings::stator_encoder = false): valid from the drive
+// and the probes alone, theta and theta-dot stand in as alpha and alpha-dot (no twist), phi is
+// measured against that alpha, an encoder sample (there should be none) is ignored and nothing is
+// counted missing.
+TEST(Estimator, WithoutAStatorEncoderThetaIsTheDrivesAngle) {
+  rigdrive::estimator::EstimatorSettings s;
+  s.stator_encoder = false;
+  s.method = rigdrive::estimator::VelocityMethod::derivative;
+  rigdrive::estimator::Estimator est(s);
+  rigdrive::estimator::SensorSample in;
+  const double rho = 0.019, phi = -0.2;
+  for (int k = 0; k < 5; ++k) {
+    const double alpha = 0.3 + 0.01 * k;
+    in.drive_pos_vel = std::array<double, 2>{alpha, 10.0};
+    in.displacement_xy_m =
+        std::array<double, 2>{rho * std::cos(alpha + phi), rho * std::sin(alpha + phi)};
+    in.encoder_pos_vel = k == 3 ? std::optional(std::array<double, 2>{2.0, -1.0}) : std::nullopt;
+    const auto x = est.update(in, int64_t{k} * 1'000'000);
+    EXPECT_TRUE(est.valid());
+    EXPECT_EQ(x[1], x[3]);
+    EXPECT_NEAR(x[1], alpha, 1e-12);
+    EXPECT_EQ(x[5], 10.0);
+    EXPECT_NEAR(x[2], phi, 1e-12);
+    EXPECT_NEAR(x[0], rho, 1e-15);
+  }
+  EXPECT_EQ(est.counters().encoder_missing, 0u);
+
+  rigdrive::estimator::EstimatorSettings with;  // the default has the encoder: needed and counted
+  rigdrive::estimator::Estimator needs(with);
+  in.encoder_pos_vel.reset();
+  (void)needs.update(in, 0);
+  EXPECT_FALSE(needs.valid());
+  EXPECT_EQ(needs.counters().encoder_missing, 1u);
+}

@@ -279,9 +279,12 @@ std::string error_text(const json& doc) {
 TEST(Config, TheSignalMapIsCheckedAndWhatTheLoopNeedsIsNamed) {
   const rd::Config d = rd::parse_config(json::object());
   EXPECT_TRUE(d.bus.signals == rigdrive::hal::rigdrive_signal_map());
-  EXPECT_EQ(error_key({{"bus", {{"signals", {{"encoder", "none"}}}}}}), "bus.signals");
-  EXPECT_NE(error_text({{"bus", {{"signals", {{"encoder", "none"}}}}}})
-                .find("stator_angle is not mapped: controller"),
+  // A stator encoder gives both of its signals or none (which controller may then run is
+  // rigdrived's check: RigdrivedCli.ARigWithoutAStatorEncoderRunsOnlyTheLawsThatNeedNoTheta).
+  EXPECT_EQ(error_key({{"bus", {{"signals", {{"map", {{"stator_rate", nullptr}}}}}}}}),
+            "bus.signals");
+  EXPECT_NE(error_text({{"bus", {{"signals", {{"map", {{"stator_rate", nullptr}}}}}}}})
+                .find("stator_rate is not mapped but stator_angle is"),
             std::string::npos);
   EXPECT_NE(error_text({{"bus", {{"signals", {{"displacement", "none"}}}}}})
                 .find("rotor_x is not mapped: a rig with lateral motion"),
@@ -302,6 +305,34 @@ TEST(Config, TheSignalMapIsCheckedAndWhatTheLoopNeedsIsNamed) {
   EXPECT_NE(error_text({{"rig", field_rig}, {"bus", {{"signals", {{"displacement", "rigdrive"}}}}}})
                 .find("the rig has no displacement node"),
             std::string::npos);
+}
+
+// A rig without a stator encoder (encoder "none"): the encoder is not one of the rig's nodes (never
+// booted, awaited or on the bus budget), the estimator is told so, and an encoder EDS left in the
+// config is a mistake named as such.
+TEST(Config, ARigWithoutAStatorEncoderHasNoEncoderNode) {
+  using rigdrive::hal::NodeRole;
+  const json no_encoder = {{"bus", {{"interface", "can0"}, {"signals", {{"encoder", "none"}}}}}};
+  const rd::Config c = rd::parse_config(no_encoder);
+  EXPECT_FALSE(c.bus.signals.has(rigdrive::hal::Signal::stator_angle));
+  EXPECT_FALSE(rd::node_roles(c).has(NodeRole::encoder));
+  EXPECT_TRUE(rd::node_roles(c).has(NodeRole::drive));
+  EXPECT_TRUE(rd::node_roles(c).has(NodeRole::displacement));
+  const rd::Config with = rd::parse_config({{"bus", {{"interface", "can0"}}}});
+  EXPECT_TRUE(rd::node_roles(with).has(NodeRole::encoder));
+  // One TPDO and one heartbeat fewer per cycle.
+  EXPECT_LT(rd::worst_case_bus_load(c).load, rd::worst_case_bus_load(with).load);
+  const rd::RtLoopParams p = rd::rt_loop_params(c);
+  EXPECT_FALSE(p.nodes.has(NodeRole::encoder));
+  EXPECT_FALSE(p.estimator.stator_encoder);
+  EXPECT_TRUE(rd::rt_loop_params(with).estimator.stator_encoder);
+
+  json named = no_encoder;
+  named["bus"]["canopen"] = {{"nodes", {{"encoder", {{"eds", "eds/rig_encoder.eds"}}}}}};
+  EXPECT_EQ(error_key(named), "bus.canopen.nodes.encoder.eds");
+  EXPECT_NE(error_text(named).find("the rig has no encoder node (bus.signals maps nothing on it)"),
+            std::string::npos)
+      << error_text(named);
 }
 
 TEST(Config, TheCia406ConfigMapsItsDevicesWithinTheirEds) {

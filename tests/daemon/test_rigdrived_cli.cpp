@@ -130,6 +130,35 @@ TEST(RigdrivedCli, ControllerFailingThePeriodCheckIsExit2WithItsMargins) {
   EXPECT_NE(u.out.find("loop_check"), std::string::npos) << u.out;
 }
 
+// A rig without a stator encoder (bus.signals encoder "none"): a law that uses theta is refused
+// naming it and the laws that run on the drive's feedback alone; pid, which acts on alpha-dot, is
+// accepted.
+TEST(RigdrivedCli, ARigWithoutAStatorEncoderRunsOnlyTheLawsThatNeedNoTheta) {
+  const std::string bad = write_config(
+      "no-encoder-afhinf.json",
+      R"({"bus":{"signals":{"encoder":"none"}},"controller":{"name":"afhinf-nominal"}})");
+  const Outcome r = run_rigdrived({"--check-config", bad});
+  EXPECT_EQ(r.code, 2) << r.out;
+  for (const char* part :
+       {"controller: name: afhinf-nominal uses the bit end's angle and rate (theta, theta-dot)",
+        "maps no stator encoder", "run: none, pid, pid-softspeed"}) {
+    EXPECT_NE(r.out.find(part), std::string::npos) << part << " in " << r.out;
+  }
+  for (const char* law : {"afhinf-nominal-torsion", "pid-whirl"}) {
+    const std::string p = write_config(
+        std::string("no-encoder-") + law + ".json",
+        std::string(R"({"bus":{"signals":{"encoder":"none"}},"controller":{"name":")") + law +
+            R"("}})");
+    const Outcome o = run_rigdrived({"--check-config", p});
+    EXPECT_EQ(o.code, 2) << law << ": " << o.out;
+  }
+  const std::string ok =
+      write_config("no-encoder-pid.json",
+                   R"({"bus":{"signals":{"encoder":"none"}},"controller":{"name":"pid"}})");
+  const Outcome good = run_rigdrived({"--check-config", ok});
+  EXPECT_EQ(good.code, 0) << good.out;
+}
+
 // Hostile configs: the loader's exception paths, duplicate keys and the start-time checks, through
 // the real binary. Each must exit 2 (not 134 from an uncaught exception) naming the key or file.
 TEST(RigdrivedCli, HostileConfigsExit2NamingTheProblem) {

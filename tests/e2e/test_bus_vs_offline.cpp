@@ -69,3 +69,42 @@ INSTANTIATE_TEST_SUITE_P(Periods, BusVsOffline,
                          ::testing::Values(Case{false, 20000}, Case{true, 20000}, Case{false, 1000},
                                            Case{true, 1000}),
                          case_name);
+
+// A rig without a stator encoder (bus.signals encoder "none"): the embedded simulator has no
+// encoder node, the loop neither awaits nor supervises one, and pid, which acts on the drive's
+// alpha-dot alone, runs exactly as with the encoder: the same lock-step run, the same figures to
+// the last digit, and still what offline gives.
+TEST(BusWithoutStatorEncoder, PidRunsOnTheDrivesFeedbackAloneAsWithTheEncoder) {
+  const ControllerChoice ctl{"pid"};
+  constexpr int64_t kPeriodUs = 20000;
+  const std::string dir = make_temp_dir("rigdrive-no-encoder");
+  ASSERT_FALSE(dir.empty());
+  const json off = run_offline(RIGDRIVE_SIM_BIN, ctl, kPeriodUs, kPaperX0, dir);
+  ASSERT_TRUE(off.is_object()) << "offline run failed";
+  json runs[2];
+  for (const bool encoder : {true, false}) {
+    json cfg = daemon_config(ctl, kPeriodUs, "sim", dir, kPaperX0);
+    cfg["loop"]["lockstep"] = true;
+    if (!encoder) cfg["bus"]["signals"] = {{"encoder", "none"}};
+    const DaemonRun run = run_daemon_window(RIGDRIVED_BIN, cfg, dir, 120000);
+    ASSERT_TRUE(run.last_status.is_object()) << "metrics window never completed\n" << run.log;
+    ASSERT_TRUE(run.last_status["metrics"].value("complete", false))
+        << "the run ended in " << run.last_status.value("state", "?") << ": "
+        << run.last_status["fault"].dump() << "\n"
+        << run.log;
+    ASSERT_TRUE(run.metrics.is_object()) << run.log;
+    EXPECT_EQ(run.last_status["timing"]["missed_periods"], 0);
+    // Without the encoder theta and theta-dot are not measured, and status does not show them.
+    EXPECT_EQ(run.last_status["x"][1].is_null(), !encoder) << run.last_status["x"].dump();
+    EXPECT_EQ(run.last_status["x"][5].is_null(), !encoder);
+    EXPECT_EQ(run.last_status["estimator"].contains("encoder_missing"), encoder);
+    runs[encoder ? 0 : 1] = run.metrics;
+    std::cout << "[ figures  ] pid at 20 ms " << (encoder ? "with" : "without")
+              << " a stator encoder: " << run.metrics["rms_speed_err_alpha"] << " rad/s, "
+              << run.metrics["rms_u"] << " N m\n";
+  }
+  for (const char* k : {"rms_speed_err_alpha", "rms_u", "rms_rho_m"})
+    EXPECT_EQ(runs[0][k], runs[1][k]) << k;
+  expect_agree(off, runs[1], "pid at 20 ms without a stator encoder");
+  if (!HasFailure()) fs::remove_all(dir);
+}

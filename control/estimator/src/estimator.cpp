@@ -140,7 +140,7 @@ void Estimator::observe(const std::array<double, 2>* xy, int64_t t_ns) noexcept 
 
 std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noexcept {
   // Angles first: φ needs this cycle's θ.
-  if (s.encoder_pos_vel) {
+  if (s.encoder_pos_vel && settings_.stator_encoder) {
     const double raw = (*s.encoder_pos_vel)[0];
     // Continuous θ: the first sample sets it, later ones add the wrapped increment, so a
     // single-turn encoder (or counter wrap) still gives a multi-turn angle.
@@ -151,7 +151,7 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
     have_enc_ = true;
     enc_age_ = 0;
     enc_t_ns_ = t_ns;
-  } else {
+  } else if (settings_.stator_encoder) {
     ++counters_.encoder_missing;
     ++enc_age_;
     if (have_enc_) x_[1] = theta_meas_ + x_[5] * static_cast<double>(t_ns - enc_t_ns_) * 1e-9;
@@ -169,6 +169,10 @@ std::array<double, 8> Estimator::update(const SensorSample& s, int64_t t_ns) noe
     ++counters_.drive_missing;
     ++drive_age_;
     if (have_drive_) x_[3] = alpha_meas_ + x_[7] * static_cast<double>(t_ns - drive_t_ns_) * 1e-9;
+  }
+  if (!settings_.stator_encoder) {  // no stator encoder: the rigid-string stand-in (header)
+    x_[1] = x_[3];
+    x_[5] = x_[7];
   }
   if (s.displacement_xy_m) {
     const double px = (*s.displacement_xy_m)[0];

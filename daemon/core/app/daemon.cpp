@@ -151,7 +151,7 @@ void supervise(const Config& cfg, const ServiceNotifier& notifier, RtLoop& loop,
       last_ping = now;
     }
     if (notifier.enabled() && now - last_status >= std::chrono::seconds(1)) {
-      notifier.notify("STATUS=" + status_line(loop.snapshot(), cfg.rig.lateral));
+      notifier.notify("STATUS=" + status_line(loop.snapshot(), node_roles(cfg)));
       last_status = now;
     }
     if (cfg.persistence.save_interval_s > 0 &&
@@ -216,7 +216,7 @@ int shut_down(const Startup& st, RtLoop& loop, Persist& persist,
     spdlog::info("Θ saved to {}/{} (‖Θ_f‖={:.6g} ‖Θ_g‖={:.6g})", persist.dir, kThetaFileName,
                  controller.theta_f_norm(), controller.theta_g_norm());
   }
-  spdlog::info("stopped: {}; metrics {}", status_line(last, st.cfg.rig.lateral),
+  spdlog::info("stopped: {}; metrics {}", status_line(last, node_roles(st.cfg)),
                run_metrics(last, st.cfg.loop.period_ns).dump());
   return rc;
 }

@@ -42,14 +42,19 @@ std::optional<std::string> sim_config_from(const Config& cfg, plant::BusSimConfi
     return std::string("bus.sim.rig: lateral is ") + (truth.lateral ? "true" : "false") +
            " but the rig's is " + (cfg.rig.lateral ? "true" : "false") +
            ": the simulator would have other nodes than the daemon expects";
-  b.nodes.nodes = hal::NodeSet::for_rig(truth.lateral);
+  b.nodes.nodes = node_roles(cfg);  // the lateral flags agree (above)
   // The simulated devices are the ones the signal map describes, behind the simulated rig's
   // gearbox. Without the boot they send the fixed layout: only the rigdrive presets match it.
   b.nodes.signals = cfg.bus.signals;
   b.nodes.gear = hal::Gear{truth.gear_ratio, truth.gear_efficiency};
-  if (!cfg.bus.canopen.boot && !(cfg.bus.signals == hal::rigdrive_signal_map(cfg.rig.lateral)))
+  // A rig without a stator encoder is the fixed layout less the encoder node.
+  hal::SignalMap fixed = hal::rigdrive_signal_map(cfg.rig.lateral);
+  if (!cfg.bus.signals.has(hal::Signal::stator_angle))
+    (void)hal::apply_preset(fixed, hal::NodeRole::encoder, "none");
+  if (!cfg.bus.canopen.boot && !(cfg.bus.signals == fixed))
     return "bus.signals: the embedded simulator's nodes without bus.canopen.boot send the fixed "
-           "layout (the rigdrive presets); other devices need bus.canopen.boot";
+           "layout (the rigdrive presets, or encoder \"none\"); other devices need "
+           "bus.canopen.boot";
   // The emulated drive's RPDO watchdog (wall clock) must allow for the loop period; in lock-step
   // rig time stands still while the loop is held up, so a loaded host must not trip it (1 s, as
   // the vcan tests give `rigdrive-sim run --rpdo-timeout-ms`).

@@ -26,6 +26,19 @@ std::optional<std::string> validate_controller_config(const Config& cfg) {
            ")";
   control::ControllerSettings s;
   if (auto err = controller_settings_from(cfg, s)) return err;
+  // A rig without a stator encoder (bus.signals encoder "none") has no theta, theta-dot.
+  const auto traits = control::controller_traits(cfg.controller.name);
+  if (traits && traits->needs_stator && !cfg.bus.signals.has(hal::Signal::stator_angle)) {
+    std::vector<std::string> drive_only;
+    for (const auto& n : names) {
+      const auto t = control::controller_traits(n);
+      if (t && !t->needs_stator) drive_only.push_back(n);
+    }
+    return "name: " + cfg.controller.name +
+           " uses the bit end's angle and rate (theta, theta-dot), and bus.signals maps no "
+           "stator encoder (encoder \"none\"); on the drive's own feedback alone run: " +
+           join_names(drive_only);
+  }
   if (!s.loop_check) {
     return "settings.loop_check: the daemon never runs a design its loop check has not passed "
            "(loop_check=false is for offline research only)";

@@ -155,7 +155,8 @@ namespace {
 // units only where a boot reads them.
 void check_signal_map(const Config& cfg) {
   const hal::SignalMap& m = cfg.bus.signals;
-  if (auto e = hal::validate(m, node_roles(cfg))) throw ConfigError("bus.signals", *e);
+  if (auto e = hal::validate(m, hal::NodeSet::for_rig(cfg.rig.lateral)))
+    throw ConfigError("bus.signals", *e);
   (void)signal_plan(cfg);
   using S = hal::Signal;
   for (const S s : {S::drive_position, S::drive_velocity, S::torque_actual}) {
@@ -164,14 +165,14 @@ void check_signal_map(const Config& cfg) {
                                            " is not mapped: the loop reads the drive's own "
                                            "feedback every period");
   }
-  for (const S s : {S::stator_angle, S::stator_rate}) {
-    if (!m.has(s))
-      throw ConfigError("bus.signals",
-                        std::string(hal::to_string(s)) + " is not mapped: controller " +
-                            cfg.controller.name +
-                            " needs the bit end's angle and rate (theta, theta-dot) from a stator "
-                            "encoder; no controller runs on the drive's feedback alone yet");
-  }
+  // A stator encoder gives both; a rig without one (encoder "none") has neither, and only the
+  // laws that need no theta run on it (validate_controller_config in rigdrived says which).
+  if (m.has(S::stator_angle) != m.has(S::stator_rate))
+    throw ConfigError("bus.signals",
+                      std::string(m.has(S::stator_angle) ? "stator_rate" : "stator_angle") +
+                          " is not mapped but " +
+                          (m.has(S::stator_angle) ? "stator_angle" : "stator_rate") +
+                          " is: a stator encoder gives both (encoder \"none\": neither)");
   if (cfg.rig.lateral) {
     for (const S s : {S::rotor_x, S::rotor_y}) {
       if (!m.has(s))
@@ -259,8 +260,11 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
     if (roles.has(r) && cfg.bus.canopen.boot && !named)
       throw ConfigError(key, "required when bus.canopen.boot is true");
     if (!roles.has(r) && named)
-      throw ConfigError(key, "the rig has no " + std::string(hal::to_string(r)) +
-                                 " node (lateral: false: no lateral motion, no probes)");
+      throw ConfigError(key, "the rig has no " + std::string(hal::to_string(r)) + " node (" +
+                                 (r == hal::NodeRole::displacement && !cfg.rig.lateral
+                                      ? "lateral: false: no lateral motion, no probes"
+                                      : "bus.signals maps nothing on it") +
+                                 ")");
   }
   if (cfg.metrics.window_s > 0.0 && cfg.metrics.settle_s >= cfg.metrics.window_s)
     throw ConfigError("metrics.settle_s", "must be shorter than metrics.window_s");
@@ -332,7 +336,7 @@ void parse_canopen(const json& j, CanopenConfig& c) {
 }  // namespace
 
 hal::NodeSet node_roles(const Config& cfg) {
-  return hal::NodeSet::for_rig(cfg.rig.lateral);
+  return hal::rig_nodes(cfg.bus.signals, cfg.rig.lateral);
 }
 
 hal::PdoPlan signal_plan(const Config& cfg) {

@@ -27,6 +27,7 @@ estimator::EstimatorSettings estimator_settings(const Config& cfg) {
   // The observer's lateral model is the rig's (docs/rigs.md).
   const rig::Params& m = cfg.rig.model;
   e.lateral = cfg.rig.lateral;
+  e.stator_encoder = cfg.bus.signals.has(hal::Signal::stator_angle);
   e.model.mass_kg = m.m_kg + m.m_b_kg;
   e.model.k_r_n_per_m = m.K_r_n_per_m;
   e.model.k_t_n_per_m = m.K_t_n_per_m;
@@ -43,7 +44,7 @@ RtLoopParams rt_loop_params(const Config& parsed) {
   const double period_s = cfg.loop.period_s();
   RtLoopParams p;
   p.ids = node_ids(cfg);
-  p.nodes = hal::NodeSet::for_rig(cfg.rig.lateral);
+  p.nodes = node_roles(cfg);
   p.signals = hal::SignalTable(cfg.bus.signals, signal_plan(cfg), p.ids, gear(cfg));
   p.period_ns = period_ns;
   p.collect_ns = static_cast<int64_t>(cfg.loop.collect_fraction * static_cast<double>(period_ns));

@@ -216,16 +216,30 @@ nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const St
     for (const char* k : {"rms_rho_m", "rms_radial_dev_m", "max_rho_m"}) out["metrics"].erase(k);
     out["estimator"].erase("displacement_missing");
   }
+  if (!ctx.nodes.has(hal::NodeRole::encoder)) {
+    // No stator encoder: theta and theta-dot are the drive's alpha standing in (estimator.hpp),
+    // not a measurement, and are not shown as one.
+    for (const char* v : {"x", "x_r", "e"}) {
+      for (const int i : std::array<int, 2>{state::kTheta, state::kThetaDot})
+        out[v][static_cast<std::size_t>(i)] = nullptr;
+    }
+    out["metrics"].erase("rms_speed_err_theta");
+    out["estimator"].erase("encoder_missing");
+  }
   return out;
 }
 
-std::string status_line(const Snapshot& s, bool lateral) {
+std::string status_line(const Snapshot& s, hal::NodeSet nodes) {
   char rho[32] = "";
-  if (lateral) std::snprintf(rho, sizeof rho, " rho=%.5f m", s.x[state::kRho]);
+  if (nodes.has(hal::NodeRole::displacement))
+    std::snprintf(rho, sizeof rho, " rho=%.5f m", s.x[state::kRho]);
+  char theta[32] = "";
+  if (nodes.has(hal::NodeRole::encoder))
+    std::snprintf(theta, sizeof theta, " theta_dot=%.3f", s.x[state::kThetaDot]);
   char buf[192];
-  std::snprintf(buf, sizeof buf, "%s%s%s theta_dot=%.3f alpha_dot=%.3f u=%.4f Nm",
-                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", rho,
-                s.x[state::kThetaDot], s.x[state::kAlphaDot], s.torque_nm);
+  std::snprintf(buf, sizeof buf, "%s%s%s%s alpha_dot=%.3f u=%.4f Nm",
+                std::string(state_name(s.state)).c_str(), s.armed ? " armed" : "", rho, theta,
+                s.x[state::kAlphaDot], s.torque_nm);
   std::string out = buf;
   if (s.state == State::fault) out += " fault=" + fault_names(s.latched);
   return out;

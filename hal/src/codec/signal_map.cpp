@@ -135,6 +135,12 @@ NodeSet SignalMap::nodes() const noexcept {
   return set;
 }
 
+NodeSet rig_nodes(const SignalMap& map, bool lateral) noexcept {
+  const NodeSet mapped = map.nodes();
+  const NodeSet rig = NodeSet::for_rig(lateral);
+  return NodeSet{static_cast<uint8_t>((mapped.mask | (1u << index(NodeRole::drive))) & rig.mask)};
+}
+
 std::string_view preset_names(NodeRole role) noexcept {
   switch (role) {
     case NodeRole::drive:

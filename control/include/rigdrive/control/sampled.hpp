@@ -72,6 +72,9 @@ struct ControllerTraits {
   bool feedback = false;        // false: open loop, nothing to check
   bool sampled_design = false;  // its base law's gains come from design_sampled()
   bool needs_lateral = false;   // it acts on the rotor's lateral motion (rho)
+  // It uses the bit end's theta or theta-dot (the stator encoder). false: pid, pid-softspeed and
+  // none, which act on the drive's own alpha-dot alone and run on a rig without that encoder.
+  bool needs_stator = false;
 };
 [[nodiscard]] std::optional<ControllerTraits> controller_traits(std::string_view name);
 // s with the rig's defaults and the named variant's fixed settings (those of its base law).

@@ -4,7 +4,10 @@
 //   ψ = atan2(y, x). The rotor centre turns with the stator plus the bending rotation, so
 //   φ = wrap(ψ − θ) (wrapped to (−π, π]).
 // - θ from the stator encoder, α from the drive's position actual; both made continuous
-//   (multi-turn) by accumulating wrapped increments, so they grow with the rotation.
+//   (multi-turn) by accumulating wrapped increments, so they grow with the rotation. A rig
+//   without a stator encoder (stator_encoder = false) has θ, θ̇ unmeasured: they stand in as
+//   α, α̇ (a rigid string, no twist), which only the laws that do not use θ may run on (the
+//   daemon's config check refuses the others; a bit-speed observer is not here yet).
 // - θ̇ from the encoder's velocity, α̇ from the drive's velocity actual (no differentiation).
 // - ρ̇, φ̇ (estimator.velocity_method):
 //   * observer (default): a Kalman filter of the rotor centre in Cartesian coordinates (no
@@ -66,6 +69,9 @@ struct EstimatorSettings {
   // false: a rig without lateral motion and without probes; rho, phi and their rates stay 0 and
   // valid() needs no displacement sample.
   bool lateral = true;
+  // false: a rig without a stator encoder; theta, theta-dot are alpha, alpha-dot and valid()
+  // needs no encoder sample.
+  bool stator_encoder = true;
   LateralModel model;
 };
 
@@ -89,7 +95,8 @@ class Estimator {
   // at least once (before that the missing parts are 0).
   std::array<double, 8> update(const SensorSample& s, int64_t t_ns) noexcept;
   [[nodiscard]] bool valid() const noexcept {
-    return (have_disp_ || !settings_.lateral) && have_enc_ && have_drive_;
+    return (have_disp_ || !settings_.lateral) && (have_enc_ || !settings_.stator_encoder) &&
+           have_drive_;
   }
   [[nodiscard]] const EstimatorCounters& counters() const noexcept { return counters_; }
   [[nodiscard]] const std::array<double, 8>& state() const noexcept { return x_; }

@@ -32,7 +32,8 @@ nlohmann::json rt_report_to_json(const RtConfig& cfg, const RtReport& report);
 // Metrics of the RUNNING cycles so far: rms of the tracking errors, |u| max/rms.
 nlohmann::json run_metrics(const Snapshot& s, int64_t period_ns);
 nlohmann::json status_json(const Snapshot& s, const LoopTiming& timing, const StatusContext& ctx);
-// One line for sd_notify STATUS= and the log.
-std::string status_line(const Snapshot& s, bool lateral = true);
+// One line for sd_notify STATUS= and the log: rho only with probes, theta_dot only with a stator
+// encoder (nodes: the rig's roles).
+std::string status_line(const Snapshot& s, hal::NodeSet nodes = {});
 
 }  // namespace rigdrive::daemon

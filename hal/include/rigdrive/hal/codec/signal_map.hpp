@@ -110,6 +110,11 @@ std::string_view preset_names(NodeRole role) noexcept;  // "rigdrive, cia402"
 // simulator); the displacement node's signals only when lateral.
 SignalMap rigdrive_signal_map(bool lateral = true);
 
+// The roles a rig has: the drive always; the encoder and the displacement node where the map puts
+// a signal on them (encoder "none": a rig without a stator encoder), the displacement node only
+// with lateral motion. An absent role is never booted, started, awaited or supervised.
+[[nodiscard]] NodeSet rig_nodes(const SignalMap& map, bool lateral) noexcept;
+
 // The checks that need no device: a mapped signal's node is one of present, its type fits it
 // (statusword/controlword UNSIGNED16; an integer of 8..32 bits), the scale is finite and not 0,
 // the offset finite, sign +-1, the device unit fits the signal, no object mapped twice, and the
