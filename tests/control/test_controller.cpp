@@ -3,9 +3,11 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "rigdrive/control/controller.hpp"
+#include "rigdrive/control/sampled.hpp"
 
 namespace rc = rigdrive::control;
 
@@ -227,5 +229,42 @@ TEST(Faults, NonFiniteAfterTheAdaptationGivesZeroTorqueByItself) {
     const auto next = c->step({2e-3, rest()});
     EXPECT_EQ(next.fault, rc::Fault::none) << name;
     EXPECT_LE(std::abs(next.torque_nm), s.rig.slew_limit_nm_per_s * 1e-3 + 1e-12) << name;
+  }
+}
+
+// ControllerTraits::needs_stator is what the daemon refuses on a rig without a stator encoder, so
+// it must be true of every law whose torque depends on theta or theta-dot and false only where it
+// does not: each controller is stepped twice from the same state, once with theta and theta-dot
+// changed, and the torques compared.
+TEST(Factory, NeedsStatorIsTrueExactlyForTheLawsThatUseTheta) {
+  for (const std::string& name : rc::controller_names()) {
+    SCOPED_TRACE(name);
+    const auto traits = rc::controller_traits(name);
+    ASSERT_TRUE(traits.has_value());
+    std::string err;
+    auto a = rc::make_controller(name, unchecked(), &err);
+    auto b = rc::make_controller(name, unchecked(), &err);
+    ASSERT_NE(a, nullptr) << err;
+    ASSERT_NE(b, nullptr) << err;
+    bool differs = false;
+    for (int k = 0; k < 20; ++k) {
+      rc::ControlInput in;
+      in.t_s = 0.02 * k;
+      in.x = rest();
+      in.x(3) = 0.1 * k;      // alpha
+      in.x(7) = 0.4 + 0.01 * k;  // alpha-dot
+      in.x(4) = 1e-4;         // rho-dot
+      rc::ControlInput moved = in;
+      moved.x(1) = in.x(3) - 0.05;  // theta: a twist
+      moved.x(5) = in.x(7) + 0.2;   // theta-dot
+      in.x(1) = in.x(3);
+      in.x(5) = in.x(7);
+      const double ua = a->step(in).torque_raw_nm;
+      const double ub = b->step(moved).torque_raw_nm;
+      differs = differs || std::abs(ua - ub) > 1e-12;
+    }
+    EXPECT_EQ(differs, traits->needs_stator)
+        << (differs ? "the torque depends on theta but needs_stator is false"
+                    : "needs_stator is true but the torque does not depend on theta");
   }
 }

@@ -57,6 +57,23 @@ TEST(SignalMap, ALateralFreeRigHasNoProbesInItsMapOrPlan) {
   EXPECT_EQ(plan_of(m, NodeSet::for_rig(false)).count, kRigPdos.size() - 1);
 }
 
+// The rig's roles are the ones its map uses: the drive always, no encoder when encoder is "none",
+// no displacement node without lateral motion even if probes were mapped.
+TEST(SignalMap, TheRigsNodesAreTheOnesItsMapUses) {
+  SignalMap m = rigdrive_signal_map(true);
+  EXPECT_EQ(rig_nodes(m, true).mask, NodeSet{}.mask);
+  EXPECT_EQ(rig_nodes(m, false).mask, NodeSet::for_rig(false).mask);
+  ASSERT_FALSE(apply_preset(m, NodeRole::encoder, "none").has_value());
+  const NodeSet no_encoder = rig_nodes(m, true);
+  EXPECT_FALSE(no_encoder.has(NodeRole::encoder));
+  EXPECT_TRUE(no_encoder.has(NodeRole::drive));
+  EXPECT_TRUE(no_encoder.has(NodeRole::displacement));
+  EXPECT_EQ(plan_of(m, no_encoder).count, kRigPdos.size() - 1);
+  ASSERT_FALSE(apply_preset(m, NodeRole::displacement, "none").has_value());
+  EXPECT_EQ(rig_nodes(m, true).mask, NodeSet::without(NodeRole::encoder).mask &
+                                         NodeSet::without(NodeRole::displacement).mask);
+}
+
 // The table against the fixed codec and its scaling functions, on random counts.
 TEST(SignalTable, DecodesWhatTheFixedCodecEncodesWithItsScaling) {
   const NodeIds ids;
