@@ -230,6 +230,23 @@ TEST(DeviceScale, ComesFromTheProfilesObjects) {
 
 // Motor turns per string turn 10, efficiency 0.9: the string turns 10 times slower than the
 // count says, and takes 9 times the motor's torque.
+// The pure core both the boot and the simulated devices use: each problem by name, no scale.
+TEST(DeviceScale, TheUnitValuesGiveTheScaleOrTheProblem) {
+  EXPECT_DOUBLE_EQ(scale_from_unit_values(DeviceUnit::cia402_velocity, {1u << 20, 3}).scale,
+                   3 * kTwoPi / (1u << 20));
+  EXPECT_EQ(scale_from_unit_values(DeviceUnit::cia402_position, {4096, 0}).problem,
+            UnitProblem::second_is_zero);
+  EXPECT_EQ(scale_from_unit_values(DeviceUnit::cia402_torque, {0, 0}).problem,
+            UnitProblem::first_is_zero);
+  EXPECT_EQ(scale_from_unit_values(DeviceUnit::cia404_value, {0xFA010000u, 10}).problem,
+            UnitProblem::too_many_digits);
+  EXPECT_NEAR(scale_from_unit_values(DeviceUnit::cia404_value, {0xFA010000u, 0}).scale, 1e-6,
+              1e-21);  // micrometre, no decimals
+  EXPECT_EQ(scale_from_unit_values(DeviceUnit::cia404_value, {0xFA010000u, 0}).problem,
+            UnitProblem::none);
+  EXPECT_EQ(scale_from_unit_values(DeviceUnit::cia406_speed, {0, 0}).scale, 0.0);
+}
+
 TEST(Gear, TurnsTheDrivesUnitsIntoTheStrings) {
   const SignalMap m = rigdrive_signal_map();
   const SignalTable t(m, plan_of(m), NodeIds{}, Gear{10.0, 0.9});

@@ -363,7 +363,37 @@ UnitObjects unit_objects(const SignalSpec& spec) noexcept {
   return u;
 }
 
+UnitScale scale_from_unit_values(DeviceUnit unit, const std::array<uint64_t, 2>& v) noexcept {
+  switch (unit) {
+    case DeviceUnit::none:
+      return {};
+    case DeviceUnit::cia402_torque:  // 0x6076 in mN m, the torque objects in per mille of it
+      if (v[0] == 0) return {0.0, UnitProblem::first_is_zero};
+      return {static_cast<double>(v[0]) * 1e-3 / 1000.0, UnitProblem::none};
+    case DeviceUnit::cia402_position:
+    case DeviceUnit::cia402_velocity:  // 0x608F: increments (sub 1) per motor revolutions (sub 2)
+      if (v[0] == 0) return {0.0, UnitProblem::first_is_zero};
+      if (v[1] == 0) return {0.0, UnitProblem::second_is_zero};
+      return {kRadPerRev * static_cast<double>(v[1]) / static_cast<double>(v[0]), UnitProblem::none};
+    case DeviceUnit::cia406_position:
+    case DeviceUnit::cia406_speed:  // 0x6001: measuring units per revolution
+      if (v[0] == 0) return {0.0, UnitProblem::first_is_zero};
+      return {kRadPerRev / static_cast<double>(v[0]), UnitProblem::none};
+    case DeviceUnit::cia404_value: {
+      // CiA 303-2: byte 3 the prefix (a signed power of ten), byte 2 the unit (0x01 metre).
+      const auto si_unit = static_cast<uint8_t>((v[0] >> 16) & 0xFF);
+      const auto prefix = static_cast<int8_t>((v[0] >> 24) & 0xFF);
+      if (si_unit != 0x01) return {0.0, UnitProblem::not_metre};
+      if (v[1] > 9) return {0.0, UnitProblem::too_many_digits};
+      return {std::pow(10.0, static_cast<double>(prefix) - static_cast<double>(v[1])),
+              UnitProblem::none};
+    }
+  }
+  return {};
+}
+
 std::variant<double, std::string> device_scale(const SignalSpec& spec, const ReadObject& read) {
+  if (spec.device_unit == DeviceUnit::none) return spec.scale;
   const UnitObjects objs = unit_objects(spec);
   std::array<uint64_t, 2> v{};
   for (std::size_t i = 0; i < objs.count; ++i) {
@@ -372,37 +402,24 @@ std::variant<double, std::string> device_scale(const SignalSpec& spec, const Rea
     if (!got) return object_text(o.index, o.sub) + " (" + o.what + "): not read";
     v[i] = *got;
   }
-  const auto zero = [&](std::size_t i) {
-    const UnitObject& o = objs.objects[i];
-    return object_text(o.index, o.sub) + " (" + o.what + ") is 0";
+  const UnitScale u = scale_from_unit_values(spec.device_unit, v);
+  const auto named = [&](std::size_t i) {
+    return object_text(objs.objects[i].index, objs.objects[i].sub) + " (" + objs.objects[i].what +
+           ")";
   };
-  switch (spec.device_unit) {
-    case DeviceUnit::none:
-      return spec.scale;
-    case DeviceUnit::cia402_torque:
-      if (v[0] == 0) return zero(0);
-      return static_cast<double>(v[0]) * 1e-3 / 1000.0;
-    case DeviceUnit::cia402_position:
-    case DeviceUnit::cia402_velocity:
-      if (v[0] == 0) return zero(0);
-      if (v[1] == 0) return zero(1);
-      return kRadPerRev * static_cast<double>(v[1]) / static_cast<double>(v[0]);
-    case DeviceUnit::cia406_position:
-    case DeviceUnit::cia406_speed:
-      if (v[0] == 0) return zero(0);
-      return kRadPerRev / static_cast<double>(v[0]);
-    case DeviceUnit::cia404_value: {
-      // CiA 303-2: byte 3 the prefix (a signed power of ten), byte 2 the unit (0x01 metre).
-      const auto unit = static_cast<uint8_t>((v[0] >> 16) & 0xFF);
-      const auto prefix = static_cast<int8_t>((v[0] >> 24) & 0xFF);
-      if (unit != 0x01)
-        return object_text(objs.objects[0].index, objs.objects[0].sub) + " (physical unit) " +
-               hex_text(v[0], 8) + " is not metre (CiA 303-2 unit 0x01 in byte 2)";
-      if (v[1] > 9)
-        return object_text(objs.objects[1].index, objs.objects[1].sub) + " (decimal digits) " +
-               std::to_string(v[1]) + " is beyond 9";
-      return std::pow(10.0, static_cast<double>(prefix) - static_cast<double>(v[1]));
-    }
+  switch (u.problem) {
+    case UnitProblem::none:
+      return u.scale;
+    case UnitProblem::first_is_zero:
+      return named(0) + " is 0";
+    case UnitProblem::second_is_zero:
+      return named(1) + " is 0";
+    case UnitProblem::not_metre:
+      return object_text(objs.objects[0].index, objs.objects[0].sub) + " (physical unit) " +
+             hex_text(v[0], 8) + " is not metre (CiA 303-2 unit 0x01 in byte 2)";
+    case UnitProblem::too_many_digits:
+      return object_text(objs.objects[1].index, objs.objects[1].sub) + " (decimal digits) " +
+             std::to_string(v[1]) + " is beyond 9";
   }
   return spec.scale;
 }

@@ -103,9 +103,11 @@ void RigNodes::refresh_scales() noexcept {
   for (const hal::Signal s : hal::kSignals) {
     const hal::SignalSpec& sp = cfg_.signals[s];
     double scale = sp.scale;
-    const auto& od = sp.mapped ? od_[index(sp.node)] : std::optional<hal::ObjectDictionary>{};
-    if (sp.device_unit != hal::DeviceUnit::none && od) {
-      // The unit objects by value (no allocation: device_scale's reader copies nothing).
+    // A pointer, not a conditional copy of the dictionary (that would allocate on every SDO).
+    const hal::ObjectDictionary* od =
+        sp.mapped && od_[index(sp.node)] ? &*od_[index(sp.node)] : nullptr;
+    if (sp.device_unit != hal::DeviceUnit::none && od != nullptr) {
+      // The unit objects read by value, no allocation.
       const hal::UnitObjects u = hal::unit_objects(sp);
       std::array<uint64_t, 2> v{};
       bool ok = true;
@@ -114,28 +116,9 @@ void RigNodes::refresh_scales() noexcept {
         ok = ok && got.has_value();
         v[i] = got.value_or(0);
       }
-      const double two_pi = 2.0 * std::numbers::pi;
-      switch (sp.device_unit) {
-        case hal::DeviceUnit::cia402_torque:
-          if (ok && v[0] != 0) scale = static_cast<double>(v[0]) * 1e-6;
-          break;
-        case hal::DeviceUnit::cia402_position:
-        case hal::DeviceUnit::cia402_velocity:
-          if (ok && v[0] != 0 && v[1] != 0)
-            scale = two_pi * static_cast<double>(v[1]) / static_cast<double>(v[0]);
-          break;
-        case hal::DeviceUnit::cia406_position:
-        case hal::DeviceUnit::cia406_speed:
-          if (ok && v[0] != 0) scale = two_pi / static_cast<double>(v[0]);
-          break;
-        case hal::DeviceUnit::cia404_value:
-          if (ok && ((v[0] >> 16) & 0xFF) == 0x01 && v[1] <= 9)
-            scale = std::pow(10.0, static_cast<double>(static_cast<int8_t>((v[0] >> 24) & 0xFF)) -
-                                       static_cast<double>(v[1]));
-          break;
-        case hal::DeviceUnit::none:
-          break;
-      }
+      // The device's own unit, as the master's boot computes it; a bad one leaves the config's.
+      const hal::UnitScale us = hal::scale_from_unit_values(sp.device_unit, v);
+      if (ok && us.problem == hal::UnitProblem::none) scale = us.scale;
     }
     device_scale_[index(s)] = hal::string_side_scale(s, scale, cfg_.gear);
   }

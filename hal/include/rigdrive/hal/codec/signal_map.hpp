@@ -175,8 +175,24 @@ struct UnitObjects {
   std::size_t count = 0;
 };
 UnitObjects unit_objects(const SignalSpec& spec) noexcept;
-// The SI-per-count scale (motor side) the device defines, from the values of unit_objects (in
-// that order). The error names the object and why (a resolution of 0, a unit that is not metre).
+// The one place a device unit becomes a scale: the SI-per-count scale (motor side) from the
+// values of unit_objects (in that order). Pure and allocation-free, so the simulated devices use
+// it too. A problem leaves scale at 0 and says which value is wrong.
+enum class UnitProblem : uint8_t {
+  none,
+  first_is_zero,   // a resolution or rating of 0
+  second_is_zero,  // the second object (0x608F sub 2 ...) is 0
+  not_metre,       // CiA 404 0x6131: a physical unit other than metre
+  too_many_digits  // CiA 404 0x6132: more than 9 decimal digits
+};
+struct UnitScale {
+  double scale = 0.0;
+  UnitProblem problem = UnitProblem::none;
+};
+[[nodiscard]] UnitScale scale_from_unit_values(DeviceUnit unit,
+                                               const std::array<uint64_t, 2>& values) noexcept;
+// The same read through `read`, with an error that names the object and why (a resolution of 0,
+// a unit that is not metre); DeviceUnit::none gives spec.scale.
 using ReadObject = std::function<std::optional<uint64_t>(uint16_t index, uint8_t sub)>;
 std::variant<double, std::string> device_scale(const SignalSpec& spec, const ReadObject& read);
 
