@@ -85,7 +85,8 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
     so.accept_ids = {nodes::kShaftTorqueId};
     shaft = hal::SocketCanBus::open(so, &bus_error);
     if (!shaft) {
-      err << "rigdrive-sim run: cannot open the motor shaft bus (--external-drive): " << bus_error
+      err << "rigdrive-sim run: cannot open the shaft bus (--external-drive/--external-encoder): "
+          << bus_error
           << '\n';
       return 2;
     }
@@ -107,7 +108,9 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
       << ", "
       << (cfg.lockstep ? "lock-step " + std::to_string(cfg.period_ns / 1000) + " us per SYNC"
                        : std::string("real time"))
-      << (shaft ? ", drive external (motor shaft on " + cfg.shaft_interface + ")" : std::string())
+      << (cfg.nodes.external_drive ? ", drive external" : "")
+      << (cfg.nodes.external_encoder ? ", encoder external" : "")
+      << (shaft ? " (shaft bus " + cfg.shaft_interface + ")" : std::string())
       << std::endl;
   const StopSignals signals;
   BusSimulator sim(cfg, *bus, csv.is_open() ? &csv : nullptr, shaft.get());

@@ -243,8 +243,23 @@ const std::vector<Option>& options() {
        "the rotor angle and rate out (0x101) on IFACE, a bus other than --bus",
        [](RunConfig& c, std::string_view v) -> Error {
          if (v.empty()) return std::string("--external-drive: empty interface name");
+         if (!c.shaft_interface.empty() && c.shaft_interface != v)
+           return "--external-drive " + std::string(v) + ": the shaft bus is already " +
+                  c.shaft_interface + " (--external-encoder): one bus carries both";
          c.shaft_interface = v;
          c.nodes.external_drive = true;
+         return std::nullopt;
+       }},
+      {"--external-encoder", "IFACE",
+       "the stator encoder node is another device (not emulated); the stator angle and rate it "
+       "measures go out on IFACE (0x102), the same bus as --external-drive's",
+       [](RunConfig& c, std::string_view v) -> Error {
+         if (v.empty()) return std::string("--external-encoder: empty interface name");
+         if (!c.shaft_interface.empty() && c.shaft_interface != v)
+           return "--external-encoder " + std::string(v) + ": the shaft bus is already " +
+                  c.shaft_interface + " (--external-drive): one bus carries both";
+         c.shaft_interface = v;
+         c.nodes.external_encoder = true;
          return std::nullopt;
        }},
       {"--seed", "N", "noise / frame-drop random seed (default 1)",
@@ -448,12 +463,13 @@ Error parse_run_args(Args args, RunConfig& cfg) {
   if (cfg.interface.size() > 15)  // IFNAMSIZ - 1: the bus would refuse it at open
     return "bus interface '" + cfg.interface + "': longer than 15 characters";
   if (!cfg.shaft_interface.empty()) {
+    const std::string opt = cfg.nodes.external_drive ? "--external-drive" : "--external-encoder";
     if (cfg.shaft_interface == cfg.interface) {
-      return "--external-drive " + cfg.shaft_interface +
+      return opt + " " + cfg.shaft_interface +
              ": the motor shaft needs a bus of its own, not the rig bus (--bus)";
     }
     if (cfg.shaft_interface.size() > 15)
-      return "--external-drive '" + cfg.shaft_interface + "': longer than 15 characters";
+      return opt + " '" + cfg.shaft_interface + "': longer than 15 characters";
   }
   if (auto e = validate(cfg.params)) return "plant parameters: " + *e;
   if (auto e = nodes::validate(cfg.nodes); !e.empty())

@@ -142,3 +142,73 @@ TEST(SimExternalDrive, TheDriveIsSilentAndTheShaftCarriesTorqueAndRotorState) {
   EXPECT_GT(states.back().alpha_dot, 0);
   EXPECT_GT(states.back().alpha, states.front().alpha);
 }
+
+// --external-encoder: the stator encoder (0x20) is another device. The simulator sends nothing
+// for its id and publishes, after each SYNC, the stator angle and rate it would have measured on
+// the shaft bus (0x102, the 0x101 encoding), the plant's theta at that SYNC quantised as the
+// encoder quantises; the simulator's own drive stays (no 0x101).
+TEST(SimExternalEncoder, TheEncoderIsSilentAndTheShaftCarriesTheStatorState) {
+  hal::FakeBus rig_bus;
+  hal::FakeBus shaft_bus;
+  hal::FakeEndpoint& sim_rig = rig_bus.add_endpoint();
+  hal::FakeEndpoint& master = rig_bus.add_endpoint();
+  hal::FakeEndpoint& sim_shaft = shaft_bus.add_endpoint();
+  hal::FakeEndpoint& encoder = shaft_bus.add_endpoint();
+
+  BusSimConfig cfg;
+  cfg.lockstep = true;
+  cfg.period_ns = 20'000'000;
+  cfg.x0[rigdrive::state::kThetaDot] = 0.5;  // the stator turning from the start
+  cfg.nodes.external_encoder = true;
+  BusSimulator sim(cfg, sim_rig, nullptr, &sim_shaft);
+
+  std::vector<uint32_t> rig_ids;
+  std::vector<ShaftState> states;
+  std::vector<ShaftState> expected;  // the plant's theta at each SYNC, as the encoder counts
+  int step = 0;
+  const auto drain = [&] {
+    hal::CanFrame f;
+    while (master.receive(f, 0) == hal::ReceiveResult::frame) rig_ids.push_back(f.id);
+    while (encoder.receive(f, 0) == hal::ReceiveResult::frame) {
+      EXPECT_EQ(f.id, nodes::kStatorStateId);
+      states.push_back(decode_state(f));
+    }
+  };
+  const int64_t cpr = cfg.nodes.sensors.encoder_counts_per_rev;
+  const auto st = sim.run([&](int64_t) {
+    drain();
+    if (step == 0) {
+      master.send(hal::encode(hal::NmtMessage{hal::NmtCommand::start, 0}));
+    } else if (step <= 40) {
+      if (step > 1) {
+        const auto& x = sim.plant().state();
+        expected.push_back({nodes::quantise_angle_counts(x[rigdrive::state::kTheta], cpr),
+                            nodes::quantise_rate_counts(x[rigdrive::state::kThetaDot], cpr)});
+      }
+      master.send(hal::encode(hal::SyncMessage{static_cast<uint8_t>(step)}));
+    } else {
+      return false;
+    }
+    ++step;
+    return true;
+  });
+  drain();
+  ASSERT_TRUE(st.ok) << st.message;
+  const hal::NodeIds ids{};
+  bool drive_tpdo = false;
+  for (const uint32_t id : rig_ids) {
+    EXPECT_NE(id, hal::cob_heartbeat(ids.encoder));
+    EXPECT_NE(id, hal::cob_tpdo1(ids.encoder));
+    EXPECT_NE(id, 0x80u + ids.encoder);
+    drive_tpdo = drive_tpdo || id == hal::cob_tpdo1(ids.drive);
+  }
+  EXPECT_TRUE(drive_tpdo) << "the simulator's own drive still answers";
+  ASSERT_EQ(states.size(), static_cast<std::size_t>(sim.nodes().stats().syncs));
+  ASSERT_GT(states.size(), 30u);
+  // Each 0x102 is the sample of its SYNC: the state the plant had when the next SYNC came in.
+  for (std::size_t k = 0; k + 1 < states.size() && k < expected.size(); ++k) {
+    EXPECT_EQ(states[k].alpha, expected[k].alpha) << k;
+    EXPECT_EQ(states[k].alpha_dot, expected[k].alpha_dot) << k;
+  }
+  EXPECT_GT(states.back().alpha, states.front().alpha) << "theta grows at 0.5 rad/s";
+}

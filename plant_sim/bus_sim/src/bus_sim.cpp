@@ -199,11 +199,17 @@ bool BusSimulator::on_sync(int64_t now) {
   if (shaft_ != nullptr) {
     const int64_t cpr = cfg_.nodes.sensors.encoder_counts_per_rev;
     const State& x = plant_.state();
-    if (shaft_->send(nodes::encode_shaft_state(nodes::quantise_angle_counts(x[kAlpha], cpr),
+    // Not sent: the external device reports its last sample again.
+    if (cfg_.nodes.external_drive &&
+        shaft_->send(nodes::encode_shaft_state(nodes::quantise_angle_counts(x[kAlpha], cpr),
                                                nodes::quantise_rate_counts(x[kAlphaDot], cpr))) !=
-        hal::SendResult::ok) {
-      ++shaft_send_failures_;  // not sent: the drive reports its last sample again
-    }
+            hal::SendResult::ok)
+      ++shaft_send_failures_;
+    if (cfg_.nodes.external_encoder &&
+        shaft_->send(nodes::encode_shaft_state(nodes::quantise_angle_counts(x[kTheta], cpr),
+                                               nodes::quantise_rate_counts(x[kThetaDot], cpr),
+                                               nodes::kStatorStateId)) != hal::SendResult::ok)
+      ++shaft_send_failures_;
   }
   pending_ = Sample{plant_.time_s(), plant_.state(), 0.0, plant_.contact(), plant_.bit_torque_nm()};
   has_pending_ = true;
@@ -259,9 +265,12 @@ void BusSimulator::print_summary(std::ostream& out) const {
       << s.rejected_frames << "\nframes_dropped_by_fault " << s.frames_dropped_by_fault
       << "\nsend_failures " << s.send_failures << "\nlate_steps " << late_steps_
       << "\nskipped_periods " << skipped_periods_;
+  if (cfg_.nodes.external_drive || cfg_.nodes.external_encoder)
+    out << "\nshaft_send_failures " << shaft_send_failures_;
+  if (cfg_.nodes.external_encoder) out << "\nencoder external";
   if (cfg_.nodes.external_drive) {
     out << "\nshaft_torque_frames " << shaft_frames_ << "\nshaft_rejected " << shaft_rejected_
-        << "\nshaft_send_failures " << shaft_send_failures_ << "\ndrive external";
+        << "\ndrive external";
   } else {
     out << "\ndrive_state " << hal::cia402::to_string(nodes_.drive().state());
   }

@@ -37,9 +37,10 @@ int32_t quantise_displacement_nm(double m, double resolution_m) noexcept {
   return scaling::metres_to_nm(std::nearbyint(m / resolution_m) * resolution_m);
 }
 
-hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s) noexcept {
+hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s,
+                                 uint32_t id) noexcept {
   hal::CanFrame f;
-  f.id = kShaftStateId;
+  f.id = id;
   f.dlc = 8;
   for (int i = 0; i < 4; ++i) {
     f.data[i] = static_cast<uint8_t>(static_cast<uint32_t>(alpha_counts) >> (8 * i));
@@ -341,7 +342,7 @@ void RigNodes::answer_sync(const PlantSample& truth, int64_t now_ns) noexcept {
     send(hal::encode(last_tpdo2_, cfg_.ids), NodeKind::drive);
     stats_.tpdos_sent += 2;
   }
-  if (nmt(NodeKind::encoder).pdo_allowed()) {
+  if (emulated(NodeKind::encoder) && nmt(NodeKind::encoder).pdo_allowed()) {
     if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
     send(hal::encode(last_enc_, cfg_.ids), NodeKind::encoder);
     ++stats_.tpdos_sent;
@@ -369,7 +370,7 @@ void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcep
     const int16_t tq = drive_in_cst() ? drive_.torque_permille() : int16_t{0};
     od.set(ta.index, ta.sub, static_cast<uint16_t>(static_cast<int16_t>(ta.sign * tq)));
   }
-  if (nmt(NodeKind::encoder).pdo_allowed()) {
+  if (emulated(NodeKind::encoder) && nmt(NodeKind::encoder).pdo_allowed()) {
     if (!faults_.frozen[1]) last_enc_ = measure_encoder(s, now_ns);
     put(Signal::stator_angle, scaling::counts_to_rad(last_enc_.position_counts));
     put(Signal::stator_rate, scaling::counts_per_s_to_radps(last_enc_.velocity_counts_per_s));

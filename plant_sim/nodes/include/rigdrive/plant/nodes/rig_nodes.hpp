@@ -80,6 +80,9 @@ struct RigNodesConfig {
   // simulator does not emulate it (no boot-up, heartbeat, SDO, PDO, EMCY for its id) and takes
   // the torque it applies from set_external_torque() (the "motor shaft" frames below).
   bool external_drive = false;
+  // The stator encoder is another device (`--external-encoder`): not emulated; the simulator
+  // publishes the stator angle and rate it would measure on the shaft bus (0x102 below).
+  bool external_encoder = false;
   // The rig's nodes: a rig without lateral motion has no displacement node (none is emulated).
   hal::NodeSet nodes{};
   // CANopen slaves: which object of which node holds each quantity, in what unit (the master's
@@ -95,13 +98,18 @@ struct RigNodesConfig {
 //         uN*m (0 unless it is in operation enabled), flags u8 (bit 0: operation enabled).
 //   0x101 shaft state, simulator -> drive, DLC 8: rotor angle alpha i32 (2^20 counts/rev, wraps,
 //         as 0x6064) and rate alpha-dot i32 (counts/s, as 0x606C), the sample of this SYNC.
+//   0x102 stator state, simulator -> an external encoder, DLC 8: the stator angle theta and rate
+//         theta-dot in the same encoding, the sample of this SYNC (the encoder converts them to
+//         its own unit, e.g. CiA 406 0x6001).
 inline constexpr uint32_t kShaftTorqueId = 0x100;
 inline constexpr uint32_t kShaftStateId = 0x101;
+inline constexpr uint32_t kStatorStateId = 0x102;
 struct ShaftTorque {
   double torque_nm = 0.0;
   bool enabled = false;
 };
-hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s) noexcept;
+hal::CanFrame encode_shaft_state(int32_t alpha_counts, int32_t alpha_dot_counts_per_s,
+                                 uint32_t id = kShaftStateId) noexcept;
 // nullopt for any other frame (id, DLC, flags): the caller counts it as rejected.
 std::optional<ShaftTorque> decode_shaft_torque(const hal::CanFrame& f) noexcept;
 
@@ -215,7 +223,8 @@ class RigNodes {
   void put(hal::Signal s, double si) noexcept;
   // The simulator plays this node (the rig's, except the drive when it is external).
   bool emulated(NodeKind k) const noexcept {
-    return cfg_.nodes.has(k) && !(cfg_.external_drive && k == NodeKind::drive);
+    return cfg_.nodes.has(k) && !(cfg_.external_drive && k == NodeKind::drive) &&
+           !(cfg_.external_encoder && k == NodeKind::encoder);
   }
 
   RigNodesConfig cfg_;
