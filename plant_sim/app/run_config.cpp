@@ -61,6 +61,7 @@ void read_bus(const json& b, RunConfig& c) {
   s.integer("drive_node", c.nodes.ids.drive, 1, 127);
   s.integer("encoder_node", c.nodes.ids.encoder, 1, 127);
   s.integer("displacement_node", c.nodes.ids.displacement, 1, 127);
+  s.integer("displacement_y_node", c.nodes.ids.displacement_y, 1, 127);
   s.finish();
 }
 
@@ -286,6 +287,17 @@ Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>&
     return "--devices " + cfg.devices_config + ": " + err->text();
   const json* bus = j.is_object() && j.contains("bus") ? &j["bus"] : nullptr;
   const bool lateral = cfg.nodes.nodes.has(hal::NodeRole::displacement);
+  // The node ids the config gives its nodes (rigdrived's defaults otherwise, which are ours).
+  for (const auto& [key, id] : {std::pair{"drive_node", &cfg.nodes.ids.drive},
+                                std::pair{"encoder_node", &cfg.nodes.ids.encoder},
+                                std::pair{"displacement_node", &cfg.nodes.ids.displacement},
+                                std::pair{"displacement_y_node", &cfg.nodes.ids.displacement_y}}) {
+    if (!bus || !bus->is_object() || !bus->contains(key)) continue;
+    const json& v = (*bus)[key];
+    if (!v.is_number_integer() || v.get<int64_t>() < 1 || v.get<int64_t>() > 127)
+      return "--devices " + cfg.devices_config + ": bus." + key + ": must be an integer 1..127";
+    *id = static_cast<uint8_t>(v.get<int>());
+  }
   try {
     const json* signals =
         bus && bus->is_object() && bus->contains("signals") ? &(*bus)["signals"] : nullptr;
@@ -295,8 +307,11 @@ Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>&
   }
   if (auto e = hal::validate(cfg.nodes.signals, cfg.nodes.nodes))
     return "--devices " + cfg.devices_config + ": bus.signals: " + *e;
-  // The nodes the map uses (no encoder on a rig without a stator encoder), as rigdrived expects.
+  // The nodes the map uses (no encoder on a rig without a stator encoder, a second probe node for
+  // the "-pair" presets), as rigdrived expects.
   cfg.nodes.nodes = hal::rig_nodes(cfg.nodes.signals, lateral);
+  if (auto e = nodes::validate(cfg.nodes); !e.empty())
+    return "--devices " + cfg.devices_config + ": " + std::string(e);
   const std::filesystem::path dir = std::filesystem::path(cfg.devices_config).parent_path();
   for (const hal::NodeRole r : hal::kNodeRoles) {
     if (!cfg.nodes.nodes.has(r)) continue;

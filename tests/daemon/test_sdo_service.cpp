@@ -56,7 +56,7 @@ rd::Config base_config(bool start_armed) {
   cfg.status.publish_hz = 500;
   cfg.bus.canopen.boot = true;
   cfg.bus.canopen.base_dir = RIGDRIVE_EDS_DIR;
-  for (const rh::NodeRole r : rh::kNodeRoles)
+  for (const rh::NodeRole r : rh::kFixedLayoutRoles)
     cfg.bus.canopen.nodes[rh::index(r)].eds = "rig_" + std::string(rh::to_string(r)) + ".eds";
   return cfg;
 }
@@ -64,7 +64,7 @@ rd::Config base_config(bool start_armed) {
 rd::SdoServiceConfig service_config(const rd::Config& cfg) {
   rd::SdoServiceConfig c;
   c.ids = rd::rt_loop_params(cfg).ids;
-  for (const rh::NodeRole r : rh::kNodeRoles) {
+  for (const rh::NodeRole r : rh::kFixedLayoutRoles) {
     auto res = rh::load_eds(rd::eds_path(cfg.bus.canopen, rh::index(r)), rh::node_id(c.ids, r));
     EXPECT_TRUE(std::holds_alternative<rh::Eds>(res));
     if (auto* e = std::get_if<rh::Eds>(&res)) c.eds[rh::index(r)] = std::move(*e);
@@ -82,7 +82,7 @@ class SdoCommissioning : public ::testing::Test {
     rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
     rig_->start();
     const auto params = rd::rt_loop_params(cfg_);
-    for (const rh::NodeRole r : rh::kNodeRoles) {
+    for (const rh::NodeRole r : rh::kFixedLayoutRoles) {
       rh::NodeBootConfig b;
       b.role = r;
       b.node_id = rh::node_id(params.ids, r);
@@ -304,7 +304,7 @@ class CanopenReboot : public ::testing::Test {
     rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
     rig_->start();
     nodes_ = std::make_unique<rh::BootService>(boots);
-    for (const rh::NodeRole r : rh::kNodeRoles) (void)nodes_->boot_on_bus(rig_->master_bus(), r);
+    for (const rh::NodeRole r : rh::kFixedLayoutRoles) (void)nodes_->boot_on_bus(rig_->master_bus(), r);
     ctl_ = make_pid(kPeriodNs);
     loop_ = std::make_unique<rd::RtLoop>(rd::rt_loop_params(cfg_), rig_->master_bus(), *ctl_);
     nodes_->start(rd::loop_side(*loop_, retry_ns_));

@@ -53,7 +53,7 @@ CanFrame codec_frame(const PdoLayout& p) {
 }
 
 TEST(EdsDbc, ShippedEdsFilesParse) {
-  for (NodeRole r : kNodeRoles) {
+  for (NodeRole r : kFixedLayoutRoles) {
     const EdsResult res = load_eds(eds_path(r), node_id(kIds, r));
     ASSERT_TRUE(std::holds_alternative<Eds>(res)) << std::get<EdsError>(res).describe();
     const Eds& e = std::get<Eds>(res);
@@ -132,7 +132,7 @@ void expect_sdo_signals(const CanFrame& f, const std::map<std::string, uint64_t>
 
 TEST(EdsDbc, SdoFramesDecodeWithTheDbc) {
   ASSERT_TRUE(dbc().errors.empty()) << dbc().errors.front();
-  for (NodeRole r : kNodeRoles) {
+  for (NodeRole r : kFixedLayoutRoles) {
     SCOPED_TRACE(to_string(r));
     const uint8_t id = node_id(kIds, r);
     const auto rx = dbc().messages.find(cob_sdo_rx(id));
@@ -271,7 +271,7 @@ TEST(EdsDbc, SdoAbortCodesCarryTheStandardsTextInTheDbc) {
                             a::kStoreState,
                             a::kNoOd,
                             a::kNoData};
-  for (NodeRole r : kNodeRoles) {
+  for (NodeRole r : kFixedLayoutRoles) {
     for (const uint32_t cob : {cob_sdo_rx(node_id(kIds, r)), cob_sdo_tx(node_id(kIds, r))}) {
       const test::DbcMessage& m = dbc().messages.at(cob);
       const test::DbcSignal* s = m.signal(m.name + "_AbortCode");
@@ -317,7 +317,7 @@ TEST(EdsDbc, DriveIsACiA402DeviceThatSupportsCstAndMatchesTheTorqueScaling) {
 }
 
 TEST(EdsForBoot, ShippedFilesHaveEverythingTheBootAndLoopNeed) {
-  for (NodeRole r : kNodeRoles) {
+  for (NodeRole r : kFixedLayoutRoles) {
     const auto err = check_eds_for_role(eds(r), r);
     EXPECT_FALSE(err) << err->describe();
   }

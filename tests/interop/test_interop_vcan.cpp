@@ -51,13 +51,8 @@ bool wait_for_file(const std::string& path, int timeout_ms, Child& owner) {
   return false;
 }
 
-}  // namespace
-
-TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
-  const std::string iface = env_or("RIGDRIVE_VCAN", "vcan0");
-  const std::string shaft_iface = env_or("RIGDRIVE_VCAN_SHAFT", "vcan1");
-  // Preconditions: each missing piece is a failure naming what to do.
-  const std::string node = find_node();
+// Each missing piece is a failure naming what to do (never a skip).
+void expect_interop_preconditions(const std::string& node, const std::string& shaft_iface) {
   ASSERT_FALSE(node.empty()) << "no `node` on PATH (nor $RIGDRIVE_NODE): run scripts/setup.sh "
                                 "(installs Debian's nodejs/npm when missing)";
   const std::string interop = RIGDRIVE_INTEROP_DIR;
@@ -67,8 +62,45 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
         << interop + f << " is missing: run scripts/setup.sh (npm ci in tests/interop)";
   }
   ASSERT_NE(::if_nametoindex(shaft_iface.c_str()), 0u)
-      << "no interface " << shaft_iface << " for the motor shaft ($RIGDRIVE_VCAN_SHAFT; the test "
+      << "no interface " << shaft_iface << " for the shaft bus ($RIGDRIVE_VCAN_SHAFT; the test "
       << "VM has vcan0 and vcan1)";
+}
+
+// The node harness's command line: SCHED_FIFO prio (chrt, when there) and node's own flags
+// ($RIGDRIVE_INTEROP_NODE_FLAGS, default --jitless: V8's generated code is self-modifying code to
+// the emulator, every JIT write throws away translated blocks; the interpreter is cheaper there).
+std::vector<std::string> node_argv(const std::string& node, bool chrt, int prio) {
+  std::vector<std::string> argv;
+  if (chrt) argv = {"/usr/bin/chrt", "-f", std::to_string(prio)};
+  argv.push_back(node);
+  std::stringstream flags(env_or("RIGDRIVE_INTEROP_NODE_FLAGS", "--jitless"));
+  for (std::string f; flags >> f;) argv.push_back(f);
+  return argv;
+}
+
+// This thread (and so its children) on the CPU it runs on; returns another CPU for rigdrived's
+// RT thread, or -1 (`all` gets the mask to restore).
+int pin_to_this_cpu(cpu_set_t& all) {
+  sched_getaffinity(0, sizeof all, &all);
+  const int here = std::max(0, sched_getcpu());
+  int other = -1;
+  for (int c = 0; c < CPU_SETSIZE && other < 0; ++c)
+    if (c != here && CPU_ISSET(c, &all)) other = c;
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(here, &one);
+  sched_setaffinity(0, sizeof one, &one);
+  return other;
+}
+
+}  // namespace
+
+TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
+  const std::string iface = env_or("RIGDRIVE_VCAN", "vcan0");
+  const std::string shaft_iface = env_or("RIGDRIVE_VCAN_SHAFT", "vcan1");
+  const std::string node = find_node();
+  const std::string interop = RIGDRIVE_INTEROP_DIR;
+  ASSERT_NO_FATAL_FAILURE(expect_interop_preconditions(node, shaft_iface));
 
   const std::string dir = make_temp_dir("rigdrive-interop");
   ASSERT_FALSE(dir.empty());
@@ -98,15 +130,7 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // in the guest, gets another CPU (rt.cpu) when there is one: with all three on one CPU the
   // simulator's encoder missed 8 SYNCs in a row when the host was loaded. Harmless natively.
   cpu_set_t all;
-  sched_getaffinity(0, sizeof all, &all);
-  const int here = std::max(0, sched_getcpu());
-  int other = -1;
-  for (int c = 0; c < CPU_SETSIZE && other < 0; ++c)
-    if (c != here && CPU_ISSET(c, &all)) other = c;
-  cpu_set_t one;
-  CPU_ZERO(&one);
-  CPU_SET(here, &one);
-  sched_setaffinity(0, sizeof one, &one);
+  const int other = pin_to_this_cpu(all);
   // The plant above the drive (45 > 40): on the shared CPU the JS drive must not hold the
   // simulator off (seen: its encoder and displacement sensor missing 8 SYNCs in a row).
   const bool chrt = ::access("/usr/bin/chrt", X_OK) == 0;
@@ -118,16 +142,7 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
                    dir + "/sim.json", "--canopen-eds", eds, "--external-drive", shaft_iface});
   Child sim(sim_argv, dir + "/sim.log");
   const std::string report_path = dir + "/drive.json";
-  // --jitless: V8's generated code is self-modifying code to the emulator (every JIT write
-  // throws away translated blocks); the interpreter alone is cheaper there.
-  // $RIGDRIVE_INTEROP_NODE_FLAGS: node's own options (space-separated), default "--jitless".
-  std::vector<std::string> drive_argv;
-  if (chrt) drive_argv = {"/usr/bin/chrt", "-f", "40"};
-  drive_argv.push_back(node);
-  {
-    std::stringstream flags(env_or("RIGDRIVE_INTEROP_NODE_FLAGS", "--jitless"));
-    for (std::string f; flags >> f;) drive_argv.push_back(f);
-  }
+  std::vector<std::string> drive_argv = node_argv(node, chrt, 40);
   drive_argv.insert(drive_argv.end(),
                     {interop + "/drive.js", "--rig", iface, "--shaft", shaft_iface, "--eds",
                      eds + "/rig_drive.eds", "--report", report_path});
@@ -213,5 +228,126 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   const std::string sim_log = sim.log_tail(3000);
   EXPECT_NE(sim_log.find("drive external"), std::string::npos) << sim_log;
   EXPECT_EQ(sim_log.find("shaft_torque_frames 0\n"), std::string::npos) << sim_log;
+  if (!HasFailure()) fs::remove_all(dir);
+}
+
+// The stator encoder 0x20 played by node-canopen as a CiA 406 encoder (tests/interop/encoder.js,
+// from config/eds/cia406_encoder.eds: 0x6004 position and 0x6030 speed in 16384 units per
+// revolution, 0x6001); the simulator plays the drive and the probes and publishes the stator
+// angle it would measure on the shaft bus (`--external-encoder`, 0x102). rigdrived maps it with
+// the cia406 preset, reads the resolution from 0x6001 at boot, and the shipped controller, which
+// acts on theta, tracks the reference with that encoder's theta.
+TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
+  const std::string iface = env_or("RIGDRIVE_VCAN", "vcan0");
+  const std::string shaft_iface = env_or("RIGDRIVE_VCAN_SHAFT", "vcan1");
+  const std::string node = find_node();
+  const std::string interop = RIGDRIVE_INTEROP_DIR;
+  ASSERT_NO_FATAL_FAILURE(expect_interop_preconditions(node, shaft_iface));
+  const ControllerChoice ctl = recommended_controller(RIGDRIVE_EXAMPLE_CONFIG);
+  ASSERT_FALSE(ctl.name.empty()) << "no controller.name in " << RIGDRIVE_EXAMPLE_CONFIG;
+
+  const std::string dir = make_temp_dir("rigdrive-interop-encoder");
+  ASSERT_FALSE(dir.empty());
+  const std::string eds = RIGDRIVE_EDS_DIR;
+  json cfg = daemon_config(ctl, kPeriodUs, iface, dir, kPaperX0);
+  cfg["loop"]["start_armed"] = false;
+  cfg["loop"]["lockstep"] = true;  // as above: node.js in the guest is starved now and then
+  cfg["metrics"]["window_s"] = 4.0;
+  cfg["bus"].erase("sim");
+  cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
+  cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;
+  cfg["bus"]["canopen"]["nodes"]["encoder"] = {{"eds", eds + "/cia406_encoder.eds"},
+                                               {"device_type", 0x00020196},
+                                               {"product_code", 0x4060}};
+  cfg["bus"]["signals"] = {{"encoder", "cia406"}};
+  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
+  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
+
+  cpu_set_t all;
+  const int other = pin_to_this_cpu(all);
+  const bool chrt = ::access("/usr/bin/chrt", X_OK) == 0;
+  std::vector<std::string> sim_argv;
+  if (chrt) sim_argv = {"/usr/bin/chrt", "-f", "45"};
+  sim_argv.insert(sim_argv.end(),
+                  {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
+                   std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
+                   dir + "/sim.json", "--canopen-eds", eds, "--external-encoder", shaft_iface});
+  Child sim(sim_argv, dir + "/sim.log");
+  const std::string report_path = dir + "/encoder.json";
+  std::vector<std::string> enc_argv = node_argv(node, chrt, 40);
+  enc_argv.insert(enc_argv.end(),
+                  {interop + "/encoder.js", "--rig", iface, "--shaft", shaft_iface, "--eds",
+                   eds + "/cia406_encoder.eds", "--report", report_path});
+  Child encoder(enc_argv, dir + "/encoder.log");
+  ASSERT_TRUE(wait_for_file(report_path, 60000, encoder)) << "the JS encoder did not start:\n"
+                                                          << encoder.log_tail(4000);
+  if (other >= 0) cfg["rt"]["cpu"] = other;
+  sched_setaffinity(0, sizeof all, &all);
+  Rigdrived d(RIGDRIVED_BIN, dir, cfg);
+  const auto logs = [&] {
+    return "\n--- rigdrived ---\n" + d.log_tail(6000) + "\n--- sim ---\n" + sim.log_tail(3000) +
+           "\n--- encoder.js ---\n" + encoder.log_tail(3000);
+  };
+
+  json s = d.wait_status(state_is("DISARMED"), 90000);
+  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
+  const std::string boot_log = d.log_tail(20000);
+  for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
+                        "displacement (node 0x30): booted"})
+    EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
+  // The resolution read from the encoder's own 0x6001 at boot.
+  const json& units = s["canopen"]["encoder"]["device_units"];
+  ASSERT_TRUE(units.contains("stator_angle")) << s["canopen"].dump();
+  EXPECT_DOUBLE_EQ(units["stator_angle"]["si_per_count"].get<double>(), 2 * M_PI / 16384);
+  EXPECT_DOUBLE_EQ(units["stator_rate"]["si_per_count"].get<double>(), 2 * M_PI / 16384);
+  json r = d.call("sdo_read", {{"node", "encoder"}, {"index", "0x6001"}, {"sub", 0}}, 10000);
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
+  EXPECT_EQ(r["result"]["value"], 16384) << r.dump();
+  r = d.call("arm");
+  ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
+  const json st = d.wait_status(
+      [](const json& j) {
+        return j["metrics"].value("complete", false) || j.value("state", "") == "FAULT";
+      },
+      180000);
+  ASSERT_TRUE(st.is_object() && st["metrics"].value("complete", false))
+      << "the metrics window never completed: " << st.dump() << logs();
+  EXPECT_EQ(st.value("state", ""), "RUNNING") << st.dump() << logs();
+  const json& m = st["metrics"];
+  constexpr double kRefRadS = 0.5235987755982988;  // 5 rpm
+  EXPECT_LT(m["rms_speed_err_alpha"].get<double>(), 0.1 * kRefRadS) << m.dump();
+  EXPECT_LT(m["rms_speed_err_theta"].get<double>(), 0.1 * kRefRadS) << m.dump();
+  EXPECT_EQ(m["fault_periods"], 0) << m.dump();
+  EXPECT_EQ(st["bus"].value("decode_rejected", -1), 0) << st["bus"].dump();
+
+  const auto rc = d.stop(30000);
+  ASSERT_TRUE(rc.has_value()) << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+  const auto erc = encoder.stop(20000);
+  ASSERT_TRUE(erc.has_value()) << logs();
+  EXPECT_EQ(*erc, 0) << logs();
+  (void)sim.stop(10000);
+
+  // What the JS encoder saw: the boot's TPDO1 mapping of the cia406 preset, in its dictionary.
+  const json rep = read_json_file(report_path);
+  ASSERT_TRUE(rep.is_object()) << report_path << logs();
+  EXPECT_EQ(rep["tpdo1"], json({{"cob_id", "0x000001A0"},
+                                {"transmission_type", 1},
+                                {"mapping", {"0x60040020", "0x60300110"}}}))
+      << rep.dump();
+  EXPECT_EQ(rep["resolution"], 16384) << rep.dump();
+  EXPECT_EQ(rep["heartbeat_producer_ms"], 100) << rep.dump();
+  EXPECT_GE(rep["boot_ups_sent"].get<int>(), 2) << rep.dump();
+  EXPECT_EQ(rep["exceptions"], json::array()) << rep.dump();
+  EXPECT_EQ(rep["speed_clamps"], 0) << rep.dump();
+  EXPECT_GT(rep["syncs_with_fresh_stator"].get<double>(), 0.5 * rep["syncs"].get<double>())
+      << rep.dump();
+  std::cout << "[ interop  ] CiA 406 encoder: " << ctl.name << " rms_speed_err_alpha "
+            << m["rms_speed_err_alpha"] << " rad/s, rms_speed_err_theta "
+            << m["rms_speed_err_theta"] << " rad/s, syncs_with_fresh_stator "
+            << rep["syncs_with_fresh_stator"] << "/" << rep["syncs"] << ", max_rx_lag_ms "
+            << rep["max_rx_lag_ms"] << "\n";
+  const std::string sim_log = sim.log_tail(3000);
+  EXPECT_NE(sim_log.find("encoder external"), std::string::npos) << sim_log;
   if (!HasFailure()) fs::remove_all(dir);
 }

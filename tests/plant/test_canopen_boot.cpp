@@ -20,9 +20,10 @@ namespace hal = rigdrive::hal;
 namespace obj = rigdrive::hal::obj;
 constexpr int64_t kMs = 1'000'000;
 
-std::array<hal::Eds, 3> shipped_eds(const hal::NodeIds& ids) {
-  std::array<hal::Eds, 3> out;
+std::array<hal::Eds, hal::kNodeRoleCount> shipped_eds(const hal::NodeIds& ids) {
+  std::array<hal::Eds, hal::kNodeRoleCount> out;
   for (const NodeKind k : kNodeKinds) {
+    if (!hal::NodeSet{}.has(k)) continue;  // the shipped three (no displacement_y)
     const std::string path =
         std::string(RIGDRIVE_EDS_DIR) + "/rig_" + std::string(to_string(k)) + ".eds";
     hal::EdsResult r = hal::load_eds(path, hal::node_id(ids, k));
@@ -33,7 +34,7 @@ std::array<hal::Eds, 3> shipped_eds(const hal::NodeIds& ids) {
 }
 
 struct Bench {
-  explicit Bench(std::array<hal::Eds, 3> eds = shipped_eds({}))
+  explicit Bench(std::array<hal::Eds, hal::kNodeRoleCount> eds = shipped_eds({}))
       : sim(bus.add_endpoint()),
         master(bus.add_endpoint()),
         sniffer(bus.add_endpoint()),
@@ -43,7 +44,7 @@ struct Bench {
     drain(master);
     drain(sniffer);
   }
-  static RigNodesConfig config(std::array<hal::Eds, 3> eds) {
+  static RigNodesConfig config(std::array<hal::Eds, hal::kNodeRoleCount> eds) {
     RigNodesConfig c;
     c.eds = std::move(eds);
     return c;
@@ -116,7 +117,7 @@ TEST(CanopenBoot, InterpolationPeriodEncoding) {
 
 TEST(CanopenBoot, AllThreeNodesBootAndSendTheLoopsLayout) {
   Bench b;
-  for (const NodeKind k : kNodeKinds) {
+  for (const NodeKind k : rigdrive::hal::kFixedLayoutRoles) {
     const hal::BootResult r = b.boot(b.boot_config(k));
     ASSERT_TRUE(r.ok) << r.message;
     EXPECT_EQ(r.sdo_retries, 0);

@@ -257,6 +257,7 @@ TEST(SimRunCli, AFieldRigHasNoDisplacementNodeAndADriveRatedForIt) {
 TEST(SimRunCli, ByDefaultTheNodesAreCanopenSlavesOfTheShippedEds) {
   using rigdrive::hal::NodeRole;
   for (const NodeRole r : rigdrive::hal::kNodeRoles) {
+    if (!rigdrive::hal::NodeSet{}.has(r)) continue;  // the shipped three (no displacement_y)
     const std::string file =
         std::string(RIGDRIVE_EDS_DIR) + "/rig_" + std::string(rigdrive::hal::to_string(r)) + ".eds";
     std::ifstream in(file);

@@ -19,9 +19,10 @@ namespace hal = rigdrive::hal;
 namespace obj = rigdrive::hal::obj;
 constexpr int64_t kMs = 1'000'000;
 
-std::array<hal::Eds, 3> shipped_eds(const hal::NodeIds& ids) {
-  std::array<hal::Eds, 3> out;
+std::array<hal::Eds, hal::kNodeRoleCount> shipped_eds(const hal::NodeIds& ids) {
+  std::array<hal::Eds, hal::kNodeRoleCount> out;
   for (const NodeKind k : kNodeKinds) {
+    if (!hal::NodeSet{}.has(k)) continue;  // the shipped three (no displacement_y)
     const std::string path =
         std::string(RIGDRIVE_EDS_DIR) + "/rig_" + std::string(to_string(k)) + ".eds";
     hal::EdsResult r = hal::load_eds(path, hal::node_id(ids, k));
@@ -101,7 +102,7 @@ TEST(SimSlaves, IdentityAndDeviceTypeOverSdo) {
   auto name = s.channel(NodeKind::drive).upload(0x1008, 0);  // segmented: longer than 4 bytes
   ASSERT_TRUE(name.ok()) << name.describe();
   EXPECT_EQ(std::string(name.data.begin(), name.data.end()), "rigdrive sim drive");
-  for (const NodeKind k : kNodeKinds) {
+  for (const NodeKind k : rigdrive::hal::kFixedLayoutRoles) {
     auto v = s.channel(k).upload(0x1018, 1);
     ASSERT_TRUE(v.ok()) << to_string(k) << ": " << v.describe();
     EXPECT_EQ(hal::le_value(v.data), 0x0E5Du);

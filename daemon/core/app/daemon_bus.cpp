@@ -43,6 +43,17 @@ std::optional<std::string> open_bus(const Config& cfg, const plant::BusSimConfig
   for (const hal::NodeRole r : hal::kNodeRoles) {
     bo.accept_ids.push_back(hal::cob_sdo_tx(hal::node_id(ids, r)));
   }
+  // What the signal map's nodes send beyond the fixed layout: every TPDO of the plan, and the
+  // heartbeat and EMCY of each of the rig's nodes (a second probe node, displacement_y).
+  for (const hal::PdoLayout& p : signal_plan(cfg)) {
+    if (p.transmit) bo.accept_ids.push_back(p.cob_base + hal::node_id(ids, p.role));
+  }
+  const hal::NodeSet roles = node_roles(cfg);
+  for (const hal::NodeRole r : hal::kNodeRoles) {
+    if (!roles.has(r)) continue;
+    bo.accept_ids.push_back(hal::cob_heartbeat(hal::node_id(ids, r)));
+    bo.accept_ids.push_back(hal::cob_emcy(hal::node_id(ids, r)));
+  }
   std::string err;
   out.socket_bus = hal::SocketCanBus::open(bo, &err);
   if (!out.socket_bus) return err;

@@ -14,6 +14,7 @@
 #include "rigdrive/common/json_section.hpp"
 #include "rigdrive/common/rig_file.hpp"
 #include "rigdrive/common/strict_json.hpp"
+#include "rigdrive/daemon/rt_loop_config.hpp"
 #include "rigdrive/hal/canopen/eds.hpp"
 #include "rigdrive/hal/codec/protocol.hpp"
 #include "rigdrive/hal/codec/rig_layout.hpp"
@@ -198,6 +199,14 @@ void check_config(const Config& cfg, const ControllerValidator& validate_control
   if (b.drive_node == b.encoder_node || b.drive_node == b.displacement_node ||
       b.encoder_node == b.displacement_node)
     throw ConfigError("bus", "drive_node, encoder_node and displacement_node must differ");
+  // The second probe node's id matters only on a rig that has it.
+  if (node_roles(cfg).has(hal::NodeRole::displacement_y)) {
+    for (const int other : {b.drive_node, b.encoder_node, b.displacement_node, 1})
+      if (b.displacement_y_node == other)
+        throw ConfigError("bus.displacement_y_node",
+                          "node id " + std::to_string(b.displacement_y_node) +
+                              " is already the master's or another node's");
+  }
   const hal::NodeIds protocol_defaults;
   const int master = protocol_defaults.master;
   for (const auto& [key, id] :
@@ -379,9 +388,7 @@ std::string eds_path(const CanopenConfig& c, std::size_t role) {
 }
 
 void check_canopen_eds(const Config& cfg) {
-  const hal::NodeIds ids{1, static_cast<uint8_t>(cfg.bus.drive_node),
-                         static_cast<uint8_t>(cfg.bus.encoder_node),
-                         static_cast<uint8_t>(cfg.bus.displacement_node)};
+  const hal::NodeIds ids = node_ids(cfg);
   for (const hal::NodeRole r : hal::kNodeRoles) {
     const std::string key = "bus.canopen.nodes." + std::string(hal::to_string(r)) + ".eds";
     const std::string path = eds_path(cfg.bus.canopen, hal::index(r));
@@ -443,6 +450,7 @@ Config parse_config(const json& doc, const ControllerValidator& validate_control
     s.integer("drive_node", c.bus.drive_node, 1, 127);
     s.integer("encoder_node", c.bus.encoder_node, 1, 127);
     s.integer("displacement_node", c.bus.displacement_node, 1, 127);
+    s.integer("displacement_y_node", c.bus.displacement_y_node, 1, 127);
     s.integer("master_heartbeat_ms", c.bus.master_heartbeat_ms, 0, 65535);
     s.integer("bitrate", c.bus.bitrate_bit_s, 10'000, 1'000'000);
     if (const json* sj = s.object("sim")) parse_sim(*sj, c.bus.sim, base_dir);
@@ -650,6 +658,7 @@ json to_json(const Config& in) {
         {"drive_node", c.bus.drive_node},
         {"encoder_node", c.bus.encoder_node},
         {"displacement_node", c.bus.displacement_node},
+        {"displacement_y_node", c.bus.displacement_y_node},
         {"master_heartbeat_ms", c.bus.master_heartbeat_ms},
         {"bitrate", c.bus.bitrate_bit_s},
         {"sim", sim_json(c.bus.sim)},

@@ -135,9 +135,10 @@ std::array<NodeHealth, kNodeCount> RtLoop::node_health() const noexcept {
 FaultMask RtLoop::detect_faults(int64_t t_ns) noexcept {
   FaultMask f = 0;
   (void)master_.update_health(t_ns);
-  const bool present[kNodeCount] = {master_.drive().signals().status_fresh,
-                                    master_.encoder().signals().fresh,
-                                    master_.displacement().signals().fresh};
+  // The probes as two nodes share one sample: fresh once both axes are in.
+  const bool present[kNodeCount] = {
+      master_.drive().signals().status_fresh, master_.encoder().signals().fresh,
+      master_.displacement().signals().fresh, master_.displacement().signals().fresh};
   for (int i = 0; i < kNodeCount; ++i) {
     const hal::NodeRole role = hal::kNodeRoles[static_cast<std::size_t>(i)];
     if (!master_.present().has(role)) continue;

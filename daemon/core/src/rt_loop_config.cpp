@@ -10,6 +10,7 @@ hal::NodeIds node_ids(const Config& cfg) {
   ids.drive = static_cast<uint8_t>(cfg.bus.drive_node);
   ids.encoder = static_cast<uint8_t>(cfg.bus.encoder_node);
   ids.displacement = static_cast<uint8_t>(cfg.bus.displacement_node);
+  ids.displacement_y = static_cast<uint8_t>(cfg.bus.displacement_y_node);
   return ids;
 }
 

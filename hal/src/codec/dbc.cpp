@@ -27,6 +27,8 @@ std::string node_name(NodeRole r) {
       return "Encoder";
     case NodeRole::displacement:
       return "Displacement";
+    case NodeRole::displacement_y:
+      return "DisplacementY";
   }
   return "Node";
 }

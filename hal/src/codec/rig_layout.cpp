@@ -10,6 +10,8 @@ std::string_view to_string(NodeRole r) noexcept {
       return "encoder";
     case NodeRole::displacement:
       return "displacement";
+    case NodeRole::displacement_y:
+      return "displacement_y";
   }
   return "unknown";
 }

@@ -137,8 +137,10 @@ NodeSet SignalMap::nodes() const noexcept {
 
 NodeSet rig_nodes(const SignalMap& map, bool lateral) noexcept {
   const NodeSet mapped = map.nodes();
-  const NodeSet rig = NodeSet::for_rig(lateral);
-  return NodeSet{static_cast<uint8_t>((mapped.mask | (1u << index(NodeRole::drive))) & rig.mask)};
+  // The second probe node only on a rig with lateral motion, like the first.
+  const auto rig = static_cast<uint8_t>(
+      NodeSet::for_rig(lateral).mask | (lateral ? 1u << index(NodeRole::displacement_y) : 0u));
+  return NodeSet{static_cast<uint8_t>((mapped.mask | (1u << index(NodeRole::drive))) & rig)};
 }
 
 std::string_view preset_names(NodeRole role) noexcept {
@@ -148,7 +150,9 @@ std::string_view preset_names(NodeRole role) noexcept {
     case NodeRole::encoder:
       return "rigdrive, cia406, none";
     case NodeRole::displacement:
-      return "rigdrive, cia404, cia401, none";
+      return "rigdrive, cia404, cia401, cia404-pair, cia401-pair, none";
+    case NodeRole::displacement_y:
+      return "none of its own: the displacement presets cia404-pair and cia401-pair map it";
   }
   return "";
 }
@@ -213,6 +217,16 @@ std::optional<std::string> apply_preset(SignalMap& map, NodeRole role, std::stri
       } else if (preset == "cia401") {
         map[Signal::rotor_x] = spec(role, obj::kCia401AnalogInput16, 1, DT::integer16, 1e-7);
         map[Signal::rotor_y] = spec(role, obj::kCia401AnalogInput16, 2, DT::integer16, 1e-7);
+      } else if (preset == "cia404-pair") {
+        // Two one-channel devices: x on this node, y on displacement_y, each its channel 1.
+        map[Signal::rotor_x] = spec(role, obj::kCia404ValueI32, 1, DT::integer32,
+                                    scaling::kMetresPerNm, DeviceUnit::cia404_value);
+        map[Signal::rotor_y] = spec(NodeRole::displacement_y, obj::kCia404ValueI32, 1,
+                                    DT::integer32, scaling::kMetresPerNm, DeviceUnit::cia404_value);
+      } else if (preset == "cia401-pair") {
+        map[Signal::rotor_x] = spec(role, obj::kCia401AnalogInput16, 1, DT::integer16, 1e-7);
+        map[Signal::rotor_y] =
+            spec(NodeRole::displacement_y, obj::kCia401AnalogInput16, 1, DT::integer16, 1e-7);
       } else if (preset == "none") {
         map[Signal::rotor_x] = {};
         map[Signal::rotor_y] = {};
@@ -220,6 +234,8 @@ std::optional<std::string> apply_preset(SignalMap& map, NodeRole role, std::stri
         return unknown();
       }
       return std::nullopt;
+    case NodeRole::displacement_y:
+      return unknown();
   }
   return unknown();
 }

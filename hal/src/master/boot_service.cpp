@@ -106,10 +106,10 @@ std::array<NodeBootState, kNodeRoleCount> BootService::states() const {
   return state_;
 }
 
-bool BootService::all_booted() const {
+bool BootService::all_booted(NodeSet roles) const {
   const std::lock_guard lock(mutex_);
-  for (const NodeBootState& s : state_) {
-    if (!s.booted) return false;
+  for (const NodeRole r : kNodeRoles) {
+    if (roles.has(r) && !state_[index(r)].booted) return false;
   }
   return true;
 }

@@ -235,6 +235,7 @@ void Master::on_pdo(int n, const CanFrame& f, int64_t now_ns) noexcept {
       encoder_.on_pdo(slot, counts, fresh_slots_, now_ns);
       break;
     case NodeRole::displacement:
+    case NodeRole::displacement_y:  // the probes as two nodes: one driver, fresh once both are in
       displacement_.on_pdo(slot, counts, fresh_slots_, now_ns);
       break;
   }

@@ -58,6 +58,12 @@ std::optional<ShaftTorque> decode_shaft_torque(const hal::CanFrame& f) noexcept 
 
 std::string_view validate(const RigNodesConfig& c) noexcept {
   if (!hal::valid(c.ids)) return "node ids must be distinct and in 1..127";
+  if (c.nodes.has(NodeKind::displacement_y)) {
+    const uint8_t y = c.ids.displacement_y;
+    if (y < 1 || y > 127 || y == c.ids.master || y == c.ids.drive || y == c.ids.encoder ||
+        y == c.ids.displacement)
+      return "displacement_y_node must be in 1..127 and differ from the other nodes' ids";
+  }
   const int64_t cpr = c.sensors.encoder_counts_per_rev;
   if (cpr < 1 || cpr > scaling::kCountsPerRev || scaling::kCountsPerRev % cpr != 0) {
     return "encoder_counts_per_rev must be a power of two in 1..1048576";
@@ -84,7 +90,7 @@ RigNodes::RigNodes(const RigNodesConfig& config, hal::CanBus& bus)
       bus_(bus),
       codec_(config.ids),
       nmt_{hal::NmtNode(config.ids.drive), hal::NmtNode(config.ids.encoder),
-           hal::NmtNode(config.ids.displacement)},
+           hal::NmtNode(config.ids.displacement), hal::NmtNode(config.ids.displacement_y)},
       drive_(cia402::Drive::Config{config.rpdo_timeout_ns, scaling::kMaxTorquePermille}),
       rng_(config.seed) {
   if (cfg_.eds) {
@@ -375,7 +381,9 @@ void RigNodes::answer_sync_canopen(const PlantSample& s, int64_t now_ns) noexcep
     put(Signal::stator_angle, scaling::counts_to_rad(last_enc_.position_counts));
     put(Signal::stator_rate, scaling::counts_per_s_to_radps(last_enc_.velocity_counts_per_s));
   }
-  if (nmt(NodeKind::displacement).pdo_allowed()) {
+  // One measurement of both axes, whether the probes are one node or two (displacement_y).
+  const auto sending = [&](NodeKind k) { return emulated(k) && nmt(k).pdo_allowed(); };
+  if (sending(NodeKind::displacement) || sending(NodeKind::displacement_y)) {
     if (!faults_.frozen[2]) last_disp_ = measure_displacement(s, now_ns);
     put(Signal::rotor_x, scaling::nm_to_metres(last_disp_.x_nm));
     put(Signal::rotor_y, scaling::nm_to_metres(last_disp_.y_nm));

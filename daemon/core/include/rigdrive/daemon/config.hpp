@@ -69,7 +69,7 @@ struct CanopenConfig {
   int boot_retry_ms = 5000;
   int heartbeat_producer_ms = 100;         // written to each node's 0x1017
   int heartbeat_consumer_ms = 0;           // each node's 0x1016 entry for our heartbeat (0 = none)
-  std::array<CanopenNodeConfig, 3> nodes;  // by hal::NodeRole index: drive, encoder, displacement
+  std::array<CanopenNodeConfig, hal::kNodeRoleCount> nodes;  // by hal::NodeRole index
   std::string base_dir;                    // the config file's directory (not in the JSON)
 };
 
@@ -78,6 +78,8 @@ struct BusConfig {
   int drive_node = 0x10;
   int encoder_node = 0x20;
   int displacement_node = 0x30;
+  // The y probe's node where the probes are two devices (bus.signals displacement "*-pair").
+  int displacement_y_node = 0x31;
   int master_heartbeat_ms = 100;  // our own heartbeat producer time (0 = off)
   int bitrate_bit_s = 1'000'000;  // the bus's bit rate: the worst-case bus time of a cycle
   // bus.signals: each quantity the loop reads or writes as a node's object (signal_map.hpp).

@@ -17,8 +17,12 @@ struct NodeIds {
   uint8_t drive = 0x10;
   uint8_t encoder = 0x20;
   uint8_t displacement = 0x30;
+  // The second probe node where the probes come as two one-channel devices (the y axis; the
+  // signal map's displacement_y role). Not part of the fixed layout.
+  uint8_t displacement_y = 0x31;
 };
-// Ok when all ids are valid (1..127) and distinct.
+// Ok when the master's, drive's, encoder's and displacement node's ids are valid (1..127) and
+// distinct (displacement_y is checked where a rig has that node).
 bool valid(const NodeIds& ids) noexcept;
 
 // ---- Scaling (fixed by the protocol; documented in docs/can-protocol.md and rig.dbc) ----------

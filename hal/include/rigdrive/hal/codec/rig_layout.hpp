@@ -15,22 +15,31 @@
 namespace rigdrive::hal {
 
 // The one node-role type of the project (daemon, simulator and master all index by it).
-enum class NodeRole : uint8_t { drive = 0, encoder = 1, displacement = 2 };
-inline constexpr std::size_t kNodeRoleCount = 3;
-inline constexpr std::array<NodeRole, kNodeRoleCount> kNodeRoles{NodeRole::drive, NodeRole::encoder,
-                                                                 NodeRole::displacement};
+// displacement_y: the y probe as a node of its own (probes as two one-channel devices, the signal
+// map's "-pair" presets); a rig has it only where its map puts a signal on it.
+enum class NodeRole : uint8_t { drive = 0, encoder = 1, displacement = 2, displacement_y = 3 };
+inline constexpr std::size_t kNodeRoleCount = 4;
+inline constexpr std::array<NodeRole, kNodeRoleCount> kNodeRoles{
+    NodeRole::drive, NodeRole::encoder, NodeRole::displacement, NodeRole::displacement_y};
+// The fixed layout's nodes, the ones config/eds/rig_*.eds describe: all but displacement_y.
+inline constexpr std::array<NodeRole, 3> kFixedLayoutRoles{NodeRole::drive, NodeRole::encoder,
+                                                           NodeRole::displacement};
 [[nodiscard]] constexpr std::size_t index(NodeRole r) noexcept {
   return static_cast<std::size_t>(r);
 }
 std::string_view to_string(NodeRole r) noexcept;
 std::optional<NodeRole> node_role_from_string(std::string_view s) noexcept;
 [[nodiscard]] constexpr uint8_t node_id(const NodeIds& ids, NodeRole r) noexcept {
-  return r == NodeRole::drive ? ids.drive : r == NodeRole::encoder ? ids.encoder : ids.displacement;
+  return r == NodeRole::drive          ? ids.drive
+         : r == NodeRole::encoder      ? ids.encoder
+         : r == NodeRole::displacement ? ids.displacement
+                                       : ids.displacement_y;
 }
 
 // The roles a rig has, a bit per NodeRole: a rig without lateral motion (rig file
 // `lateral: false`) has no displacement node. An absent role is never booted, started, awaited
-// or supervised.
+// or supervised. The default is the fixed layout's three nodes (no displacement_y); the rig's
+// own set comes from its signal map (signal_map.hpp rig_nodes).
 struct NodeSet {
   uint8_t mask = 0b111;
   [[nodiscard]] constexpr bool has(NodeRole r) const noexcept {

@@ -102,7 +102,9 @@ struct SignalMap {
 //          0x6001 units), "none" (no stator encoder).
 // displacement: "rigdrive" (0x2100/0x2101 nm), "cia404" (0x9130 sub 1/2 INTEGER32, unit and
 //               decimals from 0x6131/0x6132), "cia401" (0x6401 sub 1/2 INTEGER16, the scale from
-//               the config: 1e-7 m per count until set), "none".
+//               the config: 1e-7 m per count until set), "cia404-pair" / "cia401-pair" (the
+//               probes as two one-channel nodes: x on displacement, y on displacement_y, each
+//               its channel 1), "none".
 // The error lists the names there are.
 std::optional<std::string> apply_preset(SignalMap& map, NodeRole role, std::string_view preset);
 std::string_view preset_names(NodeRole role) noexcept;  // "rigdrive, cia402"
@@ -136,8 +138,8 @@ struct PdoPlan {
 };
 // The PDOs each node has, by role: TPDOs (it sends) and RPDOs (it receives).
 struct PdoCounts {
-  std::array<uint8_t, kNodeRoleCount> tpdos{4, 4, 4};
-  std::array<uint8_t, kNodeRoleCount> rpdos{4, 4, 4};
+  std::array<uint8_t, kNodeRoleCount> tpdos{4, 4, 4, 4};
+  std::array<uint8_t, kNodeRoleCount> rpdos{4, 4, 4, 4};
 };
 inline constexpr PdoCounts kDefaultPdoCounts{};
 std::variant<PdoPlan, std::string> plan_pdos(const SignalMap& map, NodeSet present,

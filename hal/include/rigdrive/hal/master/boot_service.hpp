@@ -101,7 +101,8 @@ class BootService {
   [[nodiscard]] const NodeBootConfig& config(NodeRole role) const { return cfg_[index(role)]; }
   [[nodiscard]] NodeBootState state(NodeRole role) const;
   [[nodiscard]] std::array<NodeBootState, kNodeRoleCount> states() const;
-  [[nodiscard]] bool all_booted() const;
+  // Every one of roles booted (default: the fixed layout's three).
+  [[nodiscard]] bool all_booted(NodeSet roles = {}) const;
   // The drive's torque unit of its last successful boot.
   [[nodiscard]] BootResult last_drive_boot() const;
 
