@@ -305,7 +305,7 @@ Error load_devices(RunConfig& cfg, std::array<std::string, hal::kNodeRoleCount>&
   } catch (const hal::SignalMapError& e) {
     return "--devices " + cfg.devices_config + ": " + e.what();
   }
-  if (auto e = hal::validate(cfg.nodes.signals, cfg.nodes.nodes))
+  if (auto e = hal::validate(cfg.nodes.signals, hal::NodeSet::allowed(lateral)))
     return "--devices " + cfg.devices_config + ": bus.signals: " + *e;
   // The nodes the map uses (no encoder on a rig without a stator encoder, a second probe node for
   // the "-pair" presets), as rigdrived expects.

@@ -307,6 +307,37 @@ TEST(Config, TheSignalMapIsCheckedAndWhatTheLoopNeedsIsNamed) {
             std::string::npos);
 }
 
+// The probes as two nodes (displacement "cia404-pair"): the rig has the displacement_y node, with
+// its own id (bus.displacement_y_node, which must not be another node's), its own EDS for the
+// boot, and its TPDO and heartbeat on the bus budget. The shipped CiA 406 config maps them so.
+TEST(Config, TheProbesAsTwoNodesAddADisplacementYNode) {
+  using rigdrive::hal::NodeRole;
+  const json pair = {{"bus", {{"interface", "can0"}, {"signals", {{"displacement", "cia404-pair"}}}}}};
+  // The CiA 404 unit is read at boot: without the boot the map is refused by name.
+  EXPECT_EQ(error_key(pair), "bus.signals.map.rotor_x.unit");
+  const std::string dir = std::filesystem::path(RIGDRIVE_EXAMPLE_CONFIG).parent_path().string();
+  const rd::Config c = rd::load_config_file(dir + "/rigdrive-cia406.json");
+  EXPECT_TRUE(rd::node_roles(c).has(NodeRole::displacement_y));
+  EXPECT_EQ(rd::node_ids(c).displacement_y, 0x31);
+  EXPECT_EQ(c.bus.signals[rigdrive::hal::Signal::rotor_y].node, NodeRole::displacement_y);
+  const auto y_pdos = rd::boot_configs(c)[rigdrive::hal::index(NodeRole::displacement_y)].pdos;
+  ASSERT_TRUE(y_pdos.has_value());
+  EXPECT_EQ(y_pdos->size(), 1u);
+  const rd::Config one_node = rd::parse_config({{"bus", {{"interface", "can0"}}}});
+  EXPECT_FALSE(rd::node_roles(one_node).has(NodeRole::displacement_y));
+
+  json doc = json::parse(std::ifstream(dir + "/rigdrive-cia406.json"), nullptr, true, true);
+  doc["rig"] = dir + "/rigs/paper-lab.json";
+  for (auto& [role, n] : doc["bus"]["canopen"]["nodes"].items())
+    n["eds"] = dir + "/" + n["eds"].get<std::string>();
+  json same_id = doc;
+  same_id["bus"]["displacement_y_node"] = 48;
+  EXPECT_EQ(error_key(same_id), "bus.displacement_y_node");
+  json no_eds = doc;
+  no_eds["bus"]["canopen"]["nodes"].erase("displacement_y");
+  EXPECT_EQ(error_key(no_eds), "bus.canopen.nodes.displacement_y.eds");
+}
+
 // A rig without a stator encoder (encoder "none"): the encoder is not one of the rig's nodes (never
 // booted, awaited or on the bus budget), the estimator is told so, and an encoder EDS left in the
 // config is a mistake named as such.

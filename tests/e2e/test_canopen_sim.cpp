@@ -334,11 +334,11 @@ TEST(CanopenSim, CheckConfigNamesFileLineAndObjectOfABadEds) {
 
 // Devices as they come (issue 23): the stator encoder a CiA 406 one of 16384 units per turn
 // (0x6001) with position 0x6004 and speed 0x6030, the probes a CiA 404 measuring device in um
-// (0x6131/0x6132), as config/rigdrive-cia406.json maps them. The boot maps those objects, reads
+// (0x6131/0x6132), on one node or, as config/rigdrive-cia406.json maps them, two. The boot maps those objects, reads
 // their units into status, and the loop tracks with them as with the rigdrive layout: the same
 // lock-step run, where only the sensors' resolution differs, lands within 10 % of it.
 TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
-  const auto run = [](bool cia406) {
+  const auto run = [](bool cia406, bool pair) {
     const std::string dir = make_temp_dir("rigdrive-canopen-cia406");
     // The shipped controller at the shipped period: it uses the bit end's theta and theta-dot.
     json cfg =
@@ -355,12 +355,18 @@ TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
                            {"product_code", 0x4040}};
       cfg["bus"]["signals"] = {{"encoder", "cia406"}, {"displacement", "cia404"}};
     }
+    if (pair) {  // the probes as two CiA 404 nodes, one channel each (displacement_y 0x31)
+      cfg["bus"]["canopen"]["nodes"]["displacement_y"] =
+          cfg["bus"]["canopen"]["nodes"]["displacement"];
+      cfg["bus"]["signals"]["displacement"] = "cia404-pair";
+    }
     DaemonRun r = run_daemon_window(RIGDRIVED_BIN, cfg, dir, 120000);
     fs::remove_all(dir);
     return r;
   };
-  const DaemonRun ref = run(false);
-  const DaemonRun dev = run(true);
+  const DaemonRun ref = run(false, false);
+  const DaemonRun dev = run(true, false);
+  const DaemonRun two = run(true, true);
   ASSERT_TRUE(dev.last_status.is_object()) << dev.log;
   ASSERT_TRUE(ref.last_status.is_object()) << ref.log;
   const json& units = dev.last_status["canopen"]["encoder"]["device_units"];
@@ -389,4 +395,24 @@ TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
       dev.metrics["rms_rho_m"].get<double>());
   EXPECT_GT(e_ref, 0.0);
   EXPECT_LE(std::abs(e_dev - e_ref), 0.10 * e_ref) << "CiA 406 " << e_dev << " vs " << e_ref;
+
+  // The probes as two nodes: each booted, each one channel's unit read, x and y from their own
+  // TPDOs, and the same control as with one probe node (the same quantities, the same units).
+  ASSERT_TRUE(two.last_status.is_object()) << two.log;
+  const json& co = two.last_status["canopen"];
+  ASSERT_TRUE(co.contains("displacement_y")) << co.dump();
+  EXPECT_TRUE(co["displacement_y"].value("booted", false)) << co.dump();
+  EXPECT_NEAR(co["displacement_y"]["device_units"]["rotor_y"]["si_per_count"].get<double>(), 1e-6,
+              1e-18);
+  EXPECT_FALSE(co["displacement"]["device_units"].contains("rotor_y")) << co.dump();
+  EXPECT_NE(two.log.find("displacement_y (node 0x31): booted"), std::string::npos) << two.log;
+  EXPECT_EQ(two.last_status["bus"].value("decode_rejected", -1), 0);
+  EXPECT_EQ(two.exit_code, 0) << two.log;
+  ASSERT_TRUE(two.metrics.is_object()) << two.log;
+  const double e_two = two.metrics["rms_speed_err_alpha"].get<double>();
+  std::printf("[ figures  ] probes as two CiA 404 nodes: rms alpha-dot error %.5f rad/s, rho %.3g m\n",
+              e_two, two.metrics["rms_rho_m"].get<double>());
+  EXPECT_NEAR(e_two, e_dev, 1e-3 * e_dev) << "one probe node " << e_dev << ", two " << e_two;
+  EXPECT_NEAR(two.metrics["rms_rho_m"].get<double>(), dev.metrics["rms_rho_m"].get<double>(),
+              1e-3 * dev.metrics["rms_rho_m"].get<double>());
 }

@@ -244,7 +244,9 @@ TEST(Codec, UnknownCobIdsRejectedAndCounted) {
     const DecodeError e = codec.decode(f, m);
     const bool rig = id == 0x000 || id == 0x080 || id == 0x190 || id == 0x290 || id == 0x210 ||
                      id == 0x1A0 || id == 0x1B0 || id == 0x701 || id == 0x710 || id == 0x720 ||
-                     id == 0x730 || id == 0x081 || id == 0x090 || id == 0x0A0 || id == 0x0B0;
+                     id == 0x730 || id == 0x081 || id == 0x090 || id == 0x0A0 || id == 0x0B0 ||
+                     // a second probe node's heartbeat and EMCY (displacement_y 0x31)
+                     id == 0x731 || id == 0x0B1;
     if (!rig) {
       EXPECT_EQ(e, DecodeError::unknown_cob_id) << std::hex << id;
       ++n;

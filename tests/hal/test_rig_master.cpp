@@ -33,7 +33,7 @@ struct Harness {
 
 rh::MasterParams params() {
   rh::MasterParams p;
-  p.heartbeat_timeout_ns = {500 * kMs, 500 * kMs, 500 * kMs};
+  p.heartbeat_timeout_ns = {500 * kMs, 500 * kMs, 500 * kMs, 500 * kMs};
   p.master_heartbeat_ns = 100 * kMs;
   return p;
 }

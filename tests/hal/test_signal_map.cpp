@@ -57,6 +57,45 @@ TEST(SignalMap, ALateralFreeRigHasNoProbesInItsMapOrPlan) {
   EXPECT_EQ(plan_of(m, NodeSet::for_rig(false)).count, kRigPdos.size() - 1);
 }
 
+// The probes as two one-channel CiA 404 nodes: x on the displacement node, y on displacement_y,
+// each its channel 1 in its own TPDO1 (the predefined COB-ID of its own node id), and the rig has
+// the fourth node only where it has lateral motion.
+TEST(SignalMap, TheProbesAsTwoNodesEachSendTheirOwnChannel) {
+  SignalMap m = rigdrive_signal_map();
+  ASSERT_FALSE(apply_preset(m, NodeRole::displacement, "cia404-pair"));
+  EXPECT_EQ(m[Signal::rotor_y].node, NodeRole::displacement_y);
+  const NodeSet nodes = rig_nodes(m, true);
+  EXPECT_TRUE(nodes.has(NodeRole::displacement_y));
+  EXPECT_FALSE(rig_nodes(m, false).has(NodeRole::displacement_y));
+  EXPECT_FALSE(validate(m, NodeSet::allowed(true)).has_value());
+  EXPECT_TRUE(validate(m, NodeSet::allowed(false)).has_value()) << "no probes without lateral";
+  const PdoPlan plan = plan_of(m, nodes);
+  const PdoLayout* x = nullptr;
+  const PdoLayout* y = nullptr;
+  for (const PdoLayout& p : plan) {
+    if (p.role == NodeRole::displacement) x = &p;
+    if (p.role == NodeRole::displacement_y) y = &p;
+  }
+  ASSERT_TRUE(x && y);
+  ASSERT_EQ(x->count, 1);
+  ASSERT_EQ(y->count, 1);
+  EXPECT_EQ(x->entries[0].mapping_value(), 0x91300120u);
+  EXPECT_EQ(y->entries[0].mapping_value(), 0x91300120u);
+  EXPECT_EQ(y->number, 1);
+  NodeIds ids;
+  ids.displacement_y = 0x31;
+  const SignalTable t(m, plan, ids);
+  EXPECT_NE(t.rx_slot(0x1B0), t.rx_slot(0x1B1));
+  EXPECT_EQ(t.slot_of(Signal::rotor_y), t.rx_slot(0x1B1));
+  SignalMap a401 = rigdrive_signal_map();
+  ASSERT_FALSE(apply_preset(a401, NodeRole::displacement, "cia401-pair"));
+  EXPECT_EQ(a401[Signal::rotor_y].node, NodeRole::displacement_y);
+  EXPECT_EQ(a401[Signal::rotor_y].sub, 1);
+  // displacement_y has no presets of its own: the displacement key's "-pair" sets it.
+  EXPECT_NE(apply_preset(m, NodeRole::displacement_y, "cia404")->find("none of its own"),
+            std::string::npos);
+}
+
 // The rig's roles are the ones its map uses: the drive always, no encoder when encoder is "none",
 // no displacement node without lateral motion even if probes were mapped.
 TEST(SignalMap, TheRigsNodesAreTheOnesItsMapUses) {

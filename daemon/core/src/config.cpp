@@ -156,7 +156,7 @@ namespace {
 // units only where a boot reads them.
 void check_signal_map(const Config& cfg) {
   const hal::SignalMap& m = cfg.bus.signals;
-  if (auto e = hal::validate(m, hal::NodeSet::for_rig(cfg.rig.lateral)))
+  if (auto e = hal::validate(m, hal::NodeSet::allowed(cfg.rig.lateral)))
     throw ConfigError("bus.signals", *e);
   (void)signal_plan(cfg);
   using S = hal::Signal;

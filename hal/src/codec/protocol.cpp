@@ -189,7 +189,10 @@ CanFrame encode(const DisplacementTpdo& m, const NodeIds& ids) noexcept {
 
 namespace {
 bool is_rig_node(const NodeIds& ids, uint32_t node) noexcept {
-  return node == ids.master || node == ids.drive || node == ids.encoder || node == ids.displacement;
+  // displacement_y too: a second probe node's heartbeat and EMCY (the master ignores a role the
+  // rig does not have).
+  return node == ids.master || node == ids.drive || node == ids.encoder ||
+         node == ids.displacement || node == ids.displacement_y;
 }
 }  // namespace
 

@@ -137,10 +137,8 @@ NodeSet SignalMap::nodes() const noexcept {
 
 NodeSet rig_nodes(const SignalMap& map, bool lateral) noexcept {
   const NodeSet mapped = map.nodes();
-  // The second probe node only on a rig with lateral motion, like the first.
-  const auto rig = static_cast<uint8_t>(
-      NodeSet::for_rig(lateral).mask | (lateral ? 1u << index(NodeRole::displacement_y) : 0u));
-  return NodeSet{static_cast<uint8_t>((mapped.mask | (1u << index(NodeRole::drive))) & rig)};
+  return NodeSet{static_cast<uint8_t>((mapped.mask | (1u << index(NodeRole::drive))) &
+                                      NodeSet::allowed(lateral).mask)};
 }
 
 std::string_view preset_names(NodeRole role) noexcept {

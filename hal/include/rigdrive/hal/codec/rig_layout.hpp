@@ -52,6 +52,10 @@ struct NodeSet {
   [[nodiscard]] static constexpr NodeSet for_rig(bool lateral) noexcept {
     return lateral ? NodeSet{} : without(NodeRole::displacement);
   }
+  // The roles a signal map may use on such a rig: any, but no probe node without lateral motion.
+  [[nodiscard]] static constexpr NodeSet allowed(bool lateral) noexcept {
+    return lateral ? NodeSet{0b1111} : without(NodeRole::displacement);
+  }
 };
 
 struct PdoEntry {
