@@ -52,7 +52,8 @@ constexpr const char* kUsage =
     "  sdo read NODE INDEX SUB [--type T]\n"
     "  sdo write NODE INDEX SUB VALUE [--type T]\n"
     "            commissioning by SDO, not while RUNNING (control group only); NODE: drive,\n"
-    "            encoder, displacement or a node id; INDEX, SUB: decimal or 0x hex; the value's\n"
+    "            encoder, displacement, displacement_y or a node id; INDEX, SUB: decimal or\n"
+    "            0x hex; the value's\n"
     "            type comes from the node's EDS, --type T for objects it does not describe\n"
     "            (u8 u16 u24 u32 u64 i8 i16 i24 i32 i64 r32 r64 str hex)\n"
     "  dbc --config FILE\n"
@@ -403,8 +404,7 @@ int run_dbc(const std::vector<std::string_view>& args) {
     }
   }
   rh::DbcTiming timing;
-  timing.sync_period_ms =
-      std::max(1, static_cast<int>(cfg.loop.period_ns / 1'000'000));
+  timing.sync_period_ms = std::max(1, static_cast<int>(cfg.loop.period_ns / 1'000'000));
   timing.master_heartbeat_ms = cfg.bus.master_heartbeat_ms;
   timing.node_heartbeat_ms = cfg.bus.canopen.heartbeat_producer_ms;
   std::cout << rh::dbc_text(map, plan, ids, nodes, timing);

@@ -86,8 +86,7 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
     shaft = hal::SocketCanBus::open(so, &bus_error);
     if (!shaft) {
       err << "rigdrive-sim run: cannot open the shaft bus (--external-drive/--external-encoder): "
-          << bus_error
-          << '\n';
+          << bus_error << '\n';
       return 2;
     }
   }
@@ -101,8 +100,8 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
   out << "rigdrive-sim run: drive 0x" << std::hex << int{cfg.nodes.ids.drive} << ", encoder 0x"
       << int{cfg.nodes.ids.encoder} << ", displacement 0x" << int{cfg.nodes.ids.displacement}
       << std::dec << " on " << cfg.interface << ", "
-      << (cfg.fixed_layout             ? std::string("fixed PDO layout")
-          : !cfg.devices_config.empty() ? "CANopen slaves of " + cfg.devices_config
+      << (cfg.fixed_layout               ? std::string("fixed PDO layout")
+          : !cfg.devices_config.empty()  ? "CANopen slaves of " + cfg.devices_config
           : !cfg.canopen_eds_dir.empty() ? "CANopen slaves from " + cfg.canopen_eds_dir
                                          : std::string("CANopen slaves (built-in EDS)"))
       << ", "
@@ -110,8 +109,7 @@ int run_command(Args args, std::ostream& out, std::ostream& err) {
                        : std::string("real time"))
       << (cfg.nodes.external_drive ? ", drive external" : "")
       << (cfg.nodes.external_encoder ? ", encoder external" : "")
-      << (shaft ? " (shaft bus " + cfg.shaft_interface + ")" : std::string())
-      << std::endl;
+      << (shaft ? " (shaft bus " + cfg.shaft_interface + ")" : std::string()) << std::endl;
   const StopSignals signals;
   BusSimulator sim(cfg, *bus, csv.is_open() ? &csv : nullptr, shaft.get());
   const Status st = sim.run([&](int64_t now) {

@@ -365,7 +365,9 @@ Error load_canopen_eds(RunConfig& cfg) {
             : hal::parse_eds(builtin_eds_text(r),
                              "built-in rig_" + std::string(hal::to_string(r)) + ".eds", id);
     if (const auto* e = std::get_if<hal::EdsError>(&res))
-      return std::string(from_devices ? "--devices: " : from_dir ? "--canopen-eds: " : "") +
+      return std::string(from_devices ? "--devices: "
+                         : from_dir   ? "--canopen-eds: "
+                                      : "") +
              e->describe();
     eds[hal::index(r)] = std::move(std::get<hal::Eds>(res));
   }

@@ -175,10 +175,10 @@ TEST(Settings, ValidateNamesTheFailedCondition) {
     const char* assignment;
     const char* expect;
   };
-  for (const Case& c : {Case{"kappa_g=1.0", "kappa_g"}, Case{"gamma_f=-1", "gamma_f"},
-                        Case{"k1.3=-2", "Hurwitz"}, Case{"p1=0.001", "positive definite"},
-                        Case{"p2=-1.2026,-1.0846,-0.9781,-1.5049", "(38)"},
-                        Case{"range.phi.max=-2", "range.phi"}, Case{"q_weight=0", "q_weight"}}) {
+  for (const Case& c :
+       {Case{"kappa_g=1.0", "kappa_g"}, Case{"gamma_f=-1", "gamma_f"}, Case{"k1.3=-2", "Hurwitz"},
+        Case{"p1=0.001", "positive definite"}, Case{"p2=-1.2026,-1.0846,-0.9781,-1.5049", "(38)"},
+        Case{"range.phi.max=-2", "range.phi"}, Case{"q_weight=0", "q_weight"}}) {
     rc::ControllerSettings s;
     ASSERT_FALSE(rc::apply_setting(s, c.assignment).has_value()) << c.assignment;
     const auto err = rc::validate(s);
@@ -188,10 +188,10 @@ TEST(Settings, ValidateNamesTheFailedCondition) {
 }
 
 TEST(Settings, TheRigsNumbersAreNotControllerSettingsAndSayWhereTheyWent) {
-  for (const char* moved : {"torque_limit_nm=0.2", "slew_limit_nm_per_s=10", "ref_speed_rad_s=1",
-                            "nominal_I1_kgm2=0.01", "nominal_K_tor_nm_per_rad=2",
-                            "nominal_I2_kgm2=0.002", "nominal_m_kg=1", "nominal_m_b_kg=0.01",
-                            "nominal_e_m=0.01"}) {
+  for (const char* moved :
+       {"torque_limit_nm=0.2", "slew_limit_nm_per_s=10", "ref_speed_rad_s=1",
+        "nominal_I1_kgm2=0.01", "nominal_K_tor_nm_per_rad=2", "nominal_I2_kgm2=0.002",
+        "nominal_m_kg=1", "nominal_m_b_kg=0.01", "nominal_e_m=0.01"}) {
     rc::ControllerSettings s;
     const auto err = rc::apply_setting(s, moved);
     ASSERT_TRUE(err.has_value()) << moved;
@@ -251,9 +251,9 @@ TEST(Factory, NeedsStatorIsTrueExactlyForTheLawsThatUseTheta) {
       rc::ControlInput in;
       in.t_s = 0.02 * k;
       in.x = rest();
-      in.x(3) = 0.1 * k;      // alpha
+      in.x(3) = 0.1 * k;         // alpha
       in.x(7) = 0.4 + 0.01 * k;  // alpha-dot
-      in.x(4) = 1e-4;         // rho-dot
+      in.x(4) = 1e-4;            // rho-dot
       rc::ControlInput moved = in;
       moved.x(1) = in.x(3) - 0.05;  // theta: a twist
       moved.x(5) = in.x(7) + 0.2;   // theta-dot

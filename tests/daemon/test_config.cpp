@@ -312,7 +312,8 @@ TEST(Config, TheSignalMapIsCheckedAndWhatTheLoopNeedsIsNamed) {
 // boot, and its TPDO and heartbeat on the bus budget. The shipped CiA 406 config maps them so.
 TEST(Config, TheProbesAsTwoNodesAddADisplacementYNode) {
   using rigdrive::hal::NodeRole;
-  const json pair = {{"bus", {{"interface", "can0"}, {"signals", {{"displacement", "cia404-pair"}}}}}};
+  const json pair = {
+      {"bus", {{"interface", "can0"}, {"signals", {{"displacement", "cia404-pair"}}}}}};
   // The CiA 404 unit is read at boot: without the boot the map is refused by name.
   EXPECT_EQ(error_key(pair), "bus.signals.map.rotor_x.unit");
   const std::string dir = std::filesystem::path(RIGDRIVE_EXAMPLE_CONFIG).parent_path().string();

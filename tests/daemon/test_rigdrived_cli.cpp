@@ -89,8 +89,8 @@ TEST(RigdrivedCli, CheckConfigPrintsTheEffectiveConfigWithOverrides) {
   const auto at = r.out.find("loop check: ");
   ASSERT_NE(at, std::string::npos) << r.out;
   const std::string check = r.out.substr(at);
-  for (const char* part :
-       {"T = 2.5 ms", "spectral radius", "gain margin", "phase margin", "holds at every period up to T ="}) {
+  for (const char* part : {"T = 2.5 ms", "spectral radius", "gain margin", "phase margin",
+                           "holds at every period up to T ="}) {
     EXPECT_NE(check.find(part), std::string::npos) << part << " in " << check;
   }
   const auto j = nlohmann::json::parse(r.out.substr(0, at), nullptr, false);
@@ -110,8 +110,8 @@ TEST(RigdrivedCli, ControllerFailingThePeriodCheckIsExit2WithItsMargins) {
                            R"("settings":{"design":"paper"}}})");
   const Outcome r = run_rigdrived({"--check-config", path});
   EXPECT_EQ(r.code, 2) << r.out;
-  for (const char* part :
-       {"controller: settings", "T = 20 ms", "spectral radius", "holds at every period up to T ="}) {
+  for (const char* part : {"controller: settings", "T = 20 ms", "spectral radius",
+                           "holds at every period up to T ="}) {
     EXPECT_NE(r.out.find(part), std::string::npos) << part << " in " << r.out;
   }
   // The same law designed for the period passes.

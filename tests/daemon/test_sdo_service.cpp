@@ -304,7 +304,8 @@ class CanopenReboot : public ::testing::Test {
     rig_ = std::make_unique<rp::EmbeddedRig>(sc_);
     rig_->start();
     nodes_ = std::make_unique<rh::BootService>(boots);
-    for (const rh::NodeRole r : rh::kFixedLayoutRoles) (void)nodes_->boot_on_bus(rig_->master_bus(), r);
+    for (const rh::NodeRole r : rh::kFixedLayoutRoles)
+      (void)nodes_->boot_on_bus(rig_->master_bus(), r);
     ctl_ = make_pid(kPeriodNs);
     loop_ = std::make_unique<rd::RtLoop>(rd::rt_loop_params(cfg_), rig_->master_bus(), *ctl_);
     nodes_->start(rd::loop_side(*loop_, retry_ns_));

@@ -334,9 +334,10 @@ TEST(CanopenSim, CheckConfigNamesFileLineAndObjectOfABadEds) {
 
 // Devices as they come (issue 23): the stator encoder a CiA 406 one of 16384 units per turn
 // (0x6001) with position 0x6004 and speed 0x6030, the probes a CiA 404 measuring device in um
-// (0x6131/0x6132), on one node or, as config/rigdrive-cia406.json maps them, two. The boot maps those objects, reads
-// their units into status, and the loop tracks with them as with the rigdrive layout: the same
-// lock-step run, where only the sensors' resolution differs, lands within 10 % of it.
+// (0x6131/0x6132), on one node or, as config/rigdrive-cia406.json maps them, two. The boot maps
+// those objects, reads their units into status, and the loop tracks with them as with the rigdrive
+// layout: the same lock-step run, where only the sensors' resolution differs, lands within 10 % of
+// it.
 TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
   const auto run = [](bool cia406, bool pair) {
     const std::string dir = make_temp_dir("rigdrive-canopen-cia406");
@@ -410,8 +411,9 @@ TEST(CanopenSim, ACia406EncoderAndCia404ProbesAreBootedReadAndTracked) {
   EXPECT_EQ(two.exit_code, 0) << two.log;
   ASSERT_TRUE(two.metrics.is_object()) << two.log;
   const double e_two = two.metrics["rms_speed_err_alpha"].get<double>();
-  std::printf("[ figures  ] probes as two CiA 404 nodes: rms alpha-dot error %.5f rad/s, rho %.3g m\n",
-              e_two, two.metrics["rms_rho_m"].get<double>());
+  std::printf(
+      "[ figures  ] probes as two CiA 404 nodes: rms alpha-dot error %.5f rad/s, rho %.3g m\n",
+      e_two, two.metrics["rms_rho_m"].get<double>());
   EXPECT_NEAR(e_two, e_dev, 1e-3 * e_dev) << "one probe node " << e_dev << ", two " << e_two;
   EXPECT_NEAR(two.metrics["rms_rho_m"].get<double>(), dev.metrics["rms_rho_m"].get<double>(),
               1e-3 * dev.metrics["rms_rho_m"].get<double>());

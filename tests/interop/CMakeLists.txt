@@ -1,6 +1,7 @@
 # Interoperability with an independent CANopen stack (issue 12, docs/interop.md): the drive node
-# played by node-canopen (drive.js; and a CiA 406 encoder, encoder.js, npm modules from `npm ci` here, by scripts/setup.sh), the
-# plant by rigdrive-sim run --external-drive, rigdrived booting and controlling it over real vcan
+# (drive.js) or a CiA 406 encoder (encoder.js) played by node-canopen (npm modules from `npm ci`
+# here, by scripts/setup.sh), the plant by rigdrive-sim run --external-drive / --external-encoder,
+# rigdrived booting and controlling it over real vcan
 # (label vcan: natively or in scripts/vcan-vm, which has vcan0 and vcan1).
 rigdrive_add_gtest(NAME interop_vcan_test SOURCES test_interop_vcan.cpp LIBS rigdrive_status
   LABELS vcan TIMEOUT 900)

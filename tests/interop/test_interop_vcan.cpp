@@ -256,9 +256,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
   cfg["bus"].erase("sim");
   cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
   cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;
-  cfg["bus"]["canopen"]["nodes"]["encoder"] = {{"eds", eds + "/cia406_encoder.eds"},
-                                               {"device_type", 0x00020196},
-                                               {"product_code", 0x4060}};
+  cfg["bus"]["canopen"]["nodes"]["encoder"] = {
+      {"eds", eds + "/cia406_encoder.eds"}, {"device_type", 0x00020196}, {"product_code", 0x4060}};
   cfg["bus"]["signals"] = {{"encoder", "cia406"}};
   const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
   std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
@@ -275,9 +274,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
   Child sim(sim_argv, dir + "/sim.log");
   const std::string report_path = dir + "/encoder.json";
   std::vector<std::string> enc_argv = node_argv(node, chrt, 40);
-  enc_argv.insert(enc_argv.end(),
-                  {interop + "/encoder.js", "--rig", iface, "--shaft", shaft_iface, "--eds",
-                   eds + "/cia406_encoder.eds", "--report", report_path});
+  enc_argv.insert(enc_argv.end(), {interop + "/encoder.js", "--rig", iface, "--shaft", shaft_iface,
+                                   "--eds", eds + "/cia406_encoder.eds", "--report", report_path});
   Child encoder(enc_argv, dir + "/encoder.log");
   ASSERT_TRUE(wait_for_file(report_path, 60000, encoder)) << "the JS encoder did not start:\n"
                                                           << encoder.log_tail(4000);

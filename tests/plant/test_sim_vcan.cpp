@@ -138,10 +138,9 @@ void run_session(bool lockstep, int period_us, int cycles) {
   auto bus = test::open_vcan(std::vector<uint32_t>(ids, ids + master_receive_ids(kIds, ids)));
   ASSERT_TRUE(bus);
   // The scripted master speaks the fixed layout (no SDO boot).
-  std::vector<std::string> args = {"run",      "--bus",       test::vcan_interface(),
-                                   "--config", cfg,           "--csv",
-                                   csv,        "--period-us", std::to_string(period_us),
-                                   "--fixed-layout"};
+  std::vector<std::string> args = {
+      "run", "--bus",       test::vcan_interface(),    "--config",      cfg, "--csv",
+      csv,   "--period-us", std::to_string(period_us), "--fixed-layout"};
   if (lockstep) args.push_back("--lockstep");
   SimProcess sim(args, log);
 

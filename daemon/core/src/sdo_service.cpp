@@ -138,7 +138,8 @@ std::optional<SdoReply> SdoService::prepare(const nlohmann::json& params, bool w
                  "node: " + hal::hex_text(static_cast<uint64_t>(sp.node.node_id), 2) +
                      " is not one of this rig's nodes (drive " + hal::hex_text(cfg_.ids.drive, 2) +
                      ", encoder " + hal::hex_text(cfg_.ids.encoder, 2) + ", displacement " +
-                     hal::hex_text(cfg_.ids.displacement, 2) + ")");
+                     hal::hex_text(cfg_.ids.displacement, 2) + ", displacement_y " +
+                     hal::hex_text(cfg_.ids.displacement_y, 2) + ")");
   }
   p.index = sp.index;
   p.sub = sp.sub;

@@ -388,7 +388,8 @@ UnitScale scale_from_unit_values(DeviceUnit unit, const std::array<uint64_t, 2>&
     case DeviceUnit::cia402_velocity:  // 0x608F: increments (sub 1) per motor revolutions (sub 2)
       if (v[0] == 0) return {0.0, UnitProblem::first_is_zero};
       if (v[1] == 0) return {0.0, UnitProblem::second_is_zero};
-      return {kRadPerRev * static_cast<double>(v[1]) / static_cast<double>(v[0]), UnitProblem::none};
+      return {kRadPerRev * static_cast<double>(v[1]) / static_cast<double>(v[0]),
+              UnitProblem::none};
     case DeviceUnit::cia406_position:
     case DeviceUnit::cia406_speed:  // 0x6001: measuring units per revolution
       if (v[0] == 0) return {0.0, UnitProblem::first_is_zero};

@@ -67,10 +67,10 @@ struct CanopenConfig {
   // A node whose boot failed is booted again this long after the failure (CiA 302: the master
   // keeps trying a missing or wrong slave), also when it sends no boot-up. 0 = only on boot-up.
   int boot_retry_ms = 5000;
-  int heartbeat_producer_ms = 100;         // written to each node's 0x1017
-  int heartbeat_consumer_ms = 0;           // each node's 0x1016 entry for our heartbeat (0 = none)
+  int heartbeat_producer_ms = 100;  // written to each node's 0x1017
+  int heartbeat_consumer_ms = 0;    // each node's 0x1016 entry for our heartbeat (0 = none)
   std::array<CanopenNodeConfig, hal::kNodeRoleCount> nodes;  // by hal::NodeRole index
-  std::string base_dir;                    // the config file's directory (not in the JSON)
+  std::string base_dir;  // the config file's directory (not in the JSON)
 };
 
 struct BusConfig {

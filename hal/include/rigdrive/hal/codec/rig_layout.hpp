@@ -111,10 +111,10 @@ inline constexpr uint16_t kRotorX = 0x2100;        // rotor centre x, nm, i32
 inline constexpr uint16_t kRotorY = 0x2101;        // rotor centre y, nm, i32
 inline constexpr uint16_t kPositionEncoderResolution = 0x608F;  // sub 1 increments, sub 2 revs
 // CiA 406 encoder, CiA 404 measuring device, CiA 401 analog input (signal_map.hpp presets).
-inline constexpr uint16_t kCia406Resolution = 0x6001;  // measuring units per revolution, u32
-inline constexpr uint16_t kCia406Position = 0x6004;    // position value, u32
-inline constexpr uint16_t kCia406Speed = 0x6030;       // speed value sub 1, i16
-inline constexpr uint16_t kCia404ValueI32 = 0x9130;    // AI input process value, i32 per channel
+inline constexpr uint16_t kCia406Resolution = 0x6001;     // measuring units per revolution, u32
+inline constexpr uint16_t kCia406Position = 0x6004;       // position value, u32
+inline constexpr uint16_t kCia406Speed = 0x6030;          // speed value sub 1, i16
+inline constexpr uint16_t kCia404ValueI32 = 0x9130;       // AI input process value, i32 per channel
 inline constexpr uint16_t kCia404PhysicalUnit = 0x6131;   // per channel, CiA 303-2 unit, u32
 inline constexpr uint16_t kCia404DecimalDigits = 0x6132;  // per channel, u8
 inline constexpr uint16_t kCia401AnalogInput16 = 0x6401;  // per channel, i16

@@ -48,7 +48,7 @@ struct MasterParams {
   // Heartbeat consumer time per node (by NodeRole, as a CiA 301 0x1016 entry per node): a node
   // whose last heartbeat is older than its time is not alive.
   std::array<int64_t, kNodeRoleCount> heartbeat_timeout_ns{500'000'000, 500'000'000, 500'000'000,
-                                                          500'000'000};
+                                                           500'000'000};
   int64_t master_heartbeat_ns = 100'000'000;  // our own heartbeat producer time (0 = off)
 };
 
