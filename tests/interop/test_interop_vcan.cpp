@@ -93,6 +93,39 @@ int pin_to_this_cpu(cpu_set_t& all) {
   return other;
 }
 
+// rigdrived's config for an interop run, and the simulator's (the paper's x0, held until the drive
+// is enabled) written to dir/sim.json.
+json interop_config(const ControllerChoice& ctl, const std::string& iface, const std::string& dir) {
+  json cfg = daemon_config(ctl, kPeriodUs, iface, dir, kPaperX0);
+  cfg["loop"]["start_armed"] = false;
+  // The loop in lock-step (docs/daemon.md, "Lock-step loop"): the node is node.js in an emulated
+  // guest, which a loaded host starves for 100s of ms (all three nodes' PDOs 150 ms late, seen);
+  // waited for instead of faulted on, such a stall slows the run and changes nothing it checks.
+  // The protocol is what this test is about; the loop's timing has the vcan fault tests.
+  cfg["loop"]["lockstep"] = true;
+  cfg["metrics"]["window_s"] = 4.0;
+  cfg["bus"].erase("sim");
+  cfg["bus"]["canopen"] = canopen_bus(RIGDRIVE_EDS_DIR, 1000);
+  cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;  // node's event loop under TCG
+  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
+  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
+  return cfg;
+}
+
+// The simulator in lock-step with the shipped EDS, one of its nodes external (external_option:
+// --external-drive or --external-encoder) on the shaft bus; SCHED_FIFO 45 (above the node
+// harness: on the shared CPU it must not hold the simulator off) when chrt is there.
+std::vector<std::string> sim_argv(bool chrt, const std::string& iface, const std::string& dir,
+                                  const char* external_option, const std::string& shaft_iface) {
+  std::vector<std::string> argv;
+  if (chrt) argv = {"/usr/bin/chrt", "-f", "45"};
+  argv.insert(argv.end(),
+              {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
+               std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
+               dir + "/sim.json", "--canopen-eds", RIGDRIVE_EDS_DIR, external_option, shaft_iface});
+  return argv;
+}
+
 }  // namespace
 
 TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
@@ -105,19 +138,7 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   const std::string dir = make_temp_dir("rigdrive-interop");
   ASSERT_FALSE(dir.empty());
   const std::string eds = RIGDRIVE_EDS_DIR;
-  json cfg = daemon_config({"pid"}, kPeriodUs, iface, dir, kPaperX0);
-  cfg["loop"]["start_armed"] = false;
-  // The loop in lock-step (docs/daemon.md, "Lock-step loop"): the drive is node.js in an emulated
-  // guest, which a loaded host starves for 100s of ms (all three nodes' PDOs 150 ms late, seen);
-  // waited for instead of faulted on, such a stall slows the run and changes nothing it checks.
-  // The protocol is what this test is about; the loop's timing has the vcan fault tests.
-  cfg["loop"]["lockstep"] = true;
-  cfg["metrics"]["window_s"] = 4.0;
-  cfg["bus"].erase("sim");
-  cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
-  cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;  // node's event loop under TCG
-  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
-  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
+  json cfg = interop_config({"pid"}, iface, dir);
 
   // Under TCG the guest has too little CPU for rigdrived, the simulator and node at normal
   // priority (seen: node's event loop stalled 0.3-1 s, not GC: --trace-gc showed pauses of
@@ -134,13 +155,7 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
   // The plant above the drive (45 > 40): on the shared CPU the JS drive must not hold the
   // simulator off (seen: its encoder and displacement sensor missing 8 SYNCs in a row).
   const bool chrt = ::access("/usr/bin/chrt", X_OK) == 0;
-  std::vector<std::string> sim_argv;
-  if (chrt) sim_argv = {"/usr/bin/chrt", "-f", "45"};
-  sim_argv.insert(sim_argv.end(),
-                  {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
-                   std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
-                   dir + "/sim.json", "--canopen-eds", eds, "--external-drive", shaft_iface});
-  Child sim(sim_argv, dir + "/sim.log");
+  Child sim(sim_argv(chrt, iface, dir, "--external-drive", shaft_iface), dir + "/sim.log");
   const std::string report_path = dir + "/drive.json";
   std::vector<std::string> drive_argv = node_argv(node, chrt, 40);
   drive_argv.insert(drive_argv.end(),
@@ -249,33 +264,23 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
   const std::string dir = make_temp_dir("rigdrive-interop-encoder");
   ASSERT_FALSE(dir.empty());
   const std::string eds = RIGDRIVE_EDS_DIR;
-  json cfg = daemon_config(ctl, kPeriodUs, iface, dir, kPaperX0);
-  cfg["loop"]["start_armed"] = false;
-  cfg["loop"]["lockstep"] = true;  // as above: node.js in the guest is starved now and then
-  cfg["metrics"]["window_s"] = 4.0;
-  cfg["bus"].erase("sim");
-  cfg["bus"]["canopen"] = canopen_bus(eds, 1000);
-  cfg["bus"]["canopen"]["boot_timeout_ms"] = 10000;
+  json cfg = interop_config(ctl, iface, dir);
   cfg["bus"]["canopen"]["nodes"]["encoder"] = {
       {"eds", eds + "/cia406_encoder.eds"}, {"device_type", 0x00020196}, {"product_code", 0x4060}};
   cfg["bus"]["signals"] = {{"encoder", "cia406"}};
-  const json sim_cfg = {{"plant", {{"x0", kPaperX0}}}, {"hold_until_enabled", true}};
-  std::ofstream(dir + "/sim.json") << sim_cfg.dump(2);
 
   cpu_set_t all;
   const int other = pin_to_this_cpu(all);
   const bool chrt = ::access("/usr/bin/chrt", X_OK) == 0;
-  std::vector<std::string> sim_argv;
-  if (chrt) sim_argv = {"/usr/bin/chrt", "-f", "45"};
-  sim_argv.insert(sim_argv.end(),
-                  {RIGDRIVE_SIM_BIN, "run", "--bus", iface, "--lockstep", "--period-us",
-                   std::to_string(kPeriodUs), "--rpdo-timeout-ms", "1000", "--config",
-                   dir + "/sim.json", "--canopen-eds", eds, "--external-encoder", shaft_iface});
-  Child sim(sim_argv, dir + "/sim.log");
+  Child sim(sim_argv(chrt, iface, dir, "--external-encoder", shaft_iface), dir + "/sim.log");
   const std::string report_path = dir + "/encoder.json";
   std::vector<std::string> enc_argv = node_argv(node, chrt, 40);
-  enc_argv.insert(enc_argv.end(), {interop + "/encoder.js", "--rig", iface, "--shaft", shaft_iface,
-                                   "--eds", eds + "/cia406_encoder.eds", "--report", report_path});
+  // The loop is in lock-step and waits for every sample: the encoder may wait as long for the
+  // simulator's stator sample of this SYNC (the simulator integrates a whole period first; in the
+  // guest that is more than drive.js's default 8 ms now and then).
+  enc_argv.insert(enc_argv.end(),
+                  {interop + "/encoder.js", "--rig", iface, "--shaft", shaft_iface, "--eds",
+                   eds + "/cia406_encoder.eds", "--report", report_path, "--shaft-wait-ms", "100"});
   Child encoder(enc_argv, dir + "/encoder.log");
   ASSERT_TRUE(wait_for_file(report_path, 60000, encoder)) << "the JS encoder did not start:\n"
                                                           << encoder.log_tail(4000);
@@ -321,6 +326,28 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
   const auto rc = d.stop(30000);
   ASSERT_TRUE(rc.has_value()) << logs();
   EXPECT_EQ(*rc, 0) << logs();
+
+  // The same lock-step run with the simulator's own CiA 406 encoder on the embedded bus: both
+  // encoders see the same plant at the same SYNCs and quantise it to the same 16384 units, so
+  // the control is the same to rounding. A sample one period late, even now and then, is not: seen
+  // with 10 of 228 SYNCs answered with the previous sample, the rms alpha-dot error was 3.5 times
+  // this (docs/results/interop.md).
+  const std::string ref_dir = make_temp_dir("rigdrive-interop-encoder-ref");
+  json ref_cfg = cfg;
+  ref_cfg["bus"]["interface"] = "sim";
+  ref_cfg["bus"]["sim"] = {{"mode", "lockstep"}, {"x0", kPaperX0}, {"hold_until_enabled", true}};
+  ref_cfg["loop"]["start_armed"] = true;
+  ref_cfg["rt"].erase("cpu");
+  ref_cfg["persistence"]["state_dir"] = ref_dir + "/state";
+  ref_cfg["status"]["socket"] = ref_dir + "/rigdrive.sock";
+  const DaemonRun ref = run_daemon_window(RIGDRIVED_BIN, ref_cfg, ref_dir, 180000);
+  ASSERT_TRUE(ref.metrics.is_object()) << ref.log;
+  for (const char* k : {"rms_speed_err_alpha", "rms_speed_err_theta", "rms_u"}) {
+    const double a = ref.metrics[k].get<double>();
+    EXPECT_NEAR(m[k].get<double>(), a, 1e-6 * a)
+        << k << ": node-canopen's encoder " << m[k] << ", the simulator's " << a;
+  }
+  if (!HasFailure()) fs::remove_all(ref_dir);
   const auto erc = encoder.stop(20000);
   ASSERT_TRUE(erc.has_value()) << logs();
   EXPECT_EQ(*erc, 0) << logs();
@@ -344,7 +371,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
             << m["rms_speed_err_alpha"] << " rad/s, rms_speed_err_theta "
             << m["rms_speed_err_theta"] << " rad/s, syncs_with_fresh_stator "
             << rep["syncs_with_fresh_stator"] << "/" << rep["syncs"] << ", max_rx_lag_ms "
-            << rep["max_rx_lag_ms"] << "\n";
+            << rep["max_rx_lag_ms"] << "; the simulator's own encoder: rms_speed_err_alpha "
+            << ref.metrics["rms_speed_err_alpha"] << "\n";
   const std::string sim_log = sim.log_tail(3000);
   EXPECT_NE(sim_log.find("encoder external"), std::string::npos) << sim_log;
   if (!HasFailure()) fs::remove_all(dir);
