@@ -13,13 +13,21 @@ namespace rd = rigdrive::daemon;
 using nlohmann::json;
 
 namespace {
-std::string error_key(const json& doc, const rd::ControllerValidator& v = {}) {
+// The ConfigError parse_config raises for doc: its key and its whole message ("<no error>").
+std::pair<std::string, std::string> config_error(const json& doc,
+                                                 const rd::ControllerValidator& v = {}) {
   try {
     (void)rd::parse_config(doc, v);
   } catch (const rd::ConfigError& e) {
-    return e.key();
+    return {e.key(), e.what()};
   }
-  return "<no error>";
+  return {"<no error>", "<no error>"};
+}
+std::string error_key(const json& doc, const rd::ControllerValidator& v = {}) {
+  return config_error(doc, v).first;
+}
+std::string error_text(const json& doc) {
+  return config_error(doc).second;
 }
 }  // namespace
 
@@ -262,17 +270,6 @@ TEST(Config, APeriodTheBusCannotCarryIsRefusedWithTheFigures) {
   EXPECT_EQ(error_key({{"bus", {{"bitrate", 5000}}}}), "bus.bitrate");
   EXPECT_EQ(error_key({{"bus", {{"bitrate", "1M"}}}}), "bus.bitrate");
 }
-
-namespace {
-std::string error_text(const json& doc) {
-  try {
-    (void)rd::parse_config(doc);
-  } catch (const rd::ConfigError& e) {
-    return e.what();
-  }
-  return "<no error>";
-}
-}  // namespace
 
 // bus.signals (hal/codec/signal_map.hpp): the map is checked as a whole before anything moves,
 // and what the loop needs of it is named.

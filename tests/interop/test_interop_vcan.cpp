@@ -126,6 +126,17 @@ std::vector<std::string> sim_argv(bool chrt, const std::string& iface, const std
   return argv;
 }
 
+// DISARMED with all three nodes booted by SDO (rigdrived's log says so); returns that status.
+json wait_all_three_booted(Rigdrived& d, const std::function<std::string()>& logs) {
+  const json s = d.wait_status(state_is("DISARMED"), 90000);
+  EXPECT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
+  const std::string boot_log = d.log_tail(20000);
+  for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
+                        "displacement (node 0x30): booted"})
+    EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
+  return s;
+}
+
 }  // namespace
 
 TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
@@ -173,12 +184,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenDriveAndControlsTheRig) {
            "\n--- drive.js ---\n" + drive.log_tail(3000);
   };
 
-  json s = d.wait_status(state_is("DISARMED"), 90000);
-  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
-  const std::string boot_log = d.log_tail(20000);
-  for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
-                        "displacement (node 0x30): booted"})
-    EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
+  const json s = wait_all_three_booted(d, logs);
+  ASSERT_EQ(s.value("state", ""), "DISARMED");
   json r = d.call("sdo_read", {{"node", "drive"}, {"index", "0x6060"}, {"sub", 0}}, 10000);
   ASSERT_TRUE(r.contains("result")) << r.dump() << logs();
   EXPECT_EQ(r["result"]["value"], 10) << r.dump();
@@ -292,12 +299,8 @@ TEST(Interop, RigdrivedBootsANodeCanopenCia406EncoderAndTracksWithIt) {
            "\n--- encoder.js ---\n" + encoder.log_tail(3000);
   };
 
-  json s = d.wait_status(state_is("DISARMED"), 90000);
-  ASSERT_EQ(s.value("state", ""), "DISARMED") << s.dump() << logs();
-  const std::string boot_log = d.log_tail(20000);
-  for (const char* n : {"drive (node 0x10): booted", "encoder (node 0x20): booted",
-                        "displacement (node 0x30): booted"})
-    EXPECT_NE(boot_log.find(n), std::string::npos) << n << logs();
+  const json s = wait_all_three_booted(d, logs);
+  ASSERT_EQ(s.value("state", ""), "DISARMED");
   // The resolution read from the encoder's own 0x6001 at boot.
   const json& units = s["canopen"]["encoder"]["device_units"];
   ASSERT_TRUE(units.contains("stator_angle")) << s["canopen"].dump();
