@@ -487,17 +487,23 @@ bool SignalTable::unpack(std::size_t i, const CanFrame& f,
                          std::array<int64_t, kSignalCount>& counts) const noexcept {
   const PdoSlot& slot = rx_[i];
   if (f.dlc != slot.dlc) return false;
+  // The whole payload as one little-endian word (bytes beyond the DLC are 0 in a CanFrame), then
+  // each field by shift and mask: no loop over bytes (the plan keeps every field in 64 bits).
+  uint64_t word = 0;
+  for (std::size_t b = 0; b < 8; ++b) word |= static_cast<uint64_t>(f.data[b]) << (8 * b);
   for (uint8_t k = 0; k < slot.count; ++k) {
     const PdoField& fd = slot.fields[k];
-    uint64_t u = 0;
-    for (uint8_t b = 0; b < fd.bytes; ++b)
-      u |= static_cast<uint64_t>(f.data[fd.byte + b]) << (8 * b);
-    int64_t v = static_cast<int64_t>(u);
-    if (fd.is_signed && fd.bytes < 8) {
-      const uint64_t sign_bit = uint64_t{1} << (8 * fd.bytes - 1);
-      v = static_cast<int64_t>((u ^ sign_bit) - sign_bit);
+    const unsigned bits = 8u * fd.bytes;
+    if (bits == 0 || fd.byte + fd.bytes > 8) {  // not in a valid plan; never a shift by 64
+      counts[index(fd.signal)] = 0;
+      continue;
     }
-    counts[index(fd.signal)] = v;
+    const unsigned unused = 64u - bits;  // 0 for an 8-byte field
+    // The field up to the word's top bit, then back down: arithmetic for a signed field, so it
+    // comes sign-extended.
+    const uint64_t top = (word >> (8u * fd.byte)) << unused;
+    counts[index(fd.signal)] =
+        fd.is_signed ? static_cast<int64_t>(top) >> unused : static_cast<int64_t>(top >> unused);
   }
   return true;
 }
