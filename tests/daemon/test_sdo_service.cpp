@@ -231,7 +231,7 @@ TEST_F(SdoCommissioning, BadArgumentsNameWhatIsWrong) {
   };
   EXPECT_EQ(bad(req(5, 0x1000, 0), false),
             "node: 0x05 is not one of this rig's nodes (drive 0x10, encoder 0x20, "
-            "displacement 0x30)");
+            "displacement 0x30, displacement_y 0x31)");
   EXPECT_EQ(bad({{"node", "drive"}, {"index", 0x1000}}, false), "sub: missing");
   json w = req("drive", "0x6060", 0);
   w["value"] = 200;
